@@ -1,0 +1,286 @@
+//! The build configuration: a TOML file (`manifests/*.toml`) parsed into `BuildConfig` with unknown keys
+//! rejected, every default a named constant. Relative paths are resolved against the config file's folder.
+//! The parsed (unresolved) config is what provenance records, so it is the same on every machine.
+
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+pub const DEFAULT_CLIP_SECONDS: f64 = 3.0;
+pub const DEFAULT_FRAMES_PER_CLIP: usize = 16;
+/// EgoHaFL's split: 5K test clips of 247K.
+pub const DEFAULT_TEST_FRACTION: f64 = 5000.0 / 247000.0;
+pub const DEFAULT_SHORT_SIDE: u32 = 540;
+pub const DEFAULT_DECODER_THREADS: usize = 1;
+pub const DEFAULT_MAX_HANDS: usize = 2;
+pub const DEFAULT_MIN_DETECTION_SCORE: f32 = 0.5;
+pub const DEFAULT_MIN_PRESENCE: f32 = 0.5;
+pub const DEFAULT_BOX_RESCALE: f32 = 2.0;
+pub const DEFAULT_MAX_SHARD_BYTES: u64 = 512 << 20;
+pub const DEFAULT_MAX_ROW_GROUP_BYTES: usize = 64 << 20;
+pub const DEFAULT_MAX_ROW_GROUP_ROWS: usize = 4096;
+pub const DEFAULT_ZSTD_LEVEL: i32 = 3;
+pub const DEFAULT_OUTPUT_DIR: &str = "out/dataset";
+
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read config {path}: {source}")]
+    Read { path: PathBuf, source: std::io::Error },
+    #[error("config {path} is not valid: {source}")]
+    Parse { path: PathBuf, source: Box<toml::de::Error> },
+    #[error("config {path}: {message}")]
+    Invalid { path: PathBuf, message: String },
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BuildConfig {
+    pub inputs: InputsConfig,
+    #[serde(default)]
+    pub plan: PlanConfig,
+    #[serde(default)]
+    pub decode: DecodeConfig,
+    #[serde(default)]
+    pub detect: DetectConfig,
+    #[serde(default)]
+    pub write: WriteConfig,
+    #[serde(default)]
+    pub output: OutputConfig,
+}
+
+/// Where the videos, captions and intrinsics come from.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InputsConfig {
+    /// Ego4D `manifest.csv` (`video_uid, path` at least). Paths in it are relative to `data_root`.
+    pub manifest: Option<PathBuf>,
+    /// A folder of `{video_uid}.mp4`, used when there is no manifest.
+    pub videos_dir: Option<PathBuf>,
+    /// The folder that manifest paths are relative to and may not leave (default: the manifest's folder).
+    pub data_root: Option<PathBuf>,
+    /// EgoHOD captions CSV: `video_id, start_second, end_second, text[, uid]`.
+    pub captions: PathBuf,
+    /// EgoVid intrinsics: a `poses/` tree of `<uid>_<start>_<end>/intri.npy`, or a flat CSV.
+    pub intrinsics: Option<PathBuf>,
+    /// A file of test-split video ids, one a line (`#` comments allowed).
+    pub test_list: Option<PathBuf>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlanConfig {
+    pub clip_seconds: f64,
+    pub frames_per_clip: usize,
+    /// Fraction of videos (by a stable hash of `video_id`) in the test split when there is no test list.
+    pub test_fraction: f64,
+}
+
+impl Default for PlanConfig {
+    fn default() -> Self {
+        Self {
+            clip_seconds: DEFAULT_CLIP_SECONDS,
+            frames_per_clip: DEFAULT_FRAMES_PER_CLIP,
+            test_fraction: DEFAULT_TEST_FRACTION,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DecodeConfig {
+    /// Frames are scaled down (never up) so that their short side is at most this, aspect kept.
+    pub short_side: u32,
+    /// FFmpeg frame threads per video (videos themselves run in parallel).
+    pub decoder_threads: usize,
+}
+
+impl Default for DecodeConfig {
+    fn default() -> Self {
+        Self { short_side: DEFAULT_SHORT_SIDE, decoder_threads: DEFAULT_DECODER_THREADS }
+    }
+}
+
+/// How far the hand tracker carries a hand from frame to frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum TrackScope {
+    /// Through every decoded frame of the video, as MediaPipe's video mode does (the default).
+    Video,
+    /// Through every frame of each clip's window, restarting at each clip.
+    Clip,
+    /// Through the sampled frames of each clip only.
+    Sampled,
+}
+
+impl TrackScope {
+    pub fn name(self) -> &'static str {
+        match self {
+            TrackScope::Video => "video",
+            TrackScope::Clip => "clip",
+            TrackScope::Sampled => "sampled",
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DetectConfig {
+    /// Folder holding `palm_detection_full.onnx` and `hand_landmark_full.onnx`; unset: the models
+    /// embedded in the binary (vendored from `models/mediapipe-hands`).
+    pub models_dir: Option<PathBuf>,
+    pub scope: TrackScope,
+    pub max_hands: usize,
+    pub min_detection_score: f32,
+    pub min_presence: f32,
+    /// HaMeR's crop rescale factor applied to the tight keypoint box.
+    pub box_rescale: f32,
+}
+
+impl Default for DetectConfig {
+    fn default() -> Self {
+        Self {
+            models_dir: None,
+            scope: TrackScope::Video,
+            max_hands: DEFAULT_MAX_HANDS,
+            min_detection_score: DEFAULT_MIN_DETECTION_SCORE,
+            min_presence: DEFAULT_MIN_PRESENCE,
+            box_rescale: DEFAULT_BOX_RESCALE,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WriteConfig {
+    /// A shard is closed once its encoded size passes this.
+    pub max_shard_bytes: u64,
+    pub max_row_group_bytes: usize,
+    pub max_row_group_rows: usize,
+    pub zstd_level: i32,
+    /// Parquet content-defined chunking (pages cut by content, so re-writes deduplicate on the Hub).
+    pub content_defined_chunking: bool,
+}
+
+impl Default for WriteConfig {
+    fn default() -> Self {
+        Self {
+            max_shard_bytes: DEFAULT_MAX_SHARD_BYTES,
+            max_row_group_bytes: DEFAULT_MAX_ROW_GROUP_BYTES,
+            max_row_group_rows: DEFAULT_MAX_ROW_GROUP_ROWS,
+            zstd_level: DEFAULT_ZSTD_LEVEL,
+            content_defined_chunking: true,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputConfig {
+    /// The dataset folder (overridden by `--output`).
+    pub dir: PathBuf,
+    /// The dataset's name in its card.
+    pub name: String,
+}
+
+impl Default for OutputConfig {
+    fn default() -> Self {
+        Self { dir: PathBuf::from(DEFAULT_OUTPUT_DIR), name: "EgoHaFL".into() }
+    }
+}
+
+/// A parsed config with the folder its relative paths are resolved against.
+#[derive(Debug, Clone)]
+pub struct LoadedConfig {
+    pub config: BuildConfig,
+    pub path: PathBuf,
+    pub base_dir: PathBuf,
+    /// The config file's text, recorded in provenance.
+    pub text: String,
+}
+
+impl LoadedConfig {
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
+        let config: BuildConfig = toml::from_str(&text)
+            .map_err(|source| ConfigError::Parse { path: path.to_path_buf(), source: Box::new(source) })?;
+        let base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        let loaded = Self { config, path: path.to_path_buf(), base_dir, text };
+        loaded.validate()?;
+        Ok(loaded)
+    }
+
+    /// Resolves a path from the config against the config file's folder.
+    pub fn resolve(&self, p: &Path) -> PathBuf {
+        if p.is_absolute() { p.to_path_buf() } else { self.base_dir.join(p) }
+    }
+
+    fn invalid(&self, message: impl Into<String>) -> ConfigError {
+        ConfigError::Invalid { path: self.path.clone(), message: message.into() }
+    }
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        let c = &self.config;
+        if c.inputs.manifest.is_none() && c.inputs.videos_dir.is_none() {
+            return Err(self.invalid("[inputs] needs `manifest` (Ego4D manifest.csv) or `videos_dir`"));
+        }
+        if !(c.plan.clip_seconds > 0.0 && c.plan.clip_seconds.is_finite()) {
+            return Err(self.invalid("[plan] clip_seconds must be a positive number of seconds"));
+        }
+        if c.plan.frames_per_clip == 0 {
+            return Err(self.invalid("[plan] frames_per_clip must be at least 1"));
+        }
+        if !(0.0..=1.0).contains(&c.plan.test_fraction) {
+            return Err(self.invalid("[plan] test_fraction must be between 0 and 1"));
+        }
+        if c.decode.short_side < 16 {
+            return Err(self.invalid("[decode] short_side must be at least 16 pixels"));
+        }
+        if c.detect.max_hands == 0 {
+            return Err(self.invalid("[detect] max_hands must be at least 1"));
+        }
+        if c.write.max_row_group_rows == 0 || c.write.max_shard_bytes == 0 {
+            return Err(self.invalid("[write] row-group and shard bounds must be positive"));
+        }
+        Ok(())
+    }
+
+    /// The output folder: `--output` when given, else `[output] dir`.
+    pub fn output_dir(&self, cli: Option<&Path>) -> PathBuf {
+        match cli {
+            Some(p) => p.to_path_buf(),
+            None => self.resolve(&self.config.output.dir),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn load_str(s: &str) -> Result<LoadedConfig, ConfigError> {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("c.toml");
+        std::fs::write(&p, s).unwrap();
+        LoadedConfig::load(&p)
+    }
+
+    #[test]
+    fn defaults_fill_missing_sections() {
+        let c = load_str("[inputs]\nvideos_dir = 'v'\ncaptions = 'c.csv'\n").unwrap();
+        assert_eq!(c.config.plan.frames_per_clip, 16);
+        assert_eq!(c.config.detect.scope, TrackScope::Video);
+        assert_eq!(c.config.decode.short_side, 540);
+    }
+
+    #[test]
+    fn unknown_keys_are_rejected() {
+        let e = load_str("[inputs]\nvideos_dir = 'v'\ncaptions = 'c.csv'\n[plan]\nclip_secs = 2\n").unwrap_err();
+        assert!(e.to_string().contains("clip_secs"), "{e}");
+    }
+
+    #[test]
+    fn needs_a_video_source() {
+        let e = load_str("[inputs]\ncaptions = 'c.csv'\n").unwrap_err();
+        assert!(e.to_string().contains("videos_dir"), "{e}");
+    }
+}

@@ -1,0 +1,276 @@
+//! The row schema (one row per clip) and its Arrow encoding. Fixed-size arrays are
+//! `FixedSizeList<Float32>`; the HaMeR columns (`camera_t`, `mano_params`, `keypoints_3d`) are
+//! present and null until a reconstruct stage fills them. See `docs/format.md` for units and frames.
+
+use arrow::array::{
+    ArrayRef, BooleanArray, FixedSizeListArray, Float32Array, Float64Array, Int32Array, Int64Array, ListArray, RecordBatch, StringArray,
+    StructArray,
+};
+use arrow::buffer::{NullBuffer, OffsetBuffer};
+use arrow::datatypes::{DataType, Field, Fields, Schema, SchemaRef};
+use std::sync::Arc;
+
+/// One hand on one frame, as written.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HandRow {
+    pub is_right: bool,
+    pub score: f32,
+    pub handedness: f32,
+    pub box_center: [f32; 2],
+    pub box_size: f32,
+    pub keypoints_2d: [[f32; 2]; 21],
+    pub camera_t: Option<[f32; 3]>,
+    /// `(global_orient 9, hand_pose 135, betas 10)`.
+    pub mano: Option<(Vec<f32>, Vec<f32>, Vec<f32>)>,
+    pub keypoints_3d: Option<Vec<f32>>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameRow {
+    pub frame_index: i64,
+    pub timestamp: f64,
+    pub hands: Vec<HandRow>,
+}
+
+/// One clip: one output row.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClipRow {
+    pub uid: String,
+    pub video_id: String,
+    pub start_second: f64,
+    pub end_second: f64,
+    pub clip_start: f64,
+    pub clip_end: f64,
+    pub caption: String,
+    pub sentences: Vec<String>,
+    pub k: Option<[f32; 4]>,
+    pub vid_w: i32,
+    pub vid_h: i32,
+    pub intrinsics_source: String,
+    pub frames: Vec<FrameRow>,
+}
+
+fn fsl_type(n: i32) -> DataType {
+    DataType::FixedSizeList(Arc::new(Field::new("item", DataType::Float32, true)), n)
+}
+
+fn mano_fields() -> Fields {
+    Fields::from(vec![
+        Field::new("global_orient", fsl_type(9), true),
+        Field::new("hand_pose", fsl_type(135), true),
+        Field::new("betas", fsl_type(10), true),
+    ])
+}
+
+fn hand_fields() -> Fields {
+    Fields::from(vec![
+        Field::new("is_right", DataType::Boolean, false),
+        Field::new("score", DataType::Float32, false),
+        Field::new("handedness", DataType::Float32, false),
+        Field::new("box_center", fsl_type(2), false),
+        Field::new("box_size", DataType::Float32, false),
+        Field::new("keypoints_2d", fsl_type(42), false),
+        Field::new("camera_t", fsl_type(3), true),
+        Field::new("mano_params", DataType::Struct(mano_fields()), true),
+        Field::new("keypoints_3d", fsl_type(63), true),
+    ])
+}
+
+fn frame_fields() -> Fields {
+    Fields::from(vec![
+        Field::new("frame_index", DataType::Int64, false),
+        Field::new("timestamp", DataType::Float64, false),
+        Field::new("hands", DataType::List(Arc::new(Field::new("item", DataType::Struct(hand_fields()), true))), false),
+    ])
+}
+
+/// The output schema.
+pub fn schema() -> SchemaRef {
+    let f32n = |n: &str| Field::new(n, DataType::Float32, true);
+    Arc::new(Schema::new(vec![
+        Field::new("uid", DataType::Utf8, false),
+        Field::new("video_id", DataType::Utf8, false),
+        Field::new("start_second", DataType::Float64, false),
+        Field::new("end_second", DataType::Float64, false),
+        Field::new("clip_start", DataType::Float64, false),
+        Field::new("clip_end", DataType::Float64, false),
+        Field::new("caption", DataType::Utf8, false),
+        Field::new("sentences", DataType::List(Arc::new(Field::new("item", DataType::Utf8, true))), false),
+        f32n("fx"),
+        f32n("fy"),
+        f32n("cx"),
+        f32n("cy"),
+        Field::new("vid_w", DataType::Int32, false),
+        Field::new("vid_h", DataType::Int32, false),
+        Field::new("intrinsics_source", DataType::Utf8, false),
+        Field::new("annotation", DataType::List(Arc::new(Field::new("item", DataType::Struct(frame_fields()), true))), false),
+    ]))
+}
+
+fn fsl(n: i32, values: Vec<f32>, valid: Option<Vec<bool>>) -> ArrayRef {
+    let item = Arc::new(Field::new("item", DataType::Float32, true));
+    Arc::new(FixedSizeListArray::new(item, n, Arc::new(Float32Array::from(values)), valid.map(NullBuffer::from)))
+}
+
+fn offsets(lens: impl Iterator<Item = usize>) -> OffsetBuffer<i32> {
+    OffsetBuffer::from_lengths(lens)
+}
+
+fn hands_array(hands: &[&HandRow]) -> Result<StructArray, arrow::error::ArrowError> {
+    let n = hands.len();
+    let mut center = Vec::with_capacity(n * 2);
+    let mut kp = Vec::with_capacity(n * 42);
+    let (mut cam, mut cam_ok) = (Vec::with_capacity(n * 3), Vec::with_capacity(n));
+    let (mut go, mut hp, mut be, mut mano_ok) = (Vec::new(), Vec::new(), Vec::new(), Vec::with_capacity(n));
+    let (mut k3, mut k3_ok) = (Vec::new(), Vec::with_capacity(n));
+    for h in hands {
+        center.extend_from_slice(&h.box_center);
+        kp.extend(h.keypoints_2d.iter().flatten());
+        cam.extend_from_slice(&h.camera_t.unwrap_or_default());
+        cam_ok.push(h.camera_t.is_some());
+        match &h.mano {
+            Some((g, p, b)) if g.len() == 9 && p.len() == 135 && b.len() == 10 => {
+                go.extend_from_slice(g);
+                hp.extend_from_slice(p);
+                be.extend_from_slice(b);
+                mano_ok.push(true);
+            }
+            _ => {
+                go.extend([0.0; 9]);
+                hp.extend([0.0; 135]);
+                be.extend([0.0; 10]);
+                mano_ok.push(false);
+            }
+        }
+        match &h.keypoints_3d {
+            Some(k) if k.len() == 63 => {
+                k3.extend_from_slice(k);
+                k3_ok.push(true);
+            }
+            _ => {
+                k3.extend([0.0; 63]);
+                k3_ok.push(false);
+            }
+        }
+    }
+    let mano_null = NullBuffer::from(mano_ok.clone());
+    let mano = StructArray::try_new(
+        mano_fields(),
+        vec![fsl(9, go, Some(mano_ok.clone())), fsl(135, hp, Some(mano_ok.clone())), fsl(10, be, Some(mano_ok))],
+        Some(mano_null),
+    )?;
+    StructArray::try_new(
+        hand_fields(),
+        vec![
+            Arc::new(BooleanArray::from(hands.iter().map(|h| h.is_right).collect::<Vec<_>>())),
+            Arc::new(Float32Array::from(hands.iter().map(|h| h.score).collect::<Vec<_>>())),
+            Arc::new(Float32Array::from(hands.iter().map(|h| h.handedness).collect::<Vec<_>>())),
+            fsl(2, center, None),
+            Arc::new(Float32Array::from(hands.iter().map(|h| h.box_size).collect::<Vec<_>>())),
+            fsl(42, kp, None),
+            fsl(3, cam, Some(cam_ok)),
+            Arc::new(mano),
+            fsl(63, k3, Some(k3_ok)),
+        ],
+        None,
+    )
+}
+
+/// Encodes clips as one record batch of [`schema`].
+pub fn to_batch(rows: &[ClipRow]) -> Result<RecordBatch, arrow::error::ArrowError> {
+    let frames: Vec<&FrameRow> = rows.iter().flat_map(|r| r.frames.iter()).collect();
+    let hands: Vec<&HandRow> = frames.iter().flat_map(|f| f.hands.iter()).collect();
+    let hand_field = Arc::new(Field::new("item", DataType::Struct(hand_fields()), true));
+    let hands_list = ListArray::try_new(hand_field, offsets(frames.iter().map(|f| f.hands.len())), Arc::new(hands_array(&hands)?), None)?;
+    let frames_struct = StructArray::try_new(
+        frame_fields(),
+        vec![
+            Arc::new(Int64Array::from(frames.iter().map(|f| f.frame_index).collect::<Vec<_>>())),
+            Arc::new(Float64Array::from(frames.iter().map(|f| f.timestamp).collect::<Vec<_>>())),
+            Arc::new(hands_list),
+        ],
+        None,
+    )?;
+    let frame_field = Arc::new(Field::new("item", DataType::Struct(frame_fields()), true));
+    let annotation = ListArray::try_new(frame_field, offsets(rows.iter().map(|r| r.frames.len())), Arc::new(frames_struct), None)?;
+    let sentences = ListArray::try_new(
+        Arc::new(Field::new("item", DataType::Utf8, true)),
+        offsets(rows.iter().map(|r| r.sentences.len())),
+        Arc::new(StringArray::from_iter_values(rows.iter().flat_map(|r| r.sentences.iter()))),
+        None,
+    )?;
+    let s = |f: fn(&ClipRow) -> &str| -> ArrayRef { Arc::new(StringArray::from_iter_values(rows.iter().map(f))) };
+    let d = |f: fn(&ClipRow) -> f64| -> ArrayRef { Arc::new(Float64Array::from(rows.iter().map(f).collect::<Vec<_>>())) };
+    let k = |i: usize| -> ArrayRef { Arc::new(Float32Array::from(rows.iter().map(|r| r.k.map(|k| k[i])).collect::<Vec<_>>())) };
+    RecordBatch::try_new(
+        schema(),
+        vec![
+            s(|r| &r.uid),
+            s(|r| &r.video_id),
+            d(|r| r.start_second),
+            d(|r| r.end_second),
+            d(|r| r.clip_start),
+            d(|r| r.clip_end),
+            s(|r| &r.caption),
+            Arc::new(sentences),
+            k(0),
+            k(1),
+            k(2),
+            k(3),
+            Arc::new(Int32Array::from(rows.iter().map(|r| r.vid_w).collect::<Vec<_>>())),
+            Arc::new(Int32Array::from(rows.iter().map(|r| r.vid_h).collect::<Vec<_>>())),
+            s(|r| &r.intrinsics_source),
+            Arc::new(annotation),
+        ],
+    )
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use arrow::array::Array;
+
+    pub fn sample_row(uid: &str, hands_per_frame: usize) -> ClipRow {
+        let hand = HandRow {
+            is_right: true,
+            score: 0.9,
+            handedness: 0.8,
+            box_center: [10.0, 20.0],
+            box_size: 50.0,
+            keypoints_2d: [[1.0, 2.0]; 21],
+            camera_t: None,
+            mano: None,
+            keypoints_3d: None,
+        };
+        ClipRow {
+            uid: uid.into(),
+            video_id: "v".into(),
+            start_second: 0.0,
+            end_second: 2.5,
+            clip_start: 0.0,
+            clip_end: 3.0,
+            caption: "a b".into(),
+            sentences: vec!["a".into(), "b".into()],
+            k: Some([1.0, 2.0, 3.0, 4.0]),
+            vid_w: 640,
+            vid_h: 360,
+            intrinsics_source: "none".into(),
+            frames: (0..16).map(|i| FrameRow { frame_index: i, timestamp: i as f64 / 30.0, hands: vec![hand.clone(); hands_per_frame] }).collect(),
+        }
+    }
+
+    #[test]
+    fn batch_has_the_schema_and_nulls_for_hamer_columns() {
+        let b = to_batch(&[sample_row("a", 2), sample_row("b", 0)]).unwrap();
+        assert_eq!(b.num_rows(), 2);
+        assert_eq!(b.schema(), schema());
+        let ann = b.column_by_name("annotation").unwrap().as_any().downcast_ref::<ListArray>().unwrap();
+        assert_eq!(ann.value_length(0), 16);
+        let frames = ann.values().as_any().downcast_ref::<StructArray>().unwrap();
+        let hands = frames.column_by_name("hands").unwrap().as_any().downcast_ref::<ListArray>().unwrap();
+        assert_eq!(hands.values().len(), 32);
+        let hs = hands.values().as_any().downcast_ref::<StructArray>().unwrap();
+        assert_eq!(hs.column_by_name("camera_t").unwrap().null_count(), 32);
+        assert_eq!(hs.column_by_name("mano_params").unwrap().null_count(), 32);
+    }
+}

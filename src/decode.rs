@@ -1,0 +1,372 @@
+//! decode: FFmpeg (through `ffmpeg-next`) from a video file to RGB frames at the annotation size.
+//!
+//! Contract: [`probe`] reads a container's video stream (size, frame rate, duration) without decoding.
+//! [`Decoder`] decodes one video in a single forward pass per [`Segment`] (seeking to the keyframe before
+//! a segment that starts ahead of the current position), scales each frame once with swscale to the
+//! annotation size (down to `short_side`, aspect kept, never up) as packed RGB24, and hands every frame
+//! to the caller in presentation order. [`sample`] turns that stream into exact picks: for each planned
+//! timestamp, the decoded frame whose timestamp is nearest. Errors name the file; a corrupt packet is
+//! skipped, a read error ends the pass with an error.
+
+use ffmpeg_next as ffmpeg;
+use ffmpeg::format::Pixel;
+use ffmpeg::software::scaling::{context::Context as Scaler, flag::Flags};
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+/// The swscale filter used for every conversion (byte-identical to `ffmpeg -sws_flags bilinear`).
+pub const SWS_FLAGS: Flags = Flags::BILINEAR;
+
+#[derive(Debug, thiserror::Error)]
+pub enum DecodeError {
+    #[error("cannot open video {path}: {source} (is it a complete video file?)")]
+    Open { path: PathBuf, source: ffmpeg::Error },
+    #[error("video {path} has no video stream")]
+    NoVideoStream { path: PathBuf },
+    #[error("video {path}: {message}")]
+    Invalid { path: PathBuf, message: String },
+    #[error("cannot set up the decoder for {path}: {source}")]
+    Codec { path: PathBuf, source: ffmpeg::Error },
+    #[error("reading {path} failed at {at:.3} s: {source} (the file may be truncated or unreadable)")]
+    Read { path: PathBuf, at: f64, source: ffmpeg::Error },
+    #[error("cannot scale frames of {path}: {source}")]
+    Scale { path: PathBuf, source: ffmpeg::Error },
+}
+
+/// What the container says about its video stream.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VideoInfo {
+    pub width: u32,
+    pub height: u32,
+    pub fps: f64,
+    pub duration: f64,
+    pub frames: Option<u64>,
+    pub codec: String,
+}
+
+/// The annotation size for a source size: short side down to `short_side`, never up.
+pub fn annotation_size(width: u32, height: u32, short_side: u32) -> (u32, u32) {
+    let short = width.min(height);
+    if short <= short_side {
+        return (width, height);
+    }
+    let s = short_side as f64 / short as f64;
+    let w = if width == short { short_side } else { (width as f64 * s).round() as u32 };
+    let h = if height == short { short_side } else { (height as f64 * s).round() as u32 };
+    (w.max(1), h.max(1))
+}
+
+/// Initialises FFmpeg once per process and silences its own logging (errors are reported by us).
+pub fn init() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        let _ = ffmpeg::init();
+        ffmpeg::util::log::set_level(ffmpeg::util::log::Level::Fatal);
+    });
+}
+
+fn open_input(path: &Path) -> Result<(ffmpeg::format::context::Input, usize), DecodeError> {
+    init();
+    if std::fs::metadata(path).map(|m| m.len() == 0).unwrap_or(false) {
+        return Err(DecodeError::Invalid { path: path.into(), message: "the file is empty (0 bytes)".into() });
+    }
+    let ictx = ffmpeg::format::input(&path).map_err(|source| DecodeError::Open { path: path.into(), source })?;
+    let idx = ictx
+        .streams()
+        .best(ffmpeg::media::Type::Video)
+        .map(|s| s.index())
+        .ok_or_else(|| DecodeError::NoVideoStream { path: path.into() })?;
+    Ok((ictx, idx))
+}
+
+fn rate(r: ffmpeg::Rational) -> Option<f64> {
+    (r.numerator() > 0 && r.denominator() > 0).then(|| r.numerator() as f64 / r.denominator() as f64)
+}
+
+pub fn probe(path: &Path) -> Result<VideoInfo, DecodeError> {
+    let (ictx, idx) = open_input(path)?;
+    let st = ictx.stream(idx).expect("stream index from best()");
+    let par = st.parameters();
+    let ctx = ffmpeg::codec::context::Context::from_parameters(par).map_err(|source| DecodeError::Codec { path: path.into(), source })?;
+    let codec = ctx.id();
+    let dec = ctx.decoder().video().map_err(|source| DecodeError::Codec { path: path.into(), source })?;
+    let (width, height) = (dec.width(), dec.height());
+    if width == 0 || height == 0 {
+        return Err(DecodeError::Invalid { path: path.into(), message: "the video stream has no frame size".into() });
+    }
+    let fps = rate(st.avg_frame_rate())
+        .or_else(|| rate(st.rate()))
+        .ok_or_else(|| DecodeError::Invalid { path: path.into(), message: "the video stream has no frame rate".into() })?;
+    let tb = st.time_base();
+    let stream_dur = (st.duration() > 0).then(|| st.duration() as f64 * tb.numerator() as f64 / tb.denominator() as f64);
+    let fmt_dur = (ictx.duration() > 0).then(|| ictx.duration() as f64 / ffmpeg::ffi::AV_TIME_BASE as f64);
+    let duration = stream_dur.or(fmt_dur).ok_or_else(|| DecodeError::Invalid { path: path.into(), message: "the container has no duration".into() })?;
+    Ok(VideoInfo { width, height, fps, duration, frames: (st.frames() > 0).then(|| st.frames() as u64), codec: format!("{codec:?}").to_lowercase() })
+}
+
+/// One decoded frame at the annotation size, packed RGB24.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    /// Frame number at the stream's frame rate, from its timestamp.
+    pub index: i64,
+    /// Presentation time in seconds from the stream's start.
+    pub time: f64,
+    pub image: image::RgbImage,
+}
+
+/// Decodes one video.
+pub struct Decoder {
+    path: PathBuf,
+    ictx: ffmpeg::format::context::Input,
+    stream: usize,
+    decoder: ffmpeg::decoder::Video,
+    scaler: Option<(Pixel, u32, u32, Scaler)>,
+    time_base: f64,
+    start_pts: i64,
+    fps: f64,
+    out: (u32, u32),
+    /// Time of the last frame handed out (for deciding whether a segment needs a seek).
+    position: f64,
+    pub corrupt_packets: u64,
+    pub decoded_frames: u64,
+}
+
+/// What the frame callback wants next.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Flow {
+    Continue,
+    Stop,
+}
+
+impl Decoder {
+    pub fn open(path: &Path, short_side: u32, threads: usize) -> Result<Self, DecodeError> {
+        let (ictx, stream) = open_input(path)?;
+        let st = ictx.stream(stream).expect("stream index from best()");
+        let tb = st.time_base();
+        let time_base = tb.numerator() as f64 / tb.denominator() as f64;
+        let start_pts = if st.start_time() == ffmpeg::ffi::AV_NOPTS_VALUE { 0 } else { st.start_time() };
+        let fps = rate(st.avg_frame_rate()).or_else(|| rate(st.rate())).unwrap_or(30.0);
+        let mut ctx = ffmpeg::codec::context::Context::from_parameters(st.parameters()).map_err(|source| DecodeError::Codec { path: path.into(), source })?;
+        if threads > 1 {
+            ctx.set_threading(ffmpeg::codec::threading::Config { kind: ffmpeg::codec::threading::Type::Frame, count: threads, ..Default::default() });
+        }
+        let decoder = ctx.decoder().video().map_err(|source| DecodeError::Codec { path: path.into(), source })?;
+        let out = annotation_size(decoder.width(), decoder.height(), short_side);
+        Ok(Self { path: path.into(), ictx, stream, decoder, scaler: None, time_base, start_pts, fps, out, position: f64::NEG_INFINITY, corrupt_packets: 0, decoded_frames: 0 })
+    }
+
+    pub fn fps(&self) -> f64 {
+        self.fps
+    }
+
+    /// The annotation frame size `(width, height)`.
+    pub fn out_size(&self) -> (u32, u32) {
+        self.out
+    }
+
+    /// Seeks so that the next frames handed out start at or before `time` (the keyframe before it).
+    pub fn seek(&mut self, time: f64) -> Result<(), DecodeError> {
+        let ts = (time.max(0.0) * ffmpeg::ffi::AV_TIME_BASE as f64) as i64;
+        self.ictx.seek(ts, ..ts).map_err(|source| DecodeError::Read { path: self.path.clone(), at: time, source })?;
+        self.decoder.flush();
+        self.position = f64::NEG_INFINITY;
+        Ok(())
+    }
+
+    /// Decodes forward from the current position, handing each frame to `f` until it says stop or
+    /// the stream ends.
+    pub fn run(&mut self, f: &mut dyn FnMut(&Frame) -> Flow) -> Result<(), DecodeError> {
+        let mut raw = ffmpeg::frame::Video::empty();
+        let mut packet = ffmpeg::Packet::empty();
+        loop {
+            match packet.read(&mut self.ictx) {
+                Ok(()) => {
+                    if packet.stream() != self.stream {
+                        continue;
+                    }
+                    match self.decoder.send_packet(&packet) {
+                        Ok(()) => {}
+                        Err(ffmpeg::Error::InvalidData) => {
+                            self.corrupt_packets += 1;
+                            continue;
+                        }
+                        Err(source) => return Err(DecodeError::Read { path: self.path.clone(), at: self.position.max(0.0), source }),
+                    }
+                }
+                Err(ffmpeg::Error::Eof) => {
+                    let _ = self.decoder.send_eof();
+                    let _ = self.drain(&mut raw, f)?;
+                    return Ok(());
+                }
+                Err(ffmpeg::Error::InvalidData) => {
+                    self.corrupt_packets += 1;
+                    continue;
+                }
+                Err(source) => return Err(DecodeError::Read { path: self.path.clone(), at: self.position.max(0.0), source }),
+            }
+            if self.drain(&mut raw, f)? == Flow::Stop {
+                return Ok(());
+            }
+        }
+    }
+
+    fn drain(&mut self, raw: &mut ffmpeg::frame::Video, f: &mut dyn FnMut(&Frame) -> Flow) -> Result<Flow, DecodeError> {
+        loop {
+            match self.decoder.receive_frame(raw) {
+                Ok(()) => {
+                    self.decoded_frames += 1;
+                    let pts = raw.timestamp().or(raw.pts()).unwrap_or(0);
+                    let time = (pts - self.start_pts) as f64 * self.time_base;
+                    let frame = Frame { index: (time * self.fps).round() as i64, time, image: self.to_rgb(raw)? };
+                    self.position = time;
+                    if f(&frame) == Flow::Stop {
+                        return Ok(Flow::Stop);
+                    }
+                }
+                Err(ffmpeg::Error::Eof) => return Ok(Flow::Stop),
+                Err(ffmpeg::Error::Other { errno }) if errno == ffmpeg::util::error::EAGAIN => return Ok(Flow::Continue),
+                Err(ffmpeg::Error::InvalidData) => {
+                    self.corrupt_packets += 1;
+                    return Ok(Flow::Continue);
+                }
+                Err(source) => return Err(DecodeError::Read { path: self.path.clone(), at: self.position.max(0.0), source }),
+            }
+        }
+    }
+
+    fn to_rgb(&mut self, raw: &ffmpeg::frame::Video) -> Result<image::RgbImage, DecodeError> {
+        let key = (raw.format(), raw.width(), raw.height());
+        if self.scaler.as_ref().map(|s| (s.0, s.1, s.2)) != Some(key) {
+            let (w, h) = self.out;
+            let s = Scaler::get(key.0, key.1, key.2, Pixel::RGB24, w, h, SWS_FLAGS).map_err(|source| DecodeError::Scale { path: self.path.clone(), source })?;
+            self.scaler = Some((key.0, key.1, key.2, s));
+        }
+        let scaler = &mut self.scaler.as_mut().expect("scaler set above").3;
+        let mut rgb = ffmpeg::frame::Video::empty();
+        scaler.run(raw, &mut rgb).map_err(|source| DecodeError::Scale { path: self.path.clone(), source })?;
+        let (w, h) = (rgb.width() as usize, rgb.height() as usize);
+        let stride = rgb.stride(0);
+        let data = rgb.data(0);
+        let mut buf = Vec::with_capacity(w * h * 3);
+        for y in 0..h {
+            buf.extend_from_slice(&data[y * stride..y * stride + w * 3]);
+        }
+        Ok(image::RgbImage::from_raw(w as u32, h as u32, buf).expect("buffer sized to the frame"))
+    }
+
+    /// Time of the last frame handed out.
+    pub fn position(&self) -> f64 {
+        self.position
+    }
+}
+
+/// A stretch of the video decoded in one forward pass, with the timestamps to pick inside it.
+#[derive(Debug, Clone)]
+pub struct Segment {
+    pub start: f64,
+    pub end: f64,
+    /// `(time, id)`, sorted by time; `id` is the caller's.
+    pub targets: Vec<(f64, usize)>,
+}
+
+/// What [`sample`] reports to its caller, in decode order.
+pub enum Event<'a> {
+    /// A new segment starts (trackers that restart per segment reset here).
+    SegmentStart(usize),
+    /// A decoded frame inside the current segment.
+    Frame(&'a Frame),
+    /// `frame` is the nearest decoded frame to the targets `ids`. Always emitted after
+    /// `Frame(frame)` and before any later frame's `Frame`... except that it may follow the next
+    /// frame's `Frame` event (the pick is only known once a later frame is seen).
+    Pick { frame: &'a Frame, ids: &'a [usize] },
+}
+
+/// Decodes `segments` in order and picks, for every target, the decoded frame nearest in time.
+/// Returns the ids of targets no frame could serve (the video ended early).
+pub fn sample(dec: &mut Decoder, segments: &[Segment], visit: &mut dyn FnMut(Event)) -> Result<Vec<usize>, DecodeError> {
+    let mut unresolved = Vec::new();
+    let half_frame = 0.5 / dec.fps();
+    for (si, seg) in segments.iter().enumerate() {
+        if seg.targets.is_empty() {
+            continue;
+        }
+        if seg.start > 0.0 && (dec.position() > seg.start - half_frame || seg.start - dec.position() > 1.0 || dec.position() == f64::NEG_INFINITY) {
+            dec.seek(seg.start)?;
+        }
+        visit(Event::SegmentStart(si));
+        let mut next = 0usize;
+        let mut prev: Option<Frame> = None;
+        let last_target = seg.targets.last().map(|t| t.0).unwrap_or(seg.end);
+        let mut ids = Vec::new();
+        dec.run(&mut |frame: &Frame| {
+            if frame.time < seg.start - half_frame * 2.0 {
+                return Flow::Continue; // before the segment (decoded from the keyframe after a seek)
+            }
+            visit(Event::Frame(frame));
+            // Targets at or before this frame are served by this frame or the previous one.
+            let mut picked_prev = Vec::new();
+            ids.clear();
+            while next < seg.targets.len() && seg.targets[next].0 <= frame.time {
+                let (t, id) = seg.targets[next];
+                match &prev {
+                    Some(p) if t - p.time <= frame.time - t => picked_prev.push(id),
+                    _ => ids.push(id),
+                }
+                next += 1;
+            }
+            if let (Some(p), false) = (&prev, picked_prev.is_empty()) {
+                visit(Event::Pick { frame: p, ids: &picked_prev });
+            }
+            if !ids.is_empty() {
+                visit(Event::Pick { frame, ids: &ids });
+            }
+            prev = Some(frame.clone());
+            if next >= seg.targets.len() || frame.time > last_target + half_frame * 2.0 {
+                Flow::Stop
+            } else {
+                Flow::Continue
+            }
+        })?;
+        // Stream ended: the last frame serves targets within half a frame after it.
+        let mut tail = Vec::new();
+        while next < seg.targets.len() {
+            let (t, id) = seg.targets[next];
+            match &prev {
+                Some(p) if t - p.time <= half_frame + 1e-9 => tail.push(id),
+                _ => unresolved.push(id),
+            }
+            next += 1;
+        }
+        if let (Some(p), false) = (&prev, tail.is_empty()) {
+            visit(Event::Pick { frame: p, ids: &tail });
+        }
+    }
+    Ok(unresolved)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn annotation_size_scales_down_only() {
+        assert_eq!(annotation_size(1920, 1440, 540), (720, 540));
+        assert_eq!(annotation_size(1440, 1080, 540), (720, 540));
+        assert_eq!(annotation_size(1080, 1920, 540), (540, 960));
+        assert_eq!(annotation_size(640, 360, 540), (640, 360));
+    }
+
+    #[test]
+    fn missing_and_empty_files_are_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let e = probe(&dir.path().join("nope.mp4")).unwrap_err();
+        assert!(e.to_string().contains("nope.mp4"), "{e}");
+        let z = dir.path().join("zero.mp4");
+        std::fs::write(&z, b"").unwrap();
+        let e = probe(&z).unwrap_err();
+        assert!(e.to_string().contains("empty"), "{e}");
+        let t = dir.path().join("text.mp4");
+        std::fs::write(&t, b"this is not a video at all, just some text").unwrap();
+        assert!(matches!(probe(&t).unwrap_err(), DecodeError::Open { .. }));
+    }
+}

@@ -1,0 +1,255 @@
+//! detect: hands on RGB frames with MediaPipe Hands in ONNX (palm detector + landmark model), tracked
+//! from frame to frame as MediaPipe's video mode does: each tracked hand's landmarks give the next
+//! frame's ROI, and the palm detector runs only while fewer than `max_hands` hands are tracked.
+//!
+//! Contract: [`HandDetector::track`] takes one frame and a [`Tracker`] (the state carried between
+//! frames; [`Tracker::reset`] starts over) and returns the hands found, each with `is_right`, presence
+//! `score`, 21 keypoints in frame pixels, world landmarks, and the HaMeR-style square box. Model calls
+//! are counted so each tracking scope's cost can be reported.
+
+pub mod landmark;
+pub mod palm;
+
+use crate::config::DetectConfig;
+use crate::image_ops::{letterbox, warp_affine, Border};
+use crate::runtime::{check_contract, output_f32, session_from_bytes, ModelError, TensorSpec};
+use image::RgbImage;
+use ort::session::Session;
+use ort::value::TensorRef;
+use sha2::{Digest, Sha256};
+
+pub const PALM_MODEL_FILE: &str = "palm_detection_full.onnx";
+pub const LANDMARK_MODEL_FILE: &str = "hand_landmark_full.onnx";
+static EMBEDDED_PALM: &[u8] = include_bytes!("../../models/mediapipe-hands/palm_detection_full.onnx");
+static EMBEDDED_LANDMARK: &[u8] = include_bytes!("../../models/mediapipe-hands/hand_landmark_full.onnx");
+/// Two ROIs whose boxes overlap more than this are the same hand.
+const SAME_HAND_IOU: f64 = 0.5;
+
+/// A rotated square region in frame pixels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Roi {
+    pub xc: f64,
+    pub yc: f64,
+    pub size: f64,
+    pub rot: f64,
+}
+
+impl Roi {
+    fn iou(&self, o: &Roi) -> f64 {
+        let (a, b) = (self.size / 2.0, o.size / 2.0);
+        let ix = ((self.xc + a).min(o.xc + b) - (self.xc - a).max(o.xc - b)).max(0.0);
+        let iy = ((self.yc + a).min(o.yc + b) - (self.yc - a).max(o.yc - b)).max(0.0);
+        let inter = ix * iy;
+        inter / (self.size * self.size + o.size * o.size - inter).max(1e-12)
+    }
+}
+
+/// One detected hand on one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Hand {
+    /// A physical right hand (MediaPipe's label, which assumes a mirrored image, says "Left").
+    pub is_right: bool,
+    /// Landmark model's hand presence.
+    pub score: f32,
+    /// Probability that the hand is a right hand.
+    pub handedness: f32,
+    /// 21 landmarks (OpenPose order) in frame pixels; z is relative depth in the same pixel scale.
+    pub keypoints: [[f32; 3]; 21],
+    /// 21 world landmarks in metres, hand-centred (MediaPipe's `Identity_3`).
+    pub world: [[f32; 3]; 21],
+    pub box_center: [f32; 2],
+    pub box_size: f32,
+}
+
+/// HaMeR's demo crop from keypoints: the tight box, scaled by `rescale`, expanded to a 192:256
+/// (w:h) aspect, then squared: `size = rescale * max(h, w * 256 / 192)`.
+pub fn box_from_keypoints(kp: &[[f32; 3]; 21], rescale: f32) -> ([f32; 2], f32) {
+    let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+    for p in kp {
+        for k in 0..2 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let (w, h) = (hi[0] - lo[0], hi[1] - lo[1]);
+    ([(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0], rescale * h.max(w * 256.0 / 192.0))
+}
+
+/// The two model files, by bytes, with their sha256 for provenance.
+#[derive(Clone)]
+pub struct ModelFiles {
+    pub palm: std::sync::Arc<Vec<u8>>,
+    pub landmark: std::sync::Arc<Vec<u8>>,
+    pub palm_sha256: String,
+    pub landmark_sha256: String,
+    /// Where they came from: `embedded` or a folder.
+    pub origin: String,
+}
+
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    hex::encode(Sha256::digest(bytes))
+}
+
+impl ModelFiles {
+    pub fn load(cfg: &DetectConfig, resolve: impl Fn(&std::path::Path) -> std::path::PathBuf) -> Result<Self, ModelError> {
+        let (palm, landmark, origin) = match &cfg.models_dir {
+            None => (EMBEDDED_PALM.to_vec(), EMBEDDED_LANDMARK.to_vec(), "embedded (models/mediapipe-hands)".to_string()),
+            Some(dir) => {
+                let dir = resolve(dir);
+                let read = |f: &str| {
+                    let p = dir.join(f);
+                    std::fs::read(&p).map_err(|e| ModelError::Load { model: p.display().to_string(), message: e.to_string() })
+                };
+                (read(PALM_MODEL_FILE)?, read(LANDMARK_MODEL_FILE)?, dir.display().to_string())
+            }
+        };
+        Ok(Self { palm_sha256: sha256_hex(&palm), landmark_sha256: sha256_hex(&landmark), palm: palm.into(), landmark: landmark.into(), origin })
+    }
+}
+
+/// Model calls made, for cost reports.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct DetectCounts {
+    pub frames: u64,
+    pub palm_runs: u64,
+    pub landmark_runs: u64,
+}
+
+/// What the tracker carries from one frame to the next: the ROIs of the hands it holds.
+#[derive(Debug, Clone, Default)]
+pub struct Tracker {
+    rois: Vec<Roi>,
+}
+
+impl Tracker {
+    pub fn reset(&mut self) {
+        self.rois.clear();
+    }
+    pub fn tracked(&self) -> usize {
+        self.rois.len()
+    }
+}
+
+/// One worker's palm and landmark sessions.
+pub struct HandDetector {
+    palm: Session,
+    landmark: Session,
+    anchors: Vec<[f64; 2]>,
+    cfg: DetectConfig,
+    pub counts: DetectCounts,
+}
+
+const PALM: &str = "palm detector";
+const LANDMARK: &str = "hand landmark model";
+
+impl HandDetector {
+    pub fn new(files: &ModelFiles, cfg: &DetectConfig) -> Result<Self, ModelError> {
+        let palm = session_from_bytes(PALM, &files.palm, 1)?;
+        check_contract(PALM, &palm, &[TensorSpec { name: "input_1", shape: &[-1, 192, 192, 3] }], &[
+            TensorSpec { name: "Identity", shape: &[-1, 2016, 18] },
+            TensorSpec { name: "Identity_1", shape: &[-1, 2016, 1] },
+        ])?;
+        let landmark = session_from_bytes(LANDMARK, &files.landmark, 1)?;
+        check_contract(LANDMARK, &landmark, &[TensorSpec { name: "input_1", shape: &[-1, 224, 224, 3] }], &[
+            TensorSpec { name: "Identity", shape: &[-1, 63] },
+            TensorSpec { name: "Identity_1", shape: &[-1, 1] },
+            TensorSpec { name: "Identity_2", shape: &[-1, 1] },
+            TensorSpec { name: "Identity_3", shape: &[-1, 63] },
+        ])?;
+        Ok(Self { palm, landmark, anchors: palm::anchors(), cfg: cfg.clone(), counts: DetectCounts::default() })
+    }
+
+    fn run_err(model: &str, e: impl std::fmt::Display) -> ModelError {
+        ModelError::Run { model: model.to_owned(), message: e.to_string() }
+    }
+
+    /// Palm detections on a frame, best first.
+    pub fn palms(&mut self, frame: &RgbImage) -> Result<Vec<palm::Palm>, ModelError> {
+        self.counts.palm_runs += 1;
+        let (input, pad) = letterbox(frame, palm::PALM_INPUT, 1.0 / 255.0);
+        let t = TensorRef::from_array_view(([1usize, 192, 192, 3], input.as_slice())).map_err(|e| Self::run_err(PALM, e))?;
+        let out = self.palm.run(ort::inputs!["input_1" => t]).map_err(|e| Self::run_err(PALM, e))?;
+        let raw = output_f32(PALM, &out, "Identity")?;
+        let logits = output_f32(PALM, &out, "Identity_1")?;
+        Ok(palm::decode(&self.anchors, raw, logits, self.cfg.min_detection_score, pad))
+    }
+
+    /// Landmarks in an ROI: `(keypoints px, presence, handedness, world)`.
+    pub fn landmarks(&mut self, frame: &RgbImage, roi: &Roi) -> Result<([[f32; 3]; 21], f32, f32, [[f32; 3]; 21]), ModelError> {
+        self.counts.landmark_runs += 1;
+        let inv = landmark::crop_to_image(roi);
+        let n = landmark::LANDMARK_INPUT;
+        let crop = warp_affine(frame, &inv, n, n, Border::Replicate, 1.0 / 255.0, true);
+        let t = TensorRef::from_array_view(([1usize, n, n, 3], crop.as_slice())).map_err(|e| Self::run_err(LANDMARK, e))?;
+        let out = self.landmark.run(ort::inputs!["input_1" => t]).map_err(|e| Self::run_err(LANDMARK, e))?;
+        let pts = output_f32(LANDMARK, &out, "Identity")?;
+        let presence = output_f32(LANDMARK, &out, "Identity_1")?.first().copied().unwrap_or(0.0);
+        let handed = output_f32(LANDMARK, &out, "Identity_2")?.first().copied().unwrap_or(0.0);
+        let w = output_f32(LANDMARK, &out, "Identity_3")?;
+        if pts.len() < 63 || w.len() < 63 {
+            return Err(Self::run_err(LANDMARK, "landmark outputs are shorter than 63 values"));
+        }
+        let mut world = [[0f32; 3]; 21];
+        for (i, p) in world.iter_mut().enumerate() {
+            *p = [w[i * 3], w[i * 3 + 1], w[i * 3 + 2]];
+        }
+        Ok((landmark::to_image(roi, pts), presence, handed, world))
+    }
+
+    /// One frame of tracking.
+    pub fn track(&mut self, frame: &RgbImage, tracker: &mut Tracker) -> Result<Vec<Hand>, ModelError> {
+        self.counts.frames += 1;
+        let max = self.cfg.max_hands;
+        let mut rois = std::mem::take(&mut tracker.rois);
+        if rois.len() < max {
+            let (w, h) = (frame.width() as f64, frame.height() as f64);
+            for p in self.palms(frame)? {
+                if rois.len() >= max {
+                    break;
+                }
+                let r = palm::palm_to_roi(&p, w, h);
+                if rois.iter().all(|t| t.iou(&r) < SAME_HAND_IOU) {
+                    rois.push(r);
+                }
+            }
+        }
+        let mut hands = Vec::new();
+        for roi in rois {
+            let (kp, presence, handed, world) = self.landmarks(frame, &roi)?;
+            if !(presence >= self.cfg.min_presence) || kp.iter().flatten().any(|v| !v.is_finite()) {
+                continue;
+            }
+            let next = landmark::landmarks_to_roi(&kp);
+            if tracker.rois.iter().any(|t| t.iou(&next) >= SAME_HAND_IOU) {
+                continue; // two ROIs converged on one hand
+            }
+            let (box_center, box_size) = box_from_keypoints(&kp, self.cfg.box_rescale);
+            tracker.rois.push(next);
+            hands.push(Hand { is_right: handed > 0.5, score: presence, handedness: handed, keypoints: kp, world, box_center, box_size });
+        }
+        Ok(hands)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hamer_box_expands_to_aspect_then_squares() {
+        let mut kp = [[0f32; 3]; 21];
+        kp[1] = [30.0, 10.0, 0.0]; // tight box 30 wide, 10 tall at (15, 5)
+        let (c, s) = box_from_keypoints(&kp, 2.0);
+        assert_eq!(c, [15.0, 5.0]);
+        assert!((s - 2.0 * 30.0 * 256.0 / 192.0).abs() < 1e-4);
+        kp[1] = [10.0, 30.0, 0.0]; // tall: height wins
+        assert!((box_from_keypoints(&kp, 2.0).1 - 60.0).abs() < 1e-4);
+    }
+
+    #[test]
+    fn roi_iou_is_one_for_itself_and_zero_apart() {
+        let a = Roi { xc: 0.0, yc: 0.0, size: 10.0, rot: 0.0 };
+        assert!((a.iou(&a) - 1.0).abs() < 1e-12);
+        assert_eq!(a.iou(&Roi { xc: 20.0, ..a }), 0.0);
+    }
+}

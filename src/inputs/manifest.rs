@@ -1,0 +1,148 @@
+//! The video list: Ego4D's `manifest.csv` (`video_uid, path` at least; `canonical_fps`,
+//! `canonical_display_width/height`, `duration_sec` used when present) or a plain folder of
+//! `{video_uid}.mp4`. Manifest paths are relative to the data root and may not leave it.
+
+use super::{column, open_csv, require_column, row_subject, InputError};
+use crate::report::{Problem, Reason};
+use std::collections::BTreeMap;
+use std::path::{Component, Path, PathBuf};
+
+/// One video the build may use.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VideoEntry {
+    pub uid: String,
+    pub path: PathBuf,
+    pub fps: Option<f64>,
+    pub width: Option<u32>,
+    pub height: Option<u32>,
+    pub duration: Option<f64>,
+}
+
+impl VideoEntry {
+    fn bare(uid: String, path: PathBuf) -> Self {
+        Self { uid, path, fps: None, width: None, height: None, duration: None }
+    }
+}
+
+/// Videos by uid, and the problems met reading them.
+pub type VideoList = (BTreeMap<String, VideoEntry>, Vec<Problem>);
+
+/// Joins `rel` under `root`, refusing absolute paths and any `..` that would leave the root.
+pub fn confine(root: &Path, rel: &str) -> Result<PathBuf, String> {
+    let p = Path::new(rel);
+    if p.is_absolute() {
+        return Err(format!("path `{rel}` is absolute; manifest paths must be relative to the data root {}", root.display()));
+    }
+    let mut depth = 0usize;
+    for c in p.components() {
+        match c {
+            Component::Normal(_) => depth += 1,
+            Component::CurDir => {}
+            Component::ParentDir if depth > 0 => depth -= 1,
+            _ => return Err(format!("path `{rel}` leaves the data root {}", root.display())),
+        }
+    }
+    Ok(root.join(p))
+}
+
+/// Reads an Ego4D manifest.
+pub fn read_manifest(path: &Path, data_root: &Path) -> Result<VideoList, InputError> {
+    let mut rdr = open_csv(path)?;
+    let headers = rdr.headers().map_err(|source| InputError::Csv { path: path.to_path_buf(), source })?.clone();
+    let uid_col = require_column(path, &headers, "video_uid")?;
+    let path_col = require_column(path, &headers, "path")?;
+    let fps_col = column(&headers, "canonical_fps");
+    let w_col = column(&headers, "canonical_display_width");
+    let h_col = column(&headers, "canonical_display_height");
+    let dur_col = column(&headers, "duration_sec");
+    let mut videos = BTreeMap::new();
+    let mut problems = Vec::new();
+    for rec in rdr.records() {
+        let rec = rec.map_err(|source| InputError::Csv { path: path.to_path_buf(), source })?;
+        let subject = row_subject(path, &rec);
+        let bad = |message: String| Problem { stage: "inputs", reason: Reason::BadManifestRow, subject: subject.clone(), message, clips: 0 };
+        let (Some(uid), Some(rel)) = (rec.get(uid_col), rec.get(path_col)) else {
+            problems.push(bad(format!("row has {} fields, the header {}", rec.len(), headers.len())));
+            continue;
+        };
+        if uid.is_empty() || rel.is_empty() {
+            problems.push(bad("empty video_uid or path".into()));
+            continue;
+        }
+        let full = match confine(data_root, rel) {
+            Ok(p) => p,
+            Err(m) => {
+                problems.push(bad(m));
+                continue;
+            }
+        };
+        let num = |c: Option<usize>| c.and_then(|i| rec.get(i)).and_then(|s| s.parse::<f64>().ok()).filter(|v| v.is_finite() && *v > 0.0);
+        let entry = VideoEntry {
+            uid: uid.to_owned(),
+            path: full,
+            fps: num(fps_col),
+            width: num(w_col).map(|v| v as u32),
+            height: num(h_col).map(|v| v as u32),
+            duration: num(dur_col),
+        };
+        if videos.insert(uid.to_owned(), entry).is_some() {
+            problems.push(bad(format!("video_uid `{uid}` listed again; the later row is used")));
+        }
+    }
+    Ok((videos, problems))
+}
+
+/// Lists `{video_uid}.mp4` files in a folder.
+pub fn read_videos_dir(dir: &Path) -> Result<VideoList, InputError> {
+    let rd = std::fs::read_dir(dir).map_err(|source| InputError::Io { path: dir.to_path_buf(), source })?;
+    let mut videos = BTreeMap::new();
+    for entry in rd {
+        let entry = entry.map_err(|source| InputError::Io { path: dir.to_path_buf(), source })?;
+        let p = entry.path();
+        if p.extension().and_then(|e| e.to_str()).map(|e| e.eq_ignore_ascii_case("mp4")) != Some(true) {
+            continue;
+        }
+        if let Some(stem) = p.file_stem().and_then(|s| s.to_str()) {
+            videos.insert(stem.to_owned(), VideoEntry::bare(stem.to_owned(), p.clone()));
+        }
+    }
+    Ok((videos, Vec::new()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn confine_refuses_escapes() {
+        let root = Path::new("/data");
+        assert_eq!(confine(root, "a/b.mp4").unwrap(), PathBuf::from("/data/a/b.mp4"));
+        assert_eq!(confine(root, "a/../b.mp4").unwrap(), PathBuf::from("/data/a/../b.mp4"));
+        assert!(confine(root, "../b.mp4").unwrap_err().contains("leaves the data root"));
+        assert!(confine(root, "a/../../b.mp4").is_err());
+        assert!(confine(root, "/etc/passwd").unwrap_err().contains("absolute"));
+    }
+
+    #[test]
+    fn manifest_rows_with_problems_are_reported() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("manifest.csv");
+        std::fs::write(&p, "video_uid,path,canonical_fps,duration_sec\nv1,v1.mp4,30,12.5\nv2,../x.mp4,30,1\n,v3.mp4,,\nv4\n").unwrap();
+        let (v, probs) = read_manifest(&p, dir.path()).unwrap();
+        assert_eq!(v.len(), 1);
+        assert_eq!(v["v1"].fps, Some(30.0));
+        assert_eq!(v["v1"].duration, Some(12.5));
+        assert_eq!(probs.len(), 3);
+        assert!(probs[0].subject.ends_with(":3"), "{:?}", probs[0]);
+        assert!(probs.iter().all(|p| p.reason == Reason::BadManifestRow));
+    }
+
+    #[test]
+    fn manifest_without_path_column_is_an_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("manifest.csv");
+        std::fs::write(&p, "video_uid,file\nv1,a.mp4\n").unwrap();
+        let e = read_manifest(&p, dir.path()).unwrap_err();
+        assert!(e.to_string().contains("`path`"), "{e}");
+    }
+}

@@ -1,0 +1,86 @@
+//! Reading the three inputs of a build: the video list (Ego4D `manifest.csv` or a folder of
+//! `{video_uid}.mp4`), EgoHOD captions and EgoVid intrinsics, plus an optional test-split list.
+//!
+//! Contract: a file that cannot be read at all is an [`InputError`] (the build cannot start); a bad
+//! row inside a readable file is a [`Problem`](crate::report::Problem) naming the file and line, and
+//! the row is skipped.
+
+pub mod captions;
+pub mod intrinsics;
+pub mod manifest;
+pub mod npy;
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+pub use captions::CaptionRow;
+pub use intrinsics::{EgoVidClip, Intrinsics, IntrinsicsIndex};
+pub use manifest::VideoEntry;
+
+#[derive(Debug, thiserror::Error)]
+pub enum InputError {
+    #[error("cannot read {path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path} is not a readable CSV: {source}")]
+    Csv { path: PathBuf, source: csv::Error },
+    #[error("{path} lacks the column `{column}` (it has: {found}); see docs/format.md for the input formats")]
+    MissingColumn { path: PathBuf, column: &'static str, found: String },
+    #[error("{path}: {message}")]
+    Invalid { path: PathBuf, message: String },
+}
+
+/// Finds a column by name (trimmed, case-sensitive) in a CSV header.
+pub(crate) fn column(headers: &csv::StringRecord, name: &str) -> Option<usize> {
+    headers.iter().position(|h| h.trim() == name)
+}
+
+pub(crate) fn require_column(
+    path: &Path,
+    headers: &csv::StringRecord,
+    name: &'static str,
+) -> Result<usize, InputError> {
+    column(headers, name).ok_or_else(|| InputError::MissingColumn {
+        path: path.to_path_buf(),
+        column: name,
+        found: headers.iter().collect::<Vec<_>>().join(", "),
+    })
+}
+
+pub(crate) fn open_csv(path: &Path) -> Result<csv::Reader<std::fs::File>, InputError> {
+    let file = std::fs::File::open(path).map_err(|source| InputError::Io { path: path.to_path_buf(), source })?;
+    Ok(csv::ReaderBuilder::new().flexible(true).trim(csv::Trim::All).from_reader(file))
+}
+
+/// `file:line` for a CSV record.
+pub(crate) fn row_subject(path: &Path, rec: &csv::StringRecord) -> String {
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    match rec.position() {
+        Some(p) => format!("{name}:{}", p.line()),
+        None => name,
+    }
+}
+
+/// Reads a test list: one video id a line, blank lines and `#` comments ignored.
+pub fn read_test_list(path: &Path) -> Result<BTreeSet<String>, InputError> {
+    let text = std::fs::read_to_string(path).map_err(|source| InputError::Io { path: path.to_path_buf(), source })?;
+    Ok(text
+        .lines()
+        .map(|l| l.split('#').next().unwrap_or("").trim())
+        .filter(|l| !l.is_empty())
+        .map(str::to_owned)
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn test_list_ignores_comments_and_blanks() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("t.txt");
+        std::fs::write(&p, "# test videos\nbikes\n\n carphone  # the phone one\n").unwrap();
+        let s = read_test_list(&p).unwrap();
+        assert_eq!(s.into_iter().collect::<Vec<_>>(), vec!["bikes", "carphone"]);
+    }
+}

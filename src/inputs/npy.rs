@@ -1,0 +1,147 @@
+//! A reader for the NumPy `.npy` format (versions 1-3), enough for EgoVid's `intri.npy`: a dense
+//! float32 or float64 array in either byte order, C or Fortran order. Anything else is a clear error.
+
+use std::path::Path;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct NpyArray {
+    pub shape: Vec<usize>,
+    /// Values in C (row-major) order, widened to f64.
+    pub data: Vec<f64>,
+}
+
+pub fn read_npy(path: &Path) -> Result<NpyArray, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
+    parse_npy(&bytes)
+}
+
+pub fn parse_npy(b: &[u8]) -> Result<NpyArray, String> {
+    if b.len() < 10 || &b[..6] != b"\x93NUMPY" {
+        return Err("not a .npy file (bad magic)".into());
+    }
+    let major = b[6];
+    let (hlen, hstart) = match major {
+        1 => (u16::from_le_bytes([b[8], b[9]]) as usize, 10),
+        2 | 3 if b.len() >= 12 => (u32::from_le_bytes([b[8], b[9], b[10], b[11]]) as usize, 12),
+        _ => return Err(format!("unsupported .npy version {major}")),
+    };
+    let header = b.get(hstart..hstart + hlen).ok_or("header runs past the end of the file")?;
+    let header = std::str::from_utf8(header).map_err(|_| "header is not text")?;
+    let descr = dict_value(header, "descr").ok_or("header has no 'descr'")?;
+    let descr = descr.trim_matches(|c| c == '\'' || c == '"');
+    let fortran = dict_value(header, "fortran_order").ok_or("header has no 'fortran_order'")? == "True";
+    let shape_s = dict_value(header, "shape").ok_or("header has no 'shape'")?;
+    let shape: Vec<usize> = shape_s
+        .trim_matches(|c| c == '(' || c == ')')
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|s| s.parse::<usize>().map_err(|_| format!("bad shape {shape_s}")))
+        .collect::<Result<_, _>>()?;
+    let n: usize = shape.iter().product();
+    let (width, big) = match descr {
+        "<f4" | "|f4" => (4, false),
+        ">f4" => (4, true),
+        "<f8" | "|f8" => (8, false),
+        ">f8" => (8, true),
+        other => return Err(format!("dtype {other} is not float32/float64")),
+    };
+    let body = &b[hstart + hlen..];
+    if body.len() < n * width {
+        return Err(format!("data is truncated: {} bytes for {n} values of {width} bytes", body.len()));
+    }
+    let mut data: Vec<f64> = body[..n * width]
+        .chunks_exact(width)
+        .map(|c| match (width, big) {
+            (4, false) => f32::from_le_bytes(c.try_into().unwrap()) as f64,
+            (4, true) => f32::from_be_bytes(c.try_into().unwrap()) as f64,
+            (8, false) => f64::from_le_bytes(c.try_into().unwrap()),
+            _ => f64::from_be_bytes(c.try_into().unwrap()),
+        })
+        .collect();
+    if fortran && shape.len() == 2 {
+        let (r, c) = (shape[0], shape[1]);
+        data = (0..r * c).map(|k| data[(k % c) * r + k / c]).collect();
+    } else if fortran && shape.len() > 2 {
+        return Err("Fortran-ordered arrays of more than 2 dimensions are not supported".into());
+    }
+    Ok(NpyArray { shape, data })
+}
+
+/// The raw text of `'key': value` in a Python dict literal (value up to the next top-level comma).
+fn dict_value<'a>(header: &'a str, key: &str) -> Option<&'a str> {
+    let at = header.find(&format!("'{key}'")).or_else(|| header.find(&format!("\"{key}\"")))?;
+    let rest = &header[at + key.len() + 2..];
+    let rest = rest.trim_start().strip_prefix(':')?.trim_start();
+    let mut depth = 0;
+    for (i, c) in rest.char_indices() {
+        match c {
+            '(' | '[' => depth += 1,
+            ')' | ']' => depth -= 1,
+            ',' | '}' if depth == 0 => return Some(rest[..i].trim()),
+            _ => {}
+        }
+    }
+    None
+}
+
+/// Serialises a C-ordered float64 array as .npy version 1 (used by tests and fixtures).
+pub fn to_npy_f64(shape: &[usize], data: &[f64]) -> Vec<u8> {
+    let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
+    let shape_s = if dims.len() == 1 { format!("({},)", dims[0]) } else { format!("({})", dims.join(", ")) };
+    let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape_s}, }}");
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut out = b"\x93NUMPY\x01\x00".to_vec();
+    out.extend_from_slice(&(header.len() as u16).to_le_bytes());
+    out.extend_from_slice(header.as_bytes());
+    for v in data {
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trip_f64() {
+        let k = [300.0, 0.0, 320.0, 0.0, 310.0, 180.0, 0.0, 0.0, 1.0];
+        let a = parse_npy(&to_npy_f64(&[3, 3], &k)).unwrap();
+        assert_eq!(a.shape, vec![3, 3]);
+        assert_eq!(a.data, k.to_vec());
+    }
+
+    #[test]
+    fn float32_and_fortran_order() {
+        let mut header = "{'descr': '<f4', 'fortran_order': True, 'shape': (2, 3), }".to_string();
+        while (10 + header.len() + 1) % 64 != 0 {
+            header.push(' ');
+        }
+        header.push('\n');
+        let mut b = b"\x93NUMPY\x01\x00".to_vec();
+        b.extend_from_slice(&(header.len() as u16).to_le_bytes());
+        b.extend_from_slice(header.as_bytes());
+        // column-major [[1,2,3],[4,5,6]] = 1,4,2,5,3,6
+        for v in [1f32, 4., 2., 5., 3., 6.] {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        let a = parse_npy(&b).unwrap();
+        assert_eq!(a.data, vec![1., 2., 3., 4., 5., 6.]);
+    }
+
+    #[test]
+    fn bad_files_say_why() {
+        assert!(parse_npy(b"hello world").unwrap_err().contains("magic"));
+        let mut t = to_npy_f64(&[3, 3], &[1.0; 9]);
+        t.truncate(t.len() - 8);
+        assert!(parse_npy(&t).unwrap_err().contains("truncated"));
+        let mut i = to_npy_f64(&[3, 3], &[1.0; 9]);
+        let at = i.windows(3).position(|w| w == b"<f8").unwrap();
+        i[at + 1] = b'i';
+        assert!(parse_npy(&i).unwrap_err().contains("dtype"));
+    }
+}

@@ -1,0 +1,161 @@
+//! The `egohafl` command line: `build`, `plan`, `preview` and `bench`. Parses arguments (clap derive),
+//! runs the library, prints the closing summary; the only place `anyhow` is used.
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use egohafl::build::{build, plan_build, BuildOptions, BuildOutcome};
+use egohafl::config::{LoadedConfig, TrackScope};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "egohafl", version, about = "Builds the EgoHaFL dataset: egocentric clips with captions and 3D hands")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Build the dataset described by CONFIG (Parquet shards + dataset card).
+    Build {
+        config: PathBuf,
+        /// Output folder (default: [output] dir of the config).
+        #[arg(long, short)]
+        output: Option<PathBuf>,
+        /// Worker threads (videos annotated side by side). Output does not depend on it.
+        #[arg(long, default_value_t = default_threads())]
+        threads: usize,
+        /// No progress bars even on a terminal.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Read the inputs and print the plan (clips per split, what would be dropped) without decoding.
+    Plan { config: PathBuf },
+    /// Draw one clip's 16 frames with boxes, left/right colours and 2D skeletons as a contact sheet.
+    Preview {
+        /// A dataset folder written by `build`.
+        dataset: PathBuf,
+        uid: String,
+        #[arg(long, short, default_value = "clip.png")]
+        output: PathBuf,
+        /// The clip's video (default: the path recorded in the dataset's sources.json).
+        #[arg(long)]
+        video: Option<PathBuf>,
+    },
+    /// Benchmarks (numbers for docs/PERFORMANCE.md).
+    Bench {
+        #[command(subcommand)]
+        what: BenchCmd,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchCmd {
+    /// Decode+sample wall time against the `ffmpeg` CLI decoding and scaling the same frames.
+    Decode {
+        config: PathBuf,
+        #[arg(long, default_value_t = 3)]
+        repeat: usize,
+    },
+    /// Per-frame detector cost of each tracking scope.
+    Detect {
+        config: PathBuf,
+        /// Scopes to measure (default: all three).
+        #[arg(long, value_enum)]
+        scope: Vec<TrackScope>,
+    },
+}
+
+fn default_threads() -> usize {
+    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+}
+
+fn print_summary(o: &BuildOutcome) {
+    println!("egohafl build: {}", o.output.display());
+    println!("  {:<8} {:>8} {:>8} {:>9}", "stage", "kept", "dropped", "seconds");
+    for (name, s) in &o.stages {
+        println!("  {:<8} {:>8} {:>8} {:>9.2}", name, s.kept, s.dropped_total(), s.seconds);
+    }
+    let c = &o.counts;
+    let per_split: Vec<String> = c.clips.iter().map(|(s, n)| format!("{s} {n}")).collect();
+    println!("  clips: {} ({})", o.rows(), per_split.join(", "));
+    println!("  videos: {}  frames: {}  frames with a hand: {}  hands: {} (right {}, left {})", c.videos, c.frames, c.frames_with_hands, c.hands, c.right_hands, c.left_hands);
+    println!("  detector: {} frames tracked, {} palm runs, {} landmark runs", o.detect.frames, o.detect.palm_runs, o.detect.landmark_runs);
+    for (split, shards) in &o.shards {
+        for s in shards {
+            println!("  wrote {} ({} rows, {} bytes)  [{split}]", s.path, s.rows, s.bytes);
+        }
+    }
+    if !c.dropped.is_empty() {
+        let d: Vec<String> = c.dropped.iter().map(|(r, n)| format!("{r} {n}")).collect();
+        println!("  dropped clips by reason: {}", d.join(", "));
+    }
+    if !o.problems.is_empty() {
+        println!("  {} problem(s), listed in {}:", o.problems.len(), o.output.join("failures.jsonl").display());
+        for p in o.problems.iter().take(20) {
+            println!("    {p}");
+        }
+        if o.problems.len() > 20 {
+            println!("    ... and {} more", o.problems.len() - 20);
+        }
+    }
+    println!("  total {:.2} s", o.seconds);
+}
+
+fn run() -> Result<ExitCode> {
+    let cli = Cli::parse();
+    match cli.cmd {
+        Cmd::Build { config, output, threads, quiet } => {
+            let cfg = LoadedConfig::load(&config)?;
+            let output = cfg.output_dir(output.as_deref());
+            let progress = !quiet && std::io::stderr().is_terminal();
+            let outcome = build(&cfg, &BuildOptions { output, threads, progress }).with_context(|| format!("building {}", config.display()))?;
+            print_summary(&outcome);
+            if outcome.rows() == 0 {
+                eprintln!("error: no clip could be annotated; see the problems above");
+                return Ok(ExitCode::from(2));
+            }
+        }
+        Cmd::Plan { config } => {
+            let cfg = LoadedConfig::load(&config)?;
+            let (inp, plan) = plan_build(&cfg)?;
+            println!("videos listed: {}  caption rows read: {}  EgoVid clips with K: {}", inp.videos.len(), inp.captions.len(), inp.intrinsics.len());
+            println!("videos planned: {}  clips planned: {}", plan.videos.len(), plan.clip_count());
+            for split in egohafl::plan::Split::ALL {
+                let n: usize = plan.videos.iter().flat_map(|v| &v.clips).filter(|c| c.split == split).count();
+                println!("  {}: {n} clips", split.name());
+            }
+            for p in inp.problems.iter().chain(&plan.problems) {
+                println!("  {p}");
+            }
+        }
+        Cmd::Preview { dataset, uid, output, video } => {
+            egohafl::preview::preview(&dataset, &uid, video.as_deref(), &output)?;
+            println!("wrote {}", output.display());
+        }
+        Cmd::Bench { what } => match what {
+            BenchCmd::Decode { config, repeat } => {
+                let cfg = LoadedConfig::load(&config)?;
+                egohafl::bench::decode(&cfg, repeat)?;
+            }
+            BenchCmd::Detect { config, scope } => {
+                let cfg = LoadedConfig::load(&config)?;
+                let scopes = if scope.is_empty() { vec![TrackScope::Video, TrackScope::Clip, TrackScope::Sampled] } else { scope };
+                egohafl::bench::detect(&cfg, &scopes)?;
+            }
+        },
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}

@@ -1,0 +1,267 @@
+//! plan: caption rows -> clips. One `clip_seconds` window per caption row, anchored at the row's
+//! start (the row's own times are kept for the output), `frames_per_clip` timestamps at the centres
+//! of equal segments of the window, a split by video (test list, else a stable hash of `video_id`),
+//! and the EgoVid K of the same video that overlaps the window most, else the nearest, else none.
+//!
+//! Contract: pure apart from probing each video's container for its frame rate and duration.
+//! Clips that cannot be annotated (unknown, missing or unreadable video, window past the video's end,
+//! duplicate uid) are dropped here with a [`Problem`] and a counted [`Reason`].
+
+use crate::config::PlanConfig;
+use crate::decode::{probe, VideoInfo};
+use crate::inputs::{CaptionRow, Intrinsics, IntrinsicsIndex, VideoEntry};
+use crate::report::{Problem, Reason, StageCounters};
+use rayon::prelude::*;
+use sha2::{Digest, Sha256};
+use std::collections::{BTreeMap, BTreeSet, HashSet};
+
+/// Slack when comparing a window's end with the video's duration (container durations are rounded).
+const END_SLACK_SECONDS: f64 = 1e-3;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Split {
+    Train,
+    Test,
+}
+
+impl Split {
+    pub const ALL: [Split; 2] = [Split::Train, Split::Test];
+    pub fn name(self) -> &'static str {
+        match self {
+            Split::Train => "train",
+            Split::Test => "test",
+        }
+    }
+}
+
+/// How a clip got its K.
+#[derive(Debug, Clone, PartialEq)]
+pub enum IntrinsicsMatch {
+    /// The EgoVid clip of the same video overlapping the window most.
+    Overlap(String),
+    /// No overlap: the EgoVid clip of the same video nearest in time.
+    Nearest(String),
+    None,
+}
+
+impl IntrinsicsMatch {
+    /// The value of the `intrinsics_source` column.
+    pub fn source(&self) -> String {
+        match self {
+            IntrinsicsMatch::Overlap(n) => format!("egovid:overlap:{n}"),
+            IntrinsicsMatch::Nearest(n) => format!("egovid:nearest:{n}"),
+            IntrinsicsMatch::None => "none".into(),
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct ClipPlan {
+    pub uid: String,
+    pub video_id: String,
+    /// The caption row's own times.
+    pub start_second: f64,
+    pub end_second: f64,
+    /// The annotated window `[window_start, window_end)`.
+    pub window_start: f64,
+    pub window_end: f64,
+    pub sentences: Vec<String>,
+    pub split: Split,
+    pub intrinsics: Option<Intrinsics>,
+    pub intrinsics_match: IntrinsicsMatch,
+    /// Planned frame times, seconds from the start of the video.
+    pub timestamps: Vec<f64>,
+}
+
+#[derive(Debug, Clone)]
+pub struct VideoPlan {
+    pub entry: VideoEntry,
+    pub info: VideoInfo,
+    pub clips: Vec<ClipPlan>,
+}
+
+#[derive(Debug, Default)]
+pub struct Plan {
+    pub videos: Vec<VideoPlan>,
+    pub problems: Vec<Problem>,
+    pub counters: StageCounters,
+}
+
+impl Plan {
+    pub fn clip_count(&self) -> usize {
+        self.videos.iter().map(|v| v.clips.len()).sum()
+    }
+}
+
+/// Centres of `n` equal segments of `[start, start + len)`.
+pub fn frame_times(start: f64, len: f64, n: usize) -> Vec<f64> {
+    (0..n).map(|k| start + (k as f64 + 0.5) * len / n as f64).collect()
+}
+
+/// The split of a video: the test list when given, else a stable hash of its id.
+pub fn split_of(video_id: &str, test_list: Option<&BTreeSet<String>>, test_fraction: f64) -> Split {
+    if let Some(list) = test_list {
+        return if list.contains(video_id) { Split::Test } else { Split::Train };
+    }
+    let h = Sha256::digest(video_id.as_bytes());
+    let x = u64::from_be_bytes(h[..8].try_into().unwrap()) as f64 / 18446744073709551616.0;
+    if x < test_fraction { Split::Test } else { Split::Train }
+}
+
+/// Chooses the EgoVid K for a window of a video (frames counted at `fps`).
+pub fn match_intrinsics(index: &IntrinsicsIndex, video: &str, fps: f64, start: f64, end: f64) -> (Option<Intrinsics>, IntrinsicsMatch) {
+    let Some(clips) = index.by_video.get(video) else { return (None, IntrinsicsMatch::None) };
+    let mut best_overlap: Option<(f64, usize)> = None;
+    let mut best_gap: Option<(f64, usize)> = None;
+    for (i, c) in clips.iter().enumerate() {
+        let (cs, ce) = (c.start_frame as f64 / fps, (c.end_frame + 1) as f64 / fps);
+        let overlap = end.min(ce) - start.max(cs);
+        if overlap > 0.0 {
+            if best_overlap.is_none_or(|(o, _)| overlap > o) {
+                best_overlap = Some((overlap, i));
+            }
+        } else {
+            let gap = -overlap;
+            if best_gap.is_none_or(|(g, _)| gap < g) {
+                best_gap = Some((gap, i));
+            }
+        }
+    }
+    match (best_overlap, best_gap) {
+        (Some((_, i)), _) => (Some(clips[i].k), IntrinsicsMatch::Overlap(clips[i].name.clone())),
+        (None, Some((_, i))) => (Some(clips[i].k), IntrinsicsMatch::Nearest(clips[i].name.clone())),
+        _ => (None, IntrinsicsMatch::None),
+    }
+}
+
+pub struct PlanInputs<'a> {
+    pub videos: &'a BTreeMap<String, VideoEntry>,
+    pub captions: &'a [CaptionRow],
+    pub intrinsics: &'a IntrinsicsIndex,
+    pub test_list: Option<&'a BTreeSet<String>>,
+}
+
+pub fn plan(cfg: &PlanConfig, inp: &PlanInputs) -> Plan {
+    let t0 = std::time::Instant::now();
+    let mut out = Plan::default();
+    let mut seen = HashSet::new();
+    let mut by_video: BTreeMap<&str, Vec<&CaptionRow>> = BTreeMap::new();
+    for row in inp.captions {
+        if !seen.insert(row.uid.as_str()) {
+            out.problems.push(Problem { stage: "plan", reason: Reason::DuplicateUid, subject: row.subject.clone(), message: format!("uid `{}` appears again; the first row is kept", row.uid), clips: 1 });
+            out.counters.drop(Reason::DuplicateUid, 1);
+            continue;
+        }
+        if !inp.videos.contains_key(&row.video_id) {
+            out.problems.push(Problem { stage: "plan", reason: Reason::UnknownVideo, subject: row.subject.clone(), message: format!("video `{}` is not in the video list; add it to the manifest or drop the row", row.video_id), clips: 1 });
+            out.counters.drop(Reason::UnknownVideo, 1);
+            continue;
+        }
+        by_video.entry(&row.video_id).or_default().push(row);
+    }
+    // Probe every video that has clips (in parallel; results are collected in uid order).
+    let probed: Vec<(&str, Vec<&CaptionRow>, Result<VideoInfo, crate::decode::DecodeError>)> = by_video
+        .into_iter()
+        .collect::<Vec<_>>()
+        .into_par_iter()
+        .map(|(vid, rows)| {
+            let entry = &inp.videos[vid];
+            (vid, rows, probe(&entry.path))
+        })
+        .collect();
+    for (vid, rows, info) in probed {
+        let entry = inp.videos[vid].clone();
+        let info = match info {
+            Ok(i) => i,
+            Err(e) => {
+                let reason = if entry.path.exists() { Reason::UnreadableVideo } else { Reason::MissingVideo };
+                out.problems.push(Problem { stage: "plan", reason, subject: format!("video {vid}"), message: e.to_string(), clips: rows.len() as u64 });
+                out.counters.drop(reason, rows.len() as u64);
+                continue;
+            }
+        };
+        let fps = entry.fps.unwrap_or(info.fps);
+        let duration = entry.duration.map_or(info.duration, |d| d.min(info.duration));
+        let mut clips = Vec::new();
+        for row in rows {
+            let (ws, we) = (row.start_second, row.start_second + cfg.clip_seconds);
+            if we > duration + END_SLACK_SECONDS {
+                out.problems.push(Problem { stage: "plan", reason: Reason::PastVideoEnd, subject: format!("clip {}", row.uid), message: format!("window {ws:.3}-{we:.3} s runs past the end of video {vid} ({duration:.3} s)"), clips: 1 });
+                out.counters.drop(Reason::PastVideoEnd, 1);
+                continue;
+            }
+            let (k, m) = match_intrinsics(inp.intrinsics, vid, fps, ws, we);
+            clips.push(ClipPlan {
+                uid: row.uid.clone(),
+                video_id: vid.to_owned(),
+                start_second: row.start_second,
+                end_second: row.end_second,
+                window_start: ws,
+                window_end: we,
+                sentences: row.sentences.clone(),
+                split: split_of(vid, inp.test_list, cfg.test_fraction),
+                intrinsics: k,
+                intrinsics_match: m,
+                timestamps: frame_times(ws, cfg.clip_seconds, cfg.frames_per_clip),
+            });
+        }
+        clips.sort_by(|a, b| a.window_start.total_cmp(&b.window_start).then_with(|| a.uid.cmp(&b.uid)));
+        out.counters.kept += clips.len() as u64;
+        if !clips.is_empty() {
+            out.videos.push(VideoPlan { entry, info, clips });
+        }
+    }
+    out.counters.seconds = t0.elapsed().as_secs_f64();
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::inputs::EgoVidClip;
+
+    #[test]
+    fn sixteen_centres_of_a_three_second_window() {
+        let t = frame_times(10.0, 3.0, 16);
+        assert_eq!(t.len(), 16);
+        assert!((t[0] - 10.09375).abs() < 1e-12);
+        assert!((t[15] - 12.90625).abs() < 1e-12);
+        assert!(t.windows(2).all(|w| (w[1] - w[0] - 0.1875).abs() < 1e-12));
+    }
+
+    #[test]
+    fn split_is_stable_and_near_the_fraction() {
+        let n = 20000;
+        let test = (0..n).filter(|i| split_of(&format!("video-{i}"), None, 0.1) == Split::Test).count();
+        assert!((1800..2200).contains(&test), "{test}");
+        assert_eq!(split_of("abc", None, 0.5), split_of("abc", None, 0.5));
+        let list: BTreeSet<String> = ["abc".to_string()].into();
+        assert_eq!(split_of("abc", Some(&list), 0.0), Split::Test);
+        assert_eq!(split_of("abd", Some(&list), 1.0), Split::Train);
+    }
+
+    fn k(fx: f64) -> Intrinsics {
+        Intrinsics { fx, fy: fx, cx: 1.0, cy: 1.0 }
+    }
+
+    #[test]
+    fn intrinsics_prefer_overlap_then_nearest() {
+        let mut idx = IntrinsicsIndex::default();
+        idx.by_video.insert(
+            "v".into(),
+            vec![
+                EgoVidClip { name: "v_0_29".into(), start_frame: 0, end_frame: 29, k: k(1.0) },
+                EgoVidClip { name: "v_30_119".into(), start_frame: 30, end_frame: 119, k: k(2.0) },
+                EgoVidClip { name: "v_300_330".into(), start_frame: 300, end_frame: 330, k: k(3.0) },
+            ],
+        );
+        let (kk, m) = match_intrinsics(&idx, "v", 30.0, 0.5, 3.5);
+        assert_eq!(m, IntrinsicsMatch::Overlap("v_30_119".into()));
+        assert_eq!(kk.unwrap().fx, 2.0);
+        let (_, m) = match_intrinsics(&idx, "v", 30.0, 6.0, 9.0);
+        assert_eq!(m, IntrinsicsMatch::Nearest("v_300_330".into()));
+        assert_eq!(m.source(), "egovid:nearest:v_300_330");
+        assert_eq!(match_intrinsics(&idx, "w", 30.0, 0.0, 3.0).1, IntrinsicsMatch::None);
+    }
+}

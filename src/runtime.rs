@@ -1,0 +1,123 @@
+//! ONNX Runtime, through `ort` with the library loaded at run time: one environment per process,
+//! sessions made from files or bytes, and a check of a model's tensors against the contract a stage
+//! expects (names, element types, shapes), refusing a mismatch with a message naming the tensor.
+//!
+//! The library is `libonnxruntime.so` 1.31 from `ORT_DYLIB_PATH` (set by `.cargo/config.toml` to the
+//! copy `.ci/setup.sh` takes out of the PyPI wheel), else `libonnxruntime.so*` beside the executable.
+
+use ort::session::Session;
+use ort::value::TensorElementType;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+pub const ORT_LIBRARY_VERSION: &str = "1.31.1";
+
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum ModelError {
+    #[error("ONNX Runtime library not found: {message}. Run `bash .ci/setup.sh` (it places libonnxruntime.so.{ORT_LIBRARY_VERSION} in .cache/onnxruntime/) or set ORT_DYLIB_PATH to that file")]
+    Library { message: String },
+    #[error("cannot load model {model}: {message}")]
+    Load { model: String, message: String },
+    #[error("model {model} does not match the contract: tensor `{tensor}` {message}")]
+    Contract { model: String, tensor: String, message: String },
+    #[error("model {model} failed to run: {message}")]
+    Run { model: String, message: String },
+}
+
+static ENV: OnceLock<Result<ort::environment::Environment, ModelError>> = OnceLock::new();
+
+fn library_path() -> Result<PathBuf, ModelError> {
+    if let Some(p) = std::env::var_os("ORT_DYLIB_PATH") {
+        let p = PathBuf::from(p);
+        return if p.is_file() {
+            Ok(p)
+        } else {
+            Err(ModelError::Library { message: format!("ORT_DYLIB_PATH={} is not a file", p.display()) })
+        };
+    }
+    let exe_dir = std::env::current_exe().ok().and_then(|e| e.parent().map(Path::to_path_buf));
+    if let Some(dir) = exe_dir {
+        for name in [format!("libonnxruntime.so.{ORT_LIBRARY_VERSION}"), "libonnxruntime.so".into()] {
+            if dir.join(&name).is_file() {
+                return Ok(dir.join(name));
+            }
+        }
+    }
+    Err(ModelError::Library { message: "ORT_DYLIB_PATH is not set and no libonnxruntime.so is beside the executable".into() })
+}
+
+/// The process's one ONNX Runtime environment, created on first use.
+pub fn environment() -> Result<&'static ort::environment::Environment, ModelError> {
+    ENV.get_or_init(|| {
+        let path = library_path()?;
+        let builder = ort::init_from(&path).map_err(|e| ModelError::Library { message: format!("{}: {e}", path.display()) })?;
+        builder.with_name("egohafl").build().map_err(|e| ModelError::Library { message: e.to_string() })
+    })
+    .as_ref()
+    .map_err(Clone::clone)
+}
+
+/// Session options shared by every model: one intra-op thread (parallelism comes from running
+/// videos side by side, and keeps results independent of the thread count), full graph optimisation.
+fn builder(model: &str, intra_threads: usize) -> Result<ort::session::builder::SessionBuilder, ModelError> {
+    let env = environment()?;
+    let err = |e: String| ModelError::Load { model: model.to_owned(), message: e };
+    Session::builder(env)
+        .map_err(|e| err(e.to_string()))?
+        .with_intra_threads(intra_threads.max(1))
+        .map_err(|e| err(e.to_string()))?
+        .with_inter_threads(1)
+        .map_err(|e| err(e.to_string()))
+}
+
+pub fn session_from_bytes(model: &str, bytes: &[u8], intra_threads: usize) -> Result<Session, ModelError> {
+    builder(model, intra_threads)?
+        .commit_from_memory(bytes)
+        .map_err(|e| ModelError::Load { model: model.to_owned(), message: e.to_string() })
+}
+
+pub fn session_from_file(path: &Path, intra_threads: usize) -> Result<Session, ModelError> {
+    let model = path.display().to_string();
+    if !path.is_file() {
+        return Err(ModelError::Load { model, message: "no such file".into() });
+    }
+    builder(&model, intra_threads)?.commit_from_file(path).map_err(|e| ModelError::Load { model, message: e.to_string() })
+}
+
+/// One tensor of a model contract. `shape` uses -1 for "any size" (dynamic batch, say).
+#[derive(Debug, Clone)]
+pub struct TensorSpec {
+    pub name: &'static str,
+    pub shape: &'static [i64],
+}
+
+/// Checks a session's float32 inputs and outputs against the contract.
+pub fn check_contract(model: &str, session: &Session, inputs: &[TensorSpec], outputs: &[TensorSpec]) -> Result<(), ModelError> {
+    let side = |kind: &str, have: &[ort::value::Outlet], want: &[TensorSpec]| -> Result<(), ModelError> {
+        for spec in want {
+            let bad = |message: String| ModelError::Contract { model: model.to_owned(), tensor: spec.name.to_owned(), message };
+            let Some(o) = have.iter().find(|o| o.name() == spec.name) else {
+                let names: Vec<_> = have.iter().map(|o| o.name().to_owned()).collect();
+                return Err(bad(format!("is missing from the {kind}s (the model has: {})", names.join(", "))));
+            };
+            let ty = o.dtype().tensor_type();
+            if ty != Some(TensorElementType::Float32) {
+                return Err(bad(format!("is {ty:?}, expected float32")));
+            }
+            let shape: Vec<i64> = o.dtype().tensor_shape().map(|s| s.to_vec()).unwrap_or_default();
+            let fits = shape.len() == spec.shape.len() && shape.iter().zip(spec.shape).all(|(h, w)| *w == -1 || *h == -1 || h == w);
+            if !fits {
+                return Err(bad(format!("has shape {shape:?}, expected {:?} (-1: any)", spec.shape)));
+            }
+        }
+        Ok(())
+    };
+    side("input", session.inputs(), inputs)?;
+    side("output", session.outputs(), outputs)
+}
+
+/// Reads a float32 output by name as a flat slice.
+pub fn output_f32<'a>(model: &str, outputs: &'a ort::session::SessionOutputs<'_>, name: &str) -> Result<&'a [f32], ModelError> {
+    let v = outputs.get(name).ok_or_else(|| ModelError::Run { model: model.to_owned(), message: format!("no output `{name}`") })?;
+    v.try_extract_tensor::<f32>().map(|(_, d)| d).map_err(|e| ModelError::Run { model: model.to_owned(), message: e.to_string() })
+}

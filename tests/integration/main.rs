@@ -1,0 +1,10 @@
+//! Integration tests: the real `egohafl` binary on real videos, with the real FFmpeg, the real ONNX
+//! Runtime and real readers (pyarrow, polars, duckdb, HF `datasets`). One module per topic.
+//! Needs `bash .ci/setup.sh` first (sample videos, libonnxruntime, Python readers): `.ci/run` does it.
+
+mod accuracy;
+mod bad_inputs;
+mod cli;
+mod common;
+mod determinism;
+mod readers;

@@ -99,8 +99,8 @@ pub fn detect(cfg: &LoadedConfig, scopes: &[TrackScope]) -> Result<(), BenchErro
     let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
     let pool = DetectorPool::new(files, &cfg.config.detect)?;
     let sampled: u64 = plan.videos.iter().map(|v| v.clips.iter().map(|c| c.timestamps.len() as u64).sum::<u64>()).sum();
-    println!("| scope | frames tracked | palm runs | landmark runs | detect s | ms / annotated frame | frames with a hand |");
-    println!("|---|---|---|---|---|---|---|");
+    println!("| scope | frames tracked | palm runs | landmark runs | detect s | ms / tracked frame | ms / annotated frame | annotated frames with a hand |");
+    println!("|---|---|---|---|---|---|---|---|");
     for &scope in scopes {
         let settings = AnnotateSettings { scope, short_side: cfg.config.decode.short_side, decoder_threads: cfg.config.decode.decoder_threads };
         let (mut secs, mut tracked, mut palm, mut lm, mut with_hand) = (0.0, 0, 0, 0, 0u64);
@@ -116,7 +116,12 @@ pub fn detect(cfg: &LoadedConfig, scopes: &[TrackScope]) -> Result<(), BenchErro
                 }
             }
         }
-        println!("| {} | {tracked} | {palm} | {lm} | {secs:.2} | {:.1} | {with_hand} / {sampled} |", scope.name(), secs * 1000.0 / sampled.max(1) as f64);
+        println!(
+            "| {} | {tracked} | {palm} | {lm} | {secs:.2} | {:.1} | {:.1} | {with_hand} / {sampled} |",
+            scope.name(),
+            secs * 1000.0 / tracked.max(1) as f64,
+            secs * 1000.0 / sampled.max(1) as f64
+        );
     }
     Ok(())
 }

@@ -142,11 +142,11 @@ pub fn fill_square(img: &mut RgbImage, x: i64, y: i64, r: i32, color: Rgb<u8>) {
 }
 
 /// Draws an axis-aligned rectangle outline.
-pub fn draw_rect(img: &mut RgbImage, x0: f32, y0: f32, x1: f32, y1: f32, color: Rgb<u8>) {
-    draw_line(img, (x0, y0), (x1, y0), color, 0);
-    draw_line(img, (x1, y0), (x1, y1), color, 0);
-    draw_line(img, (x1, y1), (x0, y1), color, 0);
-    draw_line(img, (x0, y1), (x0, y0), color, 0);
+pub fn draw_rect(img: &mut RgbImage, x0: f32, y0: f32, x1: f32, y1: f32, color: Rgb<u8>, thickness: i32) {
+    draw_line(img, (x0, y0), (x1, y0), color, thickness);
+    draw_line(img, (x1, y0), (x1, y1), color, thickness);
+    draw_line(img, (x1, y1), (x0, y1), color, thickness);
+    draw_line(img, (x0, y1), (x0, y0), color, thickness);
 }
 
 #[cfg(test)]

@@ -109,7 +109,7 @@ pub fn draw_hand(img: &mut RgbImage, h: &DrawnHand) {
     let color = if h.is_right { RIGHT } else { LEFT };
     let r = h.box_size / 2.0;
     let (cx, cy) = (h.box_center[0], h.box_center[1]);
-    draw_rect(img, cx - r, cy - r, cx + r, cy + r, color);
+    draw_rect(img, cx - r, cy - r, cx + r, cy + r, color, 1);
     for (a, b) in BONES {
         draw_line(img, (h.keypoints[a][0], h.keypoints[a][1]), (h.keypoints[b][0], h.keypoints[b][1]), color, 1);
     }

@@ -50,6 +50,11 @@ pub struct VideoAnnotation {
     pub corrupt_packets: u64,
     pub decode_seconds: f64,
     pub detect_seconds: f64,
+    /// HaMeR crops of every hand on every picked frame, when asked for: `(frame_index, hand, is_right,
+    /// 3x256x256 CHW)`, in decode order. The reconstruct stage consumes and clears them.
+    pub crops: Vec<(i64, usize, bool, Vec<f32>)>,
+    /// Reconstructions by `(frame_index, hand)`, filled by the reconstruct stage.
+    pub recon: std::collections::BTreeMap<(i64, usize), crate::reconstruct::Reconstruction>,
 }
 
 #[derive(Debug, Clone)]
@@ -57,6 +62,8 @@ pub struct AnnotateSettings {
     pub scope: TrackScope,
     pub short_side: u32,
     pub decoder_threads: usize,
+    /// Cut HaMeR crops of the hands on picked frames.
+    pub crops: bool,
 }
 
 /// The decode segments for a scope: the whole video (from 0 to the last window) for `video`, else the
@@ -108,6 +115,8 @@ pub fn annotate_video(
     let mut failure: Option<ModelError> = None;
     let mut detect_seconds = 0.0;
     let scope = settings.scope;
+    let mut crops: Vec<(i64, usize, bool, Vec<f32>)> = Vec::new();
+    let mut cropped_last: Option<i64> = None;
     let unresolved = sample(&mut dec, &segs, &mut |ev| {
         if failure.is_some() {
             return;
@@ -151,6 +160,12 @@ pub fn annotate_video(
                     None => Vec::new(),
                 };
                 keep(frame);
+                if settings.crops && cropped_last != Some(frame.index) {
+                    cropped_last = Some(frame.index);
+                    for (j, h) in hands.iter().enumerate() {
+                        crops.push((frame.index, j, h.is_right, crate::reconstruct::crop::hamer_crop(&frame.image, h.box_center, h.box_size, h.is_right)));
+                    }
+                }
                 for &id in ids {
                     picked[id] = Some(FrameAnnotation { frame_index: frame.index, timestamp: frame.time, hands: hands.clone() });
                 }
@@ -179,5 +194,7 @@ pub fn annotate_video(
         corrupt_packets: dec.corrupt_packets,
         decode_seconds: (total - detect_seconds).max(0.0),
         detect_seconds,
+        crops,
+        recon: Default::default(),
     })
 }

@@ -102,7 +102,7 @@ pub fn detect(cfg: &LoadedConfig, scopes: &[TrackScope]) -> Result<(), BenchErro
     println!("| scope | frames tracked | palm runs | landmark runs | detect s | ms / tracked frame | ms / annotated frame | annotated frames with a hand |");
     println!("|---|---|---|---|---|---|---|---|");
     for &scope in scopes {
-        let settings = AnnotateSettings { scope, short_side: cfg.config.decode.short_side, decoder_threads: cfg.config.decode.decoder_threads };
+        let settings = AnnotateSettings { scope, crops: false, ..crate::build::annotate_settings(cfg) };
         let (mut secs, mut tracked, mut palm, mut lm, mut with_hand) = (0.0, 0, 0, 0, 0u64);
         for vp in &plan.videos {
             let a = pool.with(|det| annotate_video(vp, &settings, det, &mut |_| {}))??;

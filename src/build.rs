@@ -7,13 +7,16 @@
 //! in plan order and rows sorted by uid, so the shards are byte-identical whatever the thread count.
 
 use crate::annotate::{annotate_video, AnnotateError, AnnotateSettings, ClipResult, VideoAnnotation};
+use crate::assemble::Assembler;
+use crate::config::ReconstructMode;
+use crate::reconstruct::Reconstructor;
 use crate::config::{ConfigError, LoadedConfig};
 use crate::dataset::card::{self, CardInput, Counts, Provenance};
-use crate::dataset::schema::{schema, ClipRow, FrameRow, HandRow};
+use crate::dataset::schema::{schema, ClipRow};
 use crate::dataset::{ShardInfo, ShardWriter, WriteError};
 use crate::detect::{DetectCounts, HandDetector, ModelFiles};
 use crate::inputs::{self, captions, intrinsics, manifest, InputError, IntrinsicsIndex};
-use crate::plan::{self, ClipPlan, PlanInputs, Split, VideoPlan};
+use crate::plan::{self, PlanInputs, Split, VideoPlan};
 use crate::report::{Problem, Reason, StageCounters};
 use crate::runtime::ModelError;
 use parquet::file::metadata::KeyValue;
@@ -107,10 +110,10 @@ pub fn plan_build(cfg: &LoadedConfig) -> Result<(ReadInputs, plan::Plan), BuildE
     Ok((inp, p))
 }
 
-pub fn provenance(cfg: &LoadedConfig, models: &ModelFiles) -> Provenance {
-    Provenance {
+pub fn provenance(cfg: &LoadedConfig, models: &ModelFiles, rec: Option<&Reconstructor>) -> Provenance {
+    let mut p = Provenance {
         code_version: crate::CODE_VERSION.to_owned(),
-        mode: "detect-only".into(),
+        mode: cfg.config.reconstruct.effective_mode().name().into(),
         detector: format!("MediaPipe Hands (ONNX, {})", models.origin),
         models: BTreeMap::from([
             (crate::detect::PALM_MODEL_FILE.to_owned(), models.palm_sha256.clone()),
@@ -119,7 +122,15 @@ pub fn provenance(cfg: &LoadedConfig, models: &ModelFiles) -> Provenance {
         track_scope: cfg.config.detect.scope.name().into(),
         config_sha256: crate::detect::sha256_hex(cfg.text.as_bytes()),
         config: cfg.text.clone(),
+    };
+    if let Some(r) = rec {
+        let name = cfg.config.reconstruct.model.as_ref().and_then(|m| m.file_name()).map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        p.models.insert(format!("hamer: {name}"), r.model_sha256.clone());
+        if let Some(m) = r.mano_sha256() {
+            p.models.insert("mano".into(), m.to_owned());
+        }
     }
+    p
 }
 
 /// A pool of detectors shared by the workers (a session runs on one thread at a time).
@@ -170,36 +181,9 @@ fn progress_bar(len: u64, enabled: bool, what: &str) -> indicatif::ProgressBar {
     pb
 }
 
-pub fn hand_row(h: &crate::detect::Hand) -> HandRow {
-    let mut kp = [[0f32; 2]; 21];
-    for (o, p) in kp.iter_mut().zip(h.keypoints.iter()) {
-        *o = [p[0], p[1]];
-    }
-    HandRow { is_right: h.is_right, score: h.score, handedness: h.handedness, box_center: h.box_center, box_size: h.box_size, keypoints_2d: kp, camera_t: None, mano: None, keypoints_3d: None }
-}
-
-fn clip_row(c: &ClipPlan, ann: &VideoAnnotation, frames: &[crate::annotate::FrameAnnotation]) -> ClipRow {
-    ClipRow {
-        uid: c.uid.clone(),
-        video_id: c.video_id.clone(),
-        start_second: c.start_second,
-        end_second: c.end_second,
-        clip_start: c.window_start,
-        clip_end: c.window_end,
-        caption: c.sentences.join(" "),
-        sentences: c.sentences.clone(),
-        k: c.intrinsics.map(|k| [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32]),
-        vid_w: ann.width as i32,
-        vid_h: ann.height as i32,
-        intrinsics_source: c.intrinsics_match.source(),
-        frames: frames.iter().map(|f| FrameRow { frame_index: f.frame_index, timestamp: f.timestamp, hands: f.hands.iter().map(hand_row).collect() }).collect(),
-    }
-}
-
 /// Runs decode + detect over every planned video; results in plan order.
-pub fn annotate_all(cfg: &LoadedConfig, videos: &[VideoPlan], pool: &DetectorPool, progress: bool) -> Vec<Result<VideoAnnotation, AnnotateError>> {
-    let settings = AnnotateSettings { scope: cfg.config.detect.scope, short_side: cfg.config.decode.short_side, decoder_threads: cfg.config.decode.decoder_threads };
-    let pb = progress_bar(videos.len() as u64, progress, "annotate");
+pub fn annotate_all(cfg: &LoadedConfig, videos: &[VideoPlan], pool: &DetectorPool, pb: &indicatif::ProgressBar) -> Vec<Result<VideoAnnotation, AnnotateError>> {
+    let settings = annotate_settings(cfg);
     let out = videos
         .par_iter()
         .map(|vp| {
@@ -209,8 +193,45 @@ pub fn annotate_all(cfg: &LoadedConfig, videos: &[VideoPlan], pool: &DetectorPoo
             r
         })
         .collect();
-    pb.finish_and_clear();
     out
+}
+
+pub fn annotate_settings(cfg: &LoadedConfig) -> AnnotateSettings {
+    AnnotateSettings {
+        scope: cfg.config.detect.scope,
+        short_side: cfg.config.decode.short_side,
+        decoder_threads: cfg.config.decode.decoder_threads,
+        crops: cfg.config.reconstruct.effective_mode() == ReconstructMode::Hamer,
+    }
+}
+
+/// Loads the reconstructor a config asks for (HaMeR mode only), refusing a broken export at start.
+pub fn load_reconstructor(cfg: &LoadedConfig) -> Result<Option<Reconstructor>, ModelError> {
+    let r = &cfg.config.reconstruct;
+    if r.effective_mode() != ReconstructMode::Hamer {
+        return Ok(None);
+    }
+    let model = cfg.resolve(r.model.as_ref().expect("validated: hamer mode has a model"));
+    let mano = r.mano_model.as_ref().map(|m| cfg.resolve(m));
+    Reconstructor::new(r, &model, mano.as_deref()).map(Some)
+}
+
+/// Runs every crop of a chunk of annotated videos through the reconstructor, in shared batches, and
+/// files the results by `(frame_index, hand)` on their video.
+pub fn reconstruct_chunk(rec: &mut Reconstructor, anns: &mut [Result<VideoAnnotation, AnnotateError>]) -> Result<(), ModelError> {
+    let mut jobs: Vec<(&[f32], bool)> = Vec::new();
+    for a in anns.iter().flatten() {
+        jobs.extend(a.crops.iter().map(|c| (c.3.as_slice(), c.2)));
+    }
+    let mut results = rec.run(&jobs)?.into_iter();
+    for a in anns.iter_mut().flatten() {
+        for (fi, j, _, _) in std::mem::take(&mut a.crops) {
+            if let Some(r) = results.next() {
+                a.recon.insert((fi, j), r);
+            }
+        }
+    }
+    Ok(())
 }
 
 pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, BuildError> {
@@ -235,46 +256,70 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
 
     let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
     let pool = DetectorPool::new(files.clone(), &cfg.config.detect)?;
-    let t = Instant::now();
-    let results = workers.install(|| annotate_all(cfg, &plan.videos, &pool, opts.progress));
+    let mut rec = load_reconstructor(cfg)?;
+    let mode = cfg.config.reconstruct.effective_mode();
+    let mut assembler = Assembler::new(mode, &cfg.config.place);
     let mut s_dec = StageCounters::default();
     let mut s_det = StageCounters::default();
+    let mut s_rec = StageCounters::default();
     let mut rows: BTreeMap<Split, Vec<ClipRow>> = BTreeMap::new();
     let mut counts = Counts::default();
-    for (vp, res) in plan.videos.iter().zip(results) {
-        let ann = match res {
-            Ok(a) => a,
-            Err(e) => {
-                let reason = match e {
-                    AnnotateError::Decode(_) => Reason::UnreadableVideo,
-                    AnnotateError::Model(_) => Reason::ModelError,
-                };
-                let n = vp.clips.len() as u64;
-                problems.push(Problem { stage: "decode", reason, subject: format!("video {}", vp.entry.uid), message: e.to_string(), clips: n });
-                s_dec.drop(reason, n);
-                continue;
-            }
-        };
-        s_dec.seconds += ann.decode_seconds;
-        s_det.seconds += ann.detect_seconds;
-        counts.videos += 1;
-        for (c, r) in vp.clips.iter().zip(&ann.clips) {
-            match r {
-                ClipResult::Frames(frames) => {
-                    s_dec.kept += 1;
-                    s_det.kept += 1;
-                    rows.entry(c.split).or_default().push(clip_row(c, &ann, frames));
+    let pb = progress_bar(plan.videos.len() as u64, opts.progress, "annotate");
+    // Videos run in chunks (a fixed size, so batches never depend on the thread count): decode + detect
+    // in parallel, then the chunk's crops through the reconstructor in shared batches.
+    for chunk in plan.videos.chunks(cfg.config.reconstruct.chunk_videos) {
+        let mut results = workers.install(|| annotate_all(cfg, chunk, &pool, &pb));
+        if let Some(r) = rec.as_mut() {
+            let t = Instant::now();
+            let before = r.crops_run;
+            reconstruct_chunk(r, &mut results)?;
+            s_rec.kept += r.crops_run - before;
+            s_rec.seconds += t.elapsed().as_secs_f64();
+        }
+        for (vp, res) in chunk.iter().zip(results) {
+            let ann = match res {
+                Ok(a) => a,
+                Err(e) => {
+                    let reason = match e {
+                        AnnotateError::Decode(_) => Reason::UnreadableVideo,
+                        AnnotateError::Model(_) => Reason::ModelError,
+                    };
+                    let n = vp.clips.len() as u64;
+                    problems.push(Problem { stage: "decode", reason, subject: format!("video {}", vp.entry.uid), message: e.to_string(), clips: n });
+                    s_dec.drop(reason, n);
+                    continue;
                 }
-                ClipResult::Missing { planned, found } => {
-                    s_dec.drop(Reason::FramesMissing, 1);
-                    problems.push(Problem { stage: "decode", reason: Reason::FramesMissing, subject: format!("clip {}", c.uid), message: format!("video {} has frames for {found} of the {planned} planned timestamps (it ends early or is truncated)", vp.entry.uid), clips: 1 });
+            };
+            s_dec.seconds += ann.decode_seconds;
+            s_det.seconds += ann.detect_seconds;
+            counts.videos += 1;
+            for (c, r) in vp.clips.iter().zip(&ann.clips) {
+                match r {
+                    ClipResult::Frames(frames) => {
+                        s_dec.kept += 1;
+                        s_det.kept += 1;
+                        rows.entry(c.split).or_default().push(assembler.clip_row(c, &ann, frames));
+                    }
+                    ClipResult::Missing { planned, found } => {
+                        s_dec.drop(Reason::FramesMissing, 1);
+                        problems.push(Problem { stage: "decode", reason: Reason::FramesMissing, subject: format!("clip {}", c.uid), message: format!("video {} has frames for {found} of the {planned} planned timestamps (it ends early or is truncated)", vp.entry.uid), clips: 1 });
+                    }
                 }
             }
         }
     }
-    let _ = t;
+    pb.finish_and_clear();
+    counts.hands_dropped = assembler.hands_dropped.clone();
+    counts.mean_reprojection_error_px = assembler.mean_reprojection_error().map(|e| (e * 1000.0).round() / 1000.0);
     stages.push(("decode", s_dec));
     stages.push(("detect", s_det));
+    if rec.is_some() {
+        stages.push(("reconstruct", s_rec));
+    }
+    let place_stage = StageCounters { kept: assembler.hands_placed, seconds: 0.0, ..Default::default() };
+    if mode != ReconstructMode::Off {
+        stages.push(("place", place_stage));
+    }
 
     // write: shards per split, then the card last.
     let t = Instant::now();
@@ -285,7 +330,7 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
         // The card marks a complete dataset: take it away while the shards change.
         std::fs::remove_file(&card_path).map_err(|source| WriteError::Io { path: card_path.clone(), source })?;
     }
-    let prov = provenance(cfg, &files);
+    let prov = provenance(cfg, &files, rec.as_ref());
     let meta = vec![KeyValue::new("egohafl".to_owned(), serde_json::to_string(&prov).expect("provenance serialises"))];
     let mut shards = Vec::new();
     let mut s_write = StageCounters::default();

@@ -20,6 +20,12 @@ pub const DEFAULT_MAX_ROW_GROUP_BYTES: usize = 64 << 20;
 pub const DEFAULT_MAX_ROW_GROUP_ROWS: usize = 4096;
 pub const DEFAULT_ZSTD_LEVEL: i32 = 3;
 pub const DEFAULT_OUTPUT_DIR: &str = "out/dataset";
+pub const DEFAULT_BATCH_SIZE: usize = 32;
+/// Videos annotated together before their crops go through the reconstructor in shared batches.
+pub const DEFAULT_CHUNK_VIDEOS: usize = 16;
+/// SFHand's loader keeps hands with 0 < z < 2.5 m.
+pub const DEFAULT_MIN_DEPTH_M: f64 = 0.0;
+pub const DEFAULT_MAX_DEPTH_M: f64 = 2.5;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -41,6 +47,10 @@ pub struct BuildConfig {
     pub decode: DecodeConfig,
     #[serde(default)]
     pub detect: DetectConfig,
+    #[serde(default)]
+    pub reconstruct: ReconstructConfig,
+    #[serde(default)]
+    pub place: PlaceConfig,
     #[serde(default)]
     pub write: WriteConfig,
     #[serde(default)]
@@ -148,6 +158,82 @@ impl Default for DetectConfig {
     }
 }
 
+/// Where the 3D hand comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ReconstructMode {
+    /// 2D detection only: the 3D columns stay null.
+    Off,
+    /// A user-supplied HaMeR ONNX export (`model`): MANO parameters, 3D joints, metric `camera_t`.
+    Hamer,
+    /// No licence-bound weights: 3D joints from MediaPipe's world landmarks, placed by least squares.
+    WorldLandmarks,
+}
+
+impl ReconstructMode {
+    pub fn name(self) -> &'static str {
+        match self {
+            ReconstructMode::Off => "detect-only",
+            ReconstructMode::Hamer => "hamer",
+            ReconstructMode::WorldLandmarks => "world-landmarks",
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ExecutionProvider {
+    Cpu,
+    /// CUDA, when the ONNX Runtime library in use was built with it (refused at start otherwise).
+    Cuda,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReconstructConfig {
+    /// Unset: `hamer` when `model` is set, else `world-landmarks`.
+    pub mode: Option<ReconstructMode>,
+    /// The HaMeR ONNX export (contract in docs/models.md).
+    pub model: Option<PathBuf>,
+    /// MANO `.npz` (converted from MANO_RIGHT.pkl): 3D joints when the export has no `pred_keypoints_3d`.
+    pub mano_model: Option<PathBuf>,
+    pub batch_size: usize,
+    pub chunk_videos: usize,
+    pub execution_provider: ExecutionProvider,
+    /// ONNX Runtime intra-op threads for the reconstructor.
+    pub threads: usize,
+}
+
+impl Default for ReconstructConfig {
+    fn default() -> Self {
+        Self { mode: None, model: None, mano_model: None, batch_size: DEFAULT_BATCH_SIZE, chunk_videos: DEFAULT_CHUNK_VIDEOS, execution_provider: ExecutionProvider::Cpu, threads: 1 }
+    }
+}
+
+impl ReconstructConfig {
+    pub fn effective_mode(&self) -> ReconstructMode {
+        self.mode.unwrap_or(if self.model.is_some() { ReconstructMode::Hamer } else { ReconstructMode::WorldLandmarks })
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlaceConfig {
+    /// Refine `camera_t` by least squares so the 3D joints project onto the detected 2D keypoints.
+    pub refine: bool,
+    /// Hands outside `min_depth < z < max_depth` (metres) are dropped and counted.
+    pub min_depth: f64,
+    pub max_depth: f64,
+    /// At most this many hands per frame are kept (best score first).
+    pub max_hands_per_frame: usize,
+}
+
+impl Default for PlaceConfig {
+    fn default() -> Self {
+        Self { refine: true, min_depth: DEFAULT_MIN_DEPTH_M, max_depth: DEFAULT_MAX_DEPTH_M, max_hands_per_frame: DEFAULT_MAX_HANDS }
+    }
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct WriteConfig {
@@ -237,6 +323,16 @@ impl LoadedConfig {
         }
         if c.detect.max_hands == 0 {
             return Err(self.invalid("[detect] max_hands must be at least 1"));
+        }
+        let r = &c.reconstruct;
+        if r.effective_mode() == ReconstructMode::Hamer && r.model.is_none() {
+            return Err(self.invalid("[reconstruct] mode = \"hamer\" needs `model`, the path of a HaMeR ONNX export"));
+        }
+        if r.batch_size == 0 || r.chunk_videos == 0 {
+            return Err(self.invalid("[reconstruct] batch_size and chunk_videos must be at least 1"));
+        }
+        if !(c.place.min_depth < c.place.max_depth) {
+            return Err(self.invalid("[place] min_depth must be below max_depth"));
         }
         if c.write.max_row_group_rows == 0 || c.write.max_shard_bytes == 0 {
             return Err(self.invalid("[write] row-group and shard bounds must be positive"));

@@ -10,6 +10,7 @@
 //! Only `main.rs` uses `anyhow`; every boundary here has its own `thiserror` enum.
 
 pub mod annotate;
+pub mod assemble;
 pub mod atomic;
 pub mod bench;
 pub mod build;
@@ -19,8 +20,10 @@ pub mod decode;
 pub mod detect;
 pub mod image_ops;
 pub mod inputs;
+pub mod place;
 pub mod plan;
 pub mod preview;
+pub mod reconstruct;
 pub mod report;
 pub mod runtime;
 

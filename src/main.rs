@@ -74,9 +74,9 @@ fn default_threads() -> usize {
 
 fn print_summary(o: &BuildOutcome) {
     println!("egohafl build: {}", o.output.display());
-    println!("  {:<8} {:>8} {:>8} {:>9}", "stage", "kept", "dropped", "seconds");
+    println!("  {:<11} {:>8} {:>8} {:>9}", "stage", "kept", "dropped", "seconds");
     for (name, s) in &o.stages {
-        println!("  {:<8} {:>8} {:>8} {:>9.2}", name, s.kept, s.dropped_total(), s.seconds);
+        println!("  {:<11} {:>8} {:>8} {:>9.2}", name, s.kept, s.dropped_total(), s.seconds);
     }
     let c = &o.counts;
     let per_split: Vec<String> = c.clips.iter().map(|(s, n)| format!("{s} {n}")).collect();
@@ -87,6 +87,13 @@ fn print_summary(o: &BuildOutcome) {
         for s in shards {
             println!("  wrote {} ({} rows, {} bytes)  [{split}]", s.path, s.rows, s.bytes);
         }
+    }
+    if let Some(e) = c.mean_reprojection_error_px {
+        println!("  mean reprojection error of the 3D joints: {e:.2} px");
+    }
+    if !c.hands_dropped.is_empty() {
+        let d: Vec<String> = c.hands_dropped.iter().map(|(r, n)| format!("{r} {n}")).collect();
+        println!("  hands dropped by the quality filters: {}", d.join(", "));
     }
     if !c.dropped.is_empty() {
         let d: Vec<String> = c.dropped.iter().map(|(r, n)| format!("{r} {n}")).collect();

@@ -5,6 +5,7 @@
 //! The library is `libonnxruntime.so` 1.31 from `ORT_DYLIB_PATH` (set by `.cargo/config.toml` to the
 //! copy `.ci/setup.sh` takes out of the PyPI wheel), else `libonnxruntime.so*` beside the executable.
 
+use crate::config::ExecutionProvider;
 use ort::session::Session;
 use ort::value::TensorElementType;
 use std::path::{Path, PathBuf};
@@ -59,29 +60,35 @@ pub fn environment() -> Result<&'static ort::environment::Environment, ModelErro
 
 /// Session options shared by every model: one intra-op thread (parallelism comes from running
 /// videos side by side, and keeps results independent of the thread count), full graph optimisation.
-fn builder(model: &str, intra_threads: usize) -> Result<ort::session::builder::SessionBuilder, ModelError> {
+fn builder(model: &str, intra_threads: usize, ep: ExecutionProvider) -> Result<ort::session::builder::SessionBuilder, ModelError> {
     let env = environment()?;
     let err = |e: String| ModelError::Load { model: model.to_owned(), message: e };
-    Session::builder(env)
+    let b = Session::builder(env)
         .map_err(|e| err(e.to_string()))?
         .with_intra_threads(intra_threads.max(1))
         .map_err(|e| err(e.to_string()))?
         .with_inter_threads(1)
-        .map_err(|e| err(e.to_string()))
+        .map_err(|e| err(e.to_string()))?;
+    match ep {
+        ExecutionProvider::Cpu => Ok(b),
+        ExecutionProvider::Cuda => b
+            .with_execution_providers([ort::ep::CUDA::default().build().error_on_failure()])
+            .map_err(|e| err(format!("the CUDA execution provider is not available ({e}); use an ONNX Runtime GPU build (ORT_DYLIB_PATH) or execution_provider = \"cpu\""))),
+    }
 }
 
 pub fn session_from_bytes(model: &str, bytes: &[u8], intra_threads: usize) -> Result<Session, ModelError> {
-    builder(model, intra_threads)?
+    builder(model, intra_threads, ExecutionProvider::Cpu)?
         .commit_from_memory(bytes)
         .map_err(|e| ModelError::Load { model: model.to_owned(), message: e.to_string() })
 }
 
-pub fn session_from_file(path: &Path, intra_threads: usize) -> Result<Session, ModelError> {
+pub fn session_from_file(path: &Path, intra_threads: usize, ep: ExecutionProvider) -> Result<Session, ModelError> {
     let model = path.display().to_string();
     if !path.is_file() {
         return Err(ModelError::Load { model, message: "no such file".into() });
     }
-    builder(&model, intra_threads)?.commit_from_file(path).map_err(|e| ModelError::Load { model, message: e.to_string() })
+    builder(&model, intra_threads, ep)?.commit_from_file(path).map_err(|e| ModelError::Load { model, message: e.to_string() })
 }
 
 /// One tensor of a model contract. `shape` uses -1 for "any size" (dynamic batch, say).
@@ -89,6 +96,18 @@ pub fn session_from_file(path: &Path, intra_threads: usize) -> Result<Session, M
 pub struct TensorSpec {
     pub name: &'static str,
     pub shape: &'static [i64],
+}
+
+/// The names of a session's outputs.
+pub fn output_names(session: &Session) -> Vec<String> {
+    session.outputs().iter().map(|o| o.name().to_owned()).collect()
+}
+
+/// The fixed size of a tensor's first dimension, if the model fixes it.
+pub fn fixed_batch(session: &Session, input: &str) -> Option<usize> {
+    let o = session.inputs().iter().find(|o| o.name() == input)?;
+    let d = *o.dtype().tensor_shape()?.first()?;
+    (d > 0).then_some(d as usize)
 }
 
 /// Checks a session's float32 inputs and outputs against the contract.

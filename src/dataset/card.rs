@@ -20,6 +20,9 @@ pub struct Counts {
     pub left_hands: u64,
     pub videos: u64,
     pub dropped: BTreeMap<String, u64>,
+    /// Hands removed by the place stage's filters, by reason.
+    pub hands_dropped: BTreeMap<String, u64>,
+    pub mean_reprojection_error_px: Option<f64>,
 }
 
 /// Where the data came from.
@@ -140,16 +143,25 @@ annotations on 16 evenly spread frames, as described in *SFHand: Learning Embodi
 Egocentric 3D Hand Forecasting* (CVPR 2026). Built with egohafl from the videos, captions and \
 intrinsics named in the provenance below. One row per clip; the columns are described in egohafl's `docs/format.md`. \
 The source videos are Ego4D's: their licence (the Ego4D licence agreement) binds every use of this data.\n\n");
-    let _ = writeln!(y, "**Mode: `{}`.** {}\n", p.mode, if p.mode == "detect-only" {
-        "Hands come from the 2D detector only: `camera_t`, `mano_params` and `keypoints_3d` are null."
-    } else {
-        "Hands carry MANO parameters, 3D joints and metric `camera_t`."
+    let _ = writeln!(y, "**Mode: `{}`.** {}\n", p.mode, match p.mode.as_str() {
+        "detect-only" => "Hands come from the 2D detector only: `camera_t`, `mano_params` and `keypoints_3d` are null.",
+        "world-landmarks" => "No MANO: `keypoints_3d` are MediaPipe's world landmarks (metres) and `camera_t` places them by least squares on the 2D keypoints under each clip's K; `mano_params` are null.",
+        _ => "Hands carry HaMeR's MANO parameters, 3D joints and metric `camera_t` computed with each clip's K.",
     });
     y.push_str("## Counts\n\n| | value |\n|---|---|\n");
     for (split, n) in &c.clips {
         let _ = writeln!(y, "| clips ({split}) | {n} |");
     }
     let _ = writeln!(y, "| videos | {} |\n| annotated frames | {} |\n| frames with a hand | {} |\n| hands | {} |\n| right hands | {} |\n| left hands | {} |", c.videos, c.frames, c.frames_with_hands, c.hands, c.right_hands, c.left_hands);
+    if let Some(e) = c.mean_reprojection_error_px {
+        let _ = writeln!(y, "| mean reprojection error (px) | {e} |");
+    }
+    if !c.hands_dropped.is_empty() {
+        y.push_str("\nHands dropped by the quality filters, by reason:\n\n| reason | hands |\n|---|---|\n");
+        for (r, n) in &c.hands_dropped {
+            let _ = writeln!(y, "| `{r}` | {n} |");
+        }
+    }
     if !c.dropped.is_empty() {
         y.push_str("\nClips dropped, by reason:\n\n| reason | clips |\n|---|---|\n");
         for (r, n) in &c.dropped {

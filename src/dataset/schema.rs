@@ -23,6 +23,8 @@ pub struct HandRow {
     /// `(global_orient 9, hand_pose 135, betas 10)`.
     pub mano: Option<(Vec<f32>, Vec<f32>, Vec<f32>)>,
     pub keypoints_3d: Option<Vec<f32>>,
+    /// Mean reprojection error (px) of the 3D joints placed at `camera_t`.
+    pub reprojection_error: Option<f32>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -73,6 +75,7 @@ fn hand_fields() -> Fields {
         Field::new("camera_t", fsl_type(3), true),
         Field::new("mano_params", DataType::Struct(mano_fields()), true),
         Field::new("keypoints_3d", fsl_type(63), true),
+        Field::new("reprojection_error", DataType::Float32, true),
     ])
 }
 
@@ -171,6 +174,7 @@ fn hands_array(hands: &[&HandRow]) -> Result<StructArray, arrow::error::ArrowErr
             fsl(3, cam, Some(cam_ok)),
             Arc::new(mano),
             fsl(63, k3, Some(k3_ok)),
+            Arc::new(Float32Array::from(hands.iter().map(|h| h.reprojection_error).collect::<Vec<_>>())),
         ],
         None,
     )
@@ -241,6 +245,7 @@ pub(crate) mod tests {
             camera_t: None,
             mano: None,
             keypoints_3d: None,
+            reprojection_error: None,
         };
         ClipRow {
             uid: uid.into(),

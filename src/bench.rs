@@ -24,7 +24,9 @@ pub enum BenchError {
     Annotate(#[from] crate::annotate::AnnotateError),
     #[error(transparent)]
     Model(#[from] crate::runtime::ModelError),
-    #[error("the ffmpeg CLI failed ({0}); install it (apt-get install ffmpeg) to compare against it")]
+    #[error(
+        "the ffmpeg CLI failed ({0}); install it (apt-get install ffmpeg) to compare against it"
+    )]
     Ffmpeg(String),
 }
 
@@ -35,9 +37,14 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 fn time_ffmpeg(args: &[String]) -> Result<f64, BenchError> {
     let t = Instant::now();
-    let out = Command::new("ffmpeg").args(args).output().map_err(|e| BenchError::Ffmpeg(e.to_string()))?;
+    let out = Command::new("ffmpeg")
+        .args(args)
+        .output()
+        .map_err(|e| BenchError::Ffmpeg(e.to_string()))?;
     if !out.status.success() {
-        return Err(BenchError::Ffmpeg(String::from_utf8_lossy(&out.stderr).trim().to_owned()));
+        return Err(BenchError::Ffmpeg(
+            String::from_utf8_lossy(&out.stderr).trim().to_owned(),
+        ));
     }
     Ok(t.elapsed().as_secs_f64())
 }
@@ -69,16 +76,28 @@ pub fn decode(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
                 frames = n;
                 let mut secs = 0.0;
                 for s in &segs {
-                    let mut args: Vec<String> = vec!["-v".into(), "error".into(), "-threads".into(), threads.to_string()];
+                    let mut args: Vec<String> = vec![
+                        "-v".into(),
+                        "error".into(),
+                        "-threads".into(),
+                        threads.to_string(),
+                    ];
                     if s.start > 0.0 {
                         args.extend(["-ss".into(), format!("{:.6}", s.start)]);
                     }
                     args.extend([
-                        "-i".into(), vp.entry.path.display().to_string(),
-                        "-t".into(), format!("{:.6}", s.end - s.start),
-                        "-an".into(), "-filter_threads".into(), "1".into(),
-                        "-vf".into(), format!("scale={}:{}:flags=bilinear,format=rgb24", size.0, size.1),
-                        "-f".into(), "null".into(), "-".into(),
+                        "-i".into(),
+                        vp.entry.path.display().to_string(),
+                        "-t".into(),
+                        format!("{:.6}", s.end - s.start),
+                        "-an".into(),
+                        "-filter_threads".into(),
+                        "1".into(),
+                        "-vf".into(),
+                        format!("scale={}:{}:flags=bilinear,format=rgb24", size.0, size.1),
+                        "-f".into(),
+                        "null".into(),
+                        "-".into(),
                     ]);
                     secs += time_ffmpeg(&args)?;
                 }
@@ -87,10 +106,87 @@ pub fn decode(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
             let (o, c) = (median(ours), median(cli));
             ours_total += o;
             cli_total += c;
-            println!("| {} ({}x{}) | {} | {frames} | {o:.3} | {c:.3} | {:.2}x |", vp.entry.uid, size.0, size.1, if scope == TrackScope::Video { "whole video" } else { "clip windows" }, o / c);
+            println!(
+                "| {} ({}x{}) | {} | {frames} | {o:.3} | {c:.3} | {:.2}x |",
+                vp.entry.uid,
+                size.0,
+                size.1,
+                if scope == TrackScope::Video {
+                    "whole video"
+                } else {
+                    "clip windows"
+                },
+                o / c
+            );
         }
     }
-    println!("| **all** | | | {ours_total:.3} | {cli_total:.3} | {:.2}x |", ours_total / cli_total.max(1e-9));
+    println!(
+        "| **all** | | | {ours_total:.3} | {cli_total:.3} | {:.2}x |",
+        ours_total / cli_total.max(1e-9)
+    );
+    Ok(())
+}
+
+/// Crops/s of the reconstruct stage (batching, ONNX Runtime, MANO, un-flip) against ONNX Runtime alone
+/// on the same batches. The sample's crops are repeated `repeat` times to make the run long enough.
+pub fn infer(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
+    let (_, plan) = plan_build(cfg)?;
+    let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
+    let pool = DetectorPool::new(files, &cfg.config.detect)?;
+    let Some(mut rec) = crate::build::load_reconstructor(cfg)? else {
+        return Err(BenchError::Ffmpeg(
+            "bench infer needs a config with [reconstruct] model (HaMeR mode)".into(),
+        ));
+    };
+    let settings = AnnotateSettings {
+        crops: true,
+        ..crate::build::annotate_settings(cfg)
+    };
+    let mut crops: Vec<(Vec<f32>, bool)> = Vec::new();
+    for vp in &plan.videos {
+        let a = pool.with(|det| annotate_video(vp, &settings, det, &mut |_| {}))??;
+        crops.extend(a.crops.into_iter().map(|c| (c.3, c.2)));
+    }
+    if crops.is_empty() {
+        println!("no hand crops in this config's videos");
+        return Ok(());
+    }
+    let jobs: Vec<(&[f32], bool)> = (0..repeat.max(1))
+        .flat_map(|_| crops.iter().map(|(c, r)| (c.as_slice(), *r)))
+        .collect();
+    let b = rec.batch_size();
+    // Pack the batches once for the ONNX Runtime-only side.
+    let plane = 3 * crate::reconstruct::crop::PATCH * crate::reconstruct::crop::PATCH;
+    let packed: Vec<(Vec<f32>, usize)> = jobs
+        .chunks(b)
+        .map(|ch| {
+            let rows = rec.rows_for(ch.len());
+            let mut v = vec![0f32; rows * plane];
+            for (i, c) in ch.iter().enumerate() {
+                v[i * plane..(i + 1) * plane].copy_from_slice(c.0);
+            }
+            (v, rows)
+        })
+        .collect();
+    rec.run(&jobs[..b.min(jobs.len())])?; // warm-up
+    let t = Instant::now();
+    for (v, rows) in &packed {
+        rec.run_packed(v, *rows)?;
+    }
+    let ort_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let out = rec.run(&jobs)?;
+    let stage_s = t.elapsed().as_secs_f64();
+    let n = out.len() as f64;
+    println!("| crops | batch | ONNX Runtime alone crops/s | reconstruct stage crops/s | stage / ORT time |");
+    println!("|---|---|---|---|---|");
+    println!(
+        "| {} | {b} | {:.1} | {:.1} | {:.3} |",
+        out.len(),
+        n / ort_s,
+        n / stage_s,
+        stage_s / ort_s
+    );
     Ok(())
 }
 
@@ -98,11 +194,24 @@ pub fn detect(cfg: &LoadedConfig, scopes: &[TrackScope]) -> Result<(), BenchErro
     let (_, plan) = plan_build(cfg)?;
     let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
     let pool = DetectorPool::new(files, &cfg.config.detect)?;
-    let sampled: u64 = plan.videos.iter().map(|v| v.clips.iter().map(|c| c.timestamps.len() as u64).sum::<u64>()).sum();
+    let sampled: u64 = plan
+        .videos
+        .iter()
+        .map(|v| {
+            v.clips
+                .iter()
+                .map(|c| c.timestamps.len() as u64)
+                .sum::<u64>()
+        })
+        .sum();
     println!("| scope | frames tracked | palm runs | landmark runs | detect s | ms / tracked frame | ms / annotated frame | annotated frames with a hand |");
     println!("|---|---|---|---|---|---|---|---|");
     for &scope in scopes {
-        let settings = AnnotateSettings { scope, crops: false, ..crate::build::annotate_settings(cfg) };
+        let settings = AnnotateSettings {
+            scope,
+            crops: false,
+            ..crate::build::annotate_settings(cfg)
+        };
         let (mut secs, mut tracked, mut palm, mut lm, mut with_hand) = (0.0, 0, 0, 0, 0u64);
         for vp in &plan.videos {
             let a = pool.with(|det| annotate_video(vp, &settings, det, &mut |_| {}))??;

@@ -30,9 +30,15 @@ pub const DEFAULT_MAX_DEPTH_M: f64 = 2.5;
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     #[error("cannot read config {path}: {source}")]
-    Read { path: PathBuf, source: std::io::Error },
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("config {path} is not valid: {source}")]
-    Parse { path: PathBuf, source: Box<toml::de::Error> },
+    Parse {
+        path: PathBuf,
+        source: Box<toml::de::Error>,
+    },
     #[error("config {path}: {message}")]
     Invalid { path: PathBuf, message: String },
 }
@@ -105,7 +111,10 @@ pub struct DecodeConfig {
 
 impl Default for DecodeConfig {
     fn default() -> Self {
-        Self { short_side: DEFAULT_SHORT_SIDE, decoder_threads: DEFAULT_DECODER_THREADS }
+        Self {
+            short_side: DEFAULT_SHORT_SIDE,
+            decoder_threads: DEFAULT_DECODER_THREADS,
+        }
     }
 }
 
@@ -206,13 +215,25 @@ pub struct ReconstructConfig {
 
 impl Default for ReconstructConfig {
     fn default() -> Self {
-        Self { mode: None, model: None, mano_model: None, batch_size: DEFAULT_BATCH_SIZE, chunk_videos: DEFAULT_CHUNK_VIDEOS, execution_provider: ExecutionProvider::Cpu, threads: 1 }
+        Self {
+            mode: None,
+            model: None,
+            mano_model: None,
+            batch_size: DEFAULT_BATCH_SIZE,
+            chunk_videos: DEFAULT_CHUNK_VIDEOS,
+            execution_provider: ExecutionProvider::Cpu,
+            threads: 1,
+        }
     }
 }
 
 impl ReconstructConfig {
     pub fn effective_mode(&self) -> ReconstructMode {
-        self.mode.unwrap_or(if self.model.is_some() { ReconstructMode::Hamer } else { ReconstructMode::WorldLandmarks })
+        self.mode.unwrap_or(if self.model.is_some() {
+            ReconstructMode::Hamer
+        } else {
+            ReconstructMode::WorldLandmarks
+        })
     }
 }
 
@@ -230,7 +251,12 @@ pub struct PlaceConfig {
 
 impl Default for PlaceConfig {
     fn default() -> Self {
-        Self { refine: true, min_depth: DEFAULT_MIN_DEPTH_M, max_depth: DEFAULT_MAX_DEPTH_M, max_hands_per_frame: DEFAULT_MAX_HANDS }
+        Self {
+            refine: true,
+            min_depth: DEFAULT_MIN_DEPTH_M,
+            max_depth: DEFAULT_MAX_DEPTH_M,
+            max_hands_per_frame: DEFAULT_MAX_HANDS,
+        }
     }
 }
 
@@ -269,7 +295,10 @@ pub struct OutputConfig {
 
 impl Default for OutputConfig {
     fn default() -> Self {
-        Self { dir: PathBuf::from(DEFAULT_OUTPUT_DIR), name: "EgoHaFL".into() }
+        Self {
+            dir: PathBuf::from(DEFAULT_OUTPUT_DIR),
+            name: "EgoHaFL".into(),
+        }
     }
 }
 
@@ -285,29 +314,47 @@ pub struct LoadedConfig {
 
 impl LoadedConfig {
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
-        let config: BuildConfig = toml::from_str(&text)
-            .map_err(|source| ConfigError::Parse { path: path.to_path_buf(), source: Box::new(source) })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let config: BuildConfig = toml::from_str(&text).map_err(|source| ConfigError::Parse {
+            path: path.to_path_buf(),
+            source: Box::new(source),
+        })?;
         let base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
-        let loaded = Self { config, path: path.to_path_buf(), base_dir, text };
+        let loaded = Self {
+            config,
+            path: path.to_path_buf(),
+            base_dir,
+            text,
+        };
         loaded.validate()?;
         Ok(loaded)
     }
 
     /// Resolves a path from the config against the config file's folder.
     pub fn resolve(&self, p: &Path) -> PathBuf {
-        if p.is_absolute() { p.to_path_buf() } else { self.base_dir.join(p) }
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            self.base_dir.join(p)
+        }
     }
 
     fn invalid(&self, message: impl Into<String>) -> ConfigError {
-        ConfigError::Invalid { path: self.path.clone(), message: message.into() }
+        ConfigError::Invalid {
+            path: self.path.clone(),
+            message: message.into(),
+        }
     }
 
     fn validate(&self) -> Result<(), ConfigError> {
         let c = &self.config;
         if c.inputs.manifest.is_none() && c.inputs.videos_dir.is_none() {
-            return Err(self.invalid("[inputs] needs `manifest` (Ego4D manifest.csv) or `videos_dir`"));
+            return Err(
+                self.invalid("[inputs] needs `manifest` (Ego4D manifest.csv) or `videos_dir`")
+            );
         }
         if !(c.plan.clip_seconds > 0.0 && c.plan.clip_seconds.is_finite()) {
             return Err(self.invalid("[plan] clip_seconds must be a positive number of seconds"));
@@ -326,10 +373,14 @@ impl LoadedConfig {
         }
         let r = &c.reconstruct;
         if r.effective_mode() == ReconstructMode::Hamer && r.model.is_none() {
-            return Err(self.invalid("[reconstruct] mode = \"hamer\" needs `model`, the path of a HaMeR ONNX export"));
+            return Err(self.invalid(
+                "[reconstruct] mode = \"hamer\" needs `model`, the path of a HaMeR ONNX export",
+            ));
         }
         if r.batch_size == 0 || r.chunk_videos == 0 {
-            return Err(self.invalid("[reconstruct] batch_size and chunk_videos must be at least 1"));
+            return Err(
+                self.invalid("[reconstruct] batch_size and chunk_videos must be at least 1")
+            );
         }
         if !(c.place.min_depth < c.place.max_depth) {
             return Err(self.invalid("[place] min_depth must be below max_depth"));
@@ -370,7 +421,8 @@ mod tests {
 
     #[test]
     fn unknown_keys_are_rejected() {
-        let e = load_str("[inputs]\nvideos_dir = 'v'\ncaptions = 'c.csv'\n[plan]\nclip_secs = 2\n").unwrap_err();
+        let e = load_str("[inputs]\nvideos_dir = 'v'\ncaptions = 'c.csv'\n[plan]\nclip_secs = 2\n")
+            .unwrap_err();
         assert!(e.to_string().contains("clip_secs"), "{e}");
     }
 

@@ -1,5 +1,6 @@
-//! A reader for the NumPy `.npy` format (versions 1-3), enough for EgoVid's `intri.npy`: a dense
-//! float32 or float64 array in either byte order, C or Fortran order. Anything else is a clear error.
+//! A reader for the NumPy `.npy` format (versions 1-3), enough for EgoVid's `intri.npy` and MANO's
+//! `.npz` members: a dense float32/float64 (or 32/64-bit integer) array in either byte order, C or
+//! Fortran order, widened to f64. Anything else is a clear error.
 
 use std::path::Path;
 
@@ -25,38 +26,60 @@ pub fn parse_npy(b: &[u8]) -> Result<NpyArray, String> {
         2 | 3 if b.len() >= 12 => (u32::from_le_bytes([b[8], b[9], b[10], b[11]]) as usize, 12),
         _ => return Err(format!("unsupported .npy version {major}")),
     };
-    let header = b.get(hstart..hstart + hlen).ok_or("header runs past the end of the file")?;
+    let header = b
+        .get(hstart..hstart + hlen)
+        .ok_or("header runs past the end of the file")?;
     let header = std::str::from_utf8(header).map_err(|_| "header is not text")?;
     let descr = dict_value(header, "descr").ok_or("header has no 'descr'")?;
     let descr = descr.trim_matches(|c| c == '\'' || c == '"');
-    let fortran = dict_value(header, "fortran_order").ok_or("header has no 'fortran_order'")? == "True";
+    let fortran =
+        dict_value(header, "fortran_order").ok_or("header has no 'fortran_order'")? == "True";
     let shape_s = dict_value(header, "shape").ok_or("header has no 'shape'")?;
     let shape: Vec<usize> = shape_s
         .trim_matches(|c| c == '(' || c == ')')
         .split(',')
         .map(str::trim)
         .filter(|s| !s.is_empty())
-        .map(|s| s.parse::<usize>().map_err(|_| format!("bad shape {shape_s}")))
+        .map(|s| {
+            s.parse::<usize>()
+                .map_err(|_| format!("bad shape {shape_s}"))
+        })
         .collect::<Result<_, _>>()?;
     let n: usize = shape.iter().product();
-    let (width, big) = match descr {
-        "<f4" | "|f4" => (4, false),
-        ">f4" => (4, true),
-        "<f8" | "|f8" => (8, false),
-        ">f8" => (8, true),
-        other => return Err(format!("dtype {other} is not float32/float64")),
+    // (bytes, big-endian, kind): f = float, i = signed, u = unsigned integer (index tables).
+    let (width, big, kind) = match descr.as_bytes() {
+        [o @ (b'<' | b'>' | b'|' | b'='), k @ (b'f' | b'i' | b'u'), w @ (b'4' | b'8')] => {
+            ((*w - b'0') as usize, *o == b'>', *k)
+        }
+        _ => {
+            return Err(format!(
+                "dtype {descr} is not a 4- or 8-byte float or integer"
+            ))
+        }
     };
     let body = &b[hstart + hlen..];
     if body.len() < n * width {
-        return Err(format!("data is truncated: {} bytes for {n} values of {width} bytes", body.len()));
+        return Err(format!(
+            "data is truncated: {} bytes for {n} values of {width} bytes",
+            body.len()
+        ));
     }
     let mut data: Vec<f64> = body[..n * width]
         .chunks_exact(width)
-        .map(|c| match (width, big) {
-            (4, false) => f32::from_le_bytes(c.try_into().unwrap()) as f64,
-            (4, true) => f32::from_be_bytes(c.try_into().unwrap()) as f64,
-            (8, false) => f64::from_le_bytes(c.try_into().unwrap()),
-            _ => f64::from_be_bytes(c.try_into().unwrap()),
+        .map(|c| {
+            let mut a = [0u8; 8];
+            a[..width].copy_from_slice(c);
+            if big {
+                a[..width].reverse();
+            }
+            match (kind, width) {
+                (b'f', 4) => f32::from_le_bytes(a[..4].try_into().unwrap()) as f64,
+                (b'f', _) => f64::from_le_bytes(a),
+                (b'i', 4) => i32::from_le_bytes(a[..4].try_into().unwrap()) as f64,
+                (b'i', _) => i64::from_le_bytes(a) as f64,
+                (_, 4) => u32::from_le_bytes(a[..4].try_into().unwrap()) as f64,
+                _ => u64::from_le_bytes(a) as f64,
+            }
         })
         .collect();
     if fortran && shape.len() == 2 {
@@ -70,7 +93,9 @@ pub fn parse_npy(b: &[u8]) -> Result<NpyArray, String> {
 
 /// The raw text of `'key': value` in a Python dict literal (value up to the next top-level comma).
 fn dict_value<'a>(header: &'a str, key: &str) -> Option<&'a str> {
-    let at = header.find(&format!("'{key}'")).or_else(|| header.find(&format!("\"{key}\"")))?;
+    let at = header
+        .find(&format!("'{key}'"))
+        .or_else(|| header.find(&format!("\"{key}\"")))?;
     let rest = &header[at + key.len() + 2..];
     let rest = rest.trim_start().strip_prefix(':')?.trim_start();
     let mut depth = 0;
@@ -85,10 +110,31 @@ fn dict_value<'a>(header: &'a str, key: &str) -> Option<&'a str> {
     None
 }
 
+/// Reads every array of an `.npz` (a zip of `.npy` files, stored or deflated), by name without `.npy`.
+pub fn read_npz(bytes: &[u8]) -> Result<std::collections::BTreeMap<String, NpyArray>, String> {
+    use std::io::Read;
+    let mut zip = zip::ZipArchive::new(std::io::Cursor::new(bytes))
+        .map_err(|e| format!("not an .npz (zip) file: {e}"))?;
+    let mut out = std::collections::BTreeMap::new();
+    for i in 0..zip.len() {
+        let mut f = zip.by_index(i).map_err(|e| e.to_string())?;
+        let name = f.name().trim_end_matches(".npy").to_owned();
+        let mut buf = Vec::new();
+        f.read_to_end(&mut buf).map_err(|e| e.to_string())?;
+        let a = parse_npy(&buf).map_err(|m| format!("{name}: {m}"))?;
+        out.insert(name, a);
+    }
+    Ok(out)
+}
+
 /// Serialises a C-ordered float64 array as .npy version 1 (used by tests and fixtures).
 pub fn to_npy_f64(shape: &[usize], data: &[f64]) -> Vec<u8> {
     let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
-    let shape_s = if dims.len() == 1 { format!("({},)", dims[0]) } else { format!("({})", dims.join(", ")) };
+    let shape_s = if dims.len() == 1 {
+        format!("({},)", dims[0])
+    } else {
+        format!("({})", dims.join(", "))
+    };
     let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape_s}, }}");
     while (10 + header.len() + 1) % 64 != 0 {
         header.push(' ');
@@ -141,7 +187,15 @@ mod tests {
         assert!(parse_npy(&t).unwrap_err().contains("truncated"));
         let mut i = to_npy_f64(&[3, 3], &[1.0; 9]);
         let at = i.windows(3).position(|w| w == b"<f8").unwrap();
-        i[at + 1] = b'i';
+        i[at + 1] = b'c';
         assert!(parse_npy(&i).unwrap_err().contains("dtype"));
+        // Integer tables (MANO's kintree_table) read as numbers.
+        let mut k = to_npy_f64(&[2], &[0.0, 0.0]);
+        let at = k.windows(3).position(|w| w == b"<f8").unwrap();
+        k[at + 1] = b'i';
+        let n = k.len();
+        k[n - 16..n - 8].copy_from_slice(&(-1i64).to_le_bytes());
+        k[n - 8..].copy_from_slice(&7i64.to_le_bytes());
+        assert_eq!(parse_npy(&k).unwrap().data, vec![-1.0, 7.0]);
     }
 }

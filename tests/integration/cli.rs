@@ -6,7 +6,11 @@ use crate::common::{egohafl, root, sample, text};
 fn unknown_config_keys_are_refused_by_name() {
     let dir = tempfile::tempdir().unwrap();
     let c = dir.path().join("c.toml");
-    std::fs::write(&c, "[inputs]\nvideos_dir = 'v'\ncaptions = 'c.csv'\n[detect]\nscop = 'video'\n").unwrap();
+    std::fs::write(
+        &c,
+        "[inputs]\nvideos_dir = 'v'\ncaptions = 'c.csv'\n[detect]\nscop = 'video'\n",
+    )
+    .unwrap();
     let o = egohafl(&["build", c.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1));
     assert!(text(&o).contains("scop"), "{}", text(&o));
@@ -14,26 +18,47 @@ fn unknown_config_keys_are_refused_by_name() {
 
 #[test]
 fn plan_lists_clips_per_split() {
-    let o = egohafl(&["plan", root().join("manifests/sample.toml").to_str().unwrap()]);
+    let o = egohafl(&[
+        "plan",
+        root().join("manifests/sample.toml").to_str().unwrap(),
+    ]);
     let t = text(&o);
     assert!(o.status.success(), "{t}");
     assert!(t.contains("clips planned: 10"), "{t}");
-    assert!(t.contains("train: 7 clips") && t.contains("test: 3 clips"), "{t}");
+    assert!(
+        t.contains("train: 7 clips") && t.contains("test: 3 clips"),
+        "{t}"
+    );
 }
 
 #[test]
 fn preview_draws_a_contact_sheet_with_hands() {
     let s = sample();
     let png = s.out.parent().unwrap().join("clip.png");
-    let o = egohafl(&["preview", s.out.to_str().unwrap(), "WolfgangLanger_Pexels_3.0", "-o", png.to_str().unwrap()]);
+    let o = egohafl(&[
+        "preview",
+        s.out.to_str().unwrap(),
+        "WolfgangLanger_Pexels_3.0",
+        "-o",
+        png.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", text(&o));
     let img = image::open(&png).unwrap().to_rgb8();
     // 4 x 4 tiles of 320 x 180 (the clip is 640 x 360).
     assert_eq!((img.width(), img.height()), (1280, 720));
     // Right hands are drawn in orange: the 3-6 s clip has a hand in most frames.
-    let orange = img.pixels().filter(|p| p[0] > 200 && (90..150).contains(&p[1]) && p[2] < 60).count();
+    let orange = img
+        .pixels()
+        .filter(|p| p[0] > 200 && (90..150).contains(&p[1]) && p[2] < 60)
+        .count();
     assert!(orange > 200, "only {orange} orange pixels");
-    let o = egohafl(&["preview", s.out.to_str().unwrap(), "no_such_clip", "-o", png.to_str().unwrap()]);
+    let o = egohafl(&[
+        "preview",
+        s.out.to_str().unwrap(),
+        "no_such_clip",
+        "-o",
+        png.to_str().unwrap(),
+    ]);
     assert!(!o.status.success());
     assert!(text(&o).contains("no_such_clip"));
 }

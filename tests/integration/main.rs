@@ -8,3 +8,4 @@ mod cli;
 mod common;
 mod determinism;
 mod readers;
+mod reconstruct;

@@ -6,7 +6,11 @@ use crate::common::{python, root, sample, summary_number};
 #[test]
 fn four_readers_agree_with_the_summary() {
     let s = sample();
-    let j: serde_json::Value = serde_json::from_str(&python(&[root().join("tests/readers.py").to_str().unwrap(), s.out.to_str().unwrap()])).unwrap();
+    let j: serde_json::Value = serde_json::from_str(&python(&[
+        root().join("tests/readers.py").to_str().unwrap(),
+        s.out.to_str().unwrap(),
+    ]))
+    .unwrap();
     let rows = summary_number(&s.summary, "clips:");
     let hands = summary_number(&s.summary, "hands:");
     let train = summary_number(&s.summary, "train");
@@ -16,17 +20,45 @@ fn four_readers_agree_with_the_summary() {
     for reader in ["pyarrow", "polars", "duckdb", "datasets"] {
         let r = &j[reader];
         let got_rows = r["train"]["rows"].as_u64().unwrap() + r["test"]["rows"].as_u64().unwrap();
-        let got_hands = r["train"]["hands"].as_u64().unwrap() + r["test"]["hands"].as_u64().unwrap();
+        let got_hands =
+            r["train"]["hands"].as_u64().unwrap() + r["test"]["hands"].as_u64().unwrap();
         assert_eq!(got_rows, rows, "{reader} rows");
         assert_eq!(got_hands, hands, "{reader} hands");
-        assert_eq!(r["train"]["rows"].as_u64().unwrap(), train, "{reader} train rows");
-        assert_eq!(r["test"]["rows"].as_u64().unwrap(), test, "{reader} test rows");
+        assert_eq!(
+            r["train"]["rows"].as_u64().unwrap(),
+            train,
+            "{reader} train rows"
+        );
+        assert_eq!(
+            r["test"]["rows"].as_u64().unwrap(),
+            test,
+            "{reader} test rows"
+        );
     }
     assert_eq!(j["pyarrow"]["train"]["compression"], "ZSTD");
     assert_eq!(j["pyarrow"]["train"]["has_offset_index"], true);
     assert_eq!(j["pyarrow"]["train"]["has_column_index"], true);
-    let feats: Vec<&str> = j["datasets_features"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
-    for col in ["uid", "video_id", "start_second", "end_second", "caption", "fx", "fy", "cx", "cy", "vid_w", "vid_h", "annotation", "intrinsics_source"] {
+    let feats: Vec<&str> = j["datasets_features"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    for col in [
+        "uid",
+        "video_id",
+        "start_second",
+        "end_second",
+        "caption",
+        "fx",
+        "fy",
+        "cx",
+        "cy",
+        "vid_w",
+        "vid_h",
+        "annotation",
+        "intrinsics_source",
+    ] {
         assert!(feats.contains(&col), "datasets lacks {col}: {feats:?}");
     }
 }
@@ -37,10 +69,14 @@ fn card_has_configs_counts_and_provenance() {
     let card = std::fs::read_to_string(s.out.join("README.md")).unwrap();
     assert!(card.starts_with("---\n"));
     assert!(card.contains("configs:\n- config_name: default\n  data_files:\n  - split: train\n    path: data/train-*\n  - split: test\n    path: data/test-*\n"), "{card}");
-    assert!(card.contains(&format!("| hands | {} |", summary_number(&s.summary, "hands:"))));
+    assert!(card.contains(&format!(
+        "| hands | {} |",
+        summary_number(&s.summary, "hands:")
+    )));
     // The sha256 of the vendored models, as in their NOTICE.
     assert!(card.contains("b749cf9238bb5b56139506194252b559bb7c762cf5edb3720b5ecae77be41130"));
     assert!(card.contains("ca655a424addff4a6dbd152d3e0b009237502af7d818ba61797e8661dd678725"));
-    assert!(card.contains("Mode: `detect-only`"));
+    // No HaMeR export configured: the no-MANO mode, stated in the card.
+    assert!(card.contains("Mode: `world-landmarks`"), "{card}");
     assert!(card.contains(&format!("egohafl {}", env!("CARGO_PKG_VERSION"))));
 }

@@ -73,31 +73,16 @@ pub struct AnnotateSettings {
 /// clip windows, overlapping ones merged. Target ids are `clip * frames_per_clip + k`.
 pub fn segments(vp: &VideoPlan, scope: TrackScope) -> Vec<Segment> {
     let n = vp.clips.first().map_or(0, |c| c.timestamps.len());
-    let targets_of = |ci: usize| {
-        vp.clips[ci]
-            .timestamps
-            .iter()
-            .enumerate()
-            .map(move |(k, &t)| (t, ci * n + k))
-    };
+    let targets_of = |ci: usize| vp.clips[ci].timestamps.iter().enumerate().map(move |(k, &t)| (t, ci * n + k));
     let mut segs: Vec<Segment> = Vec::new();
     if scope == TrackScope::Video {
         let end = vp.clips.iter().map(|c| c.window_end).fold(0.0, f64::max);
         let mut targets: Vec<(f64, usize)> = (0..vp.clips.len()).flat_map(targets_of).collect();
         targets.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        return vec![Segment {
-            start: 0.0,
-            end,
-            targets,
-        }];
+        return vec![Segment { start: 0.0, end, targets }];
     }
     let mut order: Vec<usize> = (0..vp.clips.len()).collect();
-    order.sort_by(|&a, &b| {
-        vp.clips[a]
-            .window_start
-            .total_cmp(&vp.clips[b].window_start)
-            .then(a.cmp(&b))
-    });
+    order.sort_by(|&a, &b| vp.clips[a].window_start.total_cmp(&vp.clips[b].window_start).then(a.cmp(&b)));
     for ci in order {
         let c = &vp.clips[ci];
         match segs.last_mut() {
@@ -105,16 +90,11 @@ pub fn segments(vp: &VideoPlan, scope: TrackScope) -> Vec<Segment> {
                 s.end = s.end.max(c.window_end);
                 s.targets.extend(targets_of(ci));
             }
-            _ => segs.push(Segment {
-                start: c.window_start,
-                end: c.window_end,
-                targets: targets_of(ci).collect(),
-            }),
+            _ => segs.push(Segment { start: c.window_start, end: c.window_end, targets: targets_of(ci).collect() }),
         }
     }
     for s in &mut segs {
-        s.targets
-            .sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        s.targets.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     }
     segs
 }
@@ -127,11 +107,7 @@ pub fn annotate_video(
     keep: &mut dyn FnMut(&Frame),
 ) -> Result<VideoAnnotation, AnnotateError> {
     let t0 = Instant::now();
-    let mut dec = Decoder::open(
-        &vp.entry.path,
-        settings.short_side,
-        settings.decoder_threads,
-    )?;
+    let mut dec = Decoder::open(&vp.entry.path, settings.short_side, settings.decoder_threads)?;
     let (width, height) = dec.out_size();
     let n = vp.clips.first().map_or(0, |c| c.timestamps.len());
     let segs = segments(vp, settings.scope);
@@ -148,13 +124,12 @@ pub fn annotate_video(
         if failure.is_some() {
             return;
         }
-        let mut run =
-            |det: &mut HandDetector, tracker: &mut Tracker, f: &Frame| -> Option<Vec<Hand>> {
-                let t = Instant::now();
-                let r = det.track(&f.image, tracker);
-                detect_seconds += t.elapsed().as_secs_f64();
-                r.map_err(|e| failure = Some(e)).ok()
-            };
+        let mut run = |det: &mut HandDetector, tracker: &mut Tracker, f: &Frame| -> Option<Vec<Hand>> {
+            let t = Instant::now();
+            let r = det.track(&f.image, tracker);
+            detect_seconds += t.elapsed().as_secs_f64();
+            r.map_err(|e| failure = Some(e)).ok()
+        };
         match ev {
             Event::SegmentStart(_) => {
                 if scope != TrackScope::Video {
@@ -195,21 +170,12 @@ pub fn annotate_video(
                             frame.index,
                             j,
                             h.is_right,
-                            crate::reconstruct::crop::hamer_crop(
-                                &frame.image,
-                                h.box_center,
-                                h.box_size,
-                                h.is_right,
-                            ),
+                            crate::reconstruct::crop::hamer_crop(&frame.image, h.box_center, h.box_size, h.is_right),
                         ));
                     }
                 }
                 for &id in ids {
-                    picked[id] = Some(FrameAnnotation {
-                        frame_index: frame.index,
-                        timestamp: frame.time,
-                        hands: hands.clone(),
-                    });
+                    picked[id] = Some(FrameAnnotation { frame_index: frame.index, timestamp: frame.time, hands: hands.clone() });
                 }
             }
         }
@@ -220,18 +186,11 @@ pub fn annotate_video(
     let _ = unresolved;
     let clips = (0..vp.clips.len())
         .map(|ci| {
-            let frames: Vec<FrameAnnotation> = picked[ci * n..(ci + 1) * n]
-                .iter()
-                .flatten()
-                .cloned()
-                .collect();
+            let frames: Vec<FrameAnnotation> = picked[ci * n..(ci + 1) * n].iter().flatten().cloned().collect();
             if frames.len() == n {
                 ClipResult::Frames(frames)
             } else {
-                ClipResult::Missing {
-                    planned: n,
-                    found: frames.len(),
-                }
+                ClipResult::Missing { planned: n, found: frames.len() }
             }
         })
         .collect();

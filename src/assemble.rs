@@ -30,14 +30,7 @@ fn f64s<const N: usize>(v: [f32; N]) -> [f64; N] {
 
 impl<'a> Assembler<'a> {
     pub fn new(mode: ReconstructMode, place: &'a PlaceConfig) -> Self {
-        Self {
-            mode,
-            place,
-            hands_dropped: BTreeMap::new(),
-            hands_placed: 0,
-            reprojection_sum: 0.0,
-            reprojection_n: 0,
-        }
+        Self { mode, place, hands_dropped: BTreeMap::new(), hands_placed: 0, reprojection_sum: 0.0, reprojection_n: 0 }
     }
 
     /// Mean reprojection error over every placed hand with 3D joints.
@@ -50,12 +43,7 @@ impl<'a> Assembler<'a> {
     }
 
     /// One hand through place and the filters; `None` when a filter drops it.
-    fn hand(
-        &mut self,
-        h: &Hand,
-        recon: Option<&crate::reconstruct::Reconstruction>,
-        cam: &Camera,
-    ) -> Option<HandRow> {
+    fn hand(&mut self, h: &Hand, recon: Option<&crate::reconstruct::Reconstruction>, cam: &Camera) -> Option<HandRow> {
         let mut kp = [[0f32; 2]; 21];
         for (o, p) in kp.iter_mut().zip(h.keypoints.iter()) {
             *o = [p[0], p[1]];
@@ -84,23 +72,10 @@ impl<'a> Assembler<'a> {
                     self.drop("non_finite");
                     return None;
                 }
-                let joints: Option<Vec<[f64; 3]>> =
-                    r.joints.map(|j| j.iter().map(|p| f64s(*p)).collect());
-                row.mano = Some((
-                    r.global_orient.to_vec(),
-                    r.hand_pose.clone(),
-                    r.betas.to_vec(),
-                ));
+                let joints: Option<Vec<[f64; 3]>> = r.joints.map(|j| j.iter().map(|p| f64s(*p)).collect());
+                row.mano = Some((r.global_orient.to_vec(), r.hand_pose.clone(), r.betas.to_vec()));
                 row.keypoints_3d = r.joints.map(|j| j.iter().flatten().copied().collect());
-                place_hamer(
-                    f64s(r.pred_cam),
-                    f64s(h.box_center),
-                    h.box_size as f64,
-                    joints.as_deref(),
-                    &kp64,
-                    cam,
-                    self.place.refine,
-                )
+                place_hamer(f64s(r.pred_cam), f64s(h.box_center), h.box_size as f64, joints.as_deref(), &kp64, cam, self.place.refine)
             }
             ReconstructMode::WorldLandmarks => {
                 let joints: Vec<[f64; 3]> = h.world.iter().map(|p| f64s(*p)).collect();
@@ -115,9 +90,7 @@ impl<'a> Assembler<'a> {
             }
         };
         let t = placement.camera_t;
-        if !t.iter().all(|v| v.is_finite())
-            || placement.reprojection_error.is_some_and(|e| !e.is_finite())
-        {
+        if !t.iter().all(|v| v.is_finite()) || placement.reprojection_error.is_some_and(|e| !e.is_finite()) {
             self.drop("non_finite");
             return None;
         }
@@ -135,57 +108,32 @@ impl<'a> Assembler<'a> {
         Some(row)
     }
 
-    pub fn clip_row(
-        &mut self,
-        c: &ClipPlan,
-        ann: &VideoAnnotation,
-        frames: &[FrameAnnotation],
-    ) -> ClipRow {
+    pub fn clip_row(&mut self, c: &ClipPlan, ann: &VideoAnnotation, frames: &[FrameAnnotation]) -> ClipRow {
         let cam = match &c.intrinsics {
             Some(k) => Camera::from_k(k, ann.width, ann.height),
             None => Camera::hamer_default(ann.width, ann.height),
         };
         let source = match (&c.intrinsics, self.mode) {
-            (None, ReconstructMode::Hamer | ReconstructMode::WorldLandmarks) => {
-                FALLBACK_SOURCE.to_owned()
-            }
+            (None, ReconstructMode::Hamer | ReconstructMode::WorldLandmarks) => FALLBACK_SOURCE.to_owned(),
             _ => c.intrinsics_match.source(),
         };
         let frames = frames
             .iter()
             .map(|f| {
-                let mut hands: Vec<HandRow> = f
-                    .hands
-                    .iter()
-                    .enumerate()
-                    .filter_map(|(j, h)| self.hand(h, ann.recon.get(&(f.frame_index, j)), &cam))
-                    .collect();
+                let mut hands: Vec<HandRow> =
+                    f.hands.iter().enumerate().filter_map(|(j, h)| self.hand(h, ann.recon.get(&(f.frame_index, j)), &cam)).collect();
                 if hands.len() > self.place.max_hands_per_frame {
                     // Keep the most confident; the order among kept hands is left as detected.
                     let mut order: Vec<usize> = (0..hands.len()).collect();
-                    order.sort_by(|&a, &b| {
-                        hands[b].score.total_cmp(&hands[a].score).then(a.cmp(&b))
-                    });
-                    let keep: std::collections::BTreeSet<usize> = order
-                        .into_iter()
-                        .take(self.place.max_hands_per_frame)
-                        .collect();
+                    order.sort_by(|&a, &b| hands[b].score.total_cmp(&hands[a].score).then(a.cmp(&b)));
+                    let keep: std::collections::BTreeSet<usize> = order.into_iter().take(self.place.max_hands_per_frame).collect();
                     let n = hands.len() - keep.len();
-                    hands = hands
-                        .into_iter()
-                        .enumerate()
-                        .filter(|(i, _)| keep.contains(i))
-                        .map(|(_, h)| h)
-                        .collect();
+                    hands = hands.into_iter().enumerate().filter(|(i, _)| keep.contains(i)).map(|(_, h)| h).collect();
                     for _ in 0..n {
                         self.drop("max_hands");
                     }
                 }
-                FrameRow {
-                    frame_index: f.frame_index,
-                    timestamp: f.timestamp,
-                    hands,
-                }
+                FrameRow { frame_index: f.frame_index, timestamp: f.timestamp, hands }
             })
             .collect();
         ClipRow {
@@ -197,8 +145,7 @@ impl<'a> Assembler<'a> {
             clip_end: c.window_end,
             caption: c.sentences.join(" "),
             sentences: c.sentences.clone(),
-            k: c.intrinsics
-                .map(|k| [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32]),
+            k: c.intrinsics.map(|k| [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32]),
             vid_w: ann.width as i32,
             vid_h: ann.height as i32,
             intrinsics_source: source,

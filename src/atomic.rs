@@ -8,10 +8,7 @@ use std::path::{Path, PathBuf};
 
 /// The temporary name used while `path` is being written (same folder, so the rename is atomic).
 pub fn temp_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
 }
 
@@ -30,11 +27,7 @@ impl AtomicFile {
         }
         let temp = temp_path(target);
         let file = File::create(&temp)?;
-        Ok(Self {
-            target: target.to_path_buf(),
-            temp,
-            writer: Some(BufWriter::new(file)),
-        })
+        Ok(Self { target: target.to_path_buf(), temp, writer: Some(BufWriter::new(file)) })
     }
 
     /// Flushes, fsyncs, renames into place and fsyncs the folder.

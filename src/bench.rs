@@ -24,9 +24,7 @@ pub enum BenchError {
     Annotate(#[from] crate::annotate::AnnotateError),
     #[error(transparent)]
     Model(#[from] crate::runtime::ModelError),
-    #[error(
-        "the ffmpeg CLI failed ({0}); install it (apt-get install ffmpeg) to compare against it"
-    )]
+    #[error("the ffmpeg CLI failed ({0}); install it (apt-get install ffmpeg) to compare against it")]
     Ffmpeg(String),
 }
 
@@ -37,14 +35,9 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 fn time_ffmpeg(args: &[String]) -> Result<f64, BenchError> {
     let t = Instant::now();
-    let out = Command::new("ffmpeg")
-        .args(args)
-        .output()
-        .map_err(|e| BenchError::Ffmpeg(e.to_string()))?;
+    let out = Command::new("ffmpeg").args(args).output().map_err(|e| BenchError::Ffmpeg(e.to_string()))?;
     if !out.status.success() {
-        return Err(BenchError::Ffmpeg(
-            String::from_utf8_lossy(&out.stderr).trim().to_owned(),
-        ));
+        return Err(BenchError::Ffmpeg(String::from_utf8_lossy(&out.stderr).trim().to_owned()));
     }
     Ok(t.elapsed().as_secs_f64())
 }
@@ -76,12 +69,7 @@ pub fn decode(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
                 frames = n;
                 let mut secs = 0.0;
                 for s in &segs {
-                    let mut args: Vec<String> = vec![
-                        "-v".into(),
-                        "error".into(),
-                        "-threads".into(),
-                        threads.to_string(),
-                    ];
+                    let mut args: Vec<String> = vec!["-v".into(), "error".into(), "-threads".into(), threads.to_string()];
                     if s.start > 0.0 {
                         args.extend(["-ss".into(), format!("{:.6}", s.start)]);
                     }
@@ -111,19 +99,12 @@ pub fn decode(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
                 vp.entry.uid,
                 size.0,
                 size.1,
-                if scope == TrackScope::Video {
-                    "whole video"
-                } else {
-                    "clip windows"
-                },
+                if scope == TrackScope::Video { "whole video" } else { "clip windows" },
                 o / c
             );
         }
     }
-    println!(
-        "| **all** | | | {ours_total:.3} | {cli_total:.3} | {:.2}x |",
-        ours_total / cli_total.max(1e-9)
-    );
+    println!("| **all** | | | {ours_total:.3} | {cli_total:.3} | {:.2}x |", ours_total / cli_total.max(1e-9));
     Ok(())
 }
 
@@ -134,14 +115,9 @@ pub fn infer(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
     let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
     let pool = DetectorPool::new(files, &cfg.config.detect)?;
     let Some(mut rec) = crate::build::load_reconstructor(cfg)? else {
-        return Err(BenchError::Ffmpeg(
-            "bench infer needs a config with [reconstruct] model (HaMeR mode)".into(),
-        ));
+        return Err(BenchError::Ffmpeg("bench infer needs a config with [reconstruct] model (HaMeR mode)".into()));
     };
-    let settings = AnnotateSettings {
-        crops: true,
-        ..crate::build::annotate_settings(cfg)
-    };
+    let settings = AnnotateSettings { crops: true, ..crate::build::annotate_settings(cfg) };
     let mut crops: Vec<(Vec<f32>, bool)> = Vec::new();
     for vp in &plan.videos {
         let a = pool.with(|det| annotate_video(vp, &settings, det, &mut |_| {}))??;
@@ -151,9 +127,7 @@ pub fn infer(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
         println!("no hand crops in this config's videos");
         return Ok(());
     }
-    let jobs: Vec<(&[f32], bool)> = (0..repeat.max(1))
-        .flat_map(|_| crops.iter().map(|(c, r)| (c.as_slice(), *r)))
-        .collect();
+    let jobs: Vec<(&[f32], bool)> = (0..repeat.max(1)).flat_map(|_| crops.iter().map(|(c, r)| (c.as_slice(), *r))).collect();
     let b = rec.batch_size();
     // Pack the batches once for the ONNX Runtime-only side.
     let plane = 3 * crate::reconstruct::crop::PATCH * crate::reconstruct::crop::PATCH;
@@ -180,13 +154,7 @@ pub fn infer(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
     let n = out.len() as f64;
     println!("| crops | batch | ONNX Runtime alone crops/s | reconstruct stage crops/s | stage / ORT time |");
     println!("|---|---|---|---|---|");
-    println!(
-        "| {} | {b} | {:.1} | {:.1} | {:.3} |",
-        out.len(),
-        n / ort_s,
-        n / stage_s,
-        stage_s / ort_s
-    );
+    println!("| {} | {b} | {:.1} | {:.1} | {:.3} |", out.len(), n / ort_s, n / stage_s, stage_s / ort_s);
     Ok(())
 }
 
@@ -194,24 +162,11 @@ pub fn detect(cfg: &LoadedConfig, scopes: &[TrackScope]) -> Result<(), BenchErro
     let (_, plan) = plan_build(cfg)?;
     let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
     let pool = DetectorPool::new(files, &cfg.config.detect)?;
-    let sampled: u64 = plan
-        .videos
-        .iter()
-        .map(|v| {
-            v.clips
-                .iter()
-                .map(|c| c.timestamps.len() as u64)
-                .sum::<u64>()
-        })
-        .sum();
+    let sampled: u64 = plan.videos.iter().map(|v| v.clips.iter().map(|c| c.timestamps.len() as u64).sum::<u64>()).sum();
     println!("| scope | frames tracked | palm runs | landmark runs | detect s | ms / tracked frame | ms / annotated frame | annotated frames with a hand |");
     println!("|---|---|---|---|---|---|---|---|");
     for &scope in scopes {
-        let settings = AnnotateSettings {
-            scope,
-            crops: false,
-            ..crate::build::annotate_settings(cfg)
-        };
+        let settings = AnnotateSettings { scope, crops: false, ..crate::build::annotate_settings(cfg) };
         let (mut secs, mut tracked, mut palm, mut lm, mut with_hand) = (0.0, 0, 0, 0, 0u64);
         for vp in &plan.videos {
             let a = pool.with(|det| annotate_video(vp, &settings, det, &mut |_| {}))??;

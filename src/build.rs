@@ -6,9 +6,7 @@
 //! Output is a function of the inputs alone: videos are annotated independently, results are gathered
 //! in plan order and rows sorted by uid, so the shards are byte-identical whatever the thread count.
 
-use crate::annotate::{
-    annotate_video, AnnotateError, AnnotateSettings, ClipResult, VideoAnnotation,
-};
+use crate::annotate::{annotate_video, AnnotateError, AnnotateSettings, ClipResult, VideoAnnotation};
 use crate::assemble::Assembler;
 use crate::config::ReconstructMode;
 use crate::config::{ConfigError, LoadedConfig};
@@ -85,11 +83,8 @@ pub fn read_inputs(cfg: &LoadedConfig) -> Result<ReadInputs, InputError> {
     let (videos, mut problems) = match (&i.manifest, &i.videos_dir) {
         (Some(m), _) => {
             let m = cfg.resolve(m);
-            let root = i
-                .data_root
-                .as_ref()
-                .map(|r| cfg.resolve(r))
-                .unwrap_or_else(|| m.parent().map(Path::to_path_buf).unwrap_or_default());
+            let root =
+                i.data_root.as_ref().map(|r| cfg.resolve(r)).unwrap_or_else(|| m.parent().map(Path::to_path_buf).unwrap_or_default());
             manifest::read_manifest(&m, &root)?
         }
         (None, Some(d)) => manifest::read_videos_dir(&cfg.resolve(d))?,
@@ -105,18 +100,8 @@ pub fn read_inputs(cfg: &LoadedConfig) -> Result<ReadInputs, InputError> {
         }
         None => IntrinsicsIndex::default(),
     };
-    let test_list = i
-        .test_list
-        .as_ref()
-        .map(|t| inputs::read_test_list(&cfg.resolve(t)))
-        .transpose()?;
-    Ok(ReadInputs {
-        videos,
-        captions,
-        intrinsics,
-        test_list,
-        problems,
-    })
+    let test_list = i.test_list.as_ref().map(|t| inputs::read_test_list(&cfg.resolve(t))).transpose()?;
+    Ok(ReadInputs { videos, captions, intrinsics, test_list, problems })
 }
 
 /// Reads the inputs and plans (no decoding).
@@ -124,50 +109,28 @@ pub fn plan_build(cfg: &LoadedConfig) -> Result<(ReadInputs, plan::Plan), BuildE
     let inp = read_inputs(cfg)?;
     let p = plan::plan(
         &cfg.config.plan,
-        &PlanInputs {
-            videos: &inp.videos,
-            captions: &inp.captions,
-            intrinsics: &inp.intrinsics,
-            test_list: inp.test_list.as_ref(),
-        },
+        &PlanInputs { videos: &inp.videos, captions: &inp.captions, intrinsics: &inp.intrinsics, test_list: inp.test_list.as_ref() },
     );
     Ok((inp, p))
 }
 
-pub fn provenance(
-    cfg: &LoadedConfig,
-    models: &ModelFiles,
-    rec: Option<&Reconstructor>,
-) -> Provenance {
+pub fn provenance(cfg: &LoadedConfig, models: &ModelFiles, rec: Option<&Reconstructor>) -> Provenance {
     let mut p = Provenance {
         code_version: crate::CODE_VERSION.to_owned(),
         mode: cfg.config.reconstruct.effective_mode().name().into(),
         detector: format!("MediaPipe Hands (ONNX, {})", models.origin),
         models: BTreeMap::from([
-            (
-                crate::detect::PALM_MODEL_FILE.to_owned(),
-                models.palm_sha256.clone(),
-            ),
-            (
-                crate::detect::LANDMARK_MODEL_FILE.to_owned(),
-                models.landmark_sha256.clone(),
-            ),
+            (crate::detect::PALM_MODEL_FILE.to_owned(), models.palm_sha256.clone()),
+            (crate::detect::LANDMARK_MODEL_FILE.to_owned(), models.landmark_sha256.clone()),
         ]),
         track_scope: cfg.config.detect.scope.name().into(),
         config_sha256: crate::detect::sha256_hex(cfg.text.as_bytes()),
         config: cfg.text.clone(),
     };
     if let Some(r) = rec {
-        let name = cfg
-            .config
-            .reconstruct
-            .model
-            .as_ref()
-            .and_then(|m| m.file_name())
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        p.models
-            .insert(format!("hamer: {name}"), r.model_sha256.clone());
+        let name =
+            cfg.config.reconstruct.model.as_ref().and_then(|m| m.file_name()).map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        p.models.insert(format!("hamer: {name}"), r.model_sha256.clone());
         if let Some(m) = r.mano_sha256() {
             p.models.insert("mano".into(), m.to_owned());
         }
@@ -187,12 +150,7 @@ impl DetectorPool {
     /// Loads the models once up front, so a broken model is refused before any work.
     pub fn new(files: ModelFiles, cfg: &crate::config::DetectConfig) -> Result<Self, ModelError> {
         let first = HandDetector::new(&files, cfg)?;
-        Ok(Self {
-            files,
-            cfg: cfg.clone(),
-            free: Mutex::new(vec![first]),
-            counts: Mutex::new(DetectCounts::default()),
-        })
+        Ok(Self { files, cfg: cfg.clone(), free: Mutex::new(vec![first]), counts: Mutex::new(DetectCounts::default()) })
     }
 
     pub fn with<T>(&self, f: impl FnOnce(&mut HandDetector) -> T) -> Result<T, ModelError> {
@@ -222,16 +180,11 @@ fn progress_bar(len: u64, enabled: bool, what: &str) -> indicatif::ProgressBar {
     if !enabled {
         return indicatif::ProgressBar::hidden();
     }
-    let pb = indicatif::ProgressBar::with_draw_target(
-        Some(len),
-        indicatif::ProgressDrawTarget::stderr(),
-    );
+    let pb = indicatif::ProgressBar::with_draw_target(Some(len), indicatif::ProgressDrawTarget::stderr());
     pb.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{prefix:>9} [{bar:30}] {pos}/{len} {msg} ({elapsed})",
-        )
-        .expect("static template")
-        .progress_chars("=> "),
+        indicatif::ProgressStyle::with_template("{prefix:>9} [{bar:30}] {pos}/{len} {msg} ({elapsed})")
+            .expect("static template")
+            .progress_chars("=> "),
     );
     pb.set_prefix(what.to_owned());
     pb
@@ -248,10 +201,7 @@ pub fn annotate_all(
     let out = videos
         .par_iter()
         .map(|vp| {
-            let r = pool
-                .with(|det| annotate_video(vp, &settings, det, &mut |_| {}))
-                .map_err(AnnotateError::from)
-                .and_then(|r| r);
+            let r = pool.with(|det| annotate_video(vp, &settings, det, &mut |_| {})).map_err(AnnotateError::from).and_then(|r| r);
             pb.inc(1);
             pb.set_message(vp.entry.uid.clone());
             r
@@ -282,10 +232,7 @@ pub fn load_reconstructor(cfg: &LoadedConfig) -> Result<Option<Reconstructor>, M
 
 /// Runs every crop of a chunk of annotated videos through the reconstructor, in shared batches, and
 /// files the results by `(frame_index, hand)` on their video.
-pub fn reconstruct_chunk(
-    rec: &mut Reconstructor,
-    anns: &mut [Result<VideoAnnotation, AnnotateError>],
-) -> Result<(), ModelError> {
+pub fn reconstruct_chunk(rec: &mut Reconstructor, anns: &mut [Result<VideoAnnotation, AnnotateError>]) -> Result<(), ModelError> {
     let mut jobs: Vec<(&[f32], bool)> = Vec::new();
     for a in anns.iter().flatten() {
         jobs.extend(a.crops.iter().map(|c| (c.3.as_slice(), c.2)));
@@ -307,19 +254,13 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
     let workers = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
-        .map_err(|e| BuildError::Threads {
-            threads,
-            message: e.to_string(),
-        })?;
+        .map_err(|e| BuildError::Threads { threads, message: e.to_string() })?;
     let mut stages: Vec<(&'static str, StageCounters)> = Vec::new();
 
     let t = Instant::now();
     let inp = read_inputs(cfg)?;
     let mut problems = inp.problems.clone();
-    let mut s_in = StageCounters {
-        kept: inp.captions.len() as u64,
-        ..Default::default()
-    };
+    let mut s_in = StageCounters { kept: inp.captions.len() as u64, ..Default::default() };
     for p in &inp.problems {
         s_in.drop(p.reason, p.clips);
     }
@@ -329,12 +270,7 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
     let plan = workers.install(|| {
         plan::plan(
             &cfg.config.plan,
-            &PlanInputs {
-                videos: &inp.videos,
-                captions: &inp.captions,
-                intrinsics: &inp.intrinsics,
-                test_list: inp.test_list.as_ref(),
-            },
+            &PlanInputs { videos: &inp.videos, captions: &inp.captions, intrinsics: &inp.intrinsics, test_list: inp.test_list.as_ref() },
         )
     });
     problems.extend(plan.problems.iter().cloned());
@@ -390,13 +326,20 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
                     ClipResult::Frames(frames) => {
                         s_dec.kept += 1;
                         s_det.kept += 1;
-                        rows.entry(c.split)
-                            .or_default()
-                            .push(assembler.clip_row(c, &ann, frames));
+                        rows.entry(c.split).or_default().push(assembler.clip_row(c, &ann, frames));
                     }
                     ClipResult::Missing { planned, found } => {
                         s_dec.drop(Reason::FramesMissing, 1);
-                        problems.push(Problem { stage: "decode", reason: Reason::FramesMissing, subject: format!("clip {}", c.uid), message: format!("video {} has frames for {found} of the {planned} planned timestamps (it ends early or is truncated)", vp.entry.uid), clips: 1 });
+                        problems.push(Problem {
+                            stage: "decode",
+                            reason: Reason::FramesMissing,
+                            subject: format!("clip {}", c.uid),
+                            message: format!(
+                                "video {} has frames for {found} of the {planned} planned timestamps (it ends early or is truncated)",
+                                vp.entry.uid
+                            ),
+                            clips: 1,
+                        });
                     }
                 }
             }
@@ -404,19 +347,13 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
     }
     pb.finish_and_clear();
     counts.hands_dropped = assembler.hands_dropped.clone();
-    counts.mean_reprojection_error_px = assembler
-        .mean_reprojection_error()
-        .map(|e| (e * 1000.0).round() / 1000.0);
+    counts.mean_reprojection_error_px = assembler.mean_reprojection_error().map(|e| (e * 1000.0).round() / 1000.0);
     stages.push(("decode", s_dec));
     stages.push(("detect", s_det));
     if rec.is_some() {
         stages.push(("reconstruct", s_rec));
     }
-    let place_stage = StageCounters {
-        kept: assembler.hands_placed,
-        seconds: 0.0,
-        ..Default::default()
-    };
+    let place_stage = StageCounters { kept: assembler.hands_placed, seconds: 0.0, ..Default::default() };
     if mode != ReconstructMode::Off {
         stages.push(("place", place_stage));
     }
@@ -424,31 +361,20 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
     // write: shards per split, then the card last.
     let t = Instant::now();
     let out_dir = &opts.output;
-    std::fs::create_dir_all(out_dir).map_err(|source| WriteError::Io {
-        path: out_dir.clone(),
-        source,
-    })?;
+    std::fs::create_dir_all(out_dir).map_err(|source| WriteError::Io { path: out_dir.clone(), source })?;
     let card_path = out_dir.join("README.md");
     if card_path.exists() {
         // The card marks a complete dataset: take it away while the shards change.
-        std::fs::remove_file(&card_path).map_err(|source| WriteError::Io {
-            path: card_path.clone(),
-            source,
-        })?;
+        std::fs::remove_file(&card_path).map_err(|source| WriteError::Io { path: card_path.clone(), source })?;
     }
     let prov = provenance(cfg, &files, rec.as_ref());
-    let meta = vec![KeyValue::new(
-        "egohafl".to_owned(),
-        serde_json::to_string(&prov).expect("provenance serialises"),
-    )];
+    let meta = vec![KeyValue::new("egohafl".to_owned(), serde_json::to_string(&prov).expect("provenance serialises"))];
     let mut shards = Vec::new();
     let mut s_write = StageCounters::default();
     for split in Split::ALL {
         let mut split_rows = rows.remove(&split).unwrap_or_default();
         split_rows.sort_by(|a, b| a.uid.cmp(&b.uid));
-        counts
-            .clips
-            .insert(split.name().to_owned(), split_rows.len() as u64);
+        counts.clips.insert(split.name().to_owned(), split_rows.len() as u64);
         for r in &split_rows {
             for f in &r.frames {
                 counts.frames += 1;
@@ -473,27 +399,13 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
         shards.push((split.name().to_owned(), info));
     }
     for p in &problems {
-        *counts
-            .dropped
-            .entry(p.reason.as_str().to_owned())
-            .or_default() += p.clips;
+        *counts.dropped.entry(p.reason.as_str().to_owned()).or_default() += p.clips;
     }
     counts.dropped.retain(|_, n| *n > 0);
-    let text = card::render(
-        &CardInput {
-            name: &cfg.config.output.name,
-            splits: &shards,
-            counts: &counts,
-            provenance: &prov,
-        },
-        &schema(),
-    );
+    let text = card::render(&CardInput { name: &cfg.config.output.name, splits: &shards, counts: &counts, provenance: &prov }, &schema());
     write_failures(out_dir, &problems)?;
     write_sources(out_dir, &plan.videos)?;
-    crate::atomic::write_file(&card_path, text.as_bytes()).map_err(|source| WriteError::Io {
-        path: card_path.clone(),
-        source,
-    })?;
+    crate::atomic::write_file(&card_path, text.as_bytes()).map_err(|source| WriteError::Io { path: card_path.clone(), source })?;
     s_write.seconds = t.elapsed().as_secs_f64();
     stages.push(("write", s_write));
     Ok(BuildOutcome {
@@ -512,16 +424,10 @@ fn write_sources(out_dir: &Path, videos: &[VideoPlan]) -> Result<(), WriteError>
     let path = out_dir.join("sources.json");
     let map: BTreeMap<&str, PathBuf> = videos
         .iter()
-        .map(|v| {
-            (
-                v.entry.uid.as_str(),
-                std::fs::canonicalize(&v.entry.path).unwrap_or_else(|_| v.entry.path.clone()),
-            )
-        })
+        .map(|v| (v.entry.uid.as_str(), std::fs::canonicalize(&v.entry.path).unwrap_or_else(|_| v.entry.path.clone())))
         .collect();
     let text = serde_json::to_string_pretty(&map).expect("paths serialise");
-    crate::atomic::write_file(&path, text.as_bytes())
-        .map_err(|source| WriteError::Io { path, source })
+    crate::atomic::write_file(&path, text.as_bytes()).map_err(|source| WriteError::Io { path, source })
 }
 
 /// `failures.jsonl`: one JSON object a line per problem (stage, reason, subject, message, clips).

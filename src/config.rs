@@ -30,15 +30,9 @@ pub const DEFAULT_MAX_DEPTH_M: f64 = 2.5;
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     #[error("cannot read config {path}: {source}")]
-    Read {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Read { path: PathBuf, source: std::io::Error },
     #[error("config {path} is not valid: {source}")]
-    Parse {
-        path: PathBuf,
-        source: Box<toml::de::Error>,
-    },
+    Parse { path: PathBuf, source: Box<toml::de::Error> },
     #[error("config {path}: {message}")]
     Invalid { path: PathBuf, message: String },
 }
@@ -92,11 +86,7 @@ pub struct PlanConfig {
 
 impl Default for PlanConfig {
     fn default() -> Self {
-        Self {
-            clip_seconds: DEFAULT_CLIP_SECONDS,
-            frames_per_clip: DEFAULT_FRAMES_PER_CLIP,
-            test_fraction: DEFAULT_TEST_FRACTION,
-        }
+        Self { clip_seconds: DEFAULT_CLIP_SECONDS, frames_per_clip: DEFAULT_FRAMES_PER_CLIP, test_fraction: DEFAULT_TEST_FRACTION }
     }
 }
 
@@ -111,10 +101,7 @@ pub struct DecodeConfig {
 
 impl Default for DecodeConfig {
     fn default() -> Self {
-        Self {
-            short_side: DEFAULT_SHORT_SIDE,
-            decoder_threads: DEFAULT_DECODER_THREADS,
-        }
+        Self { short_side: DEFAULT_SHORT_SIDE, decoder_threads: DEFAULT_DECODER_THREADS }
     }
 }
 
@@ -229,11 +216,7 @@ impl Default for ReconstructConfig {
 
 impl ReconstructConfig {
     pub fn effective_mode(&self) -> ReconstructMode {
-        self.mode.unwrap_or(if self.model.is_some() {
-            ReconstructMode::Hamer
-        } else {
-            ReconstructMode::WorldLandmarks
-        })
+        self.mode.unwrap_or(if self.model.is_some() { ReconstructMode::Hamer } else { ReconstructMode::WorldLandmarks })
     }
 }
 
@@ -251,12 +234,7 @@ pub struct PlaceConfig {
 
 impl Default for PlaceConfig {
     fn default() -> Self {
-        Self {
-            refine: true,
-            min_depth: DEFAULT_MIN_DEPTH_M,
-            max_depth: DEFAULT_MAX_DEPTH_M,
-            max_hands_per_frame: DEFAULT_MAX_HANDS,
-        }
+        Self { refine: true, min_depth: DEFAULT_MIN_DEPTH_M, max_depth: DEFAULT_MAX_DEPTH_M, max_hands_per_frame: DEFAULT_MAX_HANDS }
     }
 }
 
@@ -295,10 +273,7 @@ pub struct OutputConfig {
 
 impl Default for OutputConfig {
     fn default() -> Self {
-        Self {
-            dir: PathBuf::from(DEFAULT_OUTPUT_DIR),
-            name: "EgoHaFL".into(),
-        }
+        Self { dir: PathBuf::from(DEFAULT_OUTPUT_DIR), name: "EgoHaFL".into() }
     }
 }
 
@@ -314,21 +289,11 @@ pub struct LoadedConfig {
 
 impl LoadedConfig {
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let config: BuildConfig = toml::from_str(&text).map_err(|source| ConfigError::Parse {
-            path: path.to_path_buf(),
-            source: Box::new(source),
-        })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
+        let config: BuildConfig =
+            toml::from_str(&text).map_err(|source| ConfigError::Parse { path: path.to_path_buf(), source: Box::new(source) })?;
         let base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
-        let loaded = Self {
-            config,
-            path: path.to_path_buf(),
-            base_dir,
-            text,
-        };
+        let loaded = Self { config, path: path.to_path_buf(), base_dir, text };
         loaded.validate()?;
         Ok(loaded)
     }
@@ -343,18 +308,13 @@ impl LoadedConfig {
     }
 
     fn invalid(&self, message: impl Into<String>) -> ConfigError {
-        ConfigError::Invalid {
-            path: self.path.clone(),
-            message: message.into(),
-        }
+        ConfigError::Invalid { path: self.path.clone(), message: message.into() }
     }
 
     fn validate(&self) -> Result<(), ConfigError> {
         let c = &self.config;
         if c.inputs.manifest.is_none() && c.inputs.videos_dir.is_none() {
-            return Err(
-                self.invalid("[inputs] needs `manifest` (Ego4D manifest.csv) or `videos_dir`")
-            );
+            return Err(self.invalid("[inputs] needs `manifest` (Ego4D manifest.csv) or `videos_dir`"));
         }
         if !(c.plan.clip_seconds > 0.0 && c.plan.clip_seconds.is_finite()) {
             return Err(self.invalid("[plan] clip_seconds must be a positive number of seconds"));
@@ -373,14 +333,10 @@ impl LoadedConfig {
         }
         let r = &c.reconstruct;
         if r.effective_mode() == ReconstructMode::Hamer && r.model.is_none() {
-            return Err(self.invalid(
-                "[reconstruct] mode = \"hamer\" needs `model`, the path of a HaMeR ONNX export",
-            ));
+            return Err(self.invalid("[reconstruct] mode = \"hamer\" needs `model`, the path of a HaMeR ONNX export"));
         }
         if r.batch_size == 0 || r.chunk_videos == 0 {
-            return Err(
-                self.invalid("[reconstruct] batch_size and chunk_videos must be at least 1")
-            );
+            return Err(self.invalid("[reconstruct] batch_size and chunk_videos must be at least 1"));
         }
         if !(c.place.min_depth < c.place.max_depth) {
             return Err(self.invalid("[place] min_depth must be below max_depth"));
@@ -421,8 +377,7 @@ mod tests {
 
     #[test]
     fn unknown_keys_are_rejected() {
-        let e = load_str("[inputs]\nvideos_dir = 'v'\ncaptions = 'c.csv'\n[plan]\nclip_secs = 2\n")
-            .unwrap_err();
+        let e = load_str("[inputs]\nvideos_dir = 'v'\ncaptions = 'c.csv'\n[plan]\nclip_secs = 2\n").unwrap_err();
         assert!(e.to_string().contains("clip_secs"), "{e}");
     }
 

@@ -20,32 +20,17 @@ pub const SWS_FLAGS: Flags = Flags::BILINEAR;
 #[derive(Debug, thiserror::Error)]
 pub enum DecodeError {
     #[error("cannot open video {path}: {source} (is it a complete video file?)")]
-    Open {
-        path: PathBuf,
-        source: ffmpeg::Error,
-    },
+    Open { path: PathBuf, source: ffmpeg::Error },
     #[error("video {path} has no video stream")]
     NoVideoStream { path: PathBuf },
     #[error("video {path}: {message}")]
     Invalid { path: PathBuf, message: String },
     #[error("cannot set up the decoder for {path}: {source}")]
-    Codec {
-        path: PathBuf,
-        source: ffmpeg::Error,
-    },
-    #[error(
-        "reading {path} failed at {at:.3} s: {source} (the file may be truncated or unreadable)"
-    )]
-    Read {
-        path: PathBuf,
-        at: f64,
-        source: ffmpeg::Error,
-    },
+    Codec { path: PathBuf, source: ffmpeg::Error },
+    #[error("reading {path} failed at {at:.3} s: {source} (the file may be truncated or unreadable)")]
+    Read { path: PathBuf, at: f64, source: ffmpeg::Error },
     #[error("cannot scale frames of {path}: {source}")]
-    Scale {
-        path: PathBuf,
-        source: ffmpeg::Error,
-    },
+    Scale { path: PathBuf, source: ffmpeg::Error },
 }
 
 /// What the container says about its video stream.
@@ -66,16 +51,8 @@ pub fn annotation_size(width: u32, height: u32, short_side: u32) -> (u32, u32) {
         return (width, height);
     }
     let s = short_side as f64 / short as f64;
-    let w = if width == short {
-        short_side
-    } else {
-        (width as f64 * s).round() as u32
-    };
-    let h = if height == short {
-        short_side
-    } else {
-        (height as f64 * s).round() as u32
-    };
+    let w = if width == short { short_side } else { (width as f64 * s).round() as u32 };
+    let h = if height == short { short_side } else { (height as f64 * s).round() as u32 };
     (w.max(1), h.max(1))
 }
 
@@ -90,19 +67,10 @@ pub fn init() {
 
 fn open_input(path: &Path) -> Result<(ffmpeg::format::context::Input, usize), DecodeError> {
     init();
-    if std::fs::metadata(path)
-        .map(|m| m.len() == 0)
-        .unwrap_or(false)
-    {
-        return Err(DecodeError::Invalid {
-            path: path.into(),
-            message: "the file is empty (0 bytes)".into(),
-        });
+    if std::fs::metadata(path).map(|m| m.len() == 0).unwrap_or(false) {
+        return Err(DecodeError::Invalid { path: path.into(), message: "the file is empty (0 bytes)".into() });
     }
-    let ictx = ffmpeg::format::input(&path).map_err(|source| DecodeError::Open {
-        path: path.into(),
-        source,
-    })?;
+    let ictx = ffmpeg::format::input(&path).map_err(|source| DecodeError::Open { path: path.into(), source })?;
     let idx = ictx
         .streams()
         .best(ffmpeg::media::Type::Video)
@@ -112,47 +80,29 @@ fn open_input(path: &Path) -> Result<(ffmpeg::format::context::Input, usize), De
 }
 
 fn rate(r: ffmpeg::Rational) -> Option<f64> {
-    (r.numerator() > 0 && r.denominator() > 0)
-        .then(|| r.numerator() as f64 / r.denominator() as f64)
+    (r.numerator() > 0 && r.denominator() > 0).then(|| r.numerator() as f64 / r.denominator() as f64)
 }
 
 pub fn probe(path: &Path) -> Result<VideoInfo, DecodeError> {
     let (ictx, idx) = open_input(path)?;
     let st = ictx.stream(idx).expect("stream index from best()");
     let par = st.parameters();
-    let ctx = ffmpeg::codec::context::Context::from_parameters(par).map_err(|source| {
-        DecodeError::Codec {
-            path: path.into(),
-            source,
-        }
-    })?;
+    let ctx = ffmpeg::codec::context::Context::from_parameters(par).map_err(|source| DecodeError::Codec { path: path.into(), source })?;
     let codec = ctx.id();
-    let dec = ctx.decoder().video().map_err(|source| DecodeError::Codec {
-        path: path.into(),
-        source,
-    })?;
+    let dec = ctx.decoder().video().map_err(|source| DecodeError::Codec { path: path.into(), source })?;
     let (width, height) = (dec.width(), dec.height());
     if width == 0 || height == 0 {
-        return Err(DecodeError::Invalid {
-            path: path.into(),
-            message: "the video stream has no frame size".into(),
-        });
+        return Err(DecodeError::Invalid { path: path.into(), message: "the video stream has no frame size".into() });
     }
     let fps = rate(st.avg_frame_rate())
         .or_else(|| rate(st.rate()))
-        .ok_or_else(|| DecodeError::Invalid {
-            path: path.into(),
-            message: "the video stream has no frame rate".into(),
-        })?;
+        .ok_or_else(|| DecodeError::Invalid { path: path.into(), message: "the video stream has no frame rate".into() })?;
     let tb = st.time_base();
-    let stream_dur = (st.duration() > 0)
-        .then(|| st.duration() as f64 * tb.numerator() as f64 / tb.denominator() as f64);
-    let fmt_dur =
-        (ictx.duration() > 0).then(|| ictx.duration() as f64 / ffmpeg::ffi::AV_TIME_BASE as f64);
-    let duration = stream_dur.or(fmt_dur).ok_or_else(|| DecodeError::Invalid {
-        path: path.into(),
-        message: "the container has no duration".into(),
-    })?;
+    let stream_dur = (st.duration() > 0).then(|| st.duration() as f64 * tb.numerator() as f64 / tb.denominator() as f64);
+    let fmt_dur = (ictx.duration() > 0).then(|| ictx.duration() as f64 / ffmpeg::ffi::AV_TIME_BASE as f64);
+    let duration = stream_dur
+        .or(fmt_dur)
+        .ok_or_else(|| DecodeError::Invalid { path: path.into(), message: "the container has no duration".into() })?;
     Ok(VideoInfo {
         width,
         height,
@@ -203,20 +153,10 @@ impl Decoder {
         let st = ictx.stream(stream).expect("stream index from best()");
         let tb = st.time_base();
         let time_base = tb.numerator() as f64 / tb.denominator() as f64;
-        let start_pts = if st.start_time() == ffmpeg::ffi::AV_NOPTS_VALUE {
-            0
-        } else {
-            st.start_time()
-        };
-        let fps = rate(st.avg_frame_rate())
-            .or_else(|| rate(st.rate()))
-            .unwrap_or(30.0);
-        let mut ctx = ffmpeg::codec::context::Context::from_parameters(st.parameters()).map_err(
-            |source| DecodeError::Codec {
-                path: path.into(),
-                source,
-            },
-        )?;
+        let start_pts = if st.start_time() == ffmpeg::ffi::AV_NOPTS_VALUE { 0 } else { st.start_time() };
+        let fps = rate(st.avg_frame_rate()).or_else(|| rate(st.rate())).unwrap_or(30.0);
+        let mut ctx = ffmpeg::codec::context::Context::from_parameters(st.parameters())
+            .map_err(|source| DecodeError::Codec { path: path.into(), source })?;
         if threads > 1 {
             ctx.set_threading(ffmpeg::codec::threading::Config {
                 kind: ffmpeg::codec::threading::Type::Frame,
@@ -224,10 +164,7 @@ impl Decoder {
                 ..Default::default()
             });
         }
-        let decoder = ctx.decoder().video().map_err(|source| DecodeError::Codec {
-            path: path.into(),
-            source,
-        })?;
+        let decoder = ctx.decoder().video().map_err(|source| DecodeError::Codec { path: path.into(), source })?;
         let out = annotation_size(decoder.width(), decoder.height(), short_side);
         Ok(Self {
             path: path.into(),
@@ -257,13 +194,7 @@ impl Decoder {
     /// Seeks so that the next frames handed out start at or before `time` (the keyframe before it).
     pub fn seek(&mut self, time: f64) -> Result<(), DecodeError> {
         let ts = (time.max(0.0) * ffmpeg::ffi::AV_TIME_BASE as f64) as i64;
-        self.ictx
-            .seek(ts, ..ts)
-            .map_err(|source| DecodeError::Read {
-                path: self.path.clone(),
-                at: time,
-                source,
-            })?;
+        self.ictx.seek(ts, ..ts).map_err(|source| DecodeError::Read { path: self.path.clone(), at: time, source })?;
         self.decoder.flush();
         self.position = f64::NEG_INFINITY;
         Ok(())
@@ -286,13 +217,7 @@ impl Decoder {
                             self.corrupt_packets += 1;
                             continue;
                         }
-                        Err(source) => {
-                            return Err(DecodeError::Read {
-                                path: self.path.clone(),
-                                at: self.position.max(0.0),
-                                source,
-                            })
-                        }
+                        Err(source) => return Err(DecodeError::Read { path: self.path.clone(), at: self.position.max(0.0), source }),
                     }
                 }
                 Err(ffmpeg::Error::Eof) => {
@@ -304,13 +229,7 @@ impl Decoder {
                     self.corrupt_packets += 1;
                     continue;
                 }
-                Err(source) => {
-                    return Err(DecodeError::Read {
-                        path: self.path.clone(),
-                        at: self.position.max(0.0),
-                        source,
-                    })
-                }
+                Err(source) => return Err(DecodeError::Read { path: self.path.clone(), at: self.position.max(0.0), source }),
             }
             if self.drain(&mut raw, f)? == Flow::Stop {
                 return Ok(());
@@ -318,42 +237,26 @@ impl Decoder {
         }
     }
 
-    fn drain(
-        &mut self,
-        raw: &mut ffmpeg::frame::Video,
-        f: &mut dyn FnMut(&Frame) -> Flow,
-    ) -> Result<Flow, DecodeError> {
+    fn drain(&mut self, raw: &mut ffmpeg::frame::Video, f: &mut dyn FnMut(&Frame) -> Flow) -> Result<Flow, DecodeError> {
         loop {
             match self.decoder.receive_frame(raw) {
                 Ok(()) => {
                     self.decoded_frames += 1;
                     let pts = raw.timestamp().or(raw.pts()).unwrap_or(0);
                     let time = (pts - self.start_pts) as f64 * self.time_base;
-                    let frame = Frame {
-                        index: (time * self.fps).round() as i64,
-                        time,
-                        image: self.to_rgb(raw)?,
-                    };
+                    let frame = Frame { index: (time * self.fps).round() as i64, time, image: self.to_rgb(raw)? };
                     self.position = time;
                     if f(&frame) == Flow::Stop {
                         return Ok(Flow::Stop);
                     }
                 }
                 Err(ffmpeg::Error::Eof) => return Ok(Flow::Stop),
-                Err(ffmpeg::Error::Other { errno }) if errno == ffmpeg::util::error::EAGAIN => {
-                    return Ok(Flow::Continue)
-                }
+                Err(ffmpeg::Error::Other { errno }) if errno == ffmpeg::util::error::EAGAIN => return Ok(Flow::Continue),
                 Err(ffmpeg::Error::InvalidData) => {
                     self.corrupt_packets += 1;
                     return Ok(Flow::Continue);
                 }
-                Err(source) => {
-                    return Err(DecodeError::Read {
-                        path: self.path.clone(),
-                        at: self.position.max(0.0),
-                        source,
-                    })
-                }
+                Err(source) => return Err(DecodeError::Read { path: self.path.clone(), at: self.position.max(0.0), source }),
             }
         }
     }
@@ -362,22 +265,13 @@ impl Decoder {
         let key = (raw.format(), raw.width(), raw.height());
         if self.scaler.as_ref().map(|s| (s.0, s.1, s.2)) != Some(key) {
             let (w, h) = self.out;
-            let s = Scaler::get(key.0, key.1, key.2, Pixel::RGB24, w, h, SWS_FLAGS).map_err(
-                |source| DecodeError::Scale {
-                    path: self.path.clone(),
-                    source,
-                },
-            )?;
+            let s = Scaler::get(key.0, key.1, key.2, Pixel::RGB24, w, h, SWS_FLAGS)
+                .map_err(|source| DecodeError::Scale { path: self.path.clone(), source })?;
             self.scaler = Some((key.0, key.1, key.2, s));
         }
         let scaler = &mut self.scaler.as_mut().expect("scaler set above").3;
         let mut rgb = ffmpeg::frame::Video::empty();
-        scaler
-            .run(raw, &mut rgb)
-            .map_err(|source| DecodeError::Scale {
-                path: self.path.clone(),
-                source,
-            })?;
+        scaler.run(raw, &mut rgb).map_err(|source| DecodeError::Scale { path: self.path.clone(), source })?;
         let (w, h) = (rgb.width() as usize, rgb.height() as usize);
         let stride = rgb.stride(0);
         let data = rgb.data(0);
@@ -417,11 +311,7 @@ pub enum Event<'a> {
 
 /// Decodes `segments` in order and picks, for every target, the decoded frame nearest in time.
 /// Returns the ids of targets no frame could serve (the video ended early).
-pub fn sample(
-    dec: &mut Decoder,
-    segments: &[Segment],
-    visit: &mut dyn FnMut(Event),
-) -> Result<Vec<usize>, DecodeError> {
+pub fn sample(dec: &mut Decoder, segments: &[Segment], visit: &mut dyn FnMut(Event)) -> Result<Vec<usize>, DecodeError> {
     let mut unresolved = Vec::new();
     let half_frame = 0.5 / dec.fps();
     for (si, seg) in segments.iter().enumerate() {
@@ -429,9 +319,7 @@ pub fn sample(
             continue;
         }
         if seg.start > 0.0
-            && (dec.position() > seg.start - half_frame
-                || seg.start - dec.position() > 1.0
-                || dec.position() == f64::NEG_INFINITY)
+            && (dec.position() > seg.start - half_frame || seg.start - dec.position() > 1.0 || dec.position() == f64::NEG_INFINITY)
         {
             dec.seek(seg.start)?;
         }
@@ -457,10 +345,7 @@ pub fn sample(
                 next += 1;
             }
             if let (Some(p), false) = (&prev, picked_prev.is_empty()) {
-                visit(Event::Pick {
-                    frame: p,
-                    ids: &picked_prev,
-                });
+                visit(Event::Pick { frame: p, ids: &picked_prev });
             }
             if !ids.is_empty() {
                 visit(Event::Pick { frame, ids: &ids });
@@ -483,10 +368,7 @@ pub fn sample(
             next += 1;
         }
         if let (Some(p), false) = (&prev, tail.is_empty()) {
-            visit(Event::Pick {
-                frame: p,
-                ids: &tail,
-            });
+            visit(Event::Pick { frame: p, ids: &tail });
         }
     }
     Ok(unresolved)

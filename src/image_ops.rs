@@ -57,15 +57,7 @@ fn sample(src: &RgbImage, sx: f64, sy: f64, border: Border, out: &mut [f32]) {
 /// Warps `src` into a `w x h` NHWC float buffer (values 0..255 times `scale`), sampling
 /// `src(inv(x, y))` for every output pixel. `quantize` rounds the sub-pixel offsets to 1/32 as OpenCV's
 /// `warpAffine` does.
-pub fn warp_affine(
-    src: &RgbImage,
-    inv: &Affine,
-    w: usize,
-    h: usize,
-    border: Border,
-    scale: f32,
-    quantize: bool,
-) -> Vec<f32> {
+pub fn warp_affine(src: &RgbImage, inv: &Affine, w: usize, h: usize, border: Border, scale: f32, quantize: bool) -> Vec<f32> {
     let mut out = vec![0f32; w * h * 3];
     for y in 0..h {
         for x in 0..w {
@@ -108,15 +100,7 @@ pub fn letterbox(src: &RgbImage, size: usize, scale: f32) -> (Vec<f32>, [f64; 4]
         }
     }
     let f = size as f64;
-    (
-        out,
-        [
-            x0 as f64 / f,
-            y0 as f64 / f,
-            (size - nw - x0) as f64 / f,
-            (size - nh - y0) as f64 / f,
-        ],
-    )
+    (out, [x0 as f64 / f, y0 as f64 / f, (size - nw - x0) as f64 / f, (size - nh - y0) as f64 / f])
 }
 
 /// Draws a line (Bresenham), clipped to the image.
@@ -124,12 +108,7 @@ pub fn draw_line(img: &mut RgbImage, a: (f32, f32), b: (f32, f32), color: Rgb<u8
     if !(a.0.is_finite() && a.1.is_finite() && b.0.is_finite() && b.1.is_finite()) {
         return;
     }
-    let (mut x0, mut y0, x1, y1) = (
-        a.0.round() as i64,
-        a.1.round() as i64,
-        b.0.round() as i64,
-        b.1.round() as i64,
-    );
+    let (mut x0, mut y0, x1, y1) = (a.0.round() as i64, a.1.round() as i64, b.0.round() as i64, b.1.round() as i64);
     let (dx, dy) = ((x1 - x0).abs(), -(y1 - y0).abs());
     let (sx, sy) = (if x0 < x1 { 1 } else { -1 }, if y0 < y1 { 1 } else { -1 });
     let mut err = dx + dy;
@@ -163,15 +142,7 @@ pub fn fill_square(img: &mut RgbImage, x: i64, y: i64, r: i32, color: Rgb<u8>) {
 }
 
 /// Draws an axis-aligned rectangle outline.
-pub fn draw_rect(
-    img: &mut RgbImage,
-    x0: f32,
-    y0: f32,
-    x1: f32,
-    y1: f32,
-    color: Rgb<u8>,
-    thickness: i32,
-) {
+pub fn draw_rect(img: &mut RgbImage, x0: f32, y0: f32, x1: f32, y1: f32, color: Rgb<u8>, thickness: i32) {
     draw_line(img, (x0, y0), (x1, y0), color, thickness);
     draw_line(img, (x1, y0), (x1, y1), color, thickness);
     draw_line(img, (x1, y1), (x0, y1), color, thickness);
@@ -189,15 +160,7 @@ mod tests {
     #[test]
     fn identity_warp_copies_pixels() {
         let src = ramp(8, 6);
-        let out = warp_affine(
-            &src,
-            &[1., 0., 0., 0., 1., 0.],
-            8,
-            6,
-            Border::Zero,
-            1.0,
-            false,
-        );
+        let out = warp_affine(&src, &[1., 0., 0., 0., 1., 0.], 8, 6, Border::Zero, 1.0, false);
         for (i, p) in src.pixels().enumerate() {
             assert_eq!(out[i * 3], p[0] as f32);
             assert_eq!(out[i * 3 + 1], p[1] as f32);
@@ -207,26 +170,10 @@ mod tests {
     #[test]
     fn half_pixel_shift_interpolates_and_borders_differ() {
         let src = ramp(4, 4);
-        let out = warp_affine(
-            &src,
-            &[1., 0., 0.5, 0., 1., 0.],
-            4,
-            1,
-            Border::Zero,
-            1.0,
-            false,
-        );
+        let out = warp_affine(&src, &[1., 0., 0.5, 0., 1., 0.], 4, 1, Border::Zero, 1.0, false);
         assert_eq!(out[0], 5.0); // between 0 and 10
         assert_eq!(out[9], 15.0); // last column: half of 30 (zero outside)
-        let rep = warp_affine(
-            &src,
-            &[1., 0., 0.5, 0., 1., 0.],
-            4,
-            1,
-            Border::Replicate,
-            1.0,
-            false,
-        );
+        let rep = warp_affine(&src, &[1., 0., 0.5, 0., 1., 0.], 4, 1, Border::Replicate, 1.0, false);
         assert_eq!(rep[9], 30.0);
     }
 

@@ -10,11 +10,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(
-    name = "egohafl",
-    version,
-    about = "Builds the EgoHaFL dataset: egocentric clips with captions and 3D hands"
-)]
+#[command(name = "egohafl", version, about = "Builds the EgoHaFL dataset: egocentric clips with captions and 3D hands")]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -80,25 +76,14 @@ enum BenchCmd {
 }
 
 fn default_threads() -> usize {
-    std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1)
+    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
 }
 
 fn print_summary(o: &BuildOutcome) {
     println!("egohafl build: {}", o.output.display());
-    println!(
-        "  {:<11} {:>8} {:>8} {:>9}",
-        "stage", "kept", "dropped", "seconds"
-    );
+    println!("  {:<11} {:>8} {:>8} {:>9}", "stage", "kept", "dropped", "seconds");
     for (name, s) in &o.stages {
-        println!(
-            "  {:<11} {:>8} {:>8} {:>9.2}",
-            name,
-            s.kept,
-            s.dropped_total(),
-            s.seconds
-        );
+        println!("  {:<11} {:>8} {:>8} {:>9.2}", name, s.kept, s.dropped_total(), s.seconds);
     }
     let c = &o.counts;
     let per_split: Vec<String> = c.clips.iter().map(|(s, n)| format!("{s} {n}")).collect();
@@ -107,27 +92,17 @@ fn print_summary(o: &BuildOutcome) {
         "  videos: {}  frames: {}  frames with a hand: {}  hands: {} (right {}, left {})",
         c.videos, c.frames, c.frames_with_hands, c.hands, c.right_hands, c.left_hands
     );
-    println!(
-        "  detector: {} frames tracked, {} palm runs, {} landmark runs",
-        o.detect.frames, o.detect.palm_runs, o.detect.landmark_runs
-    );
+    println!("  detector: {} frames tracked, {} palm runs, {} landmark runs", o.detect.frames, o.detect.palm_runs, o.detect.landmark_runs);
     for (split, shards) in &o.shards {
         for s in shards {
-            println!(
-                "  wrote {} ({} rows, {} bytes)  [{split}]",
-                s.path, s.rows, s.bytes
-            );
+            println!("  wrote {} ({} rows, {} bytes)  [{split}]", s.path, s.rows, s.bytes);
         }
     }
     if let Some(e) = c.mean_reprojection_error_px {
         println!("  mean reprojection error of the 3D joints: {e:.2} px");
     }
     if !c.hands_dropped.is_empty() {
-        let d: Vec<String> = c
-            .hands_dropped
-            .iter()
-            .map(|(r, n)| format!("{r} {n}"))
-            .collect();
+        let d: Vec<String> = c.hands_dropped.iter().map(|(r, n)| format!("{r} {n}")).collect();
         println!("  hands dropped by the quality filters: {}", d.join(", "));
     }
     if !c.dropped.is_empty() {
@@ -135,11 +110,7 @@ fn print_summary(o: &BuildOutcome) {
         println!("  dropped clips by reason: {}", d.join(", "));
     }
     if !o.problems.is_empty() {
-        println!(
-            "  {} problem(s), listed in {}:",
-            o.problems.len(),
-            o.output.join("failures.jsonl").display()
-        );
+        println!("  {} problem(s), listed in {}:", o.problems.len(), o.output.join("failures.jsonl").display());
         for p in o.problems.iter().take(20) {
             println!("    {p}");
         }
@@ -153,24 +124,12 @@ fn print_summary(o: &BuildOutcome) {
 fn run() -> Result<ExitCode> {
     let cli = Cli::parse();
     match cli.cmd {
-        Cmd::Build {
-            config,
-            output,
-            threads,
-            quiet,
-        } => {
+        Cmd::Build { config, output, threads, quiet } => {
             let cfg = LoadedConfig::load(&config)?;
             let output = cfg.output_dir(output.as_deref());
             let progress = !quiet && std::io::stderr().is_terminal();
-            let outcome = build(
-                &cfg,
-                &BuildOptions {
-                    output,
-                    threads,
-                    progress,
-                },
-            )
-            .with_context(|| format!("building {}", config.display()))?;
+            let outcome =
+                build(&cfg, &BuildOptions { output, threads, progress }).with_context(|| format!("building {}", config.display()))?;
             print_summary(&outcome);
             if outcome.rows() == 0 {
                 eprintln!("error: no clip could be annotated; see the problems above");
@@ -186,30 +145,16 @@ fn run() -> Result<ExitCode> {
                 inp.captions.len(),
                 inp.intrinsics.len()
             );
-            println!(
-                "videos planned: {}  clips planned: {}",
-                plan.videos.len(),
-                plan.clip_count()
-            );
+            println!("videos planned: {}  clips planned: {}", plan.videos.len(), plan.clip_count());
             for split in egohafl::plan::Split::ALL {
-                let n: usize = plan
-                    .videos
-                    .iter()
-                    .flat_map(|v| &v.clips)
-                    .filter(|c| c.split == split)
-                    .count();
+                let n: usize = plan.videos.iter().flat_map(|v| &v.clips).filter(|c| c.split == split).count();
                 println!("  {}: {n} clips", split.name());
             }
             for p in inp.problems.iter().chain(&plan.problems) {
                 println!("  {p}");
             }
         }
-        Cmd::Preview {
-            dataset,
-            uid,
-            output,
-            video,
-        } => {
+        Cmd::Preview { dataset, uid, output, video } => {
             egohafl::preview::preview(&dataset, &uid, video.as_deref(), &output)?;
             println!("wrote {}", output.display());
         }
@@ -224,11 +169,7 @@ fn run() -> Result<ExitCode> {
             }
             BenchCmd::Detect { config, scope } => {
                 let cfg = LoadedConfig::load(&config)?;
-                let scopes = if scope.is_empty() {
-                    vec![TrackScope::Video, TrackScope::Clip, TrackScope::Sampled]
-                } else {
-                    scope
-                };
+                let scopes = if scope.is_empty() { vec![TrackScope::Video, TrackScope::Clip, TrackScope::Sampled] } else { scope };
                 egohafl::bench::detect(&cfg, &scopes)?;
             }
         },

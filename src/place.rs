@@ -33,23 +33,13 @@ impl Camera {
     /// The clip's K (given at a 540-px short side) scaled to a `w x h` annotation frame.
     pub fn from_k(k: &Intrinsics, w: u32, h: u32) -> Self {
         let s = w.min(h) as f64 / K_SHORT_SIDE;
-        Self {
-            fx: k.fx * s,
-            fy: k.fy * s,
-            cx: k.cx * s,
-            cy: k.cy * s,
-        }
+        Self { fx: k.fx * s, fy: k.fy * s, cx: k.cx * s, cy: k.cy * s }
     }
 
     /// HaMeR's assumption when no K is known.
     pub fn hamer_default(w: u32, h: u32) -> Self {
         let f = HAMER_FOCAL / HAMER_PATCH * w.max(h) as f64;
-        Self {
-            fx: f,
-            fy: f,
-            cx: w as f64 / 2.0,
-            cy: h as f64 / 2.0,
-        }
+        Self { fx: f, fy: f, cx: w as f64 / 2.0, cy: h as f64 / 2.0 }
     }
 
     pub fn project(&self, p: &Vector3<f64>) -> (f64, f64) {
@@ -58,19 +48,10 @@ impl Camera {
 }
 
 /// HaMeR's crop-to-full with real intrinsics.
-pub fn crop_to_full(
-    pred_cam: [f64; 3],
-    box_center: [f64; 2],
-    box_size: f64,
-    cam: &Camera,
-) -> [f64; 3] {
+pub fn crop_to_full(pred_cam: [f64; 3], box_center: [f64; 2], box_size: f64, cam: &Camera) -> [f64; 3] {
     let [s, tx, ty] = pred_cam;
     let tz = 2.0 * cam.fx / (box_size * s + 1e-9);
-    [
-        (box_center[0] - cam.cx) * tz / cam.fx + tx,
-        (box_center[1] - cam.cy) * tz / cam.fy + ty,
-        tz,
-    ]
+    [(box_center[0] - cam.cx) * tz / cam.fx + tx, (box_center[1] - cam.cy) * tz / cam.fy + ty, tz]
 }
 
 /// Mean distance in pixels between the joints at `t` projected and the 2D keypoints.
@@ -78,11 +59,7 @@ pub fn reprojection_error(joints: &[[f64; 3]], t: [f64; 3], kp: &[[f64; 2]], cam
     let n = joints.len().min(kp.len());
     let mut sum = 0.0;
     for i in 0..n {
-        let p = Vector3::new(
-            joints[i][0] + t[0],
-            joints[i][1] + t[1],
-            joints[i][2] + t[2],
-        );
+        let p = Vector3::new(joints[i][0] + t[0], joints[i][1] + t[1], joints[i][2] + t[2]);
         let (u, v) = cam.project(&p);
         sum += ((u - kp[i][0]).powi(2) + (v - kp[i][1]).powi(2)).sqrt();
     }
@@ -90,19 +67,14 @@ pub fn reprojection_error(joints: &[[f64; 3]], t: [f64; 3], kp: &[[f64; 2]], cam
 }
 
 /// Linear least squares for `t` from `(u - cx)(Z + tz) = fx (X + tx)` and its `v` twin.
-pub fn fit_translation_linear(
-    joints: &[[f64; 3]],
-    kp: &[[f64; 2]],
-    cam: &Camera,
-) -> Option<[f64; 3]> {
+pub fn fit_translation_linear(joints: &[[f64; 3]], kp: &[[f64; 2]], cam: &Camera) -> Option<[f64; 3]> {
     let mut ata = Matrix3::zeros();
     let mut atb = Vector3::zeros();
     for (j, k) in joints.iter().zip(kp) {
         let (du, dv) = (k[0] - cam.cx, k[1] - cam.cy);
-        for (row, rhs) in [
-            (Vector3::new(cam.fx, 0.0, -du), du * j[2] - cam.fx * j[0]),
-            (Vector3::new(0.0, cam.fy, -dv), dv * j[2] - cam.fy * j[1]),
-        ] {
+        for (row, rhs) in
+            [(Vector3::new(cam.fx, 0.0, -du), du * j[2] - cam.fx * j[0]), (Vector3::new(0.0, cam.fy, -dv), dv * j[2] - cam.fy * j[1])]
+        {
             ata += row * row.transpose();
             atb += row * rhs;
         }
@@ -112,12 +84,7 @@ pub fn fit_translation_linear(
 }
 
 /// Gauss-Newton on the pixel residuals, from `init`; keeps the best point seen.
-pub fn refine_translation(
-    joints: &[[f64; 3]],
-    kp: &[[f64; 2]],
-    cam: &Camera,
-    init: [f64; 3],
-) -> [f64; 3] {
+pub fn refine_translation(joints: &[[f64; 3]], kp: &[[f64; 2]], cam: &Camera, init: [f64; 3]) -> [f64; 3] {
     let mut t = Vector3::new(init[0], init[1], init[2]);
     let mut best = (reprojection_error(joints, init, kp, cam), t);
     for _ in 0..GN_ITERATIONS {
@@ -170,20 +137,10 @@ pub fn place_hamer(
     let t0 = crop_to_full(pred_cam, box_center, box_size, cam);
     match joints {
         Some(j) => {
-            let t = if refine {
-                refine_translation(j, kp, cam, t0)
-            } else {
-                t0
-            };
-            Placement {
-                camera_t: t,
-                reprojection_error: Some(reprojection_error(j, t, kp, cam)),
-            }
+            let t = if refine { refine_translation(j, kp, cam, t0) } else { t0 };
+            Placement { camera_t: t, reprojection_error: Some(reprojection_error(j, t, kp, cam)) }
         }
-        None => Placement {
-            camera_t: t0,
-            reprojection_error: None,
-        },
+        None => Placement { camera_t: t0, reprojection_error: None },
     }
 }
 
@@ -191,10 +148,7 @@ pub fn place_hamer(
 pub fn place_world(joints: &[[f64; 3]], kp: &[[f64; 2]], cam: &Camera) -> Option<Placement> {
     let t0 = fit_translation_linear(joints, kp, cam)?;
     let t = refine_translation(joints, kp, cam, t0);
-    Some(Placement {
-        camera_t: t,
-        reprojection_error: Some(reprojection_error(joints, t, kp, cam)),
-    })
+    Some(Placement { camera_t: t, reprojection_error: Some(reprojection_error(joints, t, kp, cam)) })
 }
 
 #[cfg(test)]
@@ -202,21 +156,11 @@ mod tests {
     use super::*;
 
     /// HaMeR's `cam_crop_to_full`, as published (image-centre principal point, one focal length).
-    fn hamer_published(
-        cam_bbox: [f64; 3],
-        center: [f64; 2],
-        b: f64,
-        img: [f64; 2],
-        focal: f64,
-    ) -> [f64; 3] {
+    fn hamer_published(cam_bbox: [f64; 3], center: [f64; 2], b: f64, img: [f64; 2], focal: f64) -> [f64; 3] {
         let (w2, h2) = (img[0] / 2.0, img[1] / 2.0);
         let bs = b * cam_bbox[0] + 1e-9;
         let tz = 2.0 * focal / bs;
-        [
-            2.0 * (center[0] - w2) / bs + cam_bbox[1],
-            2.0 * (center[1] - h2) / bs + cam_bbox[2],
-            tz,
-        ]
+        [2.0 * (center[0] - w2) / bs + cam_bbox[1], 2.0 * (center[1] - h2) / bs + cam_bbox[2], tz]
     }
 
     #[test]
@@ -224,10 +168,7 @@ mod tests {
         for (w, h) in [(960u32, 540u32), (640, 360), (720, 540)] {
             let cam = Camera::hamer_default(w, h);
             let f = 5000.0 / 256.0 * w.max(h) as f64;
-            for (pc, c, b) in [
-                ([9.5, 0.02, -0.03], [400.0, 200.0], 180.0),
-                ([4.0, -0.1, 0.2], [10.0, 500.0], 333.3),
-            ] {
+            for (pc, c, b) in [([9.5, 0.02, -0.03], [400.0, 200.0], 180.0), ([4.0, -0.1, 0.2], [10.0, 500.0], 333.3)] {
                 let ours = crop_to_full(pc, c, b, &cam);
                 let theirs = hamer_published(pc, c, b, [w as f64, h as f64], f);
                 for k in 0..3 {
@@ -238,44 +179,24 @@ mod tests {
     }
 
     fn hand() -> Vec<[f64; 3]> {
-        (0..21)
-            .map(|i| {
-                [
-                    0.01 * (i % 5) as f64 - 0.02,
-                    -0.008 * (i / 5) as f64 * 2.0,
-                    0.004 * ((i * 7) % 5) as f64,
-                ]
-            })
-            .collect()
+        (0..21).map(|i| [0.01 * (i % 5) as f64 - 0.02, -0.008 * (i / 5) as f64 * 2.0, 0.004 * ((i * 7) % 5) as f64]).collect()
     }
 
     #[test]
     fn synthetic_hand_translation_is_recovered() {
-        let cam = Camera {
-            fx: 513.3,
-            fy: 510.0,
-            cx: 320.5,
-            cy: 181.0,
-        };
+        let cam = Camera { fx: 513.3, fy: 510.0, cx: 320.5, cy: 181.0 };
         let t_true = [0.08, 0.05, 0.45];
         let joints = hand();
         let kp: Vec<[f64; 2]> = joints
             .iter()
             .map(|j| {
-                let (u, v) = cam.project(&Vector3::new(
-                    j[0] + t_true[0],
-                    j[1] + t_true[1],
-                    j[2] + t_true[2],
-                ));
+                let (u, v) = cam.project(&Vector3::new(j[0] + t_true[0], j[1] + t_true[1], j[2] + t_true[2]));
                 [u, v]
             })
             .collect();
         // From a weak-perspective start 10 cm off in depth.
         let t = refine_translation(&joints, &kp, &cam, [0.1, 0.03, 0.55]);
-        let err_mm =
-            ((t[0] - t_true[0]).powi(2) + (t[1] - t_true[1]).powi(2) + (t[2] - t_true[2]).powi(2))
-                .sqrt()
-                * 1000.0;
+        let err_mm = ((t[0] - t_true[0]).powi(2) + (t[1] - t_true[1]).powi(2) + (t[2] - t_true[2]).powi(2)).sqrt() * 1000.0;
         assert!(err_mm < 1.0, "{err_mm} mm");
         assert!(reprojection_error(&joints, t, &kp, &cam) < 0.5);
         let p = place_world(&joints, &kp, &cam).unwrap();
@@ -285,12 +206,7 @@ mod tests {
 
     #[test]
     fn k_scales_with_the_annotation_frame() {
-        let k = Intrinsics {
-            fx: 770.0,
-            fy: 760.0,
-            cx: 480.0,
-            cy: 270.0,
-        };
+        let k = Intrinsics { fx: 770.0, fy: 760.0, cx: 480.0, cy: 270.0 };
         let c = Camera::from_k(&k, 640, 360);
         assert!((c.fx - 770.0 * 2.0 / 3.0).abs() < 1e-9);
         assert!((c.cx - 320.0).abs() < 1e-9 && (c.cy - 180.0).abs() < 1e-9);

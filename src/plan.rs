@@ -96,19 +96,13 @@ impl Plan {
 
 /// Centres of `n` equal segments of `[start, start + len)`.
 pub fn frame_times(start: f64, len: f64, n: usize) -> Vec<f64> {
-    (0..n)
-        .map(|k| start + (k as f64 + 0.5) * len / n as f64)
-        .collect()
+    (0..n).map(|k| start + (k as f64 + 0.5) * len / n as f64).collect()
 }
 
 /// The split of a video: the test list when given, else a stable hash of its id.
 pub fn split_of(video_id: &str, test_list: Option<&BTreeSet<String>>, test_fraction: f64) -> Split {
     if let Some(list) = test_list {
-        return if list.contains(video_id) {
-            Split::Test
-        } else {
-            Split::Train
-        };
+        return if list.contains(video_id) { Split::Test } else { Split::Train };
     }
     let h = Sha256::digest(video_id.as_bytes());
     let x = u64::from_be_bytes(h[..8].try_into().unwrap()) as f64 / 18446744073709551616.0;
@@ -120,13 +114,7 @@ pub fn split_of(video_id: &str, test_list: Option<&BTreeSet<String>>, test_fract
 }
 
 /// Chooses the EgoVid K for a window of a video (frames counted at `fps`).
-pub fn match_intrinsics(
-    index: &IntrinsicsIndex,
-    video: &str,
-    fps: f64,
-    start: f64,
-    end: f64,
-) -> (Option<Intrinsics>, IntrinsicsMatch) {
+pub fn match_intrinsics(index: &IntrinsicsIndex, video: &str, fps: f64, start: f64, end: f64) -> (Option<Intrinsics>, IntrinsicsMatch) {
     let Some(clips) = index.by_video.get(video) else {
         return (None, IntrinsicsMatch::None);
     };
@@ -147,14 +135,8 @@ pub fn match_intrinsics(
         }
     }
     match (best_overlap, best_gap) {
-        (Some((_, i)), _) => (
-            Some(clips[i].k),
-            IntrinsicsMatch::Overlap(clips[i].name.clone()),
-        ),
-        (None, Some((_, i))) => (
-            Some(clips[i].k),
-            IntrinsicsMatch::Nearest(clips[i].name.clone()),
-        ),
+        (Some((_, i)), _) => (Some(clips[i].k), IntrinsicsMatch::Overlap(clips[i].name.clone())),
+        (None, Some((_, i))) => (Some(clips[i].k), IntrinsicsMatch::Nearest(clips[i].name.clone())),
         _ => (None, IntrinsicsMatch::None),
     }
 }
@@ -188,10 +170,7 @@ pub fn plan(cfg: &PlanConfig, inp: &PlanInputs) -> Plan {
                 stage: "plan",
                 reason: Reason::UnknownVideo,
                 subject: row.subject.clone(),
-                message: format!(
-                    "video `{}` is not in the video list; add it to the manifest or drop the row",
-                    row.video_id
-                ),
+                message: format!("video `{}` is not in the video list; add it to the manifest or drop the row", row.video_id),
                 clips: 1,
             });
             out.counters.drop(Reason::UnknownVideo, 1);
@@ -200,11 +179,7 @@ pub fn plan(cfg: &PlanConfig, inp: &PlanInputs) -> Plan {
         by_video.entry(&row.video_id).or_default().push(row);
     }
     // Probe every video that has clips (in parallel; results are collected in uid order).
-    let probed: Vec<(
-        &str,
-        Vec<&CaptionRow>,
-        Result<VideoInfo, crate::decode::DecodeError>,
-    )> = by_video
+    let probed: Vec<(&str, Vec<&CaptionRow>, Result<VideoInfo, crate::decode::DecodeError>)> = by_video
         .into_iter()
         .collect::<Vec<_>>()
         .into_par_iter()
@@ -218,11 +193,7 @@ pub fn plan(cfg: &PlanConfig, inp: &PlanInputs) -> Plan {
         let info = match info {
             Ok(i) => i,
             Err(e) => {
-                let reason = if entry.path.exists() {
-                    Reason::UnreadableVideo
-                } else {
-                    Reason::MissingVideo
-                };
+                let reason = if entry.path.exists() { Reason::UnreadableVideo } else { Reason::MissingVideo };
                 out.problems.push(Problem {
                     stage: "plan",
                     reason,
@@ -235,14 +206,18 @@ pub fn plan(cfg: &PlanConfig, inp: &PlanInputs) -> Plan {
             }
         };
         let fps = entry.fps.unwrap_or(info.fps);
-        let duration = entry
-            .duration
-            .map_or(info.duration, |d| d.min(info.duration));
+        let duration = entry.duration.map_or(info.duration, |d| d.min(info.duration));
         let mut clips = Vec::new();
         for row in rows {
             let (ws, we) = (row.start_second, row.start_second + cfg.clip_seconds);
             if we > duration + END_SLACK_SECONDS {
-                out.problems.push(Problem { stage: "plan", reason: Reason::PastVideoEnd, subject: format!("clip {}", row.uid), message: format!("window {ws:.3}-{we:.3} s runs past the end of video {vid} ({duration:.3} s)"), clips: 1 });
+                out.problems.push(Problem {
+                    stage: "plan",
+                    reason: Reason::PastVideoEnd,
+                    subject: format!("clip {}", row.uid),
+                    message: format!("window {ws:.3}-{we:.3} s runs past the end of video {vid} ({duration:.3} s)"),
+                    clips: 1,
+                });
                 out.counters.drop(Reason::PastVideoEnd, 1);
                 continue;
             }
@@ -261,11 +236,7 @@ pub fn plan(cfg: &PlanConfig, inp: &PlanInputs) -> Plan {
                 timestamps: frame_times(ws, cfg.clip_seconds, cfg.frames_per_clip),
             });
         }
-        clips.sort_by(|a, b| {
-            a.window_start
-                .total_cmp(&b.window_start)
-                .then_with(|| a.uid.cmp(&b.uid))
-        });
+        clips.sort_by(|a, b| a.window_start.total_cmp(&b.window_start).then_with(|| a.uid.cmp(&b.uid)));
         out.counters.kept += clips.len() as u64;
         if !clips.is_empty() {
             out.videos.push(VideoPlan { entry, info, clips });
@@ -292,9 +263,7 @@ mod tests {
     #[test]
     fn split_is_stable_and_near_the_fraction() {
         let n = 20000;
-        let test = (0..n)
-            .filter(|i| split_of(&format!("video-{i}"), None, 0.1) == Split::Test)
-            .count();
+        let test = (0..n).filter(|i| split_of(&format!("video-{i}"), None, 0.1) == Split::Test).count();
         assert!((1800..2200).contains(&test), "{test}");
         assert_eq!(split_of("abc", None, 0.5), split_of("abc", None, 0.5));
         let list: BTreeSet<String> = ["abc".to_string()].into();
@@ -303,12 +272,7 @@ mod tests {
     }
 
     fn k(fx: f64) -> Intrinsics {
-        Intrinsics {
-            fx,
-            fy: fx,
-            cx: 1.0,
-            cy: 1.0,
-        }
+        Intrinsics { fx, fy: fx, cx: 1.0, cy: 1.0 }
     }
 
     #[test]
@@ -317,24 +281,9 @@ mod tests {
         idx.by_video.insert(
             "v".into(),
             vec![
-                EgoVidClip {
-                    name: "v_0_29".into(),
-                    start_frame: 0,
-                    end_frame: 29,
-                    k: k(1.0),
-                },
-                EgoVidClip {
-                    name: "v_30_119".into(),
-                    start_frame: 30,
-                    end_frame: 119,
-                    k: k(2.0),
-                },
-                EgoVidClip {
-                    name: "v_300_330".into(),
-                    start_frame: 300,
-                    end_frame: 330,
-                    k: k(3.0),
-                },
+                EgoVidClip { name: "v_0_29".into(), start_frame: 0, end_frame: 29, k: k(1.0) },
+                EgoVidClip { name: "v_30_119".into(), start_frame: 30, end_frame: 119, k: k(2.0) },
+                EgoVidClip { name: "v_300_330".into(), start_frame: 300, end_frame: 330, k: k(3.0) },
             ],
         );
         let (kk, m) = match_intrinsics(&idx, "v", 30.0, 0.5, 3.5);
@@ -343,9 +292,6 @@ mod tests {
         let (_, m) = match_intrinsics(&idx, "v", 30.0, 6.0, 9.0);
         assert_eq!(m, IntrinsicsMatch::Nearest("v_300_330".into()));
         assert_eq!(m.source(), "egovid:nearest:v_300_330");
-        assert_eq!(
-            match_intrinsics(&idx, "w", 30.0, 0.0, 3.0).1,
-            IntrinsicsMatch::None
-        );
+        assert_eq!(match_intrinsics(&idx, "w", 30.0, 0.0, 3.0).1, IntrinsicsMatch::None);
     }
 }

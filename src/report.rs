@@ -52,14 +52,7 @@ pub struct Problem {
 
 impl std::fmt::Display for Problem {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "[{}] {}: {} ({})",
-            self.stage,
-            self.subject,
-            self.message,
-            self.reason.as_str()
-        )
+        write!(f, "[{}] {}: {} ({})", self.stage, self.subject, self.message, self.reason.as_str())
     }
 }
 
@@ -93,15 +86,9 @@ mod tests {
 
     #[test]
     fn counters_merge_by_reason() {
-        let mut a = StageCounters {
-            kept: 2,
-            ..Default::default()
-        };
+        let mut a = StageCounters { kept: 2, ..Default::default() };
         a.drop(Reason::PastVideoEnd, 1);
-        let mut b = StageCounters {
-            kept: 3,
-            ..Default::default()
-        };
+        let mut b = StageCounters { kept: 3, ..Default::default() };
         b.drop(Reason::PastVideoEnd, 2);
         b.drop(Reason::FramesMissing, 1);
         a.merge(&b);

@@ -20,11 +20,7 @@ pub enum ModelError {
     #[error("cannot load model {model}: {message}")]
     Load { model: String, message: String },
     #[error("model {model} does not match the contract: tensor `{tensor}` {message}")]
-    Contract {
-        model: String,
-        tensor: String,
-        message: String,
-    },
+    Contract { model: String, tensor: String, message: String },
     #[error("model {model} failed to run: {message}")]
     Run { model: String, message: String },
 }
@@ -37,43 +33,26 @@ fn library_path() -> Result<PathBuf, ModelError> {
         return if p.is_file() {
             Ok(p)
         } else {
-            Err(ModelError::Library {
-                message: format!("ORT_DYLIB_PATH={} is not a file", p.display()),
-            })
+            Err(ModelError::Library { message: format!("ORT_DYLIB_PATH={} is not a file", p.display()) })
         };
     }
-    let exe_dir = std::env::current_exe()
-        .ok()
-        .and_then(|e| e.parent().map(Path::to_path_buf));
+    let exe_dir = std::env::current_exe().ok().and_then(|e| e.parent().map(Path::to_path_buf));
     if let Some(dir) = exe_dir {
-        for name in [
-            format!("libonnxruntime.so.{ORT_LIBRARY_VERSION}"),
-            "libonnxruntime.so".into(),
-        ] {
+        for name in [format!("libonnxruntime.so.{ORT_LIBRARY_VERSION}"), "libonnxruntime.so".into()] {
             if dir.join(&name).is_file() {
                 return Ok(dir.join(name));
             }
         }
     }
-    Err(ModelError::Library {
-        message: "ORT_DYLIB_PATH is not set and no libonnxruntime.so is beside the executable"
-            .into(),
-    })
+    Err(ModelError::Library { message: "ORT_DYLIB_PATH is not set and no libonnxruntime.so is beside the executable".into() })
 }
 
 /// The process's one ONNX Runtime environment, created on first use.
 pub fn environment() -> Result<&'static ort::environment::Environment, ModelError> {
     ENV.get_or_init(|| {
         let path = library_path()?;
-        let builder = ort::init_from(&path).map_err(|e| ModelError::Library {
-            message: format!("{}: {e}", path.display()),
-        })?;
-        builder
-            .with_name("egohafl")
-            .build()
-            .map_err(|e| ModelError::Library {
-                message: e.to_string(),
-            })
+        let builder = ort::init_from(&path).map_err(|e| ModelError::Library { message: format!("{}: {e}", path.display()) })?;
+        builder.with_name("egohafl").build().map_err(|e| ModelError::Library { message: e.to_string() })
     })
     .as_ref()
     .map_err(Clone::clone)
@@ -81,16 +60,9 @@ pub fn environment() -> Result<&'static ort::environment::Environment, ModelErro
 
 /// Session options shared by every model: one intra-op thread (parallelism comes from running
 /// videos side by side, and keeps results independent of the thread count), full graph optimisation.
-fn builder(
-    model: &str,
-    intra_threads: usize,
-    ep: ExecutionProvider,
-) -> Result<ort::session::builder::SessionBuilder, ModelError> {
+fn builder(model: &str, intra_threads: usize, ep: ExecutionProvider) -> Result<ort::session::builder::SessionBuilder, ModelError> {
     let env = environment()?;
-    let err = |e: String| ModelError::Load {
-        model: model.to_owned(),
-        message: e,
-    };
+    let err = |e: String| ModelError::Load { model: model.to_owned(), message: e };
     let b = Session::builder(env)
         .map_err(|e| err(e.to_string()))?
         .with_intra_threads(intra_threads.max(1))
@@ -105,37 +77,18 @@ fn builder(
     }
 }
 
-pub fn session_from_bytes(
-    model: &str,
-    bytes: &[u8],
-    intra_threads: usize,
-) -> Result<Session, ModelError> {
+pub fn session_from_bytes(model: &str, bytes: &[u8], intra_threads: usize) -> Result<Session, ModelError> {
     builder(model, intra_threads, ExecutionProvider::Cpu)?
         .commit_from_memory(bytes)
-        .map_err(|e| ModelError::Load {
-            model: model.to_owned(),
-            message: e.to_string(),
-        })
+        .map_err(|e| ModelError::Load { model: model.to_owned(), message: e.to_string() })
 }
 
-pub fn session_from_file(
-    path: &Path,
-    intra_threads: usize,
-    ep: ExecutionProvider,
-) -> Result<Session, ModelError> {
+pub fn session_from_file(path: &Path, intra_threads: usize, ep: ExecutionProvider) -> Result<Session, ModelError> {
     let model = path.display().to_string();
     if !path.is_file() {
-        return Err(ModelError::Load {
-            model,
-            message: "no such file".into(),
-        });
+        return Err(ModelError::Load { model, message: "no such file".into() });
     }
-    builder(&model, intra_threads, ep)?
-        .commit_from_file(path)
-        .map_err(|e| ModelError::Load {
-            model,
-            message: e.to_string(),
-        })
+    builder(&model, intra_threads, ep)?.commit_from_file(path).map_err(|e| ModelError::Load { model, message: e.to_string() })
 }
 
 /// One tensor of a model contract. `shape` uses -1 for "any size" (dynamic batch, say).
@@ -147,11 +100,7 @@ pub struct TensorSpec {
 
 /// The names of a session's outputs.
 pub fn output_names(session: &Session) -> Vec<String> {
-    session
-        .outputs()
-        .iter()
-        .map(|o| o.name().to_owned())
-        .collect()
+    session.outputs().iter().map(|o| o.name().to_owned()).collect()
 }
 
 /// The fixed size of a tensor's first dimension, if the model fixes it.
@@ -162,68 +111,32 @@ pub fn fixed_batch(session: &Session, input: &str) -> Option<usize> {
 }
 
 /// Checks a session's float32 inputs and outputs against the contract.
-pub fn check_contract(
-    model: &str,
-    session: &Session,
-    inputs: &[TensorSpec],
-    outputs: &[TensorSpec],
-) -> Result<(), ModelError> {
-    let side =
-        |kind: &str, have: &[ort::value::Outlet], want: &[TensorSpec]| -> Result<(), ModelError> {
-            for spec in want {
-                let bad = |message: String| ModelError::Contract {
-                    model: model.to_owned(),
-                    tensor: spec.name.to_owned(),
-                    message,
-                };
-                let Some(o) = have.iter().find(|o| o.name() == spec.name) else {
-                    let names: Vec<_> = have.iter().map(|o| o.name().to_owned()).collect();
-                    return Err(bad(format!(
-                        "is missing from the {kind}s (the model has: {})",
-                        names.join(", ")
-                    )));
-                };
-                let ty = o.dtype().tensor_type();
-                if ty != Some(TensorElementType::Float32) {
-                    return Err(bad(format!("is {ty:?}, expected float32")));
-                }
-                let shape: Vec<i64> = o
-                    .dtype()
-                    .tensor_shape()
-                    .map(|s| s.to_vec())
-                    .unwrap_or_default();
-                let fits = shape.len() == spec.shape.len()
-                    && shape
-                        .iter()
-                        .zip(spec.shape)
-                        .all(|(h, w)| *w == -1 || *h == -1 || h == w);
-                if !fits {
-                    return Err(bad(format!(
-                        "has shape {shape:?}, expected {:?} (-1: any)",
-                        spec.shape
-                    )));
-                }
+pub fn check_contract(model: &str, session: &Session, inputs: &[TensorSpec], outputs: &[TensorSpec]) -> Result<(), ModelError> {
+    let side = |kind: &str, have: &[ort::value::Outlet], want: &[TensorSpec]| -> Result<(), ModelError> {
+        for spec in want {
+            let bad = |message: String| ModelError::Contract { model: model.to_owned(), tensor: spec.name.to_owned(), message };
+            let Some(o) = have.iter().find(|o| o.name() == spec.name) else {
+                let names: Vec<_> = have.iter().map(|o| o.name().to_owned()).collect();
+                return Err(bad(format!("is missing from the {kind}s (the model has: {})", names.join(", "))));
+            };
+            let ty = o.dtype().tensor_type();
+            if ty != Some(TensorElementType::Float32) {
+                return Err(bad(format!("is {ty:?}, expected float32")));
             }
-            Ok(())
-        };
+            let shape: Vec<i64> = o.dtype().tensor_shape().map(|s| s.to_vec()).unwrap_or_default();
+            let fits = shape.len() == spec.shape.len() && shape.iter().zip(spec.shape).all(|(h, w)| *w == -1 || *h == -1 || h == w);
+            if !fits {
+                return Err(bad(format!("has shape {shape:?}, expected {:?} (-1: any)", spec.shape)));
+            }
+        }
+        Ok(())
+    };
     side("input", session.inputs(), inputs)?;
     side("output", session.outputs(), outputs)
 }
 
 /// Reads a float32 output by name as a flat slice.
-pub fn output_f32<'a>(
-    model: &str,
-    outputs: &'a ort::session::SessionOutputs<'_>,
-    name: &str,
-) -> Result<&'a [f32], ModelError> {
-    let v = outputs.get(name).ok_or_else(|| ModelError::Run {
-        model: model.to_owned(),
-        message: format!("no output `{name}`"),
-    })?;
-    v.try_extract_tensor::<f32>()
-        .map(|(_, d)| d)
-        .map_err(|e| ModelError::Run {
-            model: model.to_owned(),
-            message: e.to_string(),
-        })
+pub fn output_f32<'a>(model: &str, outputs: &'a ort::session::SessionOutputs<'_>, name: &str) -> Result<&'a [f32], ModelError> {
+    let v = outputs.get(name).ok_or_else(|| ModelError::Run { model: model.to_owned(), message: format!("no output `{name}`") })?;
+    v.try_extract_tensor::<f32>().map(|(_, d)| d).map_err(|e| ModelError::Run { model: model.to_owned(), message: e.to_string() })
 }

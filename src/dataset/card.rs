@@ -79,11 +79,7 @@ fn feature_type(out: &mut String, t: &DataType, indent: usize) {
             }
         },
         DataType::FixedSizeList(item, n) => {
-            let _ = writeln!(
-                out,
-                "{pad}list: {}",
-                dtype_name(item.data_type()).unwrap_or("float32")
-            );
+            let _ = writeln!(out, "{pad}list: {}", dtype_name(item.data_type()).unwrap_or("float32"));
             let _ = writeln!(out, "{pad}length: {n}");
         }
         DataType::Struct(fs) => {
@@ -115,9 +111,7 @@ pub fn render(input: &CardInput, schema: &Schema) -> String {
     y.push_str("license: other\nlicense_name: ego4d-license\n");
     let _ = writeln!(y, "pretty_name: {}", input.name);
     y.push_str("language:\n- en\ntask_categories:\n- robotics\n- keypoint-detection\n- video-text-to-text\n");
-    y.push_str(
-        "tags:\n- egocentric\n- hands\n- 3d-hand-pose\n- mano\n- ego4d\n- trajectory-forecasting\n",
-    );
+    y.push_str("tags:\n- egocentric\n- hands\n- 3d-hand-pose\n- mano\n- ego4d\n- trajectory-forecasting\n");
     let _ = writeln!(y, "size_categories:\n- {}", size_category(total));
     y.push_str("configs:\n- config_name: default\n  data_files:\n");
     for (split, shards) in input.splits {
@@ -136,10 +130,7 @@ pub fn render(input: &CardInput, schema: &Schema) -> String {
         let bytes: u64 = shards.iter().map(|s| s.bytes).sum();
         download += bytes;
         let rows: u64 = shards.iter().map(|s| s.rows).sum();
-        let _ = writeln!(
-            y,
-            "  - name: {split}\n    num_bytes: {bytes}\n    num_examples: {rows}"
-        );
+        let _ = writeln!(y, "  - name: {split}\n    num_bytes: {bytes}\n    num_examples: {rows}");
     }
     let _ = writeln!(y, "  download_size: {download}\n  dataset_size: {download}");
     y.push_str("---\n\n");
@@ -147,11 +138,13 @@ pub fn render(input: &CardInput, schema: &Schema) -> String {
     let c = input.counts;
     let p = input.provenance;
     let _ = writeln!(y, "# {}\n", input.name);
-    y.push_str("Egocentric 3-second clips from Ego4D, each with one fine-grained caption (EgoHOD) and per-frame hand \
+    y.push_str(
+        "Egocentric 3-second clips from Ego4D, each with one fine-grained caption (EgoHOD) and per-frame hand \
 annotations on 16 evenly spread frames, as described in *SFHand: Learning Embodied Manipulation by Streaming \
 Egocentric 3D Hand Forecasting* (CVPR 2026). Built with egohafl from the videos, captions and \
 intrinsics named in the provenance below. One row per clip; the columns are described in egohafl's `docs/format.md`. \
-The source videos are Ego4D's: their licence (the Ego4D licence agreement) binds every use of this data.\n\n");
+The source videos are Ego4D's: their licence (the Ego4D licence agreement) binds every use of this data.\n\n",
+    );
     let _ = writeln!(y, "**Mode: `{}`.** {}\n", p.mode, match p.mode.as_str() {
         "detect-only" => "Hands come from the 2D detector only: `camera_t`, `mano_params` and `keypoints_3d` are null.",
         "world-landmarks" => "No MANO: `keypoints_3d` are MediaPipe's world landmarks (metres) and `camera_t` places them by least squares on the 2D keypoints under each clip's K; `mano_params` are null.",
@@ -166,9 +159,7 @@ The source videos are Ego4D's: their licence (the Ego4D licence agreement) binds
         let _ = writeln!(y, "| mean reprojection error (px) | {e} |");
     }
     if !c.hands_dropped.is_empty() {
-        y.push_str(
-            "\nHands dropped by the quality filters, by reason:\n\n| reason | hands |\n|---|---|\n",
-        );
+        y.push_str("\nHands dropped by the quality filters, by reason:\n\n| reason | hands |\n|---|---|\n");
         for (r, n) in &c.hands_dropped {
             let _ = writeln!(y, "| `{r}` | {n} |");
         }
@@ -180,28 +171,15 @@ The source videos are Ego4D's: their licence (the Ego4D licence agreement) binds
         }
     }
     y.push_str("\n## Provenance\n\n");
-    let _ = writeln!(
-        y,
-        "- egohafl {}\n- hand detector: {} (track scope `{}`)",
-        p.code_version, p.detector, p.track_scope
-    );
+    let _ = writeln!(y, "- egohafl {}\n- hand detector: {} (track scope `{}`)", p.code_version, p.detector, p.track_scope);
     for (name, sha) in &p.models {
         let _ = writeln!(y, "- `{name}` sha256 `{sha}`");
     }
-    let _ = writeln!(
-        y,
-        "- build config sha256 `{}`:\n\n```toml\n{}\n```\n",
-        p.config_sha256,
-        p.config.trim_end()
-    );
+    let _ = writeln!(y, "- build config sha256 `{}`:\n\n```toml\n{}\n```\n", p.config_sha256, p.config.trim_end());
     y.push_str("## Files\n\n| file | rows | bytes | sha256 |\n|---|---|---|---|\n");
     for (_, shards) in input.splits {
         for s in shards {
-            let _ = writeln!(
-                y,
-                "| `{}` | {} | {} | `{}` |",
-                s.path, s.rows, s.bytes, s.sha256
-            );
+            let _ = writeln!(y, "| `{}` | {} | {} | `{}` |", s.path, s.rows, s.bytes, s.sha256);
         }
     }
     let _ = writeln!(y, "\n## Citation\n\n```bibtex\n{CITATION}\n```");
@@ -217,18 +195,9 @@ mod tests {
         let mut s = String::new();
         let schema = crate::dataset::schema::schema();
         features_yaml(&mut s, schema.fields(), 0);
-        assert!(
-            s.contains("- name: box_center\n      list: float32\n      length: 2\n"),
-            "{s}"
-        );
-        assert!(
-            s.contains("- name: annotation\n  list:\n  - name: frame_index\n    dtype: int64\n"),
-            "{s}"
-        );
-        assert!(
-            s.contains("- name: mano_params\n      struct:\n      - name: global_orient\n"),
-            "{s}"
-        );
+        assert!(s.contains("- name: box_center\n      list: float32\n      length: 2\n"), "{s}");
+        assert!(s.contains("- name: annotation\n  list:\n  - name: frame_index\n    dtype: int64\n"), "{s}");
+        assert!(s.contains("- name: mano_params\n      struct:\n      - name: global_orient\n"), "{s}");
         assert!(s.contains("- name: sentences\n  list: string\n"), "{s}");
     }
 

@@ -12,15 +12,9 @@ pub use shard::{ShardInfo, ShardWriter};
 #[derive(Debug, thiserror::Error)]
 pub enum WriteError {
     #[error("cannot write {path}: {source}")]
-    Io {
-        path: std::path::PathBuf,
-        source: std::io::Error,
-    },
+    Io { path: std::path::PathBuf, source: std::io::Error },
     #[error("cannot encode Parquet shard {path}: {source}")]
-    Parquet {
-        path: std::path::PathBuf,
-        source: parquet::errors::ParquetError,
-    },
+    Parquet { path: std::path::PathBuf, source: parquet::errors::ParquetError },
     #[error("cannot build the Arrow batch: {0}")]
     Arrow(#[from] arrow::error::ArrowError),
 }

@@ -3,8 +3,8 @@
 //! present and null until a reconstruct stage fills them. See `docs/format.md` for units and frames.
 
 use arrow::array::{
-    ArrayRef, BooleanArray, FixedSizeListArray, Float32Array, Float64Array, Int32Array, Int64Array,
-    ListArray, RecordBatch, StringArray, StructArray,
+    ArrayRef, BooleanArray, FixedSizeListArray, Float32Array, Float64Array, Int32Array, Int64Array, ListArray, RecordBatch, StringArray,
+    StructArray,
 };
 use arrow::buffer::{NullBuffer, OffsetBuffer};
 use arrow::datatypes::{DataType, Field, Fields, Schema, SchemaRef};
@@ -83,15 +83,7 @@ fn frame_fields() -> Fields {
     Fields::from(vec![
         Field::new("frame_index", DataType::Int64, false),
         Field::new("timestamp", DataType::Float64, false),
-        Field::new(
-            "hands",
-            DataType::List(Arc::new(Field::new(
-                "item",
-                DataType::Struct(hand_fields()),
-                true,
-            ))),
-            false,
-        ),
+        Field::new("hands", DataType::List(Arc::new(Field::new("item", DataType::Struct(hand_fields()), true))), false),
     ])
 }
 
@@ -106,11 +98,7 @@ pub fn schema() -> SchemaRef {
         Field::new("clip_start", DataType::Float64, false),
         Field::new("clip_end", DataType::Float64, false),
         Field::new("caption", DataType::Utf8, false),
-        Field::new(
-            "sentences",
-            DataType::List(Arc::new(Field::new("item", DataType::Utf8, true))),
-            false,
-        ),
+        Field::new("sentences", DataType::List(Arc::new(Field::new("item", DataType::Utf8, true))), false),
         f32n("fx"),
         f32n("fy"),
         f32n("cx"),
@@ -118,26 +106,13 @@ pub fn schema() -> SchemaRef {
         Field::new("vid_w", DataType::Int32, false),
         Field::new("vid_h", DataType::Int32, false),
         Field::new("intrinsics_source", DataType::Utf8, false),
-        Field::new(
-            "annotation",
-            DataType::List(Arc::new(Field::new(
-                "item",
-                DataType::Struct(frame_fields()),
-                true,
-            ))),
-            false,
-        ),
+        Field::new("annotation", DataType::List(Arc::new(Field::new("item", DataType::Struct(frame_fields()), true))), false),
     ]))
 }
 
 fn fsl(n: i32, values: Vec<f32>, valid: Option<Vec<bool>>) -> ArrayRef {
     let item = Arc::new(Field::new("item", DataType::Float32, true));
-    Arc::new(FixedSizeListArray::new(
-        item,
-        n,
-        Arc::new(Float32Array::from(values)),
-        valid.map(NullBuffer::from),
-    ))
+    Arc::new(FixedSizeListArray::new(item, n, Arc::new(Float32Array::from(values)), valid.map(NullBuffer::from)))
 }
 
 fn offsets(lens: impl Iterator<Item = usize>) -> OffsetBuffer<i32> {
@@ -149,8 +124,7 @@ fn hands_array(hands: &[&HandRow]) -> Result<StructArray, arrow::error::ArrowErr
     let mut center = Vec::with_capacity(n * 2);
     let mut kp = Vec::with_capacity(n * 42);
     let (mut cam, mut cam_ok) = (Vec::with_capacity(n * 3), Vec::with_capacity(n));
-    let (mut go, mut hp, mut be, mut mano_ok) =
-        (Vec::new(), Vec::new(), Vec::new(), Vec::with_capacity(n));
+    let (mut go, mut hp, mut be, mut mano_ok) = (Vec::new(), Vec::new(), Vec::new(), Vec::with_capacity(n));
     let (mut k3, mut k3_ok) = (Vec::new(), Vec::with_capacity(n));
     for h in hands {
         center.extend_from_slice(&h.box_center);
@@ -185,39 +159,22 @@ fn hands_array(hands: &[&HandRow]) -> Result<StructArray, arrow::error::ArrowErr
     let mano_null = NullBuffer::from(mano_ok.clone());
     let mano = StructArray::try_new(
         mano_fields(),
-        vec![
-            fsl(9, go, Some(mano_ok.clone())),
-            fsl(135, hp, Some(mano_ok.clone())),
-            fsl(10, be, Some(mano_ok)),
-        ],
+        vec![fsl(9, go, Some(mano_ok.clone())), fsl(135, hp, Some(mano_ok.clone())), fsl(10, be, Some(mano_ok))],
         Some(mano_null),
     )?;
     StructArray::try_new(
         hand_fields(),
         vec![
-            Arc::new(BooleanArray::from(
-                hands.iter().map(|h| h.is_right).collect::<Vec<_>>(),
-            )),
-            Arc::new(Float32Array::from(
-                hands.iter().map(|h| h.score).collect::<Vec<_>>(),
-            )),
-            Arc::new(Float32Array::from(
-                hands.iter().map(|h| h.handedness).collect::<Vec<_>>(),
-            )),
+            Arc::new(BooleanArray::from(hands.iter().map(|h| h.is_right).collect::<Vec<_>>())),
+            Arc::new(Float32Array::from(hands.iter().map(|h| h.score).collect::<Vec<_>>())),
+            Arc::new(Float32Array::from(hands.iter().map(|h| h.handedness).collect::<Vec<_>>())),
             fsl(2, center, None),
-            Arc::new(Float32Array::from(
-                hands.iter().map(|h| h.box_size).collect::<Vec<_>>(),
-            )),
+            Arc::new(Float32Array::from(hands.iter().map(|h| h.box_size).collect::<Vec<_>>())),
             fsl(42, kp, None),
             fsl(3, cam, Some(cam_ok)),
             Arc::new(mano),
             fsl(63, k3, Some(k3_ok)),
-            Arc::new(Float32Array::from(
-                hands
-                    .iter()
-                    .map(|h| h.reprojection_error)
-                    .collect::<Vec<_>>(),
-            )),
+            Arc::new(Float32Array::from(hands.iter().map(|h| h.reprojection_error).collect::<Vec<_>>())),
         ],
         None,
     )
@@ -228,51 +185,27 @@ pub fn to_batch(rows: &[ClipRow]) -> Result<RecordBatch, arrow::error::ArrowErro
     let frames: Vec<&FrameRow> = rows.iter().flat_map(|r| r.frames.iter()).collect();
     let hands: Vec<&HandRow> = frames.iter().flat_map(|f| f.hands.iter()).collect();
     let hand_field = Arc::new(Field::new("item", DataType::Struct(hand_fields()), true));
-    let hands_list = ListArray::try_new(
-        hand_field,
-        offsets(frames.iter().map(|f| f.hands.len())),
-        Arc::new(hands_array(&hands)?),
-        None,
-    )?;
+    let hands_list = ListArray::try_new(hand_field, offsets(frames.iter().map(|f| f.hands.len())), Arc::new(hands_array(&hands)?), None)?;
     let frames_struct = StructArray::try_new(
         frame_fields(),
         vec![
-            Arc::new(Int64Array::from(
-                frames.iter().map(|f| f.frame_index).collect::<Vec<_>>(),
-            )),
-            Arc::new(Float64Array::from(
-                frames.iter().map(|f| f.timestamp).collect::<Vec<_>>(),
-            )),
+            Arc::new(Int64Array::from(frames.iter().map(|f| f.frame_index).collect::<Vec<_>>())),
+            Arc::new(Float64Array::from(frames.iter().map(|f| f.timestamp).collect::<Vec<_>>())),
             Arc::new(hands_list),
         ],
         None,
     )?;
     let frame_field = Arc::new(Field::new("item", DataType::Struct(frame_fields()), true));
-    let annotation = ListArray::try_new(
-        frame_field,
-        offsets(rows.iter().map(|r| r.frames.len())),
-        Arc::new(frames_struct),
-        None,
-    )?;
+    let annotation = ListArray::try_new(frame_field, offsets(rows.iter().map(|r| r.frames.len())), Arc::new(frames_struct), None)?;
     let sentences = ListArray::try_new(
         Arc::new(Field::new("item", DataType::Utf8, true)),
         offsets(rows.iter().map(|r| r.sentences.len())),
-        Arc::new(StringArray::from_iter_values(
-            rows.iter().flat_map(|r| r.sentences.iter()),
-        )),
+        Arc::new(StringArray::from_iter_values(rows.iter().flat_map(|r| r.sentences.iter()))),
         None,
     )?;
-    let s = |f: fn(&ClipRow) -> &str| -> ArrayRef {
-        Arc::new(StringArray::from_iter_values(rows.iter().map(f)))
-    };
-    let d = |f: fn(&ClipRow) -> f64| -> ArrayRef {
-        Arc::new(Float64Array::from(rows.iter().map(f).collect::<Vec<_>>()))
-    };
-    let k = |i: usize| -> ArrayRef {
-        Arc::new(Float32Array::from(
-            rows.iter().map(|r| r.k.map(|k| k[i])).collect::<Vec<_>>(),
-        ))
-    };
+    let s = |f: fn(&ClipRow) -> &str| -> ArrayRef { Arc::new(StringArray::from_iter_values(rows.iter().map(f))) };
+    let d = |f: fn(&ClipRow) -> f64| -> ArrayRef { Arc::new(Float64Array::from(rows.iter().map(f).collect::<Vec<_>>())) };
+    let k = |i: usize| -> ArrayRef { Arc::new(Float32Array::from(rows.iter().map(|r| r.k.map(|k| k[i])).collect::<Vec<_>>())) };
     RecordBatch::try_new(
         schema(),
         vec![
@@ -288,12 +221,8 @@ pub fn to_batch(rows: &[ClipRow]) -> Result<RecordBatch, arrow::error::ArrowErro
             k(1),
             k(2),
             k(3),
-            Arc::new(Int32Array::from(
-                rows.iter().map(|r| r.vid_w).collect::<Vec<_>>(),
-            )),
-            Arc::new(Int32Array::from(
-                rows.iter().map(|r| r.vid_h).collect::<Vec<_>>(),
-            )),
+            Arc::new(Int32Array::from(rows.iter().map(|r| r.vid_w).collect::<Vec<_>>())),
+            Arc::new(Int32Array::from(rows.iter().map(|r| r.vid_h).collect::<Vec<_>>())),
             s(|r| &r.intrinsics_source),
             Arc::new(annotation),
         ],
@@ -332,11 +261,7 @@ pub(crate) mod tests {
             vid_h: 360,
             intrinsics_source: "none".into(),
             frames: (0..16)
-                .map(|i| FrameRow {
-                    frame_index: i,
-                    timestamp: i as f64 / 30.0,
-                    hands: vec![hand.clone(); hands_per_frame],
-                })
+                .map(|i| FrameRow { frame_index: i, timestamp: i as f64 / 30.0, hands: vec![hand.clone(); hands_per_frame] })
                 .collect(),
         }
     }
@@ -346,26 +271,12 @@ pub(crate) mod tests {
         let b = to_batch(&[sample_row("a", 2), sample_row("b", 0)]).unwrap();
         assert_eq!(b.num_rows(), 2);
         assert_eq!(b.schema(), schema());
-        let ann = b
-            .column_by_name("annotation")
-            .unwrap()
-            .as_any()
-            .downcast_ref::<ListArray>()
-            .unwrap();
+        let ann = b.column_by_name("annotation").unwrap().as_any().downcast_ref::<ListArray>().unwrap();
         assert_eq!(ann.value_length(0), 16);
         let frames = ann.values().as_any().downcast_ref::<StructArray>().unwrap();
-        let hands = frames
-            .column_by_name("hands")
-            .unwrap()
-            .as_any()
-            .downcast_ref::<ListArray>()
-            .unwrap();
+        let hands = frames.column_by_name("hands").unwrap().as_any().downcast_ref::<ListArray>().unwrap();
         assert_eq!(hands.values().len(), 32);
-        let hs = hands
-            .values()
-            .as_any()
-            .downcast_ref::<StructArray>()
-            .unwrap();
+        let hs = hands.values().as_any().downcast_ref::<StructArray>().unwrap();
         assert_eq!(hs.column_by_name("camera_t").unwrap().null_count(), 32);
         assert_eq!(hs.column_by_name("mano_params").unwrap().null_count(), 32);
     }

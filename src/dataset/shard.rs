@@ -44,14 +44,8 @@ pub struct ShardWriter {
     done: Vec<(PathBuf, u64)>,
 }
 
-pub fn writer_properties(
-    cfg: &WriteConfig,
-    metadata: Vec<KeyValue>,
-) -> Result<WriterProperties, WriteError> {
-    let level = ZstdLevel::try_new(cfg.zstd_level).map_err(|source| WriteError::Parquet {
-        path: PathBuf::new(),
-        source,
-    })?;
+pub fn writer_properties(cfg: &WriteConfig, metadata: Vec<KeyValue>) -> Result<WriterProperties, WriteError> {
+    let level = ZstdLevel::try_new(cfg.zstd_level).map_err(|source| WriteError::Parquet { path: PathBuf::new(), source })?;
     let mut b = WriterProperties::builder()
         .set_compression(Compression::ZSTD(level))
         .set_statistics_enabled(EnabledStatistics::Page)
@@ -65,17 +59,9 @@ pub fn writer_properties(
 }
 
 impl ShardWriter {
-    pub fn try_new(
-        dataset_dir: &Path,
-        split: &str,
-        cfg: &WriteConfig,
-        metadata: Vec<KeyValue>,
-    ) -> Result<Self, WriteError> {
+    pub fn try_new(dataset_dir: &Path, split: &str, cfg: &WriteConfig, metadata: Vec<KeyValue>) -> Result<Self, WriteError> {
         let data_dir = dataset_dir.join("data");
-        std::fs::create_dir_all(&data_dir).map_err(|source| WriteError::Io {
-            path: data_dir.clone(),
-            source,
-        })?;
+        std::fs::create_dir_all(&data_dir).map_err(|source| WriteError::Io { path: data_dir.clone(), source })?;
         Ok(Self {
             data_dir,
             split: split.to_owned(),
@@ -88,27 +74,11 @@ impl ShardWriter {
 
     fn open(&mut self) -> Result<&mut Open, WriteError> {
         if self.current.is_none() {
-            let temp = self.data_dir.join(format!(
-                ".{}-{:05}.parquet.tmp-{}",
-                self.split,
-                self.done.len(),
-                std::process::id()
-            ));
-            let file = File::create(&temp).map_err(|source| WriteError::Io {
-                path: temp.clone(),
-                source,
-            })?;
-            let writer = ArrowWriter::try_new(file, schema(), Some(self.props.clone())).map_err(
-                |source| WriteError::Parquet {
-                    path: temp.clone(),
-                    source,
-                },
-            )?;
-            self.current = Some(Open {
-                temp,
-                writer,
-                rows: 0,
-            });
+            let temp = self.data_dir.join(format!(".{}-{:05}.parquet.tmp-{}", self.split, self.done.len(), std::process::id()));
+            let file = File::create(&temp).map_err(|source| WriteError::Io { path: temp.clone(), source })?;
+            let writer = ArrowWriter::try_new(file, schema(), Some(self.props.clone()))
+                .map_err(|source| WriteError::Parquet { path: temp.clone(), source })?;
+            self.current = Some(Open { temp, writer, rows: 0 });
         }
         Ok(self.current.as_mut().expect("opened above"))
     }
@@ -121,12 +91,7 @@ impl ShardWriter {
         let batch = to_batch(rows)?;
         let max = self.max_shard_bytes;
         let open = self.open()?;
-        open.writer
-            .write(&batch)
-            .map_err(|source| WriteError::Parquet {
-                path: open.temp.clone(),
-                source,
-            })?;
+        open.writer.write(&batch).map_err(|source| WriteError::Parquet { path: open.temp.clone(), source })?;
         open.rows += rows.len() as u64;
         if (open.writer.bytes_written() + open.writer.in_progress_size()) as u64 >= max {
             self.close_current()?;
@@ -137,16 +102,10 @@ impl ShardWriter {
     fn close_current(&mut self) -> Result<(), WriteError> {
         if let Some(open) = self.current.take() {
             let temp = open.temp.clone();
-            let perr = |source| WriteError::Parquet {
-                path: temp.clone(),
-                source,
-            };
+            let perr = |source| WriteError::Parquet { path: temp.clone(), source };
             // `into_inner` writes the footer and hands the file back.
             let file = open.writer.into_inner().map_err(perr)?;
-            file.sync_all().map_err(|source| WriteError::Io {
-                path: temp.clone(),
-                source,
-            })?;
+            file.sync_all().map_err(|source| WriteError::Io { path: temp.clone(), source })?;
             self.done.push((temp, open.rows));
         }
         Ok(())
@@ -161,14 +120,8 @@ impl ShardWriter {
         for (i, (temp, rows)) in std::mem::take(&mut self.done).into_iter().enumerate() {
             let name = shard_name(&self.split, i, n);
             let target = self.data_dir.join(&name);
-            let bytes = std::fs::read(&temp).map_err(|source| WriteError::Io {
-                path: temp.clone(),
-                source,
-            })?;
-            crate::atomic::rename(&temp, &target).map_err(|source| WriteError::Io {
-                path: target.clone(),
-                source,
-            })?;
+            let bytes = std::fs::read(&temp).map_err(|source| WriteError::Io { path: temp.clone(), source })?;
+            crate::atomic::rename(&temp, &target).map_err(|source| WriteError::Io { path: target.clone(), source })?;
             out.push(ShardInfo {
                 path: format!("data/{name}"),
                 rows,
@@ -204,14 +157,9 @@ pub fn remove_stale(data_dir: &Path, split: &str, keep: &[ShardInfo]) -> Result<
     };
     for e in rd.flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
-        let ours = name.starts_with(&format!("{split}-"))
-            && name.ends_with(".parquet")
-            && name.contains("-of-");
+        let ours = name.starts_with(&format!("{split}-")) && name.ends_with(".parquet") && name.contains("-of-");
         if ours && !keep.iter().any(|s| s.path.ends_with(&name)) {
-            std::fs::remove_file(e.path()).map_err(|source| WriteError::Io {
-                path: e.path(),
-                source,
-            })?;
+            std::fs::remove_file(e.path()).map_err(|source| WriteError::Io { path: e.path(), source })?;
         }
     }
     Ok(())
@@ -228,10 +176,7 @@ mod tests {
         let stale = dir.path().join("data/train-00000-of-00009.parquet");
         std::fs::create_dir_all(stale.parent().unwrap()).unwrap();
         std::fs::write(&stale, b"old").unwrap();
-        let cfg = WriteConfig {
-            max_shard_bytes: 1,
-            ..WriteConfig::default()
-        };
+        let cfg = WriteConfig { max_shard_bytes: 1, ..WriteConfig::default() };
         let mut w = ShardWriter::try_new(dir.path(), "train", &cfg, vec![]).unwrap();
         for i in 0..3 {
             w.write(&[sample_row(&format!("u{i}"), 1)]).unwrap();
@@ -240,10 +185,8 @@ mod tests {
         assert_eq!(shards.len(), 3);
         assert_eq!(shards[2].path, "data/train-00002-of-00003.parquet");
         assert!(!stale.exists());
-        let names: Vec<_> = std::fs::read_dir(dir.path().join("data"))
-            .unwrap()
-            .map(|e| e.unwrap().file_name().into_string().unwrap())
-            .collect();
+        let names: Vec<_> =
+            std::fs::read_dir(dir.path().join("data")).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
         assert_eq!(names.len(), 3, "{names:?}");
         let f = File::open(dir.path().join(&shards[0].path)).unwrap();
         let r = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(f).unwrap();
@@ -254,13 +197,9 @@ mod tests {
     fn dropped_writer_leaves_no_files() {
         let dir = tempfile::tempdir().unwrap();
         {
-            let mut w =
-                ShardWriter::try_new(dir.path(), "test", &WriteConfig::default(), vec![]).unwrap();
+            let mut w = ShardWriter::try_new(dir.path(), "test", &WriteConfig::default(), vec![]).unwrap();
             w.write(&[sample_row("a", 0)]).unwrap();
         }
-        assert_eq!(
-            std::fs::read_dir(dir.path().join("data")).unwrap().count(),
-            0
-        );
+        assert_eq!(std::fs::read_dir(dir.path().join("data")).unwrap().count(), 0);
     }
 }

@@ -16,10 +16,7 @@ pub fn crop_to_image(roi: &Roi) -> Affine {
     let s = roi.size;
     let (c, sn) = (roi.rot.cos(), roi.rot.sin());
     let (ux, uy) = ([c * s, sn * s], [-sn * s, c * s]);
-    let o = [
-        roi.xc - ux[0] / 2.0 - uy[0] / 2.0,
-        roi.yc - ux[1] / 2.0 - uy[1] / 2.0,
-    ];
+    let o = [roi.xc - ux[0] / 2.0 - uy[0] / 2.0, roi.yc - ux[1] / 2.0 - uy[1] / 2.0];
     let k = LANDMARK_INPUT as f64;
     [ux[0] / k, uy[0] / k, o[0], ux[1] / k, uy[1] / k, o[1]]
 }
@@ -35,21 +32,14 @@ pub fn to_image(roi: &Roi, raw: &[f32]) -> [[f32; 3]; 21] {
     let mut out = [[0f32; 3]; 21];
     for (i, p) in out.iter_mut().enumerate() {
         let (x, y) = apply(&m, raw[i * 3] as f64, raw[i * 3 + 1] as f64);
-        *p = [
-            x as f32,
-            y as f32,
-            (raw[i * 3 + 2] as f64 / LANDMARK_INPUT as f64 * roi.size) as f32,
-        ];
+        *p = [x as f32, y as f32, (raw[i * 3 + 2] as f64 / LANDMARK_INPUT as f64 * roi.size) as f32];
     }
     out
 }
 
 /// The next frame's ROI from this frame's landmarks (pixels).
 pub fn landmarks_to_roi(pts: &[[f32; 3]; 21]) -> Roi {
-    let p: Vec<[f64; 2]> = PARTIAL
-        .iter()
-        .map(|&i| [pts[i][0] as f64, pts[i][1] as f64])
-        .collect();
+    let p: Vec<[f64; 2]> = PARTIAL.iter().map(|&i| [pts[i][0] as f64, pts[i][1] as f64]).collect();
     let (x0, y0) = (p[0][0], p[0][1]);
     let x1 = ((p[4][0] + p[8][0]) / 2.0 + p[6][0]) / 2.0;
     let y1 = ((p[4][1] + p[8][1]) / 2.0 + p[6][1]) / 2.0;
@@ -83,12 +73,7 @@ pub fn landmarks_to_roi(pts: &[[f32; 3]; 21]) -> Roi {
     let shift_y = -0.1;
     cx += -h * shift_y * rot.sin();
     cy += h * shift_y * rot.cos();
-    Roi {
-        xc: cx,
-        yc: cy,
-        size: w.max(h) * 2.0,
-        rot,
-    }
+    Roi { xc: cx, yc: cy, size: w.max(h) * 2.0, rot }
 }
 
 #[cfg(test)]
@@ -97,19 +82,11 @@ mod tests {
 
     #[test]
     fn crop_maps_corners_to_the_rotated_square() {
-        let roi = Roi {
-            xc: 100.0,
-            yc: 50.0,
-            size: 40.0,
-            rot: 0.0,
-        };
+        let roi = Roi { xc: 100.0, yc: 50.0, size: 40.0, rot: 0.0 };
         let m = crop_to_image(&roi);
         assert_eq!(apply(&m, 0.0, 0.0), (80.0, 30.0));
         assert_eq!(apply(&m, 224.0, 224.0), (120.0, 70.0));
-        let r = Roi {
-            rot: std::f64::consts::FRAC_PI_2,
-            ..roi
-        };
+        let r = Roi { rot: std::f64::consts::FRAC_PI_2, ..roi };
         let (x, y) = apply(&crop_to_image(&r), 112.0, 112.0);
         assert!((x - 100.0).abs() < 1e-9 && (y - 50.0).abs() < 1e-9);
         let (u, v) = apply(&image_to_crop(&r), 100.0, 50.0);

@@ -20,10 +20,8 @@ use sha2::{Digest, Sha256};
 
 pub const PALM_MODEL_FILE: &str = "palm_detection_full.onnx";
 pub const LANDMARK_MODEL_FILE: &str = "hand_landmark_full.onnx";
-static EMBEDDED_PALM: &[u8] =
-    include_bytes!("../../models/mediapipe-hands/palm_detection_full.onnx");
-static EMBEDDED_LANDMARK: &[u8] =
-    include_bytes!("../../models/mediapipe-hands/hand_landmark_full.onnx");
+static EMBEDDED_PALM: &[u8] = include_bytes!("../../models/mediapipe-hands/palm_detection_full.onnx");
+static EMBEDDED_LANDMARK: &[u8] = include_bytes!("../../models/mediapipe-hands/hand_landmark_full.onnx");
 /// Two ROIs whose boxes overlap more than this are the same hand.
 const SAME_HAND_IOU: f64 = 0.5;
 
@@ -74,10 +72,7 @@ pub fn box_from_keypoints(kp: &[[f32; 3]; 21], rescale: f32) -> ([f32; 2], f32) 
         }
     }
     let (w, h) = (hi[0] - lo[0], hi[1] - lo[1]);
-    (
-        [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0],
-        rescale * h.max(w * 256.0 / 192.0),
-    )
+    ([(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0], rescale * h.max(w * 256.0 / 192.0))
 }
 
 /// The two model files, by bytes, with their sha256 for provenance.
@@ -96,30 +91,16 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
 }
 
 impl ModelFiles {
-    pub fn load(
-        cfg: &DetectConfig,
-        resolve: impl Fn(&std::path::Path) -> std::path::PathBuf,
-    ) -> Result<Self, ModelError> {
+    pub fn load(cfg: &DetectConfig, resolve: impl Fn(&std::path::Path) -> std::path::PathBuf) -> Result<Self, ModelError> {
         let (palm, landmark, origin) = match &cfg.models_dir {
-            None => (
-                EMBEDDED_PALM.to_vec(),
-                EMBEDDED_LANDMARK.to_vec(),
-                "embedded (models/mediapipe-hands)".to_string(),
-            ),
+            None => (EMBEDDED_PALM.to_vec(), EMBEDDED_LANDMARK.to_vec(), "embedded (models/mediapipe-hands)".to_string()),
             Some(dir) => {
                 let dir = resolve(dir);
                 let read = |f: &str| {
                     let p = dir.join(f);
-                    std::fs::read(&p).map_err(|e| ModelError::Load {
-                        model: p.display().to_string(),
-                        message: e.to_string(),
-                    })
+                    std::fs::read(&p).map_err(|e| ModelError::Load { model: p.display().to_string(), message: e.to_string() })
                 };
-                (
-                    read(PALM_MODEL_FILE)?,
-                    read(LANDMARK_MODEL_FILE)?,
-                    dir.display().to_string(),
-                )
+                (read(PALM_MODEL_FILE)?, read(LANDMARK_MODEL_FILE)?, dir.display().to_string())
             }
         };
         Ok(Self {
@@ -173,116 +154,53 @@ impl HandDetector {
         check_contract(
             PALM,
             &palm,
-            &[TensorSpec {
-                name: "input_1",
-                shape: &[-1, 192, 192, 3],
-            }],
-            &[
-                TensorSpec {
-                    name: "Identity",
-                    shape: &[-1, 2016, 18],
-                },
-                TensorSpec {
-                    name: "Identity_1",
-                    shape: &[-1, 2016, 1],
-                },
-            ],
+            &[TensorSpec { name: "input_1", shape: &[-1, 192, 192, 3] }],
+            &[TensorSpec { name: "Identity", shape: &[-1, 2016, 18] }, TensorSpec { name: "Identity_1", shape: &[-1, 2016, 1] }],
         )?;
         let landmark = session_from_bytes(LANDMARK, &files.landmark, 1)?;
         check_contract(
             LANDMARK,
             &landmark,
-            &[TensorSpec {
-                name: "input_1",
-                shape: &[-1, 224, 224, 3],
-            }],
+            &[TensorSpec { name: "input_1", shape: &[-1, 224, 224, 3] }],
             &[
-                TensorSpec {
-                    name: "Identity",
-                    shape: &[-1, 63],
-                },
-                TensorSpec {
-                    name: "Identity_1",
-                    shape: &[-1, 1],
-                },
-                TensorSpec {
-                    name: "Identity_2",
-                    shape: &[-1, 1],
-                },
-                TensorSpec {
-                    name: "Identity_3",
-                    shape: &[-1, 63],
-                },
+                TensorSpec { name: "Identity", shape: &[-1, 63] },
+                TensorSpec { name: "Identity_1", shape: &[-1, 1] },
+                TensorSpec { name: "Identity_2", shape: &[-1, 1] },
+                TensorSpec { name: "Identity_3", shape: &[-1, 63] },
             ],
         )?;
-        Ok(Self {
-            palm,
-            landmark,
-            anchors: palm::anchors(),
-            cfg: cfg.clone(),
-            counts: DetectCounts::default(),
-        })
+        Ok(Self { palm, landmark, anchors: palm::anchors(), cfg: cfg.clone(), counts: DetectCounts::default() })
     }
 
     fn run_err(model: &str, e: impl std::fmt::Display) -> ModelError {
-        ModelError::Run {
-            model: model.to_owned(),
-            message: e.to_string(),
-        }
+        ModelError::Run { model: model.to_owned(), message: e.to_string() }
     }
 
     /// Palm detections on a frame, best first.
     pub fn palms(&mut self, frame: &RgbImage) -> Result<Vec<palm::Palm>, ModelError> {
         self.counts.palm_runs += 1;
         let (input, pad) = letterbox(frame, palm::PALM_INPUT, 1.0 / 255.0);
-        let t = TensorRef::from_array_view(([1usize, 192, 192, 3], input.as_slice()))
-            .map_err(|e| Self::run_err(PALM, e))?;
-        let out = self
-            .palm
-            .run(ort::inputs!["input_1" => t])
-            .map_err(|e| Self::run_err(PALM, e))?;
+        let t = TensorRef::from_array_view(([1usize, 192, 192, 3], input.as_slice())).map_err(|e| Self::run_err(PALM, e))?;
+        let out = self.palm.run(ort::inputs!["input_1" => t]).map_err(|e| Self::run_err(PALM, e))?;
         let raw = output_f32(PALM, &out, "Identity")?;
         let logits = output_f32(PALM, &out, "Identity_1")?;
-        Ok(palm::decode(
-            &self.anchors,
-            raw,
-            logits,
-            self.cfg.min_detection_score,
-            pad,
-        ))
+        Ok(palm::decode(&self.anchors, raw, logits, self.cfg.min_detection_score, pad))
     }
 
     /// Landmarks in an ROI: `(keypoints px, presence, handedness, world)`.
-    pub fn landmarks(
-        &mut self,
-        frame: &RgbImage,
-        roi: &Roi,
-    ) -> Result<([[f32; 3]; 21], f32, f32, [[f32; 3]; 21]), ModelError> {
+    pub fn landmarks(&mut self, frame: &RgbImage, roi: &Roi) -> Result<([[f32; 3]; 21], f32, f32, [[f32; 3]; 21]), ModelError> {
         self.counts.landmark_runs += 1;
         let inv = landmark::crop_to_image(roi);
         let n = landmark::LANDMARK_INPUT;
         let crop = warp_affine(frame, &inv, n, n, Border::Replicate, 1.0 / 255.0, true);
-        let t = TensorRef::from_array_view(([1usize, n, n, 3], crop.as_slice()))
-            .map_err(|e| Self::run_err(LANDMARK, e))?;
-        let out = self
-            .landmark
-            .run(ort::inputs!["input_1" => t])
-            .map_err(|e| Self::run_err(LANDMARK, e))?;
+        let t = TensorRef::from_array_view(([1usize, n, n, 3], crop.as_slice())).map_err(|e| Self::run_err(LANDMARK, e))?;
+        let out = self.landmark.run(ort::inputs!["input_1" => t]).map_err(|e| Self::run_err(LANDMARK, e))?;
         let pts = output_f32(LANDMARK, &out, "Identity")?;
-        let presence = output_f32(LANDMARK, &out, "Identity_1")?
-            .first()
-            .copied()
-            .unwrap_or(0.0);
-        let handed = output_f32(LANDMARK, &out, "Identity_2")?
-            .first()
-            .copied()
-            .unwrap_or(0.0);
+        let presence = output_f32(LANDMARK, &out, "Identity_1")?.first().copied().unwrap_or(0.0);
+        let handed = output_f32(LANDMARK, &out, "Identity_2")?.first().copied().unwrap_or(0.0);
         let w = output_f32(LANDMARK, &out, "Identity_3")?;
         if pts.len() < 63 || w.len() < 63 {
-            return Err(Self::run_err(
-                LANDMARK,
-                "landmark outputs are shorter than 63 values",
-            ));
+            return Err(Self::run_err(LANDMARK, "landmark outputs are shorter than 63 values"));
         }
         let mut world = [[0f32; 3]; 21];
         for (i, p) in world.iter_mut().enumerate() {
@@ -292,11 +210,7 @@ impl HandDetector {
     }
 
     /// One frame of tracking.
-    pub fn track(
-        &mut self,
-        frame: &RgbImage,
-        tracker: &mut Tracker,
-    ) -> Result<Vec<Hand>, ModelError> {
+    pub fn track(&mut self, frame: &RgbImage, tracker: &mut Tracker) -> Result<Vec<Hand>, ModelError> {
         self.counts.frames += 1;
         let max = self.cfg.max_hands;
         let mut rois = std::mem::take(&mut tracker.rois);
@@ -324,15 +238,7 @@ impl HandDetector {
             }
             let (box_center, box_size) = box_from_keypoints(&kp, self.cfg.box_rescale);
             tracker.rois.push(next);
-            hands.push(Hand {
-                is_right: handed > 0.5,
-                score: presence,
-                handedness: handed,
-                keypoints: kp,
-                world,
-                box_center,
-                box_size,
-            });
+            hands.push(Hand { is_right: handed > 0.5, score: presence, handedness: handed, keypoints: kp, world, box_center, box_size });
         }
         Ok(hands)
     }
@@ -355,12 +261,7 @@ mod tests {
 
     #[test]
     fn roi_iou_is_one_for_itself_and_zero_apart() {
-        let a = Roi {
-            xc: 0.0,
-            yc: 0.0,
-            size: 10.0,
-            rot: 0.0,
-        };
+        let a = Roi { xc: 0.0, yc: 0.0, size: 10.0, rot: 0.0 };
         assert!((a.iou(&a) - 1.0).abs() < 1e-12);
         assert_eq!(a.iou(&Roi { xc: 20.0, ..a }), 0.0);
     }

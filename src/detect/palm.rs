@@ -55,13 +55,7 @@ fn iou(a: &[f64; 4], b: &[f64; 4]) -> f64 {
 
 /// Decodes the raw model outputs (`raw [2016 x 18]`, `logits [2016]`) into palms in normalised image
 /// coordinates, removing the letterbox padding `pad` (left, top, right, bottom).
-pub fn decode(
-    anchors: &[[f64; 2]],
-    raw: &[f32],
-    logits: &[f32],
-    threshold: f32,
-    pad: [f64; 4],
-) -> Vec<Palm> {
+pub fn decode(anchors: &[[f64; 2]], raw: &[f32], logits: &[f32], threshold: f32, pad: [f64; 4]) -> Vec<Palm> {
     let n = anchors.len().min(logits.len()).min(raw.len() / 18);
     let s = PALM_INPUT as f64;
     let score = |i: usize| 1.0 / (1.0 + (-(logits[i].clamp(-100.0, 100.0))).exp());
@@ -70,27 +64,19 @@ pub fn decode(
     let boxes: Vec<[f64; 4]> = (0..n)
         .map(|i| {
             let r = &raw[i * 18..i * 18 + 4];
-            let (cx, cy) = (
-                r[0] as f64 / s + anchors[i][0],
-                r[1] as f64 / s + anchors[i][1],
-            );
+            let (cx, cy) = (r[0] as f64 / s + anchors[i][0], r[1] as f64 / s + anchors[i][1]);
             let (w, h) = (r[2] as f64 / s, r[3] as f64 / s);
             [cx - w / 2.0, cy - h / 2.0, cx + w / 2.0, cy + h / 2.0]
         })
         .collect();
     let kp = |i: usize, k: usize| -> [f64; 2] {
-        [
-            raw[i * 18 + 4 + 2 * k] as f64 / s + anchors[i][0],
-            raw[i * 18 + 5 + 2 * k] as f64 / s + anchors[i][1],
-        ]
+        [raw[i * 18 + 4 + 2 * k] as f64 / s + anchors[i][0], raw[i * 18 + 5 + 2 * k] as f64 / s + anchors[i][1]]
     };
     // Weighted NMS: each group around the best remaining box is averaged by score.
     let mut remaining = idx;
     let mut out = Vec::new();
     while let Some(&top) = remaining.first() {
-        let (group, rest): (Vec<usize>, Vec<usize>) = remaining
-            .iter()
-            .partition(|&&k| iou(&boxes[top], &boxes[k]) > NMS_IOU);
+        let (group, rest): (Vec<usize>, Vec<usize>) = remaining.iter().partition(|&&k| iou(&boxes[top], &boxes[k]) > NMS_IOU);
         remaining = rest;
         let wsum: f64 = group.iter().map(|&k| score(k) as f64).sum();
         let mut b = [0.0; 4];
@@ -108,29 +94,18 @@ pub fn decode(
         }
         let (l, t, r, bt) = (pad[0], pad[1], pad[2], pad[3]);
         let (sx, sy) = (1.0 - l - r, 1.0 - t - bt);
-        let bbox = [
-            (b[0] - l) / sx,
-            (b[1] - t) / sy,
-            (b[2] - l) / sx,
-            (b[3] - t) / sy,
-        ];
+        let bbox = [(b[0] - l) / sx, (b[1] - t) / sy, (b[2] - l) / sx, (b[3] - t) / sy];
         for p in kps.iter_mut() {
             *p = [(p[0] - l) / sx, (p[1] - t) / sy];
         }
-        out.push(Palm {
-            score: score(top),
-            bbox,
-            keypoints: kps,
-        });
+        out.push(Palm { score: score(top), bbox, keypoints: kps });
     }
     out
 }
 
 /// `a - 2π floor((a + π) / 2π)`: an angle in [-π, π).
 pub fn normalize_angle(a: f64) -> f64 {
-    a - 2.0
-        * std::f64::consts::PI
-        * ((a + std::f64::consts::PI) / (2.0 * std::f64::consts::PI)).floor()
+    a - 2.0 * std::f64::consts::PI * ((a + std::f64::consts::PI) / (2.0 * std::f64::consts::PI)).floor()
 }
 
 /// The hand ROI (pixels) for a palm in a `w x h` image.
@@ -145,12 +120,7 @@ pub fn palm_to_roi(p: &Palm, w: f64, h: f64) -> Roi {
     xc += -(h * bh * shift_y * rot.sin()) / w;
     yc += (h * bh * shift_y * rot.cos()) / h;
     let side = (bw * w).max(bh * h) * 2.6;
-    Roi {
-        xc: xc * w,
-        yc: yc * h,
-        size: side,
-        rot,
-    }
+    Roi { xc: xc * w, yc: yc * h, size: side, rot }
 }
 
 #[cfg(test)]
@@ -189,18 +159,10 @@ mod tests {
     fn upright_palm_gives_zero_rotation() {
         let mut kp = [[0.5, 0.6]; 7];
         kp[2] = [0.5, 0.4]; // middle MCP straight above the wrist
-        let p = Palm {
-            score: 0.9,
-            bbox: [0.4, 0.4, 0.6, 0.6],
-            keypoints: kp,
-        };
+        let p = Palm { score: 0.9, bbox: [0.4, 0.4, 0.6, 0.6], keypoints: kp };
         let r = palm_to_roi(&p, 100.0, 100.0);
         assert!(r.rot.abs() < 1e-12);
         assert!((r.size - 52.0).abs() < 1e-9);
-        assert!(
-            (r.yc - 40.0).abs() < 1e-9,
-            "shifted up by half the box: {}",
-            r.yc
-        );
+        assert!((r.yc - 40.0).abs() < 1e-9, "shifted up by half the box: {}", r.yc);
     }
 }

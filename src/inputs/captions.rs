@@ -27,13 +27,7 @@ impl CaptionRow {
 
 pub fn read_captions(path: &Path) -> Result<(Vec<CaptionRow>, Vec<Problem>), InputError> {
     let mut rdr = open_csv(path)?;
-    let headers = rdr
-        .headers()
-        .map_err(|source| InputError::Csv {
-            path: path.to_path_buf(),
-            source,
-        })?
-        .clone();
+    let headers = rdr.headers().map_err(|source| InputError::Csv { path: path.to_path_buf(), source })?.clone();
     let vid = require_column(path, &headers, "video_id")?;
     let start = require_column(path, &headers, "start_second")?;
     let end = require_column(path, &headers, "end_second")?;
@@ -47,10 +41,7 @@ pub fn read_captions(path: &Path) -> Result<(Vec<CaptionRow>, Vec<Problem>), Inp
             Err(e) => {
                 // A row that is not valid CSV (bad UTF-8, say): name it and go on.
                 let line = e.position().map(|p| p.line()).unwrap_or(0);
-                let name = path
-                    .file_name()
-                    .map(|n| n.to_string_lossy().into_owned())
-                    .unwrap_or_default();
+                let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
                 problems.push(Problem {
                     stage: "inputs",
                     reason: Reason::BadCaptionRow,
@@ -63,21 +54,10 @@ pub fn read_captions(path: &Path) -> Result<(Vec<CaptionRow>, Vec<Problem>), Inp
         };
         let subject = row_subject(path, &rec);
         match parse_row(&rec, vid, start, end, text, uid_col) {
-            Ok((uid, video_id, s, e, sentences)) => rows.push(CaptionRow {
-                uid,
-                video_id,
-                start_second: s,
-                end_second: e,
-                sentences,
-                subject,
-            }),
-            Err(message) => problems.push(Problem {
-                stage: "inputs",
-                reason: Reason::BadCaptionRow,
-                subject,
-                message,
-                clips: 1,
-            }),
+            Ok((uid, video_id, s, e, sentences)) => {
+                rows.push(CaptionRow { uid, video_id, start_second: s, end_second: e, sentences, subject })
+            }
+            Err(message) => problems.push(Problem { stage: "inputs", reason: Reason::BadCaptionRow, subject, message, clips: 1 }),
         }
     }
     Ok((rows, problems))
@@ -85,39 +65,21 @@ pub fn read_captions(path: &Path) -> Result<(Vec<CaptionRow>, Vec<Problem>), Inp
 
 type Parsed = (String, String, f64, f64, Vec<String>);
 
-fn parse_row(
-    rec: &csv::StringRecord,
-    vid: usize,
-    start: usize,
-    end: usize,
-    text: usize,
-    uid: Option<usize>,
-) -> Result<Parsed, String> {
-    let field = |i: usize, name: &str| {
-        rec.get(i)
-            .ok_or_else(|| format!("row has {} fields; `{name}` is missing", rec.len()))
-    };
+fn parse_row(rec: &csv::StringRecord, vid: usize, start: usize, end: usize, text: usize, uid: Option<usize>) -> Result<Parsed, String> {
+    let field = |i: usize, name: &str| rec.get(i).ok_or_else(|| format!("row has {} fields; `{name}` is missing", rec.len()));
     let video_id = field(vid, "video_id")?;
     if video_id.is_empty() {
         return Err("empty video_id".into());
     }
     let start_raw = field(start, "start_second")?;
-    let s: f64 = start_raw
-        .parse()
-        .map_err(|_| format!("start_second `{start_raw}` is not a number"))?;
+    let s: f64 = start_raw.parse().map_err(|_| format!("start_second `{start_raw}` is not a number"))?;
     let end_raw = field(end, "end_second")?;
-    let e: f64 = end_raw
-        .parse()
-        .map_err(|_| format!("end_second `{end_raw}` is not a number"))?;
+    let e: f64 = end_raw.parse().map_err(|_| format!("end_second `{end_raw}` is not a number"))?;
     if !s.is_finite() || !e.is_finite() || s < 0.0 {
-        return Err(format!(
-            "times {start_raw}..{end_raw} are out of range (need 0 <= start_second)"
-        ));
+        return Err(format!("times {start_raw}..{end_raw} are out of range (need 0 <= start_second)"));
     }
     if e < s {
-        return Err(format!(
-            "end_second {end_raw} is before start_second {start_raw}"
-        ));
+        return Err(format!("end_second {end_raw} is before start_second {start_raw}"));
     }
     let sentences = parse_text(field(text, "text")?)?;
     let uid = match uid.and_then(|i| rec.get(i)).filter(|u| !u.is_empty()) {
@@ -135,11 +97,7 @@ pub fn parse_text(raw: &str) -> Result<Vec<String>, String> {
     } else {
         vec![t.to_owned()]
     };
-    let sentences: Vec<String> = sentences
-        .into_iter()
-        .map(|s| s.trim().to_owned())
-        .filter(|s| !s.is_empty())
-        .collect();
+    let sentences: Vec<String> = sentences.into_iter().map(|s| s.trim().to_owned()).filter(|s| !s.is_empty()).collect();
     if sentences.is_empty() {
         return Err("empty caption text".into());
     }
@@ -196,10 +154,7 @@ mod tests {
     #[test]
     fn python_list_keeps_every_sentence() {
         let v = parse_text(r#"['C picks up a cup.', "C's hand \"moves\" left.", 'x, y']"#).unwrap();
-        assert_eq!(
-            v,
-            vec!["C picks up a cup.", "C's hand \"moves\" left.", "x, y"]
-        );
+        assert_eq!(v, vec!["C picks up a cup.", "C's hand \"moves\" left.", "x, y"]);
         assert_eq!(parse_text("plain text").unwrap(), vec!["plain text"]);
         assert!(parse_text("['unclosed]").is_err());
         assert!(parse_text("[]").is_err());
@@ -221,10 +176,7 @@ mod tests {
         assert_eq!(rows[1].sentences, vec!["a", "b"]);
         assert_eq!(rows[1].caption(), "a b");
         let subjects: Vec<_> = probs.iter().map(|p| p.subject.as_str()).collect();
-        assert_eq!(
-            subjects,
-            vec!["captions.csv:3", "captions.csv:4", "captions.csv:5"]
-        );
+        assert_eq!(subjects, vec!["captions.csv:3", "captions.csv:4", "captions.csv:5"]);
         assert!(probs[0].message.contains("abc"));
     }
 
@@ -232,11 +184,7 @@ mod tests {
     fn uid_column_wins() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("c.csv");
-        std::fs::write(
-            &p,
-            "uid,video_id,start_second,end_second,text\nX1,v1,0,3,t\n,v1,3,6,t\n",
-        )
-        .unwrap();
+        std::fs::write(&p, "uid,video_id,start_second,end_second,text\nX1,v1,0,3,t\n,v1,3,6,t\n").unwrap();
         let (rows, _) = read_captions(&p).unwrap();
         assert_eq!(rows[0].uid, "X1");
         assert_eq!(rows[1].uid, "v1_3");

@@ -26,10 +26,7 @@ impl Intrinsics {
             return Err(format!("K has non-finite entries {all:?}"));
         }
         if self.fx <= 0.0 || self.fy <= 0.0 {
-            return Err(format!(
-                "focal lengths fx={} fy={} must be positive",
-                self.fx, self.fy
-            ));
+            return Err(format!("focal lengths fx={} fy={} must be positive", self.fx, self.fy));
         }
         Ok(())
     }
@@ -41,12 +38,7 @@ impl Intrinsics {
         if (k[8] - 1.0).abs() > 1e-6 || k[6].abs() > 1e-6 || k[7].abs() > 1e-6 {
             return Err(format!("K's last row is {:?}, expected [0, 0, 1]", &k[6..]));
         }
-        let i = Self {
-            fx: k[0],
-            fy: k[4],
-            cx: k[2],
-            cy: k[5],
-        };
+        let i = Self { fx: k[0], fy: k[4], cx: k[2], cy: k[5] };
         i.validate()?;
         Ok(i)
     }
@@ -80,9 +72,7 @@ impl IntrinsicsIndex {
     }
     fn finish(mut self) -> Self {
         for v in self.by_video.values_mut() {
-            v.sort_by(|a, b| {
-                (a.start_frame, a.end_frame, &a.name).cmp(&(b.start_frame, b.end_frame, &b.name))
-            });
+            v.sort_by(|a, b| (a.start_frame, a.end_frame, &a.name).cmp(&(b.start_frame, b.end_frame, &b.name)));
         }
         self
     }
@@ -107,21 +97,12 @@ pub fn read_intrinsics(path: &Path) -> Result<(IntrinsicsIndex, Vec<Problem>), I
 }
 
 fn bad(subject: String, message: String) -> Problem {
-    Problem {
-        stage: "inputs",
-        reason: Reason::BadIntrinsics,
-        subject,
-        message,
-        clips: 0,
-    }
+    Problem { stage: "inputs", reason: Reason::BadIntrinsics, subject, message, clips: 0 }
 }
 
 fn read_poses_tree(dir: &Path) -> Result<(IntrinsicsIndex, Vec<Problem>), InputError> {
     let mut names: Vec<_> = std::fs::read_dir(dir)
-        .map_err(|source| InputError::Io {
-            path: dir.to_path_buf(),
-            source,
-        })?
+        .map_err(|source| InputError::Io { path: dir.to_path_buf(), source })?
         .filter_map(|e| e.ok())
         .filter(|e| e.path().is_dir())
         .map(|e| e.file_name().to_string_lossy().into_owned())
@@ -131,17 +112,9 @@ fn read_poses_tree(dir: &Path) -> Result<(IntrinsicsIndex, Vec<Problem>), InputE
     let mut problems = Vec::new();
     for name in names {
         let file = dir.join(&name).join("intri.npy");
-        let subject = format!(
-            "{}/{name}/intri.npy",
-            dir.file_name()
-                .map(|n| n.to_string_lossy())
-                .unwrap_or_default()
-        );
+        let subject = format!("{}/{name}/intri.npy", dir.file_name().map(|n| n.to_string_lossy()).unwrap_or_default());
         let Some((video, s, e)) = parse_clip_name(&name) else {
-            problems.push(bad(
-                subject,
-                format!("folder name `{name}` is not <video_uid>_<StartFrame>_<EndFrame>"),
-            ));
+            problems.push(bad(subject, format!("folder name `{name}` is not <video_uid>_<StartFrame>_<EndFrame>")));
             continue;
         };
         if !file.exists() {
@@ -149,107 +122,49 @@ fn read_poses_tree(dir: &Path) -> Result<(IntrinsicsIndex, Vec<Problem>), InputE
             continue;
         }
         match read_npy(&file).and_then(|a| Intrinsics::from_k(&a.data)) {
-            Ok(k) => index.push(
-                video,
-                EgoVidClip {
-                    name,
-                    start_frame: s,
-                    end_frame: e,
-                    k,
-                },
-            ),
-            Err(m) => problems.push(bad(
-                subject,
-                format!("{m}; re-export this K as a 3x3 float array"),
-            )),
+            Ok(k) => index.push(video, EgoVidClip { name, start_frame: s, end_frame: e, k }),
+            Err(m) => problems.push(bad(subject, format!("{m}; re-export this K as a 3x3 float array"))),
         }
     }
     Ok((index.finish(), problems))
 }
 
 fn read_intrinsics_csv(path: &Path) -> Result<(IntrinsicsIndex, Vec<Problem>), InputError> {
-    let file = std::fs::File::open(path).map_err(|source| InputError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let file = std::fs::File::open(path).map_err(|source| InputError::Io { path: path.to_path_buf(), source })?;
     // Lines starting with `#` are comments (where a K came from, say).
-    let mut rdr = csv::ReaderBuilder::new()
-        .flexible(true)
-        .trim(csv::Trim::All)
-        .comment(Some(b'#'))
-        .from_reader(file);
-    let headers = rdr
-        .headers()
-        .map_err(|source| InputError::Csv {
-            path: path.to_path_buf(),
-            source,
-        })?
-        .clone();
-    let cols: Vec<usize> = [
-        "video_uid",
-        "start_frame",
-        "end_frame",
-        "fx",
-        "fy",
-        "cx",
-        "cy",
-    ]
-    .into_iter()
-    .map(|c| require_column(path, &headers, c))
-    .collect::<Result<_, _>>()?;
+    let mut rdr = csv::ReaderBuilder::new().flexible(true).trim(csv::Trim::All).comment(Some(b'#')).from_reader(file);
+    let headers = rdr.headers().map_err(|source| InputError::Csv { path: path.to_path_buf(), source })?.clone();
+    let cols: Vec<usize> = ["video_uid", "start_frame", "end_frame", "fx", "fy", "cx", "cy"]
+        .into_iter()
+        .map(|c| require_column(path, &headers, c))
+        .collect::<Result<_, _>>()?;
     let mut index = IntrinsicsIndex::default();
     let mut problems = Vec::new();
     for rec in rdr.records() {
-        let rec = rec.map_err(|source| InputError::Csv {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let rec = rec.map_err(|source| InputError::Csv { path: path.to_path_buf(), source })?;
         let subject = row_subject(path, &rec);
         let get = |i: usize| rec.get(cols[i]).unwrap_or("");
         let video = get(0);
         let frames = (get(1).parse::<u64>(), get(2).parse::<u64>());
         let nums: Result<Vec<f64>, _> = (3..7).map(|i| get(i).parse::<f64>()).collect();
         let (Ok(s), Ok(e)) = frames else {
-            problems.push(bad(
-                subject,
-                format!(
-                    "start_frame `{}` / end_frame `{}` are not whole numbers",
-                    get(1),
-                    get(2)
-                ),
-            ));
+            problems.push(bad(subject, format!("start_frame `{}` / end_frame `{}` are not whole numbers", get(1), get(2))));
             continue;
         };
         let Ok(n) = nums else {
             problems.push(bad(subject, "fx, fy, cx, cy must be numbers".into()));
             continue;
         };
-        let k = Intrinsics {
-            fx: n[0],
-            fy: n[1],
-            cx: n[2],
-            cy: n[3],
-        };
+        let k = Intrinsics { fx: n[0], fy: n[1], cx: n[2], cy: n[3] };
         if video.is_empty() || e < s {
-            problems.push(bad(
-                subject,
-                "empty video_uid or end_frame before start_frame".into(),
-            ));
+            problems.push(bad(subject, "empty video_uid or end_frame before start_frame".into()));
             continue;
         }
         if let Err(m) = k.validate() {
             problems.push(bad(subject, m));
             continue;
         }
-        index.push(
-            video.to_owned(),
-            EgoVidClip {
-                name: format!("{video}_{s}_{e}"),
-                start_frame: s,
-                end_frame: e,
-                k,
-            },
-        );
+        index.push(video.to_owned(), EgoVidClip { name: format!("{video}_{s}_{e}"), start_frame: s, end_frame: e, k });
     }
     Ok((index.finish(), problems))
 }
@@ -261,10 +176,7 @@ mod tests {
 
     #[test]
     fn clip_names_split_from_the_right() {
-        assert_eq!(
-            parse_clip_name("a_b-c_10_99"),
-            Some(("a_b-c".into(), 10, 99))
-        );
+        assert_eq!(parse_clip_name("a_b-c_10_99"), Some(("a_b-c".into(), 10, 99)));
         assert_eq!(parse_clip_name("abc_10"), None);
         assert_eq!(parse_clip_name("abc_99_10"), None);
     }
@@ -275,11 +187,7 @@ mod tests {
         let poses = dir.path().join("poses");
         let good = poses.join("vid1_0_90");
         std::fs::create_dir_all(&good).unwrap();
-        std::fs::write(
-            good.join("intri.npy"),
-            to_npy_f64(&[3, 3], &[400., 0., 360., 0., 410., 270., 0., 0., 1.]),
-        )
-        .unwrap();
+        std::fs::write(good.join("intri.npy"), to_npy_f64(&[3, 3], &[400., 0., 360., 0., 410., 270., 0., 0., 1.])).unwrap();
         let broken = poses.join("vid1_90_180");
         std::fs::create_dir_all(&broken).unwrap();
         std::fs::write(broken.join("intri.npy"), b"not numpy").unwrap();
@@ -288,16 +196,15 @@ mod tests {
         assert_eq!(idx.len(), 1);
         assert_eq!(idx.by_video["vid1"][0].k.fx, 400.0);
         assert_eq!(probs.len(), 2);
-        assert!(probs
-            .iter()
-            .any(|p| p.subject.contains("vid1_90_180/intri.npy") && p.message.contains("magic")));
+        assert!(probs.iter().any(|p| p.subject.contains("vid1_90_180/intri.npy") && p.message.contains("magic")));
     }
 
     #[test]
     fn flat_csv_rows() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("k.csv");
-        std::fs::write(&p, "video_uid,start_frame,end_frame,fx,fy,cx,cy\nv,0,90,400,400,360,270\nv,90,x,1,1,1,1\nv,0,9,-1,1,1,1\n").unwrap();
+        std::fs::write(&p, "video_uid,start_frame,end_frame,fx,fy,cx,cy\nv,0,90,400,400,360,270\nv,90,x,1,1,1,1\nv,0,9,-1,1,1,1\n")
+            .unwrap();
         let (idx, probs) = read_intrinsics(&p).unwrap();
         assert_eq!(idx.len(), 1);
         assert_eq!(probs.len(), 2);

@@ -20,14 +20,7 @@ pub struct VideoEntry {
 
 impl VideoEntry {
     fn bare(uid: String, path: PathBuf) -> Self {
-        Self {
-            uid,
-            path,
-            fps: None,
-            width: None,
-            height: None,
-            duration: None,
-        }
+        Self { uid, path, fps: None, width: None, height: None, duration: None }
     }
 }
 
@@ -38,10 +31,7 @@ pub type VideoList = (BTreeMap<String, VideoEntry>, Vec<Problem>);
 pub fn confine(root: &Path, rel: &str) -> Result<PathBuf, String> {
     let p = Path::new(rel);
     if p.is_absolute() {
-        return Err(format!(
-            "path `{rel}` is absolute; manifest paths must be relative to the data root {}",
-            root.display()
-        ));
+        return Err(format!("path `{rel}` is absolute; manifest paths must be relative to the data root {}", root.display()));
     }
     let mut depth = 0usize;
     for c in p.components() {
@@ -49,12 +39,7 @@ pub fn confine(root: &Path, rel: &str) -> Result<PathBuf, String> {
             Component::Normal(_) => depth += 1,
             Component::CurDir => {}
             Component::ParentDir if depth > 0 => depth -= 1,
-            _ => {
-                return Err(format!(
-                    "path `{rel}` leaves the data root {}",
-                    root.display()
-                ))
-            }
+            _ => return Err(format!("path `{rel}` leaves the data root {}", root.display())),
         }
     }
     Ok(root.join(p))
@@ -63,13 +48,7 @@ pub fn confine(root: &Path, rel: &str) -> Result<PathBuf, String> {
 /// Reads an Ego4D manifest.
 pub fn read_manifest(path: &Path, data_root: &Path) -> Result<VideoList, InputError> {
     let mut rdr = open_csv(path)?;
-    let headers = rdr
-        .headers()
-        .map_err(|source| InputError::Csv {
-            path: path.to_path_buf(),
-            source,
-        })?
-        .clone();
+    let headers = rdr.headers().map_err(|source| InputError::Csv { path: path.to_path_buf(), source })?.clone();
     let uid_col = require_column(path, &headers, "video_uid")?;
     let path_col = require_column(path, &headers, "path")?;
     let fps_col = column(&headers, "canonical_fps");
@@ -79,24 +58,12 @@ pub fn read_manifest(path: &Path, data_root: &Path) -> Result<VideoList, InputEr
     let mut videos = BTreeMap::new();
     let mut problems = Vec::new();
     for rec in rdr.records() {
-        let rec = rec.map_err(|source| InputError::Csv {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let rec = rec.map_err(|source| InputError::Csv { path: path.to_path_buf(), source })?;
         let subject = row_subject(path, &rec);
-        let bad = |message: String| Problem {
-            stage: "inputs",
-            reason: Reason::BadManifestRow,
-            subject: subject.clone(),
-            message,
-            clips: 0,
-        };
+        let bad =
+            |message: String| Problem { stage: "inputs", reason: Reason::BadManifestRow, subject: subject.clone(), message, clips: 0 };
         let (Some(uid), Some(rel)) = (rec.get(uid_col), rec.get(path_col)) else {
-            problems.push(bad(format!(
-                "row has {} fields, the header {}",
-                rec.len(),
-                headers.len()
-            )));
+            problems.push(bad(format!("row has {} fields, the header {}", rec.len(), headers.len())));
             continue;
         };
         if uid.is_empty() || rel.is_empty() {
@@ -110,11 +77,7 @@ pub fn read_manifest(path: &Path, data_root: &Path) -> Result<VideoList, InputEr
                 continue;
             }
         };
-        let num = |c: Option<usize>| {
-            c.and_then(|i| rec.get(i))
-                .and_then(|s| s.parse::<f64>().ok())
-                .filter(|v| v.is_finite() && *v > 0.0)
-        };
+        let num = |c: Option<usize>| c.and_then(|i| rec.get(i)).and_then(|s| s.parse::<f64>().ok()).filter(|v| v.is_finite() && *v > 0.0);
         let entry = VideoEntry {
             uid: uid.to_owned(),
             path: full,
@@ -124,9 +87,7 @@ pub fn read_manifest(path: &Path, data_root: &Path) -> Result<VideoList, InputEr
             duration: num(dur_col),
         };
         if videos.insert(uid.to_owned(), entry).is_some() {
-            problems.push(bad(format!(
-                "video_uid `{uid}` listed again; the later row is used"
-            )));
+            problems.push(bad(format!("video_uid `{uid}` listed again; the later row is used")));
         }
     }
     Ok((videos, problems))
@@ -134,29 +95,16 @@ pub fn read_manifest(path: &Path, data_root: &Path) -> Result<VideoList, InputEr
 
 /// Lists `{video_uid}.mp4` files in a folder.
 pub fn read_videos_dir(dir: &Path) -> Result<VideoList, InputError> {
-    let rd = std::fs::read_dir(dir).map_err(|source| InputError::Io {
-        path: dir.to_path_buf(),
-        source,
-    })?;
+    let rd = std::fs::read_dir(dir).map_err(|source| InputError::Io { path: dir.to_path_buf(), source })?;
     let mut videos = BTreeMap::new();
     for entry in rd {
-        let entry = entry.map_err(|source| InputError::Io {
-            path: dir.to_path_buf(),
-            source,
-        })?;
+        let entry = entry.map_err(|source| InputError::Io { path: dir.to_path_buf(), source })?;
         let p = entry.path();
-        if p.extension()
-            .and_then(|e| e.to_str())
-            .map(|e| e.eq_ignore_ascii_case("mp4"))
-            != Some(true)
-        {
+        if p.extension().and_then(|e| e.to_str()).map(|e| e.eq_ignore_ascii_case("mp4")) != Some(true) {
             continue;
         }
         if let Some(stem) = p.file_stem().and_then(|s| s.to_str()) {
-            videos.insert(
-                stem.to_owned(),
-                VideoEntry::bare(stem.to_owned(), p.clone()),
-            );
+            videos.insert(stem.to_owned(), VideoEntry::bare(stem.to_owned(), p.clone()));
         }
     }
     Ok((videos, Vec::new()))
@@ -169,21 +117,11 @@ mod tests {
     #[test]
     fn confine_refuses_escapes() {
         let root = Path::new("/data");
-        assert_eq!(
-            confine(root, "a/b.mp4").unwrap(),
-            PathBuf::from("/data/a/b.mp4")
-        );
-        assert_eq!(
-            confine(root, "a/../b.mp4").unwrap(),
-            PathBuf::from("/data/a/../b.mp4")
-        );
-        assert!(confine(root, "../b.mp4")
-            .unwrap_err()
-            .contains("leaves the data root"));
+        assert_eq!(confine(root, "a/b.mp4").unwrap(), PathBuf::from("/data/a/b.mp4"));
+        assert_eq!(confine(root, "a/../b.mp4").unwrap(), PathBuf::from("/data/a/../b.mp4"));
+        assert!(confine(root, "../b.mp4").unwrap_err().contains("leaves the data root"));
         assert!(confine(root, "a/../../b.mp4").is_err());
-        assert!(confine(root, "/etc/passwd")
-            .unwrap_err()
-            .contains("absolute"));
+        assert!(confine(root, "/etc/passwd").unwrap_err().contains("absolute"));
     }
 
     #[test]

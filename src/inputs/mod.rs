@@ -20,18 +20,11 @@ pub use manifest::VideoEntry;
 #[derive(Debug, thiserror::Error)]
 pub enum InputError {
     #[error("cannot read {path}: {source}")]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Io { path: PathBuf, source: std::io::Error },
     #[error("{path} is not a readable CSV: {source}")]
     Csv { path: PathBuf, source: csv::Error },
     #[error("{path} lacks the column `{column}` (it has: {found}); see docs/format.md for the input formats")]
-    MissingColumn {
-        path: PathBuf,
-        column: &'static str,
-        found: String,
-    },
+    MissingColumn { path: PathBuf, column: &'static str, found: String },
     #[error("{path}: {message}")]
     Invalid { path: PathBuf, message: String },
 }
@@ -41,11 +34,7 @@ pub(crate) fn column(headers: &csv::StringRecord, name: &str) -> Option<usize> {
     headers.iter().position(|h| h.trim() == name)
 }
 
-pub(crate) fn require_column(
-    path: &Path,
-    headers: &csv::StringRecord,
-    name: &'static str,
-) -> Result<usize, InputError> {
+pub(crate) fn require_column(path: &Path, headers: &csv::StringRecord, name: &'static str) -> Result<usize, InputError> {
     column(headers, name).ok_or_else(|| InputError::MissingColumn {
         path: path.to_path_buf(),
         column: name,
@@ -54,22 +43,13 @@ pub(crate) fn require_column(
 }
 
 pub(crate) fn open_csv(path: &Path) -> Result<csv::Reader<std::fs::File>, InputError> {
-    let file = std::fs::File::open(path).map_err(|source| InputError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    Ok(csv::ReaderBuilder::new()
-        .flexible(true)
-        .trim(csv::Trim::All)
-        .from_reader(file))
+    let file = std::fs::File::open(path).map_err(|source| InputError::Io { path: path.to_path_buf(), source })?;
+    Ok(csv::ReaderBuilder::new().flexible(true).trim(csv::Trim::All).from_reader(file))
 }
 
 /// `file:line` for a CSV record.
 pub(crate) fn row_subject(path: &Path, rec: &csv::StringRecord) -> String {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     match rec.position() {
         Some(p) => format!("{name}:{}", p.line()),
         None => name,
@@ -78,16 +58,8 @@ pub(crate) fn row_subject(path: &Path, rec: &csv::StringRecord) -> String {
 
 /// Reads a test list: one video id a line, blank lines and `#` comments ignored.
 pub fn read_test_list(path: &Path) -> Result<BTreeSet<String>, InputError> {
-    let text = std::fs::read_to_string(path).map_err(|source| InputError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    Ok(text
-        .lines()
-        .map(|l| l.split('#').next().unwrap_or("").trim())
-        .filter(|l| !l.is_empty())
-        .map(str::to_owned)
-        .collect())
+    let text = std::fs::read_to_string(path).map_err(|source| InputError::Io { path: path.to_path_buf(), source })?;
+    Ok(text.lines().map(|l| l.split('#').next().unwrap_or("").trim()).filter(|l| !l.is_empty()).map(str::to_owned).collect())
 }
 
 #[cfg(test)]

@@ -26,43 +26,28 @@ pub fn parse_npy(b: &[u8]) -> Result<NpyArray, String> {
         2 | 3 if b.len() >= 12 => (u32::from_le_bytes([b[8], b[9], b[10], b[11]]) as usize, 12),
         _ => return Err(format!("unsupported .npy version {major}")),
     };
-    let header = b
-        .get(hstart..hstart + hlen)
-        .ok_or("header runs past the end of the file")?;
+    let header = b.get(hstart..hstart + hlen).ok_or("header runs past the end of the file")?;
     let header = std::str::from_utf8(header).map_err(|_| "header is not text")?;
     let descr = dict_value(header, "descr").ok_or("header has no 'descr'")?;
     let descr = descr.trim_matches(|c| c == '\'' || c == '"');
-    let fortran =
-        dict_value(header, "fortran_order").ok_or("header has no 'fortran_order'")? == "True";
+    let fortran = dict_value(header, "fortran_order").ok_or("header has no 'fortran_order'")? == "True";
     let shape_s = dict_value(header, "shape").ok_or("header has no 'shape'")?;
     let shape: Vec<usize> = shape_s
         .trim_matches(|c| c == '(' || c == ')')
         .split(',')
         .map(str::trim)
         .filter(|s| !s.is_empty())
-        .map(|s| {
-            s.parse::<usize>()
-                .map_err(|_| format!("bad shape {shape_s}"))
-        })
+        .map(|s| s.parse::<usize>().map_err(|_| format!("bad shape {shape_s}")))
         .collect::<Result<_, _>>()?;
     let n: usize = shape.iter().product();
     // (bytes, big-endian, kind): f = float, i = signed, u = unsigned integer (index tables).
     let (width, big, kind) = match descr.as_bytes() {
-        [o @ (b'<' | b'>' | b'|' | b'='), k @ (b'f' | b'i' | b'u'), w @ (b'4' | b'8')] => {
-            ((*w - b'0') as usize, *o == b'>', *k)
-        }
-        _ => {
-            return Err(format!(
-                "dtype {descr} is not a 4- or 8-byte float or integer"
-            ))
-        }
+        [o @ (b'<' | b'>' | b'|' | b'='), k @ (b'f' | b'i' | b'u'), w @ (b'4' | b'8')] => ((*w - b'0') as usize, *o == b'>', *k),
+        _ => return Err(format!("dtype {descr} is not a 4- or 8-byte float or integer")),
     };
     let body = &b[hstart + hlen..];
     if body.len() < n * width {
-        return Err(format!(
-            "data is truncated: {} bytes for {n} values of {width} bytes",
-            body.len()
-        ));
+        return Err(format!("data is truncated: {} bytes for {n} values of {width} bytes", body.len()));
     }
     let mut data: Vec<f64> = body[..n * width]
         .chunks_exact(width)
@@ -93,9 +78,7 @@ pub fn parse_npy(b: &[u8]) -> Result<NpyArray, String> {
 
 /// The raw text of `'key': value` in a Python dict literal (value up to the next top-level comma).
 fn dict_value<'a>(header: &'a str, key: &str) -> Option<&'a str> {
-    let at = header
-        .find(&format!("'{key}'"))
-        .or_else(|| header.find(&format!("\"{key}\"")))?;
+    let at = header.find(&format!("'{key}'")).or_else(|| header.find(&format!("\"{key}\"")))?;
     let rest = &header[at + key.len() + 2..];
     let rest = rest.trim_start().strip_prefix(':')?.trim_start();
     let mut depth = 0;
@@ -113,8 +96,7 @@ fn dict_value<'a>(header: &'a str, key: &str) -> Option<&'a str> {
 /// Reads every array of an `.npz` (a zip of `.npy` files, stored or deflated), by name without `.npy`.
 pub fn read_npz(bytes: &[u8]) -> Result<std::collections::BTreeMap<String, NpyArray>, String> {
     use std::io::Read;
-    let mut zip = zip::ZipArchive::new(std::io::Cursor::new(bytes))
-        .map_err(|e| format!("not an .npz (zip) file: {e}"))?;
+    let mut zip = zip::ZipArchive::new(std::io::Cursor::new(bytes)).map_err(|e| format!("not an .npz (zip) file: {e}"))?;
     let mut out = std::collections::BTreeMap::new();
     for i in 0..zip.len() {
         let mut f = zip.by_index(i).map_err(|e| e.to_string())?;
@@ -130,11 +112,7 @@ pub fn read_npz(bytes: &[u8]) -> Result<std::collections::BTreeMap<String, NpyAr
 /// Serialises a C-ordered float64 array as .npy version 1 (used by tests and fixtures).
 pub fn to_npy_f64(shape: &[usize], data: &[f64]) -> Vec<u8> {
     let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
-    let shape_s = if dims.len() == 1 {
-        format!("({},)", dims[0])
-    } else {
-        format!("({})", dims.join(", "))
-    };
+    let shape_s = if dims.len() == 1 { format!("({},)", dims[0]) } else { format!("({})", dims.join(", ")) };
     let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape_s}, }}");
     while (10 + header.len() + 1) % 64 != 0 {
         header.push(' ');

@@ -22,9 +22,7 @@ pub fn blur_sigma(box_size: f64) -> Option<f64> {
 /// Normalised 1-D Gaussian weights of radius `int(4 sigma + 0.5)` (scipy's `gaussian_filter1d`).
 pub fn gaussian_kernel(sigma: f64) -> Vec<f64> {
     let r = (4.0 * sigma + 0.5) as i64;
-    let w: Vec<f64> = (-r..=r)
-        .map(|x| (-0.5 * (x * x) as f64 / (sigma * sigma)).exp())
-        .collect();
+    let w: Vec<f64> = (-r..=r).map(|x| (-0.5 * (x * x) as f64 / (sigma * sigma)).exp()).collect();
     let s: f64 = w.iter().sum();
     w.into_iter().map(|v| v / s).collect()
 }
@@ -57,17 +55,10 @@ impl Source {
 /// full image's border, as `mode='nearest'` does on the whole image).
 fn region(img: &RgbImage, x0: i64, y0: i64, x1: i64, y1: i64, kernel: Option<&[f64]>) -> Source {
     let (fw, fh) = (img.width() as i64, img.height() as i64);
-    let (x0, y0, x1, y1) = (
-        x0.clamp(0, fw),
-        y0.clamp(0, fh),
-        x1.clamp(0, fw),
-        y1.clamp(0, fh),
-    );
+    let (x0, y0, x1, y1) = (x0.clamp(0, fw), y0.clamp(0, fh), x1.clamp(0, fw), y1.clamp(0, fh));
     let (w, h) = ((x1 - x0).max(0), (y1 - y0).max(0));
     let raw = img.as_raw();
-    let px = |x: i64, y: i64, c: usize| {
-        raw[((y.clamp(0, fh - 1) * fw + x.clamp(0, fw - 1)) * 3) as usize + c] as f64
-    };
+    let px = |x: i64, y: i64, c: usize| raw[((y.clamp(0, fh - 1) * fw + x.clamp(0, fw - 1)) * 3) as usize + c] as f64;
     let mut data = vec![0.0; (w * h * 3) as usize];
     match kernel {
         None => {
@@ -111,15 +102,7 @@ fn region(img: &RgbImage, x0: i64, y0: i64, x1: i64, y1: i64, kernel: Option<&[f
             }
         }
     }
-    Source {
-        x0,
-        y0,
-        w,
-        h,
-        full_w: fw,
-        full_h: fh,
-        data,
-    }
+    Source { x0, y0, w, h, full_w: fw, full_h: fh, data }
 }
 
 /// The normalised CHW patch (3 x 256 x 256) HaMeR sees for a hand box on `img`.
@@ -134,14 +117,7 @@ pub fn hamer_crop(img: &RgbImage, center: [f32; 2], box_size: f32, is_right: boo
     let kernel = blur_sigma(b).map(gaussian_kernel);
     // The rectangle of the original image the patch can read (+2 for the bilinear neighbours).
     let half = b / 2.0 + 2.0;
-    let (lo_x, hi_x) = if is_right {
-        (cx - half, cx + half)
-    } else {
-        (
-            fw as f64 - 1.0 - (mcx + half),
-            fw as f64 - 1.0 - (mcx - half),
-        )
-    };
+    let (lo_x, hi_x) = if is_right { (cx - half, cx + half) } else { (fw as f64 - 1.0 - (mcx + half), fw as f64 - 1.0 - (mcx - half)) };
     let src = region(
         img,
         lo_x.floor() as i64 - 1,
@@ -171,10 +147,9 @@ pub fn hamer_crop(img: &RgbImage, center: [f32; 2], box_size: f32, is_right: boo
                         src.get(xo, y, c)
                     }
                 };
-                let v = (g(x0, y0) * (1.0 - ax) + g(x0 + 1, y0) * ax) * (1.0 - ay)
-                    + (g(x0, y0 + 1) * (1.0 - ax) + g(x0 + 1, y0 + 1) * ax) * ay;
-                out[c * plane + y * PATCH + x] =
-                    ((v - 255.0 * MEAN[c] as f64) / (255.0 * STD[c] as f64)) as f32;
+                let v =
+                    (g(x0, y0) * (1.0 - ax) + g(x0 + 1, y0) * ax) * (1.0 - ay) + (g(x0, y0 + 1) * (1.0 - ax) + g(x0 + 1, y0 + 1) * ax) * ay;
+                out[c * plane + y * PATCH + x] = ((v - 255.0 * MEAN[c] as f64) / (255.0 * STD[c] as f64)) as f32;
             }
         }
     }
@@ -198,9 +173,7 @@ mod tests {
 
     #[test]
     fn a_box_covering_the_image_centre_reads_its_centre_pixel() {
-        let img = RgbImage::from_fn(64, 64, |x, y| {
-            image::Rgb([(x * 4) as u8, (y * 4) as u8, 128])
-        });
+        let img = RgbImage::from_fn(64, 64, |x, y| image::Rgb([(x * 4) as u8, (y * 4) as u8, 128]));
         // A 256-px box centred at (32, 32): scale 1, patch (128, 128) <- image (32, 32).
         let p = hamer_crop(&img, [32.0, 32.0], 256.0, true);
         let r = p[128 * PATCH + 128] * 255.0 * STD[0] + 255.0 * MEAN[0];
@@ -211,9 +184,7 @@ mod tests {
 
     #[test]
     fn a_left_hand_crop_is_the_mirror_of_the_mirrored_right_hand() {
-        let img = RgbImage::from_fn(80, 60, |x, y| {
-            image::Rgb([(x * 3) as u8, (y * 4) as u8, ((x * y) % 251) as u8])
-        });
+        let img = RgbImage::from_fn(80, 60, |x, y| image::Rgb([(x * 3) as u8, (y * 4) as u8, ((x * y) % 251) as u8]));
         let mirrored = RgbImage::from_fn(80, 60, |x, y| *img.get_pixel(79 - x, y));
         let left = hamer_crop(&img, [30.0, 25.0], 100.0, false);
         let right_of_mirror = hamer_crop(&mirrored, [80.0 - 30.0 - 1.0, 25.0], 100.0, true);

@@ -18,22 +18,14 @@ pub const NUM_BETAS: usize = 10;
 /// Fingertip vertices (thumb, index, middle, ring, little), as in smplx's `vertex_ids['mano']`.
 pub const TIP_VERTICES: [usize; 5] = [744, 320, 443, 554, 671];
 /// MANO joints + tips (0..21) to OpenPose order.
-pub const MANO_TO_OPENPOSE: [usize; 21] = [
-    0, 13, 14, 15, 16, 1, 2, 3, 17, 4, 5, 6, 18, 10, 11, 12, 19, 7, 8, 9, 20,
-];
+pub const MANO_TO_OPENPOSE: [usize; 21] = [0, 13, 14, 15, 16, 1, 2, 3, 17, 4, 5, 6, 18, 10, 11, 12, 19, 7, 8, 9, 20];
 
 #[derive(Debug, thiserror::Error)]
 pub enum ManoError {
     #[error("cannot read MANO model {path}: {message}")]
     Read { path: String, message: String },
-    #[error(
-        "MANO model {path}: array `{array}` {message} (see docs/models.md for the conversion)"
-    )]
-    Array {
-        path: String,
-        array: &'static str,
-        message: String,
-    },
+    #[error("MANO model {path}: array `{array}` {message} (see docs/models.md for the conversion)")]
+    Array { path: String, array: &'static str, message: String },
 }
 
 #[derive(Debug, Clone)]
@@ -60,21 +52,11 @@ pub struct ManoOutput {
 impl Mano {
     pub fn load(path: &Path) -> Result<Self, ManoError> {
         let p = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|e| ManoError::Read {
-            path: p.clone(),
-            message: e.to_string(),
-        })?;
+        let bytes = std::fs::read(path).map_err(|e| ManoError::Read { path: p.clone(), message: e.to_string() })?;
         let sha256 = crate::detect::sha256_hex(&bytes);
-        let arrays = read_npz(&bytes).map_err(|m| ManoError::Read {
-            path: p.clone(),
-            message: m,
-        })?;
+        let arrays = read_npz(&bytes).map_err(|m| ManoError::Read { path: p.clone(), message: m })?;
         let get = |name: &'static str, shape: &[usize]| -> Result<Vec<f64>, ManoError> {
-            let a = arrays.get(name).ok_or_else(|| ManoError::Array {
-                path: p.clone(),
-                array: name,
-                message: "is missing".into(),
-            })?;
+            let a = arrays.get(name).ok_or_else(|| ManoError::Array { path: p.clone(), array: name, message: "is missing".into() })?;
             if a.shape != shape {
                 return Err(ManoError::Array {
                     path: p.clone(),
@@ -97,32 +79,19 @@ impl Mano {
                 return Err(ManoError::Array {
                     path: p,
                     array: "kintree_table",
-                    message: format!(
-                        "gives joint {j} the parent {v}; parents must precede their children"
-                    ),
+                    message: format!("gives joint {j} the parent {v}; parents must precede their children"),
                 });
             }
             *par = Some(v as usize);
         }
-        Ok(Self {
-            v_template,
-            shapedirs,
-            posedirs,
-            j_regressor,
-            weights,
-            parents,
-            sha256,
-        })
+        Ok(Self { v_template, shapedirs, posedirs, j_regressor, weights, parents, sha256 })
     }
 
     /// Forward kinematics. `rots[0]` is the global orientation, `rots[1..16]` the hand joints; each a
     /// row-major 3x3 rotation matrix.
     pub fn forward(&self, betas: &[f32], rots: &[[f32; 9]; NUM_JOINTS]) -> ManoOutput {
         let b: Vec<f64> = betas.iter().map(|&x| x as f64).collect();
-        let r: Vec<Vec<f64>> = rots
-            .iter()
-            .map(|m| m.iter().map(|&x| x as f64).collect())
-            .collect();
+        let r: Vec<Vec<f64>> = rots.iter().map(|m| m.iter().map(|&x| x as f64).collect()).collect();
         self.forward_f64(&b, &r)
     }
 
@@ -133,9 +102,7 @@ impl Mano {
         for v in 0..NUM_VERTS {
             for c in 0..3 {
                 let base = (v * 3 + c) * NUM_BETAS;
-                v_shaped[v * 3 + c] += (0..nb)
-                    .map(|k| self.shapedirs[base + k] * betas[k])
-                    .sum::<f64>();
+                v_shaped[v * 3 + c] += (0..nb).map(|k| self.shapedirs[base + k] * betas[k]).sum::<f64>();
             }
         }
         let mut joints = vec![Vector3::zeros(); NUM_JOINTS];
@@ -143,17 +110,12 @@ impl Mano {
             for v in 0..NUM_VERTS {
                 let w = self.j_regressor[j * NUM_VERTS + v];
                 if w != 0.0 {
-                    *jt +=
-                        Vector3::new(v_shaped[v * 3], v_shaped[v * 3 + 1], v_shaped[v * 3 + 2]) * w;
+                    *jt += Vector3::new(v_shaped[v * 3], v_shaped[v * 3 + 1], v_shaped[v * 3 + 2]) * w;
                 }
             }
         }
         let r: Vec<Matrix3<f64>> = (0..NUM_JOINTS)
-            .map(|j| {
-                rots.get(j)
-                    .filter(|m| m.len() == 9)
-                    .map_or_else(Matrix3::identity, |m| Matrix3::from_row_slice(m))
-            })
+            .map(|j| rots.get(j).filter(|m| m.len() == 9).map_or_else(Matrix3::identity, |m| Matrix3::from_row_slice(m)))
             .collect();
         let mut feat = [0.0; (NUM_JOINTS - 1) * 9];
         for j in 1..NUM_JOINTS {
@@ -185,10 +147,7 @@ impl Mano {
                 None => t,
             });
         }
-        let posed: Vec<Vector3<f64>> = chain
-            .iter()
-            .map(|t| t.fixed_view::<3, 1>(0, 3).into_owned())
-            .collect();
+        let posed: Vec<Vector3<f64>> = chain.iter().map(|t| t.fixed_view::<3, 1>(0, 3).into_owned()).collect();
         let rel: Vec<Matrix4<f64>> = chain
             .iter()
             .zip(&joints)
@@ -219,11 +178,7 @@ impl Mano {
         for (o, &i) in joints21.iter_mut().zip(MANO_TO_OPENPOSE.iter()) {
             *o = all[i];
         }
-        ManoOutput {
-            vertices,
-            joints16: all[..NUM_JOINTS].to_vec(),
-            joints21,
-        }
+        ManoOutput { vertices, joints16: all[..NUM_JOINTS].to_vec(), joints21 }
     }
 }
 

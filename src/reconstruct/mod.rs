@@ -11,10 +11,7 @@ pub mod crop;
 pub mod mano;
 
 use crate::config::ReconstructConfig;
-use crate::runtime::{
-    check_contract, fixed_batch, output_f32, output_names, session_from_file, ModelError,
-    TensorSpec,
-};
+use crate::runtime::{check_contract, fixed_batch, output_f32, output_names, session_from_file, ModelError, TensorSpec};
 use ort::session::Session;
 use ort::value::TensorRef;
 use std::path::Path;
@@ -38,15 +35,8 @@ pub struct Reconstruction {
 
 impl Reconstruction {
     pub fn is_finite(&self) -> bool {
-        self.global_orient
-            .iter()
-            .chain(&self.hand_pose)
-            .chain(&self.betas)
-            .chain(&self.pred_cam)
-            .all(|v| v.is_finite())
-            && self
-                .joints
-                .is_none_or(|j| j.iter().flatten().all(|v| v.is_finite()))
+        self.global_orient.iter().chain(&self.hand_pose).chain(&self.betas).chain(&self.pred_cam).all(|v| v.is_finite())
+            && self.joints.is_none_or(|j| j.iter().flatten().all(|v| v.is_finite()))
     }
 }
 
@@ -76,27 +66,12 @@ pub fn unflip(r: &mut Reconstruction) {
 /// The contract a HaMeR export must meet (B any size).
 pub fn contract() -> (Vec<TensorSpec>, Vec<TensorSpec>) {
     (
-        vec![TensorSpec {
-            name: INPUT,
-            shape: &[-1, 3, 256, 256],
-        }],
+        vec![TensorSpec { name: INPUT, shape: &[-1, 3, 256, 256] }],
         vec![
-            TensorSpec {
-                name: "global_orient",
-                shape: &[-1, 1, 3, 3],
-            },
-            TensorSpec {
-                name: "hand_pose",
-                shape: &[-1, 15, 3, 3],
-            },
-            TensorSpec {
-                name: "betas",
-                shape: &[-1, 10],
-            },
-            TensorSpec {
-                name: "pred_cam",
-                shape: &[-1, 3],
-            },
+            TensorSpec { name: "global_orient", shape: &[-1, 1, 3, 3] },
+            TensorSpec { name: "hand_pose", shape: &[-1, 15, 3, 3] },
+            TensorSpec { name: "betas", shape: &[-1, 10] },
+            TensorSpec { name: "pred_cam", shape: &[-1, 3] },
         ],
     )
 }
@@ -116,36 +91,18 @@ pub struct Reconstructor {
 }
 
 impl Reconstructor {
-    pub fn new(
-        cfg: &ReconstructConfig,
-        model: &Path,
-        mano_model: Option<&Path>,
-    ) -> Result<Self, ModelError> {
+    pub fn new(cfg: &ReconstructConfig, model: &Path, mano_model: Option<&Path>) -> Result<Self, ModelError> {
         let name = model.display().to_string();
-        let bytes = std::fs::read(model).map_err(|e| ModelError::Load {
-            model: name.clone(),
-            message: e.to_string(),
-        })?;
+        let bytes = std::fs::read(model).map_err(|e| ModelError::Load { model: name.clone(), message: e.to_string() })?;
         let session = session_from_file(model, cfg.threads, cfg.execution_provider)?;
         let (ins, outs) = contract();
         check_contract(&name, &session, &ins, &outs)?;
         let has_joints = output_names(&session).iter().any(|n| n == KEYPOINTS_3D);
         if has_joints {
-            check_contract(
-                &name,
-                &session,
-                &[],
-                &[TensorSpec {
-                    name: KEYPOINTS_3D,
-                    shape: &[-1, 21, 3],
-                }],
-            )?;
+            check_contract(&name, &session, &[], &[TensorSpec { name: KEYPOINTS_3D, shape: &[-1, 21, 3] }])?;
         }
         let mano = match mano_model {
-            Some(p) => Some(mano::Mano::load(p).map_err(|e| ModelError::Load {
-                model: p.display().to_string(),
-                message: e.to_string(),
-            })?),
+            Some(p) => Some(mano::Mano::load(p).map_err(|e| ModelError::Load { model: p.display().to_string(), message: e.to_string() })?),
             None => None,
         };
         let fixed = fixed_batch(&session, INPUT);
@@ -179,16 +136,9 @@ impl Reconstructor {
     /// ONNX Runtime alone: one `Session::run` on an already packed `rows x 3 x 256 x 256` input (for
     /// `egohafl bench infer`).
     pub fn run_packed(&mut self, input: &[f32], rows: usize) -> Result<(), ModelError> {
-        let err = |e: &dyn std::fmt::Display| ModelError::Run {
-            model: self.name.clone(),
-            message: e.to_string(),
-        };
-        let t = TensorRef::from_array_view(([rows, 3, crop::PATCH, crop::PATCH], input))
-            .map_err(|e| err(&e))?;
-        let out = self
-            .session
-            .run(ort::inputs![INPUT => t])
-            .map_err(|e| err(&e))?;
+        let err = |e: &dyn std::fmt::Display| ModelError::Run { model: self.name.clone(), message: e.to_string() };
+        let t = TensorRef::from_array_view(([rows, 3, crop::PATCH, crop::PATCH], input)).map_err(|e| err(&e))?;
+        let out = self.session.run(ort::inputs![INPUT => t]).map_err(|e| err(&e))?;
         drop(out);
         Ok(())
     }
@@ -207,28 +157,16 @@ impl Reconstructor {
         for (i, c) in crops.iter().enumerate() {
             input[i * plane..(i + 1) * plane].copy_from_slice(c);
         }
-        let err = |e: &dyn std::fmt::Display| ModelError::Run {
-            model: self.name.clone(),
-            message: e.to_string(),
-        };
+        let err = |e: &dyn std::fmt::Display| ModelError::Run { model: self.name.clone(), message: e.to_string() };
         let t0 = std::time::Instant::now();
-        let t = TensorRef::from_array_view(([rows, 3, crop::PATCH, crop::PATCH], input.as_slice()))
-            .map_err(|e| err(&e))?;
+        let t = TensorRef::from_array_view(([rows, 3, crop::PATCH, crop::PATCH], input.as_slice())).map_err(|e| err(&e))?;
         let name = self.name.clone();
-        let out = self
-            .session
-            .run(ort::inputs![INPUT => t])
-            .map_err(|e| ModelError::Run {
-                model: name.clone(),
-                message: e.to_string(),
-            })?;
+        let out =
+            self.session.run(ort::inputs![INPUT => t]).map_err(|e| ModelError::Run { model: name.clone(), message: e.to_string() })?;
         let take = |k: &str, per: usize| -> Result<Vec<f32>, ModelError> {
             let v = output_f32(&name, &out, k)?;
             if v.len() < n * per {
-                return Err(ModelError::Run {
-                    model: name.clone(),
-                    message: format!("output `{k}` has {} values for {n} crops", v.len()),
-                });
+                return Err(ModelError::Run { model: name.clone(), message: format!("output `{k}` has {} values for {n} crops", v.len()) });
             }
             Ok(v[..n * per].to_vec())
         };
@@ -238,11 +176,7 @@ impl Reconstructor {
             hand_pose: take("hand_pose", 135)?,
             betas: take("betas", 10)?,
             pred_cam: take("pred_cam", 3)?,
-            joints: if self.has_joints {
-                Some(take(KEYPOINTS_3D, 63)?)
-            } else {
-                None
-            },
+            joints: if self.has_joints { Some(take(KEYPOINTS_3D, 63)?) } else { None },
         };
         self.infer_seconds += t0.elapsed().as_secs_f64();
         self.crops_run += n as u64;
@@ -305,21 +239,11 @@ impl RawBatch {
         let joints = self.joints.as_ref().map(|j| {
             let mut o = [[0f32; 3]; 21];
             for (k, p) in o.iter_mut().enumerate() {
-                *p = [
-                    j[i * 63 + k * 3],
-                    j[i * 63 + k * 3 + 1],
-                    j[i * 63 + k * 3 + 2],
-                ];
+                *p = [j[i * 63 + k * 3], j[i * 63 + k * 3 + 1], j[i * 63 + k * 3 + 2]];
             }
             o
         });
-        Reconstruction {
-            global_orient: go,
-            hand_pose: self.hand_pose[i * 135..i * 135 + 135].to_vec(),
-            betas: b,
-            pred_cam: c,
-            joints,
-        }
+        Reconstruction { global_orient: go, hand_pose: self.hand_pose[i * 135..i * 135 + 135].to_vec(), betas: b, pred_cam: c, joints }
     }
 }
 

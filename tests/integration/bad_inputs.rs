@@ -24,10 +24,7 @@ fn fixture() -> Fixture {
     std::fs::create_dir_all(&videos).unwrap();
     std::fs::copy(video("carphone_pristine.mp4"), videos.join("good.mp4")).unwrap();
     write(&videos.join("zero.mp4"), b"");
-    write(
-        &videos.join("text.mp4"),
-        b"this is a caption file renamed to mp4, not a video",
-    );
+    write(&videos.join("text.mp4"), b"this is a caption file renamed to mp4, not a video");
     // Pexels keeps its index (moov) first: cut, it still opens but ends after a few seconds.
     let pexels = std::fs::read(video("WolfgangLanger_Pexels.mp4")).unwrap();
     write(&videos.join("truncated.mp4"), &pexels[..pexels.len() / 4]);
@@ -56,17 +53,8 @@ truncated,15.0,18.0,late part is cut off\n\
 headless,0,3,index cut off\n",
     );
     let poses = d.join("poses");
-    write(
-        &poses.join("good_0_119/intri.npy"),
-        &to_npy_f64(
-            &[3, 3],
-            &[300.0, 0.0, 88.0, 0.0, 300.0, 72.0, 0.0, 0.0, 1.0],
-        ),
-    );
-    write(
-        &poses.join("truncated_0_100/intri.npy"),
-        b"\x93NUMPY broken",
-    );
+    write(&poses.join("good_0_119/intri.npy"), &to_npy_f64(&[3, 3], &[300.0, 0.0, 88.0, 0.0, 300.0, 72.0, 0.0, 0.0, 1.0]));
+    write(&poses.join("truncated_0_100/intri.npy"), b"\x93NUMPY broken");
     let config = d.join("build.toml");
     write(
         &config,
@@ -76,30 +64,15 @@ headless,0,3,index cut off\n",
         .as_bytes(),
     );
     let out = d.join("out");
-    Fixture {
-        _dir: dir,
-        config,
-        out,
-    }
+    Fixture { _dir: dir, config, out }
 }
 
 #[test]
 fn bad_inputs_are_named_counted_and_skipped() {
     let f = fixture();
-    let o = egohafl(&[
-        "build",
-        f.config.to_str().unwrap(),
-        "--output",
-        f.out.to_str().unwrap(),
-        "--quiet",
-        "--threads",
-        "2",
-    ]);
+    let o = egohafl(&["build", f.config.to_str().unwrap(), "--output", f.out.to_str().unwrap(), "--quiet", "--threads", "2"]);
     let t = text(&o);
-    assert!(
-        o.status.success(),
-        "the build must complete with the good clips:\n{t}"
-    );
+    assert!(o.status.success(), "the build must complete with the good clips:\n{t}");
 
     let rows = read_rows(&f.out);
     let mut uids: Vec<&str> = rows.iter().map(|r| r.uid.as_str()).collect();
@@ -110,24 +83,13 @@ fn bad_inputs_are_named_counted_and_skipped() {
     assert_eq!(good.fx, Some(300.0));
 
     let failures = std::fs::read_to_string(f.out.join("failures.jsonl")).unwrap();
-    let lines: Vec<serde_json::Value> = failures
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let lines: Vec<serde_json::Value> = failures.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     let has = |reason: &str, subject: &str, words: &str| {
         let hit = lines.iter().any(|l| {
-            l["reason"] == reason
-                && l["subject"].as_str().unwrap().contains(subject)
-                && l["message"].as_str().unwrap().contains(words)
+            l["reason"] == reason && l["subject"].as_str().unwrap().contains(subject) && l["message"].as_str().unwrap().contains(words)
         });
-        assert!(
-            hit,
-            "no {reason} problem about `{subject}` saying `{words}` in:\n{failures}"
-        );
-        assert!(
-            t.contains(subject),
-            "the summary does not name `{subject}`:\n{t}"
-        );
+        assert!(hit, "no {reason} problem about `{subject}` saying `{words}` in:\n{failures}");
+        assert!(t.contains(subject), "the summary does not name `{subject}`:\n{t}");
     };
     has("duplicate_uid", "captions.csv:3", "good_0.0");
     has("bad_caption_row", "captions.csv:4", "abc");
@@ -154,10 +116,7 @@ fn bad_inputs_are_named_counted_and_skipped() {
         ("duplicate_uid", 1),
         ("unknown_video", 1),
     ] {
-        assert!(
-            card.contains(&format!("| `{reason}` | {n} |")),
-            "card lacks {reason} = {n}:\n{card}"
-        );
+        assert!(card.contains(&format!("| `{reason}` | {n} |")), "card lacks {reason} = {n}:\n{card}");
     }
 }
 
@@ -165,18 +124,8 @@ fn bad_inputs_are_named_counted_and_skipped() {
 fn nothing_usable_exits_non_zero() {
     let f = fixture();
     let captions = f.config.parent().unwrap().join("captions.csv");
-    std::fs::write(
-        &captions,
-        "video_id,start_second,end_second,text\nmissing,0,3,x\nzero,0,3,y\n",
-    )
-    .unwrap();
-    let o = egohafl(&[
-        "build",
-        f.config.to_str().unwrap(),
-        "--output",
-        f.out.to_str().unwrap(),
-        "--quiet",
-    ]);
+    std::fs::write(&captions, "video_id,start_second,end_second,text\nmissing,0,3,x\nzero,0,3,y\n").unwrap();
+    let o = egohafl(&["build", f.config.to_str().unwrap(), "--output", f.out.to_str().unwrap(), "--quiet"]);
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     assert!(text(&o).contains("no clip could be annotated"));
 }

@@ -11,41 +11,22 @@ pub fn root() -> PathBuf {
 /// The sample videos `.ci/setup.sh` fetches. Their absence is a set-up error, not a skip.
 pub fn video(name: &str) -> PathBuf {
     let p = root().join(".cache/videos").join(name);
-    assert!(
-        p.is_file(),
-        "{} is missing: run `bash .ci/setup.sh` first",
-        p.display()
-    );
+    assert!(p.is_file(), "{} is missing: run `bash .ci/setup.sh` first", p.display());
     p
 }
 
 pub fn egohafl(args: &[&str]) -> Output {
-    let out = Command::new(env!("CARGO_BIN_EXE_egohafl"))
-        .args(args)
-        .output()
-        .expect("run egohafl");
+    let out = Command::new(env!("CARGO_BIN_EXE_egohafl")).args(args).output().expect("run egohafl");
     out
 }
 
 pub fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
 }
 
 /// Builds `config` into `out` with `threads` workers; panics with the output if it fails.
 pub fn build(config: &Path, out: &Path, threads: usize) -> String {
-    let o = egohafl(&[
-        "build",
-        config.to_str().unwrap(),
-        "--output",
-        out.to_str().unwrap(),
-        "--threads",
-        &threads.to_string(),
-        "--quiet",
-    ]);
+    let o = egohafl(&["build", config.to_str().unwrap(), "--output", out.to_str().unwrap(), "--threads", &threads.to_string(), "--quiet"]);
     let t = text(&o);
     assert!(o.status.success(), "build failed:\n{t}");
     t
@@ -65,33 +46,18 @@ pub fn sample() -> &'static SampleBuild {
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("sample");
         let summary = build(&root().join("manifests/sample.toml"), &out, 2);
-        SampleBuild {
-            _dir: dir,
-            out,
-            summary,
-        }
+        SampleBuild { _dir: dir, out, summary }
     })
 }
 
 /// A number printed after `label` in a summary (`hands: 38` -> 38).
 pub fn summary_number(summary: &str, label: &str) -> u64 {
-    let at = summary
-        .find(label)
-        .unwrap_or_else(|| panic!("`{label}` not in summary:\n{summary}"));
-    summary[at + label.len()..]
-        .trim_start()
-        .chars()
-        .take_while(|c| c.is_ascii_digit())
-        .collect::<String>()
-        .parse()
-        .unwrap()
+    let at = summary.find(label).unwrap_or_else(|| panic!("`{label}` not in summary:\n{summary}"));
+    summary[at + label.len()..].trim_start().chars().take_while(|c| c.is_ascii_digit()).collect::<String>().parse().unwrap()
 }
 
 pub fn python(args: &[&str]) -> String {
-    let o = Command::new("python3")
-        .args(args)
-        .output()
-        .expect("python3 runs");
+    let o = Command::new("python3").args(args).output().expect("python3 runs");
     let t = text(&o);
     assert!(o.status.success(), "python3 {args:?} failed:\n{t}");
     String::from_utf8_lossy(&o.stdout).into_owned()
@@ -99,10 +65,7 @@ pub fn python(args: &[&str]) -> String {
 
 /// Every row of every shard of a dataset, as JSON-like values through arrow-rs.
 pub fn shard_files(out: &Path) -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(out.join("data"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .collect();
+    let mut v: Vec<PathBuf> = std::fs::read_dir(out.join("data")).unwrap().map(|e| e.unwrap().path()).collect();
     v.sort();
     v
 }
@@ -128,72 +91,30 @@ pub fn read_rows(out: &Path) -> Vec<Row> {
     let mut rows = Vec::new();
     for p in shard_files(out) {
         let f = std::fs::File::open(&p).unwrap();
-        let r = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(f)
-            .unwrap()
-            .build()
-            .unwrap();
+        let r = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(f).unwrap().build().unwrap();
         for b in r {
             let b = b.unwrap();
             let uid = b.column_by_name("uid").unwrap().as_string::<i32>().clone();
-            let vid = b
-                .column_by_name("video_id")
-                .unwrap()
-                .as_string::<i32>()
-                .clone();
-            let cs = b
-                .column_by_name("clip_start")
-                .unwrap()
-                .as_primitive::<Float64Type>()
-                .clone();
-            let src = b
-                .column_by_name("intrinsics_source")
-                .unwrap()
-                .as_string::<i32>()
-                .clone();
-            let fx = b
-                .column_by_name("fx")
-                .unwrap()
-                .as_primitive::<Float32Type>()
-                .clone();
-            let ann = b
-                .column_by_name("annotation")
-                .unwrap()
-                .as_list::<i32>()
-                .clone();
+            let vid = b.column_by_name("video_id").unwrap().as_string::<i32>().clone();
+            let cs = b.column_by_name("clip_start").unwrap().as_primitive::<Float64Type>().clone();
+            let src = b.column_by_name("intrinsics_source").unwrap().as_string::<i32>().clone();
+            let fx = b.column_by_name("fx").unwrap().as_primitive::<Float32Type>().clone();
+            let ann = b.column_by_name("annotation").unwrap().as_list::<i32>().clone();
             for i in 0..b.num_rows() {
                 let fr = ann.value(i);
                 let fr = fr.as_struct();
-                let idx = fr
-                    .column_by_name("frame_index")
-                    .unwrap()
-                    .as_primitive::<Int64Type>();
-                let ts = fr
-                    .column_by_name("timestamp")
-                    .unwrap()
-                    .as_primitive::<Float64Type>();
+                let idx = fr.column_by_name("frame_index").unwrap().as_primitive::<Int64Type>();
+                let ts = fr.column_by_name("timestamp").unwrap().as_primitive::<Float64Type>();
                 let hands = fr.column_by_name("hands").unwrap().as_list::<i32>();
                 let frames = (0..fr.len())
                     .map(|j| {
                         let h = hands.value(j);
                         let h = h.as_struct();
                         let right = h.column_by_name("is_right").unwrap().as_boolean();
-                        let kp = h
-                            .column_by_name("keypoints_2d")
-                            .unwrap()
-                            .as_fixed_size_list();
-                        let hs = (0..h.len())
-                            .map(|k| {
-                                (
-                                    right.value(k),
-                                    kp.value(k).as_primitive::<Float32Type>().values().to_vec(),
-                                )
-                            })
-                            .collect();
-                        Frame {
-                            frame_index: idx.value(j),
-                            timestamp: ts.value(j),
-                            hands: hs,
-                        }
+                        let kp = h.column_by_name("keypoints_2d").unwrap().as_fixed_size_list();
+                        let hs =
+                            (0..h.len()).map(|k| (right.value(k), kp.value(k).as_primitive::<Float32Type>().values().to_vec())).collect();
+                        Frame { frame_index: idx.value(j), timestamp: ts.value(j), hands: hs }
                     })
                     .collect();
                 rows.push(Row {

@@ -15,17 +15,9 @@ fn one_and_two_threads_give_identical_shards() {
     assert!(!a.is_empty());
     for (x, y) in a.iter().zip(&b) {
         assert_eq!(x.file_name(), y.file_name());
-        assert!(
-            std::fs::read(x).unwrap() == std::fs::read(y).unwrap(),
-            "{} differs between 1 and 2 threads",
-            x.display()
-        );
+        assert!(std::fs::read(x).unwrap() == std::fs::read(y).unwrap(), "{} differs between 1 and 2 threads", x.display());
     }
-    assert_eq!(
-        std::fs::read(two.join("README.md")).unwrap(),
-        std::fs::read(one.join("README.md")).unwrap(),
-        "card differs"
-    );
+    assert_eq!(std::fs::read(two.join("README.md")).unwrap(), std::fs::read(one.join("README.md")).unwrap(), "card differs");
 }
 
 #[test]
@@ -33,27 +25,12 @@ fn frames_are_within_half_a_frame_of_the_plan() {
     let rows = read_rows(&sample().out);
     assert!(!rows.is_empty());
     for r in &rows {
-        let info = probe(
-            &root()
-                .join(".cache/videos")
-                .join(format!("{}.mp4", r.video_id)),
-        )
-        .unwrap();
+        let info = probe(&root().join(".cache/videos").join(format!("{}.mp4", r.video_id))).unwrap();
         assert_eq!(r.frames.len(), 16, "{}", r.uid);
         for (k, f) in r.frames.iter().enumerate() {
             let planned = r.clip_start + (k as f64 + 0.5) * 3.0 / 16.0;
-            assert!(
-                (f.timestamp - planned).abs() <= 0.5 / info.fps + 1e-6,
-                "{} frame {k}: {} vs planned {planned}",
-                r.uid,
-                f.timestamp
-            );
-            assert_eq!(
-                f.frame_index,
-                (f.timestamp * info.fps).round() as i64,
-                "{} frame {k}",
-                r.uid
-            );
+            assert!((f.timestamp - planned).abs() <= 0.5 / info.fps + 1e-6, "{} frame {k}: {} vs planned {planned}", r.uid, f.timestamp);
+            assert_eq!(f.frame_index, (f.timestamp * info.fps).round() as i64, "{} frame {k}", r.uid);
         }
     }
 }
@@ -61,22 +38,12 @@ fn frames_are_within_half_a_frame_of_the_plan() {
 #[test]
 fn intrinsics_come_from_the_overlapping_egovid_clip_or_none() {
     let rows = read_rows(&sample().out);
-    let by_uid = |u: &str| {
-        rows.iter()
-            .find(|r| r.uid == u)
-            .unwrap_or_else(|| panic!("no row {u}"))
-    };
+    let by_uid = |u: &str| rows.iter().find(|r| r.uid == u).unwrap_or_else(|| panic!("no row {u}"));
     let a = by_uid("WolfgangLanger_Pexels_0.0");
-    assert_eq!(
-        a.intrinsics_source,
-        "egovid:overlap:WolfgangLanger_Pexels_0_239"
-    );
+    assert_eq!(a.intrinsics_source, "egovid:overlap:WolfgangLanger_Pexels_0_239");
     assert_eq!(a.fx, Some(770.0));
     // 9-12 s at 23.976 fps = frames 216-288: overlaps 240-471 more than 0-239.
-    assert_eq!(
-        by_uid("WolfgangLanger_Pexels_9.0").intrinsics_source,
-        "egovid:overlap:WolfgangLanger_Pexels_240_471"
-    );
+    assert_eq!(by_uid("WolfgangLanger_Pexels_9.0").intrinsics_source, "egovid:overlap:WolfgangLanger_Pexels_240_471");
     let c = by_uid("carphone_pristine_0.5");
     // No K: placed with HaMeR's default focal length, and the row says so.
     assert_eq!(c.intrinsics_source, "fallback:hamer-focal");

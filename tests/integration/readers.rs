@@ -6,11 +6,8 @@ use crate::common::{python, root, sample, summary_number};
 #[test]
 fn four_readers_agree_with_the_summary() {
     let s = sample();
-    let j: serde_json::Value = serde_json::from_str(&python(&[
-        root().join("tests/readers.py").to_str().unwrap(),
-        s.out.to_str().unwrap(),
-    ]))
-    .unwrap();
+    let j: serde_json::Value =
+        serde_json::from_str(&python(&[root().join("tests/readers.py").to_str().unwrap(), s.out.to_str().unwrap()])).unwrap();
     let rows = summary_number(&s.summary, "clips:");
     let hands = summary_number(&s.summary, "hands:");
     let train = summary_number(&s.summary, "train");
@@ -20,30 +17,16 @@ fn four_readers_agree_with_the_summary() {
     for reader in ["pyarrow", "polars", "duckdb", "datasets"] {
         let r = &j[reader];
         let got_rows = r["train"]["rows"].as_u64().unwrap() + r["test"]["rows"].as_u64().unwrap();
-        let got_hands =
-            r["train"]["hands"].as_u64().unwrap() + r["test"]["hands"].as_u64().unwrap();
+        let got_hands = r["train"]["hands"].as_u64().unwrap() + r["test"]["hands"].as_u64().unwrap();
         assert_eq!(got_rows, rows, "{reader} rows");
         assert_eq!(got_hands, hands, "{reader} hands");
-        assert_eq!(
-            r["train"]["rows"].as_u64().unwrap(),
-            train,
-            "{reader} train rows"
-        );
-        assert_eq!(
-            r["test"]["rows"].as_u64().unwrap(),
-            test,
-            "{reader} test rows"
-        );
+        assert_eq!(r["train"]["rows"].as_u64().unwrap(), train, "{reader} train rows");
+        assert_eq!(r["test"]["rows"].as_u64().unwrap(), test, "{reader} test rows");
     }
     assert_eq!(j["pyarrow"]["train"]["compression"], "ZSTD");
     assert_eq!(j["pyarrow"]["train"]["has_offset_index"], true);
     assert_eq!(j["pyarrow"]["train"]["has_column_index"], true);
-    let feats: Vec<&str> = j["datasets_features"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_str().unwrap())
-        .collect();
+    let feats: Vec<&str> = j["datasets_features"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
     for col in [
         "uid",
         "video_id",
@@ -69,10 +52,7 @@ fn card_has_configs_counts_and_provenance() {
     let card = std::fs::read_to_string(s.out.join("README.md")).unwrap();
     assert!(card.starts_with("---\n"));
     assert!(card.contains("configs:\n- config_name: default\n  data_files:\n  - split: train\n    path: data/train-*\n  - split: test\n    path: data/test-*\n"), "{card}");
-    assert!(card.contains(&format!(
-        "| hands | {} |",
-        summary_number(&s.summary, "hands:")
-    )));
+    assert!(card.contains(&format!("| hands | {} |", summary_number(&s.summary, "hands:"))));
     // The sha256 of the vendored models, as in their NOTICE.
     assert!(card.contains("b749cf9238bb5b56139506194252b559bb7c762cf5edb3720b5ecae77be41130"));
     assert!(card.contains("ca655a424addff4a6dbd152d3e0b009237502af7d818ba61797e8661dd678725"));

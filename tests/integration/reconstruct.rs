@@ -20,11 +20,7 @@ fn hamer_crop_matches_an_independent_numpy_implementation() {
         ])
     });
     let frame: Vec<f64> = img.as_raw().iter().map(|&v| v as f64).collect();
-    std::fs::write(
-        dir.path().join("frame.npy"),
-        to_npy_f64(&[h as usize, w as usize, 3], &frame),
-    )
-    .unwrap();
+    std::fs::write(dir.path().join("frame.npy"), to_npy_f64(&[h as usize, w as usize, 3], &frame)).unwrap();
     // Right and left hands, boxes inside and across the border, and two large enough to be blurred.
     let cases: [([f32; 2], f32, bool); 5] = [
         ([320.3, 180.7], 300.2, true),
@@ -37,25 +33,11 @@ fn hamer_crop_matches_an_independent_numpy_implementation() {
     for (i, (c, s, right)) in cases.iter().enumerate() {
         let crop = hamer_crop(&img, *c, *s, *right);
         let v: Vec<f64> = crop.iter().map(|&x| x as f64).collect();
-        std::fs::write(
-            dir.path().join(format!("crop_{i}.npy")),
-            to_npy_f64(&[3, 256, 256], &v),
-        )
-        .unwrap();
+        std::fs::write(dir.path().join(format!("crop_{i}.npy")), to_npy_f64(&[3, 256, 256], &v)).unwrap();
         json.push(serde_json::json!({"cx": c[0] as f64, "cy": c[1] as f64, "size": *s as f64, "right": right}));
     }
-    std::fs::write(
-        dir.path().join("cases.json"),
-        serde_json::to_string(&json).unwrap(),
-    )
-    .unwrap();
-    let out = python(&[
-        root()
-            .join("tests/hamer_crop_reference.py")
-            .to_str()
-            .unwrap(),
-        dir.path().to_str().unwrap(),
-    ]);
+    std::fs::write(dir.path().join("cases.json"), serde_json::to_string(&json).unwrap()).unwrap();
+    let out = python(&[root().join("tests/hamer_crop_reference.py").to_str().unwrap(), dir.path().to_str().unwrap()]);
     let diffs: Vec<f64> = serde_json::from_str(out.trim()).unwrap();
     assert_eq!(diffs.len(), cases.len());
     for (i, d) in diffs.iter().enumerate() {
@@ -79,37 +61,25 @@ fn config_with_model(dir: &Path, model: &str, extra: &str) -> std::path::PathBuf
     )
     .unwrap();
     // Two clips of the Pexels video with the hand in view.
-    std::fs::write(dir.join("captions.csv"), "video_id,start_second,end_second,text\nWolfgangLanger_Pexels,3.0,6.0,a\nWolfgangLanger_Pexels,6.0,9.0,b\n").unwrap();
+    std::fs::write(
+        dir.join("captions.csv"),
+        "video_id,start_second,end_second,text\nWolfgangLanger_Pexels,3.0,6.0,a\nWolfgangLanger_Pexels,6.0,9.0,b\n",
+    )
+    .unwrap();
     c
 }
 
 #[test]
 fn broken_exports_are_refused_at_start_naming_the_tensor() {
-    for (model, tensor) in [
-        ("broken_names.onnx", "pred_cam"),
-        ("broken_shapes.onnx", "betas"),
-        ("broken_input.onnx", "img"),
-    ] {
+    for (model, tensor) in [("broken_names.onnx", "pred_cam"), ("broken_shapes.onnx", "betas"), ("broken_input.onnx", "img")] {
         let dir = tempfile::tempdir().unwrap();
         let c = config_with_model(dir.path(), model, "");
-        let o = egohafl(&[
-            "build",
-            c.to_str().unwrap(),
-            "--output",
-            dir.path().join("out").to_str().unwrap(),
-            "--quiet",
-        ]);
+        let o = egohafl(&["build", c.to_str().unwrap(), "--output", dir.path().join("out").to_str().unwrap(), "--quiet"]);
         let t = text(&o);
         assert_eq!(o.status.code(), Some(1), "{model}: {t}");
         assert!(t.contains(&format!("tensor `{tensor}`")), "{model}: {t}");
-        assert!(
-            t.contains(model),
-            "{model}: the message names the model file: {t}"
-        );
-        assert!(
-            !dir.path().join("out/data").exists(),
-            "{model}: nothing written before the check"
-        );
+        assert!(t.contains(model), "{model}: the message names the model file: {t}");
+        assert!(!dir.path().join("out/data").exists(), "{model}: nothing written before the check");
     }
 }
 
@@ -118,38 +88,24 @@ fn nan_outputs_are_counted_and_never_written() {
     let dir = tempfile::tempdir().unwrap();
     let c = config_with_model(dir.path(), "hamer_nan.onnx", "");
     let out = dir.path().join("out");
-    let o = egohafl(&[
-        "build",
-        c.to_str().unwrap(),
-        "--output",
-        out.to_str().unwrap(),
-        "--quiet",
-    ]);
+    let o = egohafl(&["build", c.to_str().unwrap(), "--output", out.to_str().unwrap(), "--quiet"]);
     let t = text(&o);
     assert!(o.status.success(), "{t}");
-    assert!(
-        t.contains("hands dropped by the quality filters: non_finite"),
-        "{t}"
-    );
+    assert!(t.contains("hands dropped by the quality filters: non_finite"), "{t}");
     let card = std::fs::read_to_string(out.join("README.md")).unwrap();
-    let n: u64 = card
-        .split("| `non_finite` | ")
-        .nth(1)
-        .and_then(|s| s.split(' ').next())
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(0);
-    assert!(
-        n > 20,
-        "the NaN model's hands are counted in the card: {n}\n{card}"
-    );
-    let check = python(&["-c", &format!(
-        "import pyarrow.parquet as pq, glob, math\n\
+    let n: u64 = card.split("| `non_finite` | ").nth(1).and_then(|s| s.split(' ').next()).and_then(|s| s.parse().ok()).unwrap_or(0);
+    assert!(n > 20, "the NaN model's hands are counted in the card: {n}\n{card}");
+    let check = python(&[
+        "-c",
+        &format!(
+            "import pyarrow.parquet as pq, glob, math\n\
          rows = pq.read_table(glob.glob('{}/data/*.parquet')).to_pylist()\n\
          hands = [h for r in rows for f in r['annotation'] for h in f['hands']]\n\
          bad = [v for h in hands for v in (h['camera_t'] or []) + (h['keypoints_3d'] or []) if not math.isfinite(v)]\n\
          print(len(rows), len(hands), len(bad))",
-        out.display()
-    )]);
+            out.display()
+        ),
+    ]);
     assert_eq!(check.trim(), "2 0 0", "rows, hands, non-finite values");
 }
 
@@ -174,20 +130,11 @@ fn the_hamer_sample_fills_every_column_with_orthonormal_rotations() {
     let j: serde_json::Value = serde_json::from_str(check.trim()).unwrap();
     assert!(j["hands"].as_u64().unwrap() >= 30, "{j}");
     assert_eq!(j["null"], 0, "every annotation column is filled: {j}");
-    assert!(
-        j["orth"].as_f64().unwrap() < 1e-5,
-        "rotations orthonormal: {j}"
-    );
-    assert!(
-        j["zmin"].as_f64().unwrap() > 0.0 && j["zmax"].as_f64().unwrap() < 2.5,
-        "{j}"
-    );
+    assert!(j["orth"].as_f64().unwrap() < 1e-5, "rotations orthonormal: {j}");
+    assert!(j["zmin"].as_f64().unwrap() > 0.0 && j["zmax"].as_f64().unwrap() < 2.5, "{j}");
     assert_eq!(j["betas"], 10);
     // carphone has no K: it is placed with HaMeR's default focal and says so.
-    assert!(
-        j["src"].as_array().unwrap().iter().any(|s| s == "fallback"),
-        "{j}"
-    );
+    assert!(j["src"].as_array().unwrap().iter().any(|s| s == "fallback"), "{j}");
     let card = std::fs::read_to_string(out.join("README.md")).unwrap();
     assert!(card.contains("Mode: `hamer`"), "{card}");
     assert!(card.contains("hamer: hamer_mano.onnx"), "{card}");
@@ -199,28 +146,16 @@ fn mano_forward_kinematics_matches_smplx() {
     use egohafl::reconstruct::mano::{Mano, MANO_TO_OPENPOSE, TIP_VERTICES};
     let dir = tempfile::tempdir().unwrap();
     let n = 5;
-    python(&[
-        root().join("tests/mano_reference.py").to_str().unwrap(),
-        dir.path().to_str().unwrap(),
-        &n.to_string(),
-    ]);
+    python(&[root().join("tests/mano_reference.py").to_str().unwrap(), dir.path().to_str().unwrap(), &n.to_string()]);
     let mano = Mano::load(&dir.path().join("mano.npz")).unwrap();
-    let cases: Vec<serde_json::Value> =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("cases.json")).unwrap())
-            .unwrap();
+    let cases: Vec<serde_json::Value> = serde_json::from_str(&std::fs::read_to_string(dir.path().join("cases.json")).unwrap()).unwrap();
     let expected = read_npz(&std::fs::read(dir.path().join("expected.npz")).unwrap()).unwrap();
     let (ev, ej) = (&expected["vertices"], &expected["joints"]);
     assert_eq!(ev.shape, vec![n, 778, 3]);
     assert_eq!(ej.shape, vec![n, 16, 3]);
     let mut worst: f64 = 0.0;
     for (i, c) in cases.iter().enumerate() {
-        let nums = |v: &serde_json::Value| -> Vec<f64> {
-            v.as_array()
-                .unwrap()
-                .iter()
-                .map(|x| x.as_f64().unwrap())
-                .collect()
-        };
+        let nums = |v: &serde_json::Value| -> Vec<f64> { v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect() };
         let rots: Vec<Vec<f64>> = c["rots"].as_array().unwrap().iter().map(nums).collect();
         let o = mano.forward_f64(&nums(&c["betas"]), &rots);
         for v in 0..778 {
@@ -235,11 +170,7 @@ fn mano_forward_kinematics_matches_smplx() {
         }
         // The 21 OpenPose joints are the 16 joints and the 5 fingertip vertices, reordered.
         for (q, &m) in MANO_TO_OPENPOSE.iter().enumerate() {
-            let want = if m < 16 {
-                o.joints16[m]
-            } else {
-                o.vertices[TIP_VERTICES[m - 16]]
-            };
+            let want = if m < 16 { o.joints16[m] } else { o.vertices[TIP_VERTICES[m - 16]] };
             assert_eq!(o.joints21[q], want);
         }
     }
@@ -250,45 +181,25 @@ fn mano_forward_kinematics_matches_smplx() {
 #[test]
 fn an_export_without_joints_gets_them_from_the_mano_file() {
     let dir = tempfile::tempdir().unwrap();
-    python(&[
-        root().join("tests/mano_reference.py").to_str().unwrap(),
-        dir.path().to_str().unwrap(),
-        "1",
-    ]);
-    let npz = dir.path().join("mano.npz");
-    let c = config_with_model(
-        dir.path(),
-        "hamer_tiny.onnx",
-        &format!(
-            "mano_model = \"{}\"\n[place]\nrefine = false",
-            npz.display()
-        ),
-    );
+    python(&[root().join("tests/mano_reference.py").to_str().unwrap(), dir.path().to_str().unwrap(), "1"]);
+    // The documented conversion, from the .pkl as MANO ships it.
+    let npz = dir.path().join("converted.npz");
+    python(&[root().join("docs/convert_mano.py").to_str().unwrap(), dir.path().join("MANO_RIGHT.pkl").to_str().unwrap(), npz.to_str().unwrap()]);
+    let c = config_with_model(dir.path(), "hamer_tiny.onnx", &format!("mano_model = \"{}\"\n[place]\nrefine = false", npz.display()));
     let out = dir.path().join("out");
-    let o = egohafl(&[
-        "build",
-        c.to_str().unwrap(),
-        "--output",
-        out.to_str().unwrap(),
-        "--quiet",
-    ]);
+    let o = egohafl(&["build", c.to_str().unwrap(), "--output", out.to_str().unwrap(), "--quiet"]);
     assert!(o.status.success(), "{}", text(&o));
-    let check = python(&["-c", &format!(
-        "import pyarrow.parquet as pq, glob\n\
+    let check = python(&[
+        "-c",
+        &format!(
+            "import pyarrow.parquet as pq, glob\n\
          rows = pq.read_table(glob.glob('{}/data/*.parquet')).to_pylist()\n\
          hands = [h for r in rows for f in r['annotation'] for h in f['hands']]\n\
          print(len(hands), sum(h['keypoints_3d'] is not None and len(h['keypoints_3d']) == 63 for h in hands))",
-        out.display()
-    )]);
-    let v: Vec<u64> = check
-        .split_whitespace()
-        .map(|x| x.parse().unwrap())
-        .collect();
-    assert!(
-        v[0] > 0 && v[0] == v[1],
-        "hands / hands with MANO joints: {v:?}"
-    );
-    assert!(std::fs::read_to_string(out.join("README.md"))
-        .unwrap()
-        .contains("`mano` sha256"));
+            out.display()
+        ),
+    ]);
+    let v: Vec<u64> = check.split_whitespace().map(|x| x.parse().unwrap()).collect();
+    assert!(v[0] > 0 && v[0] == v[1], "hands / hands with MANO joints: {v:?}");
+    assert!(std::fs::read_to_string(out.join("README.md")).unwrap().contains("`mano` sha256"));
 }

@@ -203,3 +203,91 @@ fn an_export_without_joints_gets_them_from_the_mano_file() {
     assert!(v[0] > 0 && v[0] == v[1], "hands / hands with MANO joints: {v:?}");
     assert!(std::fs::read_to_string(out.join("README.md")).unwrap().contains("`mano` sha256"));
 }
+
+/// Builds the 3-6 s clip of `video` (named `video_id` in the manifest) with the HaMeR test model.
+fn build_one_clip(dir: &Path, video: &Path, video_id: &str) -> Vec<serde_json::Value> {
+    let r = root();
+    std::fs::create_dir_all(dir).unwrap();
+    std::fs::write(dir.join("manifest.csv"), format!("video_uid,path\n{video_id},{}\n", video.file_name().unwrap().to_string_lossy())).unwrap();
+    std::fs::write(dir.join("captions.csv"), format!("video_id,start_second,end_second,text\n{video_id},3.0,6.0,a\n")).unwrap();
+    std::fs::write(dir.join("k.csv"), format!("video_uid,start_frame,end_frame,fx,fy,cx,cy\n{video_id},0,400,770,770,480,270\n")).unwrap();
+    let c = dir.join("build.toml");
+    std::fs::write(
+        &c,
+        format!(
+            "[inputs]\nmanifest = \"manifest.csv\"\ndata_root = \"{}\"\ncaptions = \"captions.csv\"\nintrinsics = \"k.csv\"\n[reconstruct]\nmodel = \"{}\"\n[place]\nrefine = false\n",
+            video.parent().unwrap().display(),
+            r.join("tests/models/hamer_mano.onnx").display()
+        ),
+    )
+    .unwrap();
+    crate::common::build(&c, &dir.join("out"), 2);
+    let out = python(&["-c", &format!(
+        "import pyarrow.parquet as pq, glob, json\n\
+         rows = pq.read_table(glob.glob('{}/out/data/*.parquet')).to_pylist()\n\
+         print(json.dumps([{{'i': f['frame_index'], 'h': f['hands']}} for f in rows[0]['annotation']]))",
+        dir.display()
+    )]);
+    serde_json::from_str(out.trim()).unwrap()
+}
+
+#[test]
+fn a_mirrored_video_gives_mirrored_left_hands() {
+    let dir = tempfile::tempdir().unwrap();
+    let vids = dir.path().join("videos");
+    std::fs::create_dir_all(&vids).unwrap();
+    let orig = vids.join("orig.mp4");
+    std::fs::copy(crate::common::video("WolfgangLanger_Pexels.mp4"), &orig).unwrap();
+    let mirrored = vids.join("mirrored.mp4");
+    let o = std::process::Command::new("ffmpeg")
+        .args(["-v", "error", "-y", "-i", orig.to_str().unwrap(), "-t", "7", "-vf", "hflip", "-an", "-c:v", "libx264", "-qp", "4", mirrored.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let a = build_one_clip(&dir.path().join("a"), &orig, "orig");
+    let b = build_one_clip(&dir.path().join("b"), &mirrored, "mirrored");
+    let w = 640.0;
+    let mut compared = 0;
+    let (mut angles, mut joint_errs, mut depth_errs) = (Vec::new(), Vec::new(), Vec::new());
+    for (fa, fb) in a.iter().zip(&b) {
+        let (ha, hb) = (fa["h"].as_array().unwrap(), fb["h"].as_array().unwrap());
+        if ha.len() != 1 || hb.len() != 1 {
+            continue;
+        }
+        let (ra, rb) = (&ha[0], &hb[0]);
+        assert_eq!(ra["is_right"], true);
+        assert_eq!(rb["is_right"], false, "the mirrored hand is a left hand");
+        let f = |v: &serde_json::Value| -> Vec<f64> { v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect() };
+        // 2D: near the mirror image of the original keypoints (MediaPipe itself is not exactly
+        // mirror-symmetric: a few pixels apart, more while the hand covers the face).
+        let (ka, kb) = (f(&ra["keypoints_2d"]), f(&rb["keypoints_2d"]));
+        let kerr = (0..21).map(|i| ((w - 1.0 - ka[2 * i]) - kb[2 * i]).hypot(ka[2 * i + 1] - kb[2 * i + 1])).sum::<f64>() / 21.0;
+        assert!(kerr < 20.0, "frame {}: keypoints {kerr} px from the mirror image", fa["i"]);
+        // 3D: the network saw nearly the same crop (the left hand mirrored back), so after un-flipping the
+        // left hand's rotation is the mirror M R M of the right hand's: the test model's Rz(a) becomes
+        // Rz(-a). Without the un-flip it would be Rz(+a).
+        let (ga, gb) = (f(&ra["mano_params"]["global_orient"]), f(&rb["mano_params"]["global_orient"]));
+        let (angle_a, angle_b) = (ga[3].atan2(ga[0]), gb[3].atan2(gb[0]));
+        angles.push((angle_a, angle_b));
+        let (ja, jb) = (f(&ra["keypoints_3d"]), f(&rb["keypoints_3d"]));
+        // Joints are mirrored in x (template rotated by the opposite angle, then x negated).
+        let jerr = (0..21).map(|i| (jb[3 * i] + ja[3 * i]).abs() + (jb[3 * i + 1] - ja[3 * i + 1]).abs()).fold(0.0, f64::max);
+        joint_errs.push(jerr);
+        let (ta, tb) = (f(&ra["camera_t"]), f(&rb["camera_t"]));
+        depth_errs.push((tb[2] - ta[2]).abs());
+        compared += 1;
+    }
+    assert!(compared >= 12, "only {compared} frames with one hand in both");
+    eprintln!("angles (right, left): {angles:?}\njoint errors: {joint_errs:?}\ndepth errors: {depth_errs:?}");
+    for (a, b) in &angles {
+        assert!(a.abs() > 0.05, "the test model's angle is large enough to tell the sign: {a}");
+        assert!((a + b).abs() < 0.25 * a.abs(), "left angle {b} is not the mirror of right angle {a}");
+    }
+    // Medians: on a frame or two the two detections differ by more (see the 2D note above).
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    assert!(median(&mut joint_errs) < 0.01, "joint x-mirror error (m): {joint_errs:?}");
+    assert!(median(&mut depth_errs) < 0.01, "depth difference (m): {depth_errs:?}");
+}

@@ -1,16 +1,20 @@
 //! annotate: one video's decode + detect. Builds the decode segments the tracking scope needs, runs
-//! the tracker over the decoded frames, and keeps the hands found on each clip's planned frames.
+//! the tracker over the decoded frames, and keeps the hands found on every planned timestamp.
 //!
-//! Contract: a [`VideoPlan`] in, a [`VideoAnnotation`] out with one [`ClipResult`] per planned clip, in
-//! plan order. A video that cannot be decoded is an error for the whole video (the executor reports
-//! and skips it); a clip whose frames the video does not have is a `ClipResult::Missing`.
-//! The result depends only on the video and the settings, never on thread count or timing.
+//! Contract: a [`VideoPlan`] in, a [`VideoAnnotation`] out: one [`Pick`] per distinct planned timestamp
+//! of the video (clips sharing a timestamp share its pick), from which [`VideoAnnotation::clip_frames`]
+//! gives each clip its frames. A video that cannot be decoded is an error for the whole video (the
+//! executor reports and skips it); a timestamp the video has no frame for has no pick, and the clips
+//! needing it are dropped as `frames_missing`. The result depends only on the video and the settings,
+//! never on thread count or timing, and it serialises exactly (the stage cache stores it).
 
 use crate::config::TrackScope;
 use crate::decode::{sample, DecodeError, Decoder, Event, Frame, Segment};
 use crate::detect::{DetectCounts, Hand, HandDetector, Tracker};
-use crate::plan::VideoPlan;
+use crate::plan::{ClipPlan, VideoPlan};
+use crate::reconstruct::Reconstruction;
 use crate::runtime::ModelError;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::time::Instant;
 
@@ -22,8 +26,8 @@ pub enum AnnotateError {
     Model(#[from] ModelError),
 }
 
-/// Hands on one planned frame.
-#[derive(Debug, Clone, PartialEq)]
+/// Hands on one decoded frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FrameAnnotation {
     pub frame_index: i64,
     /// The decoded frame's presentation time (seconds).
@@ -31,33 +35,50 @@ pub struct FrameAnnotation {
     pub hands: Vec<Hand>,
 }
 
-#[derive(Debug, Clone, PartialEq)]
-pub enum ClipResult {
-    Frames(Vec<FrameAnnotation>),
-    /// The video has no frame for some planned timestamps (it ends early).
-    Missing {
-        planned: usize,
-        found: usize,
-    },
+/// The frame picked for one planned timestamp.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Pick {
+    pub planned: f64,
+    pub frame: FrameAnnotation,
 }
 
-#[derive(Debug, Clone)]
+/// One HaMeR crop: `(frame_index, hand, is_right, 3x256x256 CHW)`.
+pub type Crop = (i64, usize, bool, Vec<f32>);
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct VideoAnnotation {
     pub video_id: String,
     /// The annotation frame size: the pixel frame of every box and keypoint.
     pub width: u32,
     pub height: u32,
-    pub clips: Vec<ClipResult>,
+    /// Sorted by planned time.
+    pub picks: Vec<Pick>,
     pub counts: DetectCounts,
     pub decoded_frames: u64,
     pub corrupt_packets: u64,
+    #[serde(skip)]
     pub decode_seconds: f64,
+    #[serde(skip)]
     pub detect_seconds: f64,
-    /// HaMeR crops of every hand on every picked frame, when asked for: `(frame_index, hand, is_right,
-    /// 3x256x256 CHW)`, in decode order. The reconstruct stage consumes and clears them.
-    pub crops: Vec<(i64, usize, bool, Vec<f32>)>,
+    /// HaMeR crops of every hand on every picked frame, when asked for, in decode order. The reconstruct
+    /// stage consumes them.
+    #[serde(skip)]
+    pub crops: Vec<Crop>,
     /// Reconstructions by `(frame_index, hand)`, filled by the reconstruct stage.
-    pub recon: std::collections::BTreeMap<(i64, usize), crate::reconstruct::Reconstruction>,
+    #[serde(skip)]
+    pub recon: BTreeMap<(i64, usize), Reconstruction>,
+}
+
+impl VideoAnnotation {
+    /// A clip's frames, in order; `Err((planned, found))` when the video lacks some.
+    pub fn clip_frames(&self, clip: &ClipPlan) -> Result<Vec<FrameAnnotation>, (usize, usize)> {
+        let frames: Vec<FrameAnnotation> = clip
+            .timestamps
+            .iter()
+            .filter_map(|t| self.picks.binary_search_by(|p| p.planned.total_cmp(t)).ok().map(|i| self.picks[i].frame.clone()))
+            .collect();
+        if frames.len() == clip.timestamps.len() { Ok(frames) } else { Err((clip.timestamps.len(), frames.len())) }
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -69,58 +90,67 @@ pub struct AnnotateSettings {
     pub crops: bool,
 }
 
+/// The distinct planned timestamps of a video, sorted.
+pub fn planned_times(vp: &VideoPlan) -> Vec<f64> {
+    let mut t: Vec<f64> = vp.clips.iter().flat_map(|c| c.timestamps.iter().copied()).collect();
+    t.sort_by(f64::total_cmp);
+    t.dedup_by(|a, b| a.total_cmp(b).is_eq());
+    t
+}
+
 /// The decode segments for a scope: the whole video (from 0 to the last window) for `video`, else the
-/// clip windows, overlapping ones merged. Target ids are `clip * frames_per_clip + k`.
+/// clip windows, overlapping ones merged. Target ids index [`planned_times`].
 pub fn segments(vp: &VideoPlan, scope: TrackScope) -> Vec<Segment> {
-    let n = vp.clips.first().map_or(0, |c| c.timestamps.len());
-    let targets_of = |ci: usize| vp.clips[ci].timestamps.iter().enumerate().map(move |(k, &t)| (t, ci * n + k));
-    let mut segs: Vec<Segment> = Vec::new();
+    let times = planned_times(vp);
+    let id_of = |t: f64| times.binary_search_by(|x| x.total_cmp(&t)).expect("planned time listed");
     if scope == TrackScope::Video {
         let end = vp.clips.iter().map(|c| c.window_end).fold(0.0, f64::max);
-        let mut targets: Vec<(f64, usize)> = (0..vp.clips.len()).flat_map(targets_of).collect();
-        targets.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        return vec![Segment { start: 0.0, end, targets }];
+        return vec![Segment { start: 0.0, end, targets: times.iter().enumerate().map(|(i, &t)| (t, i)).collect() }];
     }
-    let mut order: Vec<usize> = (0..vp.clips.len()).collect();
-    order.sort_by(|&a, &b| vp.clips[a].window_start.total_cmp(&vp.clips[b].window_start).then(a.cmp(&b)));
-    for ci in order {
-        let c = &vp.clips[ci];
+    let mut order: Vec<&ClipPlan> = vp.clips.iter().collect();
+    order.sort_by(|a, b| a.window_start.total_cmp(&b.window_start).then(a.uid.cmp(&b.uid)));
+    let mut segs: Vec<Segment> = Vec::new();
+    for c in order {
+        let ts = c.timestamps.iter().map(|&t| (t, id_of(t)));
         match segs.last_mut() {
             Some(s) if c.window_start < s.end => {
                 s.end = s.end.max(c.window_end);
-                s.targets.extend(targets_of(ci));
+                s.targets.extend(ts);
             }
-            _ => segs.push(Segment { start: c.window_start, end: c.window_end, targets: targets_of(ci).collect() }),
+            _ => segs.push(Segment { start: c.window_start, end: c.window_end, targets: ts.collect() }),
         }
     }
     for s in &mut segs {
         s.targets.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        s.targets.dedup_by(|a, b| a.1 == b.1);
     }
     segs
 }
 
+fn remember(recent: &mut BTreeMap<i64, Vec<Hand>>, index: i64, hands: Vec<Hand>) {
+    recent.insert(index, hands);
+    while recent.len() > 3 {
+        recent.pop_first();
+    }
+}
+
 /// Decodes and detects one video. `keep` receives every picked frame (for preview and later stages).
-pub fn annotate_video(
-    vp: &VideoPlan,
-    settings: &AnnotateSettings,
-    det: &mut HandDetector,
-    keep: &mut dyn FnMut(&Frame),
-) -> Result<VideoAnnotation, AnnotateError> {
+pub fn annotate_video(vp: &VideoPlan, settings: &AnnotateSettings, det: &mut HandDetector, keep: &mut dyn FnMut(&Frame)) -> Result<VideoAnnotation, AnnotateError> {
     let t0 = Instant::now();
     let mut dec = Decoder::open(&vp.entry.path, settings.short_side, settings.decoder_threads)?;
     let (width, height) = dec.out_size();
-    let n = vp.clips.first().map_or(0, |c| c.timestamps.len());
+    let times = planned_times(vp);
     let segs = segments(vp, settings.scope);
-    let mut picked: Vec<Option<FrameAnnotation>> = vec![None; vp.clips.len() * n];
+    let mut picked: Vec<Option<FrameAnnotation>> = vec![None; times.len()];
     let mut tracker = Tracker::default();
     let counts_before = det.counts;
     let mut recent: BTreeMap<i64, Vec<Hand>> = BTreeMap::new();
     let mut failure: Option<ModelError> = None;
     let mut detect_seconds = 0.0;
     let scope = settings.scope;
-    let mut crops: Vec<(i64, usize, bool, Vec<f32>)> = Vec::new();
+    let mut crops: Vec<Crop> = Vec::new();
     let mut cropped_last: Option<i64> = None;
-    let unresolved = sample(&mut dec, &segs, &mut |ev| {
+    sample(&mut dec, &segs, &mut |ev| {
         if failure.is_some() {
             return;
         }
@@ -140,10 +170,7 @@ pub fn annotate_video(
             Event::Frame(f) => {
                 if scope != TrackScope::Sampled {
                     if let Some(h) = run(det, &mut tracker, f) {
-                        recent.insert(f.index, h);
-                        while recent.len() > 3 {
-                            recent.pop_first();
-                        }
+                        remember(&mut recent, f.index, h);
                     }
                 }
             }
@@ -152,10 +179,7 @@ pub fn annotate_video(
                     Some(h) => h.clone(),
                     None if scope == TrackScope::Sampled => match run(det, &mut tracker, frame) {
                         Some(h) => {
-                            recent.insert(frame.index, h.clone());
-                            while recent.len() > 3 {
-                                recent.pop_first();
-                            }
+                            remember(&mut recent, frame.index, h.clone());
                             h
                         }
                         None => return,
@@ -166,12 +190,7 @@ pub fn annotate_video(
                 if settings.crops && cropped_last != Some(frame.index) {
                     cropped_last = Some(frame.index);
                     for (j, h) in hands.iter().enumerate() {
-                        crops.push((
-                            frame.index,
-                            j,
-                            h.is_right,
-                            crate::reconstruct::crop::hamer_crop(&frame.image, h.box_center, h.box_size, h.is_right),
-                        ));
+                        crops.push((frame.index, j, h.is_right, crate::reconstruct::crop::hamer_crop(&frame.image, h.box_center, h.box_size, h.is_right)));
                     }
                 }
                 for &id in ids {
@@ -183,34 +202,47 @@ pub fn annotate_video(
     if let Some(e) = failure {
         return Err(e.into());
     }
-    let _ = unresolved;
-    let clips = (0..vp.clips.len())
-        .map(|ci| {
-            let frames: Vec<FrameAnnotation> = picked[ci * n..(ci + 1) * n].iter().flatten().cloned().collect();
-            if frames.len() == n {
-                ClipResult::Frames(frames)
-            } else {
-                ClipResult::Missing { planned: n, found: frames.len() }
-            }
-        })
-        .collect();
+    crops.sort_by_key(|c| (c.0, c.1));
+    let picks = times.iter().zip(picked).filter_map(|(&planned, f)| f.map(|frame| Pick { planned, frame })).collect();
     let total = t0.elapsed().as_secs_f64();
     let c = det.counts;
     Ok(VideoAnnotation {
         video_id: vp.entry.uid.clone(),
         width,
         height,
-        clips,
-        counts: DetectCounts {
-            frames: c.frames - counts_before.frames,
-            palm_runs: c.palm_runs - counts_before.palm_runs,
-            landmark_runs: c.landmark_runs - counts_before.landmark_runs,
-        },
+        picks,
+        counts: DetectCounts { frames: c.frames - counts_before.frames, palm_runs: c.palm_runs - counts_before.palm_runs, landmark_runs: c.landmark_runs - counts_before.landmark_runs },
         decoded_frames: dec.decoded_frames,
         corrupt_packets: dec.corrupt_packets,
         decode_seconds: (total - detect_seconds).max(0.0),
         detect_seconds,
         crops,
-        recon: Default::default(),
+        recon: BTreeMap::new(),
     })
+}
+
+/// HaMeR crops for an already detected video (a cached detection meeting a new reconstructor): decodes
+/// only the picked frames' windows and cuts each cached hand's crop, running no detector.
+pub fn recrop_video(vp: &VideoPlan, ann: &VideoAnnotation, settings: &AnnotateSettings) -> Result<Vec<Crop>, AnnotateError> {
+    let mut dec = Decoder::open(&vp.entry.path, settings.short_side, settings.decoder_threads)?;
+    let times = planned_times(vp);
+    let segs = segments(vp, TrackScope::Sampled);
+    let by_index: BTreeMap<i64, &FrameAnnotation> = ann.picks.iter().map(|p| (p.frame.frame_index, &p.frame)).collect();
+    let mut crops: Vec<Crop> = Vec::new();
+    let mut done = std::collections::BTreeSet::new();
+    let _ = times;
+    sample(&mut dec, &segs, &mut |ev| {
+        if let Event::Pick { frame, .. } = ev {
+            if let Some(f) = by_index.get(&frame.index) {
+                if done.insert(frame.index) {
+                    for (j, h) in f.hands.iter().enumerate() {
+                        crops.push((frame.index, j, h.is_right, crate::reconstruct::crop::hamer_crop(&frame.image, h.box_center, h.box_size, h.is_right)));
+                    }
+                }
+            }
+        }
+    })?;
+    // Decode order of picks can differ from the video pass; order crops canonically.
+    crops.sort_by_key(|c| (c.0, c.1));
+    Ok(crops)
 }

@@ -174,8 +174,8 @@ pub fn detect(cfg: &LoadedConfig, scopes: &[TrackScope]) -> Result<(), BenchErro
             tracked += a.counts.frames;
             palm += a.counts.palm_runs;
             lm += a.counts.landmark_runs;
-            for c in &a.clips {
-                if let crate::annotate::ClipResult::Frames(f) = c {
+            for c in &vp.clips {
+                if let Ok(f) = a.clip_frames(c) {
                     with_hand += f.iter().filter(|f| !f.hands.is_empty()).count() as u64;
                 }
             }

@@ -16,6 +16,8 @@ pub const DEFAULT_MIN_DETECTION_SCORE: f32 = 0.5;
 pub const DEFAULT_MIN_PRESENCE: f32 = 0.5;
 pub const DEFAULT_BOX_RESCALE: f32 = 2.0;
 pub const DEFAULT_MAX_SHARD_BYTES: u64 = 512 << 20;
+/// About 16 KB a clip with 3D hands: 16384 rows make shards of a few hundred MB.
+pub const DEFAULT_ROWS_PER_SHARD: usize = 16384;
 pub const DEFAULT_MAX_ROW_GROUP_BYTES: usize = 64 << 20;
 pub const DEFAULT_MAX_ROW_GROUP_ROWS: usize = 4096;
 pub const DEFAULT_ZSTD_LEVEL: i32 = 3;
@@ -241,7 +243,9 @@ impl Default for PlaceConfig {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct WriteConfig {
-    /// A shard is closed once its encoded size passes this.
+    /// The shard count of a split is the power of two that keeps shards at about this many rows.
+    pub rows_per_shard: usize,
+    /// A shard larger than this is reported (lower `rows_per_shard`).
     pub max_shard_bytes: u64,
     pub max_row_group_bytes: usize,
     pub max_row_group_rows: usize,
@@ -253,6 +257,7 @@ pub struct WriteConfig {
 impl Default for WriteConfig {
     fn default() -> Self {
         Self {
+            rows_per_shard: DEFAULT_ROWS_PER_SHARD,
             max_shard_bytes: DEFAULT_MAX_SHARD_BYTES,
             max_row_group_bytes: DEFAULT_MAX_ROW_GROUP_BYTES,
             max_row_group_rows: DEFAULT_MAX_ROW_GROUP_ROWS,
@@ -269,11 +274,13 @@ pub struct OutputConfig {
     pub dir: PathBuf,
     /// The dataset's name in its card.
     pub name: String,
+    /// The work directory (stage cache, lock, shard keys); default `<dir>/.egohafl`.
+    pub work_dir: Option<PathBuf>,
 }
 
 impl Default for OutputConfig {
     fn default() -> Self {
-        Self { dir: PathBuf::from(DEFAULT_OUTPUT_DIR), name: "EgoHaFL".into() }
+        Self { dir: PathBuf::from(DEFAULT_OUTPUT_DIR), name: "EgoHaFL".into(), work_dir: None }
     }
 }
 
@@ -341,10 +348,18 @@ impl LoadedConfig {
         if !(c.place.min_depth < c.place.max_depth) {
             return Err(self.invalid("[place] min_depth must be below max_depth"));
         }
-        if c.write.max_row_group_rows == 0 || c.write.max_shard_bytes == 0 {
+        if c.write.max_row_group_rows == 0 || c.write.max_shard_bytes == 0 || c.write.rows_per_shard == 0 {
             return Err(self.invalid("[write] row-group and shard bounds must be positive"));
         }
         Ok(())
+    }
+
+    /// The work directory for an output folder: `[output] work_dir`, else `<output>/.egohafl`.
+    pub fn work_dir(&self, output: &Path) -> PathBuf {
+        match &self.config.output.work_dir {
+            Some(w) => self.resolve(w),
+            None => output.join(".egohafl"),
+        }
     }
 
     /// The output folder: `--output` when given, else `[output] dir`.

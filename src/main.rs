@@ -33,6 +33,21 @@ enum Cmd {
     },
     /// Read the inputs and print the plan (clips per split, what would be dropped) without decoding.
     Plan { config: PathBuf },
+    /// Per video and expensive stage (detect, reconstruct): fresh in the cache, or what would re-run and why.
+    Status {
+        config: PathBuf,
+        #[arg(long, short)]
+        output: Option<PathBuf>,
+        /// List every video, not only those that would re-run.
+        #[arg(long)]
+        all: bool,
+    },
+    /// Remove cache entries that nothing in CONFIG refers to.
+    Gc {
+        config: PathBuf,
+        #[arg(long, short)]
+        output: Option<PathBuf>,
+    },
     /// Draw one clip's 16 frames with boxes, left/right colours and 2D skeletons as a contact sheet.
     Preview {
         /// A dataset folder written by `build`.
@@ -81,9 +96,9 @@ fn default_threads() -> usize {
 
 fn print_summary(o: &BuildOutcome) {
     println!("egohafl build: {}", o.output.display());
-    println!("  {:<11} {:>8} {:>8} {:>9}", "stage", "kept", "dropped", "seconds");
+    println!("  {:<11} {:>8} {:>8} {:>8} {:>9}", "stage", "kept", "cached", "dropped", "seconds");
     for (name, s) in &o.stages {
-        println!("  {:<11} {:>8} {:>8} {:>9.2}", name, s.kept, s.dropped_total(), s.seconds);
+        println!("  {:<11} {:>8} {:>8} {:>8} {:>9.2}", name, s.kept, s.cached, s.dropped_total(), s.seconds);
     }
     let c = &o.counts;
     let per_split: Vec<String> = c.clips.iter().map(|(s, n)| format!("{s} {n}")).collect();
@@ -93,6 +108,10 @@ fn print_summary(o: &BuildOutcome) {
         c.videos, c.frames, c.frames_with_hands, c.hands, c.right_hands, c.left_hands
     );
     println!("  detector: {} frames tracked, {} palm runs, {} landmark runs", o.detect.frames, o.detect.palm_runs, o.detect.landmark_runs);
+    println!("  shards: {} written, {} unchanged", o.shards_written, o.shards_unchanged);
+    for w in &o.warnings {
+        println!("  warning: {w}");
+    }
     for (split, shards) in &o.shards {
         for s in shards {
             println!("  wrote {} ({} rows, {} bytes)  [{split}]", s.path, s.rows, s.bytes);
@@ -129,7 +148,7 @@ fn run() -> Result<ExitCode> {
             let output = cfg.output_dir(output.as_deref());
             let progress = !quiet && std::io::stderr().is_terminal();
             let outcome =
-                build(&cfg, &BuildOptions { output, threads, progress }).with_context(|| format!("building {}", config.display()))?;
+                build(&cfg, &BuildOptions { output, threads, progress, failpoint: std::env::var("EGOHAFL_FAILPOINT").ok() }).with_context(|| format!("building {}", config.display()))?;
             print_summary(&outcome);
             if outcome.rows() == 0 {
                 eprintln!("error: no clip could be annotated; see the problems above");
@@ -153,6 +172,29 @@ fn run() -> Result<ExitCode> {
             for p in inp.problems.iter().chain(&plan.problems) {
                 println!("  {p}");
             }
+        }
+        Cmd::Status { config, output, all } => {
+            let cfg = LoadedConfig::load(&config)?;
+            let out = cfg.output_dir(output.as_deref());
+            let rep = egohafl::build::status(&cfg, &out)?;
+            for stage in ["detect", "reconstruct"] {
+                let (f, s) = (rep.fresh(stage), rep.stale(stage));
+                if f + s > 0 {
+                    println!("{stage}: {f} video(s) fresh, {s} would re-run");
+                }
+            }
+            for e in &rep.entries {
+                if all || !e.fresh {
+                    println!("  {:<11} {:<7} {}{}", e.stage, if e.fresh { "fresh" } else { "re-run" }, e.video, if e.fresh { String::new() } else { format!(" ({})", e.why) });
+                }
+            }
+            println!("place, write: re-run from the cache on every build (cheap)");
+        }
+        Cmd::Gc { config, output } => {
+            let cfg = LoadedConfig::load(&config)?;
+            let out = cfg.output_dir(output.as_deref());
+            let (n, bytes) = egohafl::build::gc(&cfg, &out)?;
+            println!("removed {n} cache entries ({bytes} bytes)");
         }
         Cmd::Preview { dataset, uid, output, video } => {
             egohafl::preview::preview(&dataset, &uid, video.as_deref(), &output)?;

@@ -19,6 +19,8 @@ pub enum Reason {
     PastVideoEnd,
     FramesMissing,
     ModelError,
+    /// A hand removed by the place stage's quality filters (counted by hand, with the filter's name).
+    HandFiltered,
 }
 
 impl Reason {
@@ -34,6 +36,7 @@ impl Reason {
             Reason::PastVideoEnd => "past_video_end",
             Reason::FramesMissing => "frames_missing",
             Reason::ModelError => "model_error",
+            Reason::HandFiltered => "hand_filtered",
         }
     }
 }
@@ -60,6 +63,8 @@ impl std::fmt::Display for Problem {
 #[derive(Debug, Clone, Default, Serialize, PartialEq)]
 pub struct StageCounters {
     pub kept: u64,
+    /// Units served from the stage cache instead of being computed.
+    pub cached: u64,
     pub dropped: BTreeMap<Reason, u64>,
     pub seconds: f64,
 }
@@ -73,6 +78,7 @@ impl StageCounters {
     }
     pub fn merge(&mut self, other: &StageCounters) {
         self.kept += other.kept;
+        self.cached += other.cached;
         for (r, n) in &other.dropped {
             self.drop(*r, *n);
         }

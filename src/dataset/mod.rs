@@ -1,5 +1,5 @@
 //! dataset: the published form. [`schema`] is the one row-per-clip Arrow schema and the conversion of
-//! annotated clips into record batches; [`shard`] writes them as Parquet shards bounded by size,
+//! annotated clips into record batches; [`shard`] lays clips out in stable shards and writes each
 //! atomically; [`card`] writes the dataset card (`README.md`) that `datasets` and the Hub read.
 
 pub mod card;
@@ -7,7 +7,7 @@ pub mod schema;
 pub mod shard;
 
 pub use schema::{ClipRow, HandRow};
-pub use shard::{ShardInfo, ShardWriter};
+pub use shard::ShardInfo;
 
 #[derive(Debug, thiserror::Error)]
 pub enum WriteError {

@@ -11,7 +11,7 @@ use arrow::datatypes::{DataType, Field, Fields, Schema, SchemaRef};
 use std::sync::Arc;
 
 /// One hand on one frame, as written.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct HandRow {
     pub is_right: bool,
     pub score: f32,
@@ -27,7 +27,7 @@ pub struct HandRow {
     pub reprojection_error: Option<f32>,
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct FrameRow {
     pub frame_index: i64,
     pub timestamp: f64,
@@ -35,7 +35,7 @@ pub struct FrameRow {
 }
 
 /// One clip: one output row.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct ClipRow {
     pub uid: String,
     pub video_id: String,

@@ -1,12 +1,11 @@
 //! Parquet shards of one split: `data/{split}-{i:05}-of-{n:05}.parquet`, zstd, page statistics (column
-//! and offset indexes), content-defined chunking, row groups bounded by rows and bytes, and a new shard
-//! once the current one passes `max_shard_bytes`.
+//! and offset indexes), content-defined chunking, row groups bounded by rows and bytes.
 //!
-//! Lifecycle as arrow-rs's writer: [`ShardWriter::try_new`], [`ShardWriter::write`] (any number of
-//! times, rows in their final order), [`ShardWriter::finish`]. Shards are written under hidden temporary
-//! names, fsynced, and renamed to their final names only in `finish`, once their count is known; shards
-//! of the split left by an earlier build under other names are then removed. Nothing visible is ever half
-//! written.
+//! Layout is stable so that re-annotation rewrites little: a split of `r` rows has
+//! `n = next_power_of_two(ceil(r / rows_per_shard))` shards, and a clip goes to the shard
+//! `sha256(video_id) mod n` (all clips of a video together), rows sorted by uid inside it. Adding a video
+//! changes only its shard while `n` stays; `n` doubles as the split grows, so shards stay bounded.
+//! Each shard is written whole by [`write_shard`]: a hidden temporary name, fsync, rename.
 
 use super::schema::{schema, to_batch, ClipRow};
 use super::WriteError;
@@ -16,32 +15,19 @@ use parquet::basic::{Compression, ZstdLevel};
 use parquet::file::metadata::KeyValue;
 use parquet::file::properties::{CdcOptions, EnabledStatistics, WriterProperties};
 use sha2::{Digest, Sha256};
-use std::fs::File;
 use std::path::{Path, PathBuf};
 
+/// Rows encoded per Arrow batch.
+const ROWS_PER_BATCH: usize = 256;
+
 /// A finished shard.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ShardInfo {
     /// Path relative to the dataset folder (`data/train-00000-of-00001.parquet`).
     pub path: String,
     pub rows: u64,
     pub bytes: u64,
     pub sha256: String,
-}
-
-struct Open {
-    temp: PathBuf,
-    writer: ArrowWriter<File>,
-    rows: u64,
-}
-
-pub struct ShardWriter {
-    data_dir: PathBuf,
-    split: String,
-    props: WriterProperties,
-    max_shard_bytes: u64,
-    current: Option<Open>,
-    done: Vec<(PathBuf, u64)>,
 }
 
 pub fn writer_properties(cfg: &WriteConfig, metadata: Vec<KeyValue>) -> Result<WriterProperties, WriteError> {
@@ -58,107 +44,56 @@ pub fn writer_properties(cfg: &WriteConfig, metadata: Vec<KeyValue>) -> Result<W
     Ok(b.build())
 }
 
-impl ShardWriter {
-    pub fn try_new(dataset_dir: &Path, split: &str, cfg: &WriteConfig, metadata: Vec<KeyValue>) -> Result<Self, WriteError> {
-        let data_dir = dataset_dir.join("data");
-        std::fs::create_dir_all(&data_dir).map_err(|source| WriteError::Io { path: data_dir.clone(), source })?;
-        Ok(Self {
-            data_dir,
-            split: split.to_owned(),
-            props: writer_properties(cfg, metadata)?,
-            max_shard_bytes: cfg.max_shard_bytes,
-            current: None,
-            done: Vec::new(),
-        })
-    }
-
-    fn open(&mut self) -> Result<&mut Open, WriteError> {
-        if self.current.is_none() {
-            let temp = self.data_dir.join(format!(".{}-{:05}.parquet.tmp-{}", self.split, self.done.len(), std::process::id()));
-            let file = File::create(&temp).map_err(|source| WriteError::Io { path: temp.clone(), source })?;
-            let writer = ArrowWriter::try_new(file, schema(), Some(self.props.clone()))
-                .map_err(|source| WriteError::Parquet { path: temp.clone(), source })?;
-            self.current = Some(Open { temp, writer, rows: 0 });
-        }
-        Ok(self.current.as_mut().expect("opened above"))
-    }
-
-    /// Appends rows (in their final order) and rolls to a new shard when this one is full.
-    pub fn write(&mut self, rows: &[ClipRow]) -> Result<(), WriteError> {
-        if rows.is_empty() {
-            return Ok(());
-        }
-        let batch = to_batch(rows)?;
-        let max = self.max_shard_bytes;
-        let open = self.open()?;
-        open.writer.write(&batch).map_err(|source| WriteError::Parquet { path: open.temp.clone(), source })?;
-        open.rows += rows.len() as u64;
-        if (open.writer.bytes_written() + open.writer.in_progress_size()) as u64 >= max {
-            self.close_current()?;
-        }
-        Ok(())
-    }
-
-    fn close_current(&mut self) -> Result<(), WriteError> {
-        if let Some(open) = self.current.take() {
-            let temp = open.temp.clone();
-            let perr = |source| WriteError::Parquet { path: temp.clone(), source };
-            // `into_inner` writes the footer and hands the file back.
-            let file = open.writer.into_inner().map_err(perr)?;
-            file.sync_all().map_err(|source| WriteError::Io { path: temp.clone(), source })?;
-            self.done.push((temp, open.rows));
-        }
-        Ok(())
-    }
-
-    /// Closes the last shard, gives every shard its final name and removes shards of this split that an
-    /// earlier build left under other names.
-    pub fn finish(mut self) -> Result<Vec<ShardInfo>, WriteError> {
-        self.close_current()?;
-        let n = self.done.len();
-        let mut out = Vec::with_capacity(n);
-        for (i, (temp, rows)) in std::mem::take(&mut self.done).into_iter().enumerate() {
-            let name = shard_name(&self.split, i, n);
-            let target = self.data_dir.join(&name);
-            let bytes = std::fs::read(&temp).map_err(|source| WriteError::Io { path: temp.clone(), source })?;
-            crate::atomic::rename(&temp, &target).map_err(|source| WriteError::Io { path: target.clone(), source })?;
-            out.push(ShardInfo {
-                path: format!("data/{name}"),
-                rows,
-                bytes: bytes.len() as u64,
-                sha256: hex::encode(Sha256::digest(&bytes)),
-            });
-        }
-        remove_stale(&self.data_dir, &self.split, &out)?;
-        Ok(out)
-    }
-}
-
-impl Drop for ShardWriter {
-    fn drop(&mut self) {
-        // An abandoned writer leaves nothing behind that looks like a shard.
-        if let Some(open) = self.current.take() {
-            let _ = std::fs::remove_file(&open.temp);
-        }
-        for (temp, _) in &self.done {
-            let _ = std::fs::remove_file(temp);
-        }
-    }
-}
-
 pub fn shard_name(split: &str, i: usize, n: usize) -> String {
     format!("{split}-{i:05}-of-{n:05}.parquet")
 }
 
-/// Removes `data/{split}-*-of-*.parquet` files not in `keep` (left by a build with another shard count).
+/// How many shards a split of `rows` rows has.
+pub fn shard_count(rows: usize, rows_per_shard: usize) -> usize {
+    rows.div_ceil(rows_per_shard.max(1)).max(1).next_power_of_two()
+}
+
+/// The shard of a video's clips.
+pub fn bucket(video_id: &str, n: usize) -> usize {
+    let h = Sha256::digest(video_id.as_bytes());
+    (u64::from_be_bytes(h[..8].try_into().expect("8 bytes")) % n.max(1) as u64) as usize
+}
+
+/// Writes `rows` (in their final order) as one shard at `data_dir/name`, atomically.
+pub fn write_shard(data_dir: &Path, name: &str, rows: &[&ClipRow], props: &WriterProperties) -> Result<ShardInfo, WriteError> {
+    std::fs::create_dir_all(data_dir).map_err(|source| WriteError::Io { path: data_dir.to_path_buf(), source })?;
+    let target = data_dir.join(name);
+    let temp = crate::atomic::temp_path(&target);
+    let perr = |source| WriteError::Parquet { path: target.clone(), source };
+    let file = std::fs::File::create(&temp).map_err(|source| WriteError::Io { path: temp.clone(), source })?;
+    let result = (|| {
+        let mut w = ArrowWriter::try_new(file, schema(), Some(props.clone())).map_err(perr)?;
+        for chunk in rows.chunks(ROWS_PER_BATCH) {
+            let owned: Vec<ClipRow> = chunk.iter().map(|r| (*r).clone()).collect();
+            w.write(&to_batch(&owned)?).map_err(perr)?;
+        }
+        let file = w.into_inner().map_err(perr)?;
+        file.sync_all().map_err(|source| WriteError::Io { path: temp.clone(), source })?;
+        Ok(())
+    })();
+    if let Err(e) = result {
+        let _ = std::fs::remove_file(&temp);
+        return Err(e);
+    }
+    let bytes = std::fs::read(&temp).map_err(|source| WriteError::Io { path: temp.clone(), source })?;
+    crate::atomic::rename(&temp, &target).map_err(|source| WriteError::Io { path: target.clone(), source })?;
+    Ok(ShardInfo { path: format!("data/{name}"), rows: rows.len() as u64, bytes: bytes.len() as u64, sha256: hex::encode(Sha256::digest(&bytes)) })
+}
+
+/// Removes `data/{split}-*-of-*.parquet` files not in `keep` (left by a build with another shard count),
+/// and temporary files that killed builds left behind.
 pub fn remove_stale(data_dir: &Path, split: &str, keep: &[ShardInfo]) -> Result<(), WriteError> {
-    let Ok(rd) = std::fs::read_dir(data_dir) else {
-        return Ok(());
-    };
+    let Ok(rd) = std::fs::read_dir(data_dir) else { return Ok(()) };
     for e in rd.flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
         let ours = name.starts_with(&format!("{split}-")) && name.ends_with(".parquet") && name.contains("-of-");
-        if ours && !keep.iter().any(|s| s.path.ends_with(&name)) {
+        let temp = name.starts_with(&format!(".{split}-")) && name.contains(".tmp-");
+        if temp || (ours && !keep.iter().any(|s| s.path.ends_with(&name))) {
             std::fs::remove_file(e.path()).map_err(|source| WriteError::Io { path: e.path(), source })?;
         }
     }
@@ -171,35 +106,32 @@ mod tests {
     use super::*;
 
     #[test]
-    fn rolls_by_size_names_by_count_and_removes_stale() {
-        let dir = tempfile::tempdir().unwrap();
-        let stale = dir.path().join("data/train-00000-of-00009.parquet");
-        std::fs::create_dir_all(stale.parent().unwrap()).unwrap();
-        std::fs::write(&stale, b"old").unwrap();
-        let cfg = WriteConfig { max_shard_bytes: 1, ..WriteConfig::default() };
-        let mut w = ShardWriter::try_new(dir.path(), "train", &cfg, vec![]).unwrap();
-        for i in 0..3 {
-            w.write(&[sample_row(&format!("u{i}"), 1)]).unwrap();
-        }
-        let shards = w.finish().unwrap();
-        assert_eq!(shards.len(), 3);
-        assert_eq!(shards[2].path, "data/train-00002-of-00003.parquet");
-        assert!(!stale.exists());
-        let names: Vec<_> =
-            std::fs::read_dir(dir.path().join("data")).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
-        assert_eq!(names.len(), 3, "{names:?}");
-        let f = File::open(dir.path().join(&shards[0].path)).unwrap();
-        let r = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(f).unwrap();
-        assert_eq!(r.metadata().file_metadata().num_rows(), 1);
+    fn shard_counts_are_powers_of_two_and_buckets_stable() {
+        assert_eq!(shard_count(0, 100), 1);
+        assert_eq!(shard_count(100, 100), 1);
+        assert_eq!(shard_count(101, 100), 2);
+        assert_eq!(shard_count(301, 100), 4);
+        assert_eq!(bucket("video-a", 8), bucket("video-a", 8));
+        let spread: std::collections::BTreeSet<usize> = (0..100).map(|i| bucket(&format!("v{i}"), 4)).collect();
+        assert_eq!(spread.len(), 4);
     }
 
     #[test]
-    fn dropped_writer_leaves_no_files() {
+    fn a_shard_is_written_whole_and_stale_ones_removed() {
         let dir = tempfile::tempdir().unwrap();
-        {
-            let mut w = ShardWriter::try_new(dir.path(), "test", &WriteConfig::default(), vec![]).unwrap();
-            w.write(&[sample_row("a", 0)]).unwrap();
-        }
-        assert_eq!(std::fs::read_dir(dir.path().join("data")).unwrap().count(), 0);
+        let data = dir.path().join("data");
+        std::fs::create_dir_all(&data).unwrap();
+        std::fs::write(data.join("train-00000-of-00009.parquet"), b"old").unwrap();
+        std::fs::write(data.join(".train-00001-of-00002.parquet.tmp-123"), b"half").unwrap();
+        let props = writer_properties(&WriteConfig::default(), vec![]).unwrap();
+        let (a, b) = (sample_row("a", 1), sample_row("b", 0));
+        let info = write_shard(&data, &shard_name("train", 0, 1), &[&a, &b], &props).unwrap();
+        assert_eq!(info.rows, 2);
+        remove_stale(&data, "train", std::slice::from_ref(&info)).unwrap();
+        let names: Vec<_> = std::fs::read_dir(&data).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+        assert_eq!(names, vec!["train-00000-of-00001.parquet".to_string()]);
+        let f = std::fs::File::open(data.join("train-00000-of-00001.parquet")).unwrap();
+        let r = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(f).unwrap();
+        assert_eq!(r.metadata().file_metadata().num_rows(), 2);
     }
 }

@@ -45,7 +45,7 @@ impl Roi {
 }
 
 /// One detected hand on one frame.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Hand {
     /// A physical right hand (MediaPipe's label, which assumes a mirrored image, says "Left").
     pub is_right: bool,
@@ -114,7 +114,7 @@ impl ModelFiles {
 }
 
 /// Model calls made, for cost reports.
-#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DetectCounts {
     pub frames: u64,
     pub palm_runs: u64,

@@ -7,5 +7,8 @@ mod bad_inputs;
 mod cli;
 mod common;
 mod determinism;
+mod faults;
+mod fixture;
+mod incremental;
 mod readers;
 mod reconstruct;

@@ -1,0 +1,447 @@
+//! The local executor: reads the inputs, plans, and runs the stages over the videos: decode + detect
+//! in parallel (rayon; one detector per worker), reconstruct in shared batches per chunk of videos,
+//! place and write. The expensive per-video results come from the work directory's stage cache when
+//! their key is fresh ([`crate::cache`]), so a rebuild does only the work whose inputs changed and a
+//! killed build resumes where it stopped. Every problem met is collected, counted by reason and written
+//! to `failures.jsonl`; one broken video never stops the build.
+//!
+//! Output is a function of the inputs alone: videos are annotated independently, results are gathered
+//! in plan order, chunks have a fixed size and rows are sorted by uid, so the shards are byte-identical
+//! whatever the thread count and whatever was cached.
+
+mod keys;
+mod pool;
+mod status;
+mod write;
+
+pub use keys::{detect_parts, recon_parts};
+pub use pool::DetectorPool;
+pub use status::{gc, status, StageStatus, StatusReport};
+pub use write::WriteOutcome;
+
+use crate::annotate::{annotate_video, recrop_video, AnnotateError, AnnotateSettings, VideoAnnotation};
+use crate::assemble::Assembler;
+use crate::cache::{CacheError, KeyParts, WorkDir};
+use crate::config::{ConfigError, LoadedConfig, ReconstructMode};
+use crate::dataset::card::{Counts, Provenance};
+use crate::dataset::schema::ClipRow;
+use crate::dataset::{ShardInfo, WriteError};
+use crate::detect::{DetectCounts, ModelFiles};
+use crate::inputs::{self, captions, intrinsics, manifest, InputError, IntrinsicsIndex};
+use crate::plan::{self, PlanInputs, Split, VideoPlan};
+use crate::reconstruct::Reconstructor;
+use crate::report::{Problem, Reason, StageCounters};
+use crate::runtime::ModelError;
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(Debug, thiserror::Error)]
+pub enum BuildError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    Input(#[from] InputError),
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error(transparent)]
+    Write(#[from] WriteError),
+    /// One video could not be annotated (reported and skipped by the executor).
+    #[error("{0}")]
+    Video(String, Reason),
+    #[error(transparent)]
+    Cache(#[from] CacheError),
+    #[error("cannot start {threads} worker threads: {message}")]
+    Threads { threads: usize, message: String },
+}
+
+#[derive(Debug, Clone)]
+pub struct BuildOptions {
+    pub output: PathBuf,
+    /// Stop (as if killed) at a named point: for the fault tests only (`EGOHAFL_FAILPOINT`).
+    pub failpoint: Option<String>,
+    pub threads: usize,
+    pub progress: bool,
+}
+
+/// Everything a build found and did.
+#[derive(Debug)]
+pub struct BuildOutcome {
+    pub output: PathBuf,
+    pub shards: Vec<(String, Vec<ShardInfo>)>,
+    pub counts: Counts,
+    pub problems: Vec<Problem>,
+    /// Per-stage counters in pipeline order.
+    pub stages: Vec<(&'static str, StageCounters)>,
+    pub detect: DetectCounts,
+    pub seconds: f64,
+    pub shards_written: u64,
+    pub shards_unchanged: u64,
+    pub warnings: Vec<String>,
+}
+
+impl BuildOutcome {
+    pub fn rows(&self) -> u64 {
+        self.counts.clips.values().sum()
+    }
+}
+
+/// The inputs of a build, read.
+pub struct ReadInputs {
+    pub videos: BTreeMap<String, inputs::VideoEntry>,
+    pub captions: Vec<captions::CaptionRow>,
+    pub intrinsics: IntrinsicsIndex,
+    pub test_list: Option<std::collections::BTreeSet<String>>,
+    pub problems: Vec<Problem>,
+}
+
+pub fn read_inputs(cfg: &LoadedConfig) -> Result<ReadInputs, InputError> {
+    let i = &cfg.config.inputs;
+    let (videos, mut problems) = match (&i.manifest, &i.videos_dir) {
+        (Some(m), _) => {
+            let m = cfg.resolve(m);
+            let root =
+                i.data_root.as_ref().map(|r| cfg.resolve(r)).unwrap_or_else(|| m.parent().map(Path::to_path_buf).unwrap_or_default());
+            manifest::read_manifest(&m, &root)?
+        }
+        (None, Some(d)) => manifest::read_videos_dir(&cfg.resolve(d))?,
+        (None, None) => unreachable!("validated in LoadedConfig::load"),
+    };
+    let (captions, p) = captions::read_captions(&cfg.resolve(&i.captions))?;
+    problems.extend(p);
+    let intrinsics = match &i.intrinsics {
+        Some(k) => {
+            let (idx, p) = intrinsics::read_intrinsics(&cfg.resolve(k))?;
+            problems.extend(p);
+            idx
+        }
+        None => IntrinsicsIndex::default(),
+    };
+    let test_list = i.test_list.as_ref().map(|t| inputs::read_test_list(&cfg.resolve(t))).transpose()?;
+    Ok(ReadInputs { videos, captions, intrinsics, test_list, problems })
+}
+
+/// Reads the inputs and plans (no decoding).
+pub fn plan_build(cfg: &LoadedConfig) -> Result<(ReadInputs, plan::Plan), BuildError> {
+    let inp = read_inputs(cfg)?;
+    let p = plan::plan(
+        &cfg.config.plan,
+        &PlanInputs { videos: &inp.videos, captions: &inp.captions, intrinsics: &inp.intrinsics, test_list: inp.test_list.as_ref() },
+    );
+    Ok((inp, p))
+}
+
+pub fn provenance(cfg: &LoadedConfig, models: &ModelFiles, rec: Option<&Reconstructor>) -> Provenance {
+    let mut p = Provenance {
+        code_version: crate::CODE_VERSION.to_owned(),
+        mode: cfg.config.reconstruct.effective_mode().name().into(),
+        detector: format!("MediaPipe Hands (ONNX, {})", models.origin),
+        models: BTreeMap::from([
+            (crate::detect::PALM_MODEL_FILE.to_owned(), models.palm_sha256.clone()),
+            (crate::detect::LANDMARK_MODEL_FILE.to_owned(), models.landmark_sha256.clone()),
+        ]),
+        track_scope: cfg.config.detect.scope.name().into(),
+        config_sha256: crate::detect::sha256_hex(cfg.text.as_bytes()),
+        config: cfg.text.clone(),
+    };
+    if let Some(r) = rec {
+        let name =
+            cfg.config.reconstruct.model.as_ref().and_then(|m| m.file_name()).map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        p.models.insert(format!("hamer: {name}"), r.model_sha256.clone());
+        if let Some(m) = r.mano_sha256() {
+            p.models.insert("mano".into(), m.to_owned());
+        }
+    }
+    p
+}
+
+fn progress_bar(len: u64, enabled: bool, what: &str) -> indicatif::ProgressBar {
+    if !enabled {
+        return indicatif::ProgressBar::hidden();
+    }
+    let pb = indicatif::ProgressBar::with_draw_target(Some(len), indicatif::ProgressDrawTarget::stderr());
+    pb.set_style(
+        indicatif::ProgressStyle::with_template("{prefix:>9} [{bar:30}] {pos}/{len} {msg} ({elapsed})")
+            .expect("static template")
+            .progress_chars("=> "),
+    );
+    pb.set_prefix(what.to_owned());
+    pb
+}
+
+pub fn annotate_settings(cfg: &LoadedConfig) -> AnnotateSettings {
+    AnnotateSettings {
+        scope: cfg.config.detect.scope,
+        short_side: cfg.config.decode.short_side,
+        decoder_threads: cfg.config.decode.decoder_threads,
+        crops: cfg.config.reconstruct.effective_mode() == ReconstructMode::Hamer,
+    }
+}
+
+/// Loads the reconstructor a config asks for (HaMeR mode only), refusing a broken export at start.
+pub fn load_reconstructor(cfg: &LoadedConfig) -> Result<Option<Reconstructor>, ModelError> {
+    let r = &cfg.config.reconstruct;
+    if r.effective_mode() != ReconstructMode::Hamer {
+        return Ok(None);
+    }
+    let model = cfg.resolve(r.model.as_ref().expect("validated: hamer mode has a model"));
+    let mano = r.mano_model.as_ref().map(|m| cfg.resolve(m));
+    Reconstructor::new(r, &model, mano.as_deref()).map(Some)
+}
+
+
+/// One video's detect (and reconstruct) results, with where they came from.
+struct VideoWork {
+    ann: VideoAnnotation,
+    detect_cached: bool,
+    decoded: bool,
+    /// The reconstruct key when reconstruction is on, and whether its entry was fresh.
+    recon: Option<(String, KeyParts, bool)>,
+}
+
+/// A failpoint for the fault tests: at `name`, when `EGOHAFL_FAILPOINT` is `name:abort` the process
+/// stops dead (as a SIGKILL would); with `name:pause=FILE` it writes FILE and waits until FILE is
+/// removed (up to two minutes), so a test can act at that point (kill it, delete a video, swap a model).
+pub fn failpoint(opts: &BuildOptions, name: &str) {
+    let Some(fp) = opts.failpoint.as_deref() else { return };
+    let Some((point, action)) = fp.split_once(':') else { return };
+    if point != name {
+        return;
+    }
+    match action {
+        "abort" => std::process::abort(),
+        a if a.starts_with("pause=") => {
+            let marker = std::path::Path::new(&a["pause=".len()..]);
+            let _ = std::fs::write(marker, std::process::id().to_string());
+            let t = Instant::now();
+            while marker.exists() && t.elapsed().as_secs() < 120 {
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+        }
+        _ => {}
+    }
+}
+
+fn video_work(
+    cfg: &LoadedConfig,
+    vp: &VideoPlan,
+    pool: &DetectorPool,
+    work: &WorkDir,
+    files: &ModelFiles,
+    rec: Option<&Reconstructor>,
+    settings: &AnnotateSettings,
+) -> Result<VideoWork, BuildError> {
+    let parts = detect_parts(cfg, vp, files).map_err(|e| AnnotateError::Decode(crate::decode::DecodeError::Invalid { path: vp.entry.path.clone(), message: e.to_string() }))?;
+    let key = parts.key();
+    let recon_key = rec.map(|r| {
+        let p = recon_parts(&key, r);
+        (p.key(), p)
+    });
+    let recon_fresh = recon_key.as_ref().is_some_and(|(k, _)| work.has("reconstruct", k));
+    let cached = work.load_detect(&key);
+    let (mut ann, detect_cached, decoded) = match cached {
+        Some(a) => (a, true, false),
+        None => {
+            let s = AnnotateSettings { crops: rec.is_some() && !recon_fresh, ..settings.clone() };
+            let a = pool.with(|det| annotate_video(vp, &s, det, &mut |_| {}))?.map_err(BuildError::from)?;
+            work.store_detect(&key, &parts, &a)?;
+            (a, false, true)
+        }
+    };
+    let mut decoded = decoded;
+    if let Some((k, _)) = &recon_key {
+        match work.load_recon(k) {
+            Some(r) => {
+                ann.recon = r;
+                ann.crops.clear();
+            }
+            None if detect_cached => {
+                // A new reconstructor over cached detections: decode the picked frames again, detect nothing.
+                ann.crops = recrop_video(vp, &ann, settings).map_err(BuildError::from)?;
+                decoded = true;
+            }
+            None => {}
+        }
+    }
+    Ok(VideoWork { ann, detect_cached, decoded, recon: recon_key.map(|(k, p)| (k.clone(), p, recon_fresh && work.has("reconstruct", &k))) })
+}
+
+impl From<AnnotateError> for BuildError {
+    fn from(e: AnnotateError) -> Self {
+        match e {
+            AnnotateError::Decode(d) => BuildError::Video(d.to_string(), Reason::UnreadableVideo),
+            AnnotateError::Model(m) => BuildError::Video(m.to_string(), Reason::ModelError),
+        }
+    }
+}
+
+/// Runs every crop of a chunk through the reconstructor in shared batches and files the results (and
+/// their cache entries) on their videos.
+fn reconstruct_chunk(rec: &mut Reconstructor, work: &WorkDir, items: &mut [Result<VideoWork, BuildError>]) -> Result<(), BuildError> {
+    let mut jobs: Vec<(&[f32], bool)> = Vec::new();
+    for w in items.iter().flatten() {
+        if w.recon.as_ref().is_some_and(|r| !r.2) {
+            jobs.extend(w.ann.crops.iter().map(|c| (c.3.as_slice(), c.2)));
+        }
+    }
+    let mut results = rec.run(&jobs)?.into_iter();
+    for w in items.iter_mut().flatten() {
+        let Some((key, parts, fresh)) = &w.recon else { continue };
+        if *fresh {
+            continue;
+        }
+        for (fi, j, _, _) in std::mem::take(&mut w.ann.crops) {
+            if let Some(r) = results.next() {
+                w.ann.recon.insert((fi, j), r);
+            }
+        }
+        work.store_recon(key, parts, &w.ann.video_id, &w.ann.recon)?;
+    }
+    Ok(())
+}
+
+pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, BuildError> {
+    let t0 = Instant::now();
+    let threads = opts.threads.max(1);
+    let workers = rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| BuildError::Threads { threads, message: e.to_string() })?;
+    let work = WorkDir::open(&cfg.work_dir(&opts.output))?;
+    let mut stages: Vec<(&'static str, StageCounters)> = Vec::new();
+
+    let t = Instant::now();
+    let inp = read_inputs(cfg)?;
+    let mut problems = inp.problems.clone();
+    let mut s_in = StageCounters { kept: inp.captions.len() as u64, ..Default::default() };
+    for p in &inp.problems {
+        s_in.drop(p.reason, p.clips);
+    }
+    s_in.seconds = t.elapsed().as_secs_f64();
+    stages.push(("inputs", s_in));
+
+    let plan = workers.install(|| plan::plan(&cfg.config.plan, &PlanInputs { videos: &inp.videos, captions: &inp.captions, intrinsics: &inp.intrinsics, test_list: inp.test_list.as_ref() }));
+    problems.extend(plan.problems.iter().cloned());
+    stages.push(("plan", plan.counters.clone()));
+
+    let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
+    let pool = DetectorPool::new(files.clone(), &cfg.config.detect)?;
+    let mut rec = load_reconstructor(cfg)?;
+    let mode = cfg.config.reconstruct.effective_mode();
+    let settings = annotate_settings(cfg);
+    let mut assembler = Assembler::new(mode, &cfg.config.place);
+    let (mut s_dec, mut s_det, mut s_rec) = (StageCounters::default(), StageCounters::default(), StageCounters::default());
+    let mut rows: BTreeMap<Split, Vec<ClipRow>> = BTreeMap::new();
+    let mut counts = Counts::default();
+    let pb = progress_bar(plan.videos.len() as u64, opts.progress, "annotate");
+    // Videos run in chunks of a fixed size (so batches never depend on the thread count): decode + detect
+    // in parallel, then the chunk's crops through the reconstructor in shared batches.
+    for chunk in plan.videos.chunks(cfg.config.reconstruct.chunk_videos) {
+        failpoint(opts, "decode");
+        let t = Instant::now();
+        let mut items: Vec<Result<VideoWork, BuildError>> = workers.install(|| {
+            chunk
+                .par_iter()
+                .map(|vp| {
+                    let r = video_work(cfg, vp, &pool, &work, &files, rec.as_ref(), &settings);
+                    pb.inc(1);
+                    r
+                })
+                .collect()
+        });
+        let annotate_s = t.elapsed().as_secs_f64();
+        failpoint(opts, "inference");
+        if let Some(r) = rec.as_mut() {
+            let t = Instant::now();
+            let before = r.crops_run;
+            reconstruct_chunk(r, &work, &mut items)?;
+            s_rec.kept += r.crops_run - before;
+            s_rec.seconds += t.elapsed().as_secs_f64();
+        }
+        let (mut det_s, mut dec_s) = (0.0, 0.0);
+        for (vp, item) in chunk.iter().zip(items) {
+            let w = match item {
+                Ok(w) => w,
+                Err(BuildError::Video(message, reason)) => {
+                    let n = vp.clips.len() as u64;
+                    problems.push(Problem { stage: "decode", reason, subject: format!("video {}", vp.entry.uid), message, clips: n });
+                    s_dec.drop(reason, n);
+                    continue;
+                }
+                Err(e) => return Err(e),
+            };
+            det_s += w.ann.detect_seconds;
+            dec_s += w.ann.decode_seconds;
+            if w.detect_cached { s_det.cached += 1 } else { s_det.kept += 1 }
+            if !w.decoded {
+                s_dec.cached += 1;
+            }
+            if let Some((_, _, true)) = w.recon {
+                s_rec.cached += 1;
+            }
+            counts.videos += 1;
+            for c in &vp.clips {
+                match w.ann.clip_frames(c) {
+                    Ok(frames) => {
+                        s_dec.kept += 1;
+                        rows.entry(c.split).or_default().push(assembler.clip_row(c, &w.ann, &frames));
+                    }
+                    Err((planned, found)) => {
+                        s_dec.drop(Reason::FramesMissing, 1);
+                        let message = format!("video {} has frames for {found} of the {planned} planned timestamps (it ends early or is truncated)", vp.entry.uid);
+                        problems.push(Problem { stage: "decode", reason: Reason::FramesMissing, subject: format!("clip {}", c.uid), message, clips: 1 });
+                    }
+                }
+            }
+        }
+        // Per-video seconds summed over the workers (busy time, not wall time).
+        s_det.seconds += det_s;
+        s_dec.seconds += dec_s;
+        let _ = annotate_s;
+    }
+    pb.finish_and_clear();
+    counts.hands_dropped = assembler.hands_dropped.clone();
+    counts.mean_reprojection_error_px = assembler.mean_reprojection_error().map(|e| (e * 1000.0).round() / 1000.0);
+    stages.push(("decode", s_dec));
+    stages.push(("detect", s_det));
+    if rec.is_some() {
+        stages.push(("reconstruct", s_rec));
+    }
+    if mode != ReconstructMode::Off {
+        let mut s_place = StageCounters { kept: assembler.hands_placed, ..Default::default() };
+        for (r, n) in &assembler.hands_dropped {
+            *s_place.dropped.entry(Reason::HandFiltered).or_default() += n;
+            let _ = r;
+        }
+        stages.push(("place", s_place));
+    }
+
+    failpoint(opts, "write");
+    let t = Instant::now();
+    write::count_rows(&mut counts, &rows);
+    for p in &problems {
+        *counts.dropped.entry(p.reason.as_str().to_owned()).or_default() += p.clips;
+    }
+    counts.dropped.retain(|_, n| *n > 0);
+    let prov = provenance(cfg, &files, rec.as_ref());
+    let out = write::write_dataset(
+        &write::DatasetWrite { out_dir: &opts.output, work: &work, cfg: &cfg.config.write, name: &cfg.config.output.name, provenance: &prov, counts: &counts, problems: &problems, videos: &plan.videos, failpoint: &|n| failpoint(opts, n) },
+        rows,
+    )?;
+    let s_write = StageCounters { kept: out.written, cached: out.unchanged, seconds: t.elapsed().as_secs_f64(), ..Default::default() };
+    stages.push(("write", s_write));
+    let outcome = BuildOutcome {
+        output: opts.output.clone(),
+        shards: out.shards,
+        counts,
+        problems,
+        stages,
+        detect: pool.counts(),
+        seconds: t0.elapsed().as_secs_f64(),
+        shards_written: out.written,
+        shards_unchanged: out.unchanged,
+        warnings: out.warnings,
+    };
+    let report: Vec<(&str, &StageCounters)> = outcome.stages.iter().map(|(n, s)| (*n, s)).collect();
+    let p = work.file("last_build.json");
+    crate::atomic::write_file(&p, &serde_json::to_vec_pretty(&report).expect("counters serialise")).map_err(|source| WriteError::Io { path: p, source })?;
+    Ok(outcome)
+}

@@ -1,0 +1,145 @@
+//! write: rows -> the dataset folder. Lays each split out in stable shards (see `dataset::shard`),
+//! writes only the shards whose rows changed (a shard's content key, kept in the work directory, is the
+//! sha256 of its rows and the writer settings), removes shards no longer produced, and writes
+//! `failures.jsonl`, `sources.json` and, last, the card. An existing card is removed first: a folder
+//! with a card is a complete dataset.
+
+use crate::cache::WorkDir;
+use crate::config::WriteConfig;
+use crate::dataset::card::{self, CardInput, Counts, Provenance};
+use crate::dataset::schema::{schema, ClipRow};
+use crate::dataset::shard::{bucket, remove_stale, shard_count, shard_name, write_shard, writer_properties};
+use crate::dataset::{ShardInfo, WriteError};
+use crate::plan::{Split, VideoPlan};
+use crate::report::Problem;
+use parquet::file::metadata::KeyValue;
+use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// What write did.
+#[derive(Debug, Default)]
+pub struct WriteOutcome {
+    pub shards: Vec<(String, Vec<ShardInfo>)>,
+    pub written: u64,
+    pub unchanged: u64,
+    pub warnings: Vec<String>,
+}
+
+#[derive(serde::Serialize, serde::Deserialize, PartialEq)]
+struct ShardRecord {
+    content_key: String,
+    info: ShardInfo,
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> WriteError + '_ {
+    move |source| WriteError::Io { path: path.to_path_buf(), source }
+}
+
+/// Counts over the rows that will be written.
+pub fn count_rows(counts: &mut Counts, rows: &BTreeMap<Split, Vec<ClipRow>>) {
+    for split in Split::ALL {
+        let split_rows = rows.get(&split).map(Vec::as_slice).unwrap_or_default();
+        counts.clips.insert(split.name().to_owned(), split_rows.len() as u64);
+        for f in split_rows.iter().flat_map(|r| &r.frames) {
+            counts.frames += 1;
+            counts.frames_with_hands += (!f.hands.is_empty()) as u64;
+            counts.hands += f.hands.len() as u64;
+            counts.right_hands += f.hands.iter().filter(|h| h.is_right).count() as u64;
+            counts.left_hands += f.hands.iter().filter(|h| !h.is_right).count() as u64;
+        }
+    }
+}
+
+pub struct DatasetWrite<'a> {
+    pub out_dir: &'a Path,
+    pub work: &'a WorkDir,
+    pub cfg: &'a WriteConfig,
+    pub name: &'a str,
+    pub provenance: &'a Provenance,
+    pub counts: &'a Counts,
+    pub problems: &'a [Problem],
+    pub videos: &'a [VideoPlan],
+    /// Called between shard renames (the fault tests kill the build there).
+    pub failpoint: &'a dyn Fn(&str),
+}
+
+pub fn write_dataset(w: &DatasetWrite, mut rows: BTreeMap<Split, Vec<ClipRow>>) -> Result<WriteOutcome, WriteError> {
+    std::fs::create_dir_all(w.out_dir).map_err(io(w.out_dir))?;
+    let card_path = w.out_dir.join("README.md");
+    if card_path.exists() {
+        std::fs::remove_file(&card_path).map_err(io(&card_path))?;
+    }
+    let meta_json = serde_json::to_string(w.provenance).expect("provenance serialises");
+    let props = writer_properties(w.cfg, vec![KeyValue::new("egohafl".to_owned(), meta_json.clone())])?;
+    let settings_key = format!("{meta_json}|{:?}", w.cfg);
+    let data_dir = w.out_dir.join("data");
+    let mut out = WriteOutcome::default();
+    for split in Split::ALL {
+        let mut split_rows = rows.remove(&split).unwrap_or_default();
+        split_rows.sort_by(|a, b| a.uid.cmp(&b.uid));
+        let mut infos = Vec::new();
+        if !split_rows.is_empty() {
+            let n = shard_count(split_rows.len(), w.cfg.rows_per_shard);
+            let mut buckets: Vec<Vec<&ClipRow>> = vec![Vec::new(); n];
+            for r in &split_rows {
+                buckets[bucket(&r.video_id, n)].push(r);
+            }
+            for (i, b) in buckets.iter().enumerate() {
+                let name = shard_name(split.name(), i, n);
+                let mut h = Sha256::new();
+                h.update(settings_key.as_bytes());
+                for r in b {
+                    h.update(serde_json::to_vec(r).expect("rows serialise"));
+                }
+                let content_key = hex::encode(h.finalize());
+                let record_path: PathBuf = w.work.file(&format!("shards/{name}.json"));
+                let target = data_dir.join(&name);
+                let previous: Option<ShardRecord> = std::fs::read(&record_path).ok().and_then(|b| serde_json::from_slice(&b).ok());
+                let same = previous.as_ref().is_some_and(|p| p.content_key == content_key && std::fs::metadata(&target).map(|m| m.len() == p.info.bytes).unwrap_or(false));
+                let info = if same {
+                    out.unchanged += 1;
+                    previous.expect("checked above").info
+                } else {
+                    (w.failpoint)("rename");
+                    let info = write_shard(&data_dir, &name, b, &props)?;
+                    let rec = ShardRecord { content_key, info: info.clone() };
+                    crate::atomic::write_file(&record_path, &serde_json::to_vec_pretty(&rec).expect("record serialises")).map_err(io(&record_path))?;
+                    out.written += 1;
+                    info
+                };
+                if info.bytes > w.cfg.max_shard_bytes {
+                    out.warnings.push(format!("{} is {} bytes, over max_shard_bytes {}: lower [write] rows_per_shard", info.path, info.bytes, w.cfg.max_shard_bytes));
+                }
+                infos.push(info);
+            }
+        }
+        remove_stale(&data_dir, split.name(), &infos)?;
+        out.shards.push((split.name().to_owned(), infos));
+    }
+    let text = card::render(&CardInput { name: w.name, splits: &out.shards, counts: w.counts, provenance: w.provenance }, &schema());
+    write_failures(w.out_dir, w.problems)?;
+    write_sources(w.out_dir, w.videos)?;
+    crate::atomic::write_file(&card_path, text.as_bytes()).map_err(io(&card_path))?;
+    Ok(out)
+}
+
+/// `sources.json`: where each annotated video was read from (for `preview`; not part of the data).
+fn write_sources(out_dir: &Path, videos: &[VideoPlan]) -> Result<(), WriteError> {
+    let path = out_dir.join("sources.json");
+    let map: BTreeMap<&str, PathBuf> =
+        videos.iter().map(|v| (v.entry.uid.as_str(), std::fs::canonicalize(&v.entry.path).unwrap_or_else(|_| v.entry.path.clone()))).collect();
+    let text = serde_json::to_string_pretty(&map).expect("paths serialise");
+    crate::atomic::write_file(&path, text.as_bytes()).map_err(|source| WriteError::Io { path, source })
+}
+
+/// `failures.jsonl`: one JSON object a line per problem (stage, reason, subject, message, clips).
+fn write_failures(out_dir: &Path, problems: &[Problem]) -> Result<(), WriteError> {
+    let path = out_dir.join("failures.jsonl");
+    let mut s = String::new();
+    for p in problems {
+        s.push_str(&serde_json::to_string(p).expect("problem serialises"));
+        s.push('\n');
+    }
+    crate::atomic::write_file(&path, s.as_bytes()).map_err(|source| WriteError::Io { path, source })
+}

@@ -1,0 +1,325 @@
+//! The fault suite: each scenario asserts a clear message or a counted skip, and that nothing already
+//! produced is lost or corrupted. Crashes are real SIGKILLs at named points of the build (a failpoint
+//! pauses there until the test acts), followed by a rerun that must equal a clean build byte for byte.
+//! docs/operations.md lists every scenario and what the user sees.
+
+use crate::common::{python, text, video};
+use crate::fixture::{Fixture, CAPTIONS};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn failures(f: &Fixture) -> String {
+    std::fs::read_to_string(f.out().join("failures.jsonl")).unwrap_or_default()
+}
+
+fn has_failure(f: &Fixture, reason: &str, subject: &str) {
+    let s = failures(f);
+    assert!(s.lines().any(|l| l.contains(&format!("\"reason\":\"{reason}\"")) && l.contains(subject)), "no {reason} about {subject} in:\n{s}");
+}
+
+/// Starts a build paused at `point`; returns it once it is waiting there, with its marker file.
+fn start_paused(f: &Fixture, point: &str) -> (Child, std::path::PathBuf) {
+    let marker = f.path(&format!("paused-{point}"));
+    let child = Command::new(env!("CARGO_BIN_EXE_egohafl"))
+        .args(["build", f.config().to_str().unwrap(), "--output", f.out().to_str().unwrap(), "--quiet", "--threads", "2"])
+        .env("EGOHAFL_FAILPOINT", format!("{point}:pause={}", marker.display()))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t = Instant::now();
+    while !marker.exists() {
+        assert!(t.elapsed() < Duration::from_secs(120), "the build never reached {point}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    (child, marker)
+}
+
+fn kill(mut c: Child) {
+    c.kill().unwrap(); // SIGKILL
+    c.wait().unwrap();
+}
+
+/// Every visible Parquet file reads whole; no temporary file looks like a shard.
+fn assert_no_half_files(out: &Path) {
+    let Ok(rd) = std::fs::read_dir(out.join("data")) else { return };
+    for e in rd.flatten() {
+        let name = e.file_name().into_string().unwrap();
+        if name.starts_with('.') {
+            continue; // temporary names are hidden from readers and globs
+        }
+        assert!(name.ends_with(".parquet"), "{name}");
+        python(&["-c", &format!("import pyarrow.parquet as pq; pq.read_table('{}')", e.path().display())]);
+    }
+}
+
+fn sigkill_then_resume(point: &str) {
+    let f = Fixture::new("");
+    let (child, _marker) = start_paused(&f, point);
+    kill(child);
+    assert!(!f.out().join("README.md").exists(), "a killed build must not look complete");
+    assert_no_half_files(&f.out());
+    f.build();
+    f.assert_equals_clean_build();
+}
+
+#[test]
+fn sigkill_during_decode_resumes_to_the_same_bytes() {
+    sigkill_then_resume("decode");
+}
+
+#[test]
+fn sigkill_during_inference_resumes_to_the_same_bytes() {
+    sigkill_then_resume("inference");
+}
+
+#[test]
+fn sigkill_during_the_shard_rename_resumes_to_the_same_bytes() {
+    // Kill while rewriting over an existing dataset: the old shards stay whole.
+    let f = Fixture::new("");
+    f.build();
+    f.write("k.csv", &crate::fixture::INTRINSICS.replace("770,770", "600,600"));
+    let (child, _m) = start_paused(&f, "rename");
+    kill(child);
+    assert_no_half_files(&f.out());
+    f.build();
+    f.assert_equals_clean_build();
+}
+
+#[test]
+fn an_abort_at_the_rename_point_resumes_too() {
+    let f = Fixture::new("");
+    let o = f.build_into(&f.out(), &[("EGOHAFL_FAILPOINT", "rename:abort")]);
+    assert!(!o.status.success());
+    assert_no_half_files(&f.out());
+    f.build();
+    f.assert_equals_clean_build();
+}
+
+#[test]
+fn a_second_build_on_the_same_work_directory_is_refused_until_the_first_is_gone() {
+    let f = Fixture::new("");
+    let (child, marker) = start_paused(&f, "decode");
+    let o = f.build_into(&f.out(), &[]);
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(1), "{t}");
+    assert!(t.contains("another build (pid") && t.contains("is running on the work directory"), "{t}");
+    let pid = child.id();
+    assert!(t.contains(&pid.to_string()), "the message names the running build's pid: {t}");
+    kill(child);
+    let _ = std::fs::remove_file(marker);
+    f.build(); // the dead process holds no lock
+}
+
+#[test]
+fn a_video_that_disappears_mid_build_is_reported_and_skipped() {
+    let f = Fixture::new("");
+    let (mut child, marker) = start_paused(&f, "decode");
+    std::fs::remove_file(f.path("videos/carphone.mp4")).unwrap();
+    std::fs::remove_file(marker).unwrap();
+    assert!(child.wait().unwrap().success());
+    has_failure(&f, "unreadable_video", "video carphone");
+    assert!(std::fs::read_to_string(f.out().join("README.md")).unwrap().contains("| clips (train) | 1 |"));
+}
+
+#[test]
+fn a_model_replaced_mid_build_does_not_mix_models() {
+    let f = Fixture::new("");
+    let original = crate::common::root().join("tests/models/hamer_mano.onnx");
+    let (mut child, marker) = start_paused(&f, "decode");
+    std::fs::copy(crate::common::root().join("tests/models/hamer_tiny.onnx"), f.path("hamer.onnx")).unwrap();
+    std::fs::remove_file(marker).unwrap();
+    assert!(child.wait().unwrap().success());
+    // The whole build used the model loaded at start, and the card says which.
+    let sha = egohafl::detect::sha256_hex(&std::fs::read(&original).unwrap());
+    assert!(std::fs::read_to_string(f.out().join("README.md")).unwrap().contains(&sha));
+    let s = f.status();
+    assert!(s.contains("changed: hamer model"), "the next build re-runs reconstruct for the new model: {s}");
+    f.build();
+    assert_eq!(f.counters("detect"), (0, 2));
+    f.assert_equals_clean_build();
+}
+
+#[test]
+fn a_full_disk_while_writing_a_shard_fails_clearly_and_loses_nothing() {
+    let f = Fixture::new("");
+    f.build();
+    let good = Fixture::shards(&f.out());
+    f.write("k.csv", &crate::fixture::INTRINSICS.replace("770,770", "650,650"));
+    // A file-size limit stands in for a full disk: writes past 24 KiB fail with EFBIG.
+    let o = Command::new("bash")
+        .args(["-c", &format!("trap '' XFSZ; ulimit -f 24; exec {} build {} --output {} --quiet", env!("CARGO_BIN_EXE_egohafl"), f.config().display(), f.out().display())])
+        .output()
+        .unwrap();
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(1), "{t}");
+    assert!(t.contains("data/") && t.contains(".parquet"), "the message names the shard: {t}");
+    assert!(t.to_lowercase().contains("file too large") || t.contains("No space"), "{t}");
+    // The old shard is still there, whole; no half file; the cache is intact (no model re-runs).
+    assert_eq!(good, Fixture::shards(&f.out()));
+    assert_no_half_files(&f.out());
+    f.build();
+    assert_eq!(f.counters("detect"), (0, 2));
+    f.assert_equals_clean_build();
+}
+
+#[test]
+fn a_corrupt_cache_entry_is_recomputed() {
+    let f = Fixture::new("");
+    f.build();
+    for e in std::fs::read_dir(f.out().join(".egohafl/cache/detect")).unwrap().flatten() {
+        std::fs::write(e.path(), b"{\"truncated").unwrap();
+    }
+    f.build();
+    assert_eq!(f.counters("detect"), (2, 0), "unreadable entries are recomputed");
+    f.assert_equals_clean_build();
+}
+
+#[test]
+fn gc_removes_only_unreferenced_entries() {
+    let f = Fixture::new("");
+    f.build();
+    f.write("captions.csv", "video_id,start_second,end_second,text\npexels,3.0,6.0,C raises the hand.\n");
+    let o = crate::common::egohafl(&["gc", f.config().to_str().unwrap(), "--output", f.out().to_str().unwrap()]);
+    assert!(text(&o).contains("removed 2 cache entries"), "carphone's detect and reconstruct: {}", text(&o));
+    f.build();
+    assert_eq!(f.counters("detect"), (0, 1), "pexels still cached");
+}
+
+/// Input faults: each gives a counted skip and a message naming it, and the rest completes.
+fn input_fault(setup: impl FnOnce(&Fixture), reason: &str, subject: &str) {
+    let f = Fixture::new("");
+    setup(&f);
+    let t = f.build();
+    has_failure(&f, reason, subject);
+    assert!(t.contains(subject), "the summary names {subject}:\n{t}");
+    assert!(f.out().join("README.md").exists());
+}
+
+fn add_video(f: &Fixture, id: &str, file: &str) {
+    let m = std::fs::read_to_string(f.path("manifest.csv")).unwrap();
+    f.write("manifest.csv", &format!("{m}{id},{file}\n"));
+    let c = std::fs::read_to_string(f.path("captions.csv")).unwrap();
+    f.write("captions.csv", &format!("{c}{id},0.0,3.0,x\n"));
+}
+
+#[test]
+fn fault_truncated_video_that_still_opens() {
+    input_fault(
+        |f| {
+            let b = std::fs::read(video("WolfgangLanger_Pexels.mp4")).unwrap();
+            std::fs::write(f.path("videos/cut.mp4"), &b[..b.len() / 10]).unwrap();
+            let m = std::fs::read_to_string(f.path("manifest.csv")).unwrap();
+            f.write("manifest.csv", &format!("{m}cut,cut.mp4\n"));
+            let c = std::fs::read_to_string(f.path("captions.csv")).unwrap();
+            f.write("captions.csv", &format!("{c}cut,12.0,15.0,x\n"));
+        },
+        "frames_missing",
+        "clip cut_12.0",
+    );
+}
+
+#[test]
+fn fault_truncated_video_without_its_index() {
+    input_fault(
+        |f| {
+            let b = std::fs::read(video("bikes.mp4")).unwrap();
+            std::fs::write(f.path("videos/cut.mp4"), &b[..b.len() / 2]).unwrap();
+            add_video(f, "cut", "cut.mp4");
+        },
+        "unreadable_video",
+        "video cut",
+    );
+}
+
+#[test]
+fn fault_zero_byte_video() {
+    input_fault(|f| {
+        std::fs::write(f.path("videos/zero.mp4"), b"").unwrap();
+        add_video(f, "zero", "zero.mp4");
+    }, "unreadable_video", "video zero");
+}
+
+#[test]
+fn fault_non_video_file() {
+    input_fault(|f| {
+        std::fs::write(f.path("videos/notes.mp4"), b"meeting notes, not a video").unwrap();
+        add_video(f, "notes", "notes.mp4");
+    }, "unreadable_video", "video notes");
+}
+
+#[test]
+fn fault_unreadable_video() {
+    // A directory where a file should be cannot be read, even by root.
+    input_fault(|f| {
+        std::fs::create_dir_all(f.path("videos/dir.mp4")).unwrap();
+        add_video(f, "dir", "dir.mp4");
+    }, "unreadable_video", "video dir");
+}
+
+#[test]
+fn fault_missing_video() {
+    input_fault(|f| add_video(f, "gone", "gone.mp4"), "missing_video", "video gone");
+}
+
+#[test]
+fn fault_malformed_caption_row() {
+    input_fault(|f| f.write("captions.csv", &format!("{CAPTIONS}pexels,three,6.0,x\n")), "bad_caption_row", "captions.csv:4");
+}
+
+#[test]
+fn fault_duplicate_caption_row() {
+    input_fault(|f| f.write("captions.csv", &format!("{CAPTIONS}pexels,3.0,6.0,again\n")), "duplicate_uid", "captions.csv:4");
+}
+
+#[test]
+fn fault_out_of_range_caption_row() {
+    input_fault(|f| f.write("captions.csv", &format!("{CAPTIONS}pexels,-2.0,1.0,x\n")), "bad_caption_row", "captions.csv:4");
+}
+
+#[test]
+fn fault_caption_past_the_end_of_the_video() {
+    input_fault(|f| f.write("captions.csv", &format!("{CAPTIONS}carphone,2.0,5.0,x\n")), "past_video_end", "clip carphone_2.0");
+}
+
+#[test]
+fn fault_caption_for_an_unknown_video() {
+    input_fault(|f| f.write("captions.csv", &format!("{CAPTIONS}nobody,0,3,x\n")), "unknown_video", "captions.csv:4");
+}
+
+#[test]
+fn fault_malformed_intrinsics() {
+    input_fault(|f| f.write("k.csv", &format!("{}carphone,0,100,abc,1,1,1\n", crate::fixture::INTRINSICS)), "bad_intrinsics", "k.csv:3");
+}
+
+#[test]
+fn fault_missing_intrinsics_fall_back_and_say_so() {
+    let f = Fixture::new("");
+    f.write("k.csv", "video_uid,start_frame,end_frame,fx,fy,cx,cy\n");
+    f.build();
+    let out = python(&["-c", &format!("import pyarrow.parquet as pq, glob; print(sorted({{r['intrinsics_source'] for r in pq.read_table(glob.glob('{}/data/*.parquet')).to_pylist()}}))", f.out().display())]);
+    assert_eq!(out.trim(), "['fallback:hamer-focal']");
+}
+
+#[test]
+fn fault_manifest_paths_leaving_the_data_root_are_refused() {
+    let f = Fixture::new("");
+    std::fs::copy(video("bikes.mp4"), f.path("outside.mp4")).unwrap();
+    f.write("manifest.csv", &format!("video_uid,path\npexels,pexels.mp4\ncarphone,carphone.mp4\nup,../outside.mp4\nabs,{}\n", f.path("outside.mp4").display()));
+    f.write("captions.csv", &format!("{CAPTIONS}up,0,3,x\nabs,0,3,x\n"));
+    f.build();
+    has_failure(&f, "bad_manifest_row", "manifest.csv:4");
+    has_failure(&f, "bad_manifest_row", "manifest.csv:5");
+    assert!(failures(&f).contains("leaves the data root") && failures(&f).contains("absolute"));
+}
+
+#[test]
+fn fault_a_model_that_returns_nan() {
+    let f = Fixture::new("");
+    std::fs::copy(crate::common::root().join("tests/models/hamer_nan.onnx"), f.path("hamer.onnx")).unwrap();
+    let t = f.build();
+    assert!(t.contains("hands dropped by the quality filters: non_finite"), "{t}");
+    let n = python(&["-c", &format!("import pyarrow.parquet as pq, glob; print(sum(len(fr['hands']) for r in pq.read_table(glob.glob('{}/data/*.parquet')).to_pylist() for fr in r['annotation']))", f.out().display())]);
+    assert_eq!(n.trim(), "0", "no NaN hand is written");
+}

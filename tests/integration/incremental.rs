@@ -1,0 +1,81 @@
+//! Re-annotation runs only the stages whose inputs changed (asserted on the stage counters, never on
+//! timings), and the result equals a clean build of the new inputs byte for byte.
+
+use crate::fixture::{Fixture, CAPTIONS, INTRINSICS};
+
+#[test]
+fn a_no_op_rebuild_runs_no_model_and_rewrites_nothing() {
+    let f = Fixture::new("");
+    f.build();
+    assert_eq!(f.counters("detect"), (2, 0));
+    let before = Fixture::shards(&f.out());
+    f.build();
+    assert_eq!(f.counters("detect"), (0, 2), "detect ran again");
+    assert_eq!(f.counters("reconstruct"), (0, 2), "reconstruct ran again");
+    assert_eq!(f.counters("decode").1, 2, "no video decoded");
+    assert_eq!(f.counters("write"), (0, 1), "the shard was rewritten");
+    assert_eq!(before, Fixture::shards(&f.out()));
+    assert!(f.status().contains("detect: 2 video(s) fresh, 0 would re-run"));
+}
+
+#[test]
+fn changed_intrinsics_run_no_model() {
+    let f = Fixture::new("");
+    f.build();
+    f.write("k.csv", &INTRINSICS.replace("770,770", "700,690"));
+    let s = f.status();
+    assert!(s.contains("detect: 2 video(s) fresh"), "{s}");
+    f.build();
+    assert_eq!(f.counters("detect"), (0, 2));
+    assert_eq!(f.counters("reconstruct"), (0, 2));
+    assert_eq!(f.counters("write").0, 1, "the shard changes with its K");
+    f.assert_equals_clean_build();
+}
+
+#[test]
+fn changed_caption_text_runs_no_model() {
+    let f = Fixture::new("");
+    f.build();
+    f.write("captions.csv", &CAPTIONS.replace("C raises the hand.", "\"['C raises the right hand.', 'C touches the face.']\""));
+    f.build();
+    assert_eq!(f.counters("detect"), (0, 2));
+    assert_eq!(f.counters("reconstruct"), (0, 2));
+    f.assert_equals_clean_build();
+}
+
+#[test]
+fn a_new_reconstructor_reruns_no_detector() {
+    let f = Fixture::new("");
+    f.build();
+    // Another HaMeR export: the one without joints, plus a MANO file.
+    std::fs::copy(crate::common::root().join("tests/models/hamer_tiny.onnx"), f.path("hamer.onnx")).unwrap();
+    let s = f.status();
+    assert!(s.contains("reconstruct: 0 video(s) fresh, 2 would re-run"), "{s}");
+    assert!(s.contains("changed: hamer model"), "{s}");
+    f.build();
+    assert_eq!(f.counters("detect"), (0, 2), "no detector run");
+    let (crops, cached) = f.counters("reconstruct");
+    assert!(crops > 10 && cached == 0, "reconstruct ran on the cached detections: {crops} crops");
+    f.assert_equals_clean_build();
+}
+
+#[test]
+fn a_new_video_annotates_only_that_video_and_rewrites_one_shard() {
+    // 3 rows per shard: 7 clips -> 4 shards; with the new video's 3 clips, 10 -> still 4.
+    let f = Fixture::new("[write]\nrows_per_shard = 3\n");
+    let more = "pexels,0.0,3.0,a\npexels,6.0,9.0,b\npexels,9.0,12.0,c\npexels,12.0,15.0,d\npexels,15.0,18.0,e\n";
+    f.write("captions.csv", &format!("{CAPTIONS}{more}"));
+    f.build();
+    let before = Fixture::shards(&f.out());
+    assert_eq!(before.len(), 4);
+    std::fs::copy(crate::common::video("bikes.mp4"), f.path("videos/bikes.mp4")).unwrap();
+    f.write("manifest.csv", "video_uid,path\npexels,pexels.mp4\ncarphone,carphone.mp4\nbikes,bikes.mp4\n");
+    f.write("captions.csv", &format!("{CAPTIONS}{more}bikes,0.0,3.0,x\nbikes,3.5,6.5,y\nbikes,6.8,9.8,z\n"));
+    f.build();
+    assert_eq!(f.counters("detect"), (1, 2), "only the new video is detected");
+    assert_eq!(f.counters("write"), (1, 3), "one shard rewritten, three untouched");
+    let after = Fixture::shards(&f.out());
+    let same = before.iter().zip(&after).filter(|(a, b)| a == b).count();
+    assert_eq!(same, 3, "three shards byte-identical");
+    f.assert_equals_clean_build();
+}

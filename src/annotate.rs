@@ -77,7 +77,11 @@ impl VideoAnnotation {
             .iter()
             .filter_map(|t| self.picks.binary_search_by(|p| p.planned.total_cmp(t)).ok().map(|i| self.picks[i].frame.clone()))
             .collect();
-        if frames.len() == clip.timestamps.len() { Ok(frames) } else { Err((clip.timestamps.len(), frames.len())) }
+        if frames.len() == clip.timestamps.len() {
+            Ok(frames)
+        } else {
+            Err((clip.timestamps.len(), frames.len()))
+        }
     }
 }
 
@@ -135,7 +139,12 @@ fn remember(recent: &mut BTreeMap<i64, Vec<Hand>>, index: i64, hands: Vec<Hand>)
 }
 
 /// Decodes and detects one video. `keep` receives every picked frame (for preview and later stages).
-pub fn annotate_video(vp: &VideoPlan, settings: &AnnotateSettings, det: &mut HandDetector, keep: &mut dyn FnMut(&Frame)) -> Result<VideoAnnotation, AnnotateError> {
+pub fn annotate_video(
+    vp: &VideoPlan,
+    settings: &AnnotateSettings,
+    det: &mut HandDetector,
+    keep: &mut dyn FnMut(&Frame),
+) -> Result<VideoAnnotation, AnnotateError> {
     let t0 = Instant::now();
     let mut dec = Decoder::open(&vp.entry.path, settings.short_side, settings.decoder_threads)?;
     let (width, height) = dec.out_size();
@@ -190,7 +199,12 @@ pub fn annotate_video(vp: &VideoPlan, settings: &AnnotateSettings, det: &mut Han
                 if settings.crops && cropped_last != Some(frame.index) {
                     cropped_last = Some(frame.index);
                     for (j, h) in hands.iter().enumerate() {
-                        crops.push((frame.index, j, h.is_right, crate::reconstruct::crop::hamer_crop(&frame.image, h.box_center, h.box_size, h.is_right)));
+                        crops.push((
+                            frame.index,
+                            j,
+                            h.is_right,
+                            crate::reconstruct::crop::hamer_crop(&frame.image, h.box_center, h.box_size, h.is_right),
+                        ));
                     }
                 }
                 for &id in ids {
@@ -211,7 +225,11 @@ pub fn annotate_video(vp: &VideoPlan, settings: &AnnotateSettings, det: &mut Han
         width,
         height,
         picks,
-        counts: DetectCounts { frames: c.frames - counts_before.frames, palm_runs: c.palm_runs - counts_before.palm_runs, landmark_runs: c.landmark_runs - counts_before.landmark_runs },
+        counts: DetectCounts {
+            frames: c.frames - counts_before.frames,
+            palm_runs: c.palm_runs - counts_before.palm_runs,
+            landmark_runs: c.landmark_runs - counts_before.landmark_runs,
+        },
         decoded_frames: dec.decoded_frames,
         corrupt_packets: dec.corrupt_packets,
         decode_seconds: (total - detect_seconds).max(0.0),
@@ -236,7 +254,12 @@ pub fn recrop_video(vp: &VideoPlan, ann: &VideoAnnotation, settings: &AnnotateSe
             if let Some(f) = by_index.get(&frame.index) {
                 if done.insert(frame.index) {
                     for (j, h) in f.hands.iter().enumerate() {
-                        crops.push((frame.index, j, h.is_right, crate::reconstruct::crop::hamer_crop(&frame.image, h.box_center, h.box_size, h.is_right)));
+                        crops.push((
+                            frame.index,
+                            j,
+                            h.is_right,
+                            crate::reconstruct::crop::hamer_crop(&frame.image, h.box_center, h.box_size, h.is_right),
+                        ));
                     }
                 }
             }

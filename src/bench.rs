@@ -158,6 +158,50 @@ pub fn infer(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
     Ok(())
 }
 
+/// A full build of `cfg` into a fresh folder, then a no-op rebuild and an intrinsics-only rebuild (every
+/// K of a flat-CSV intrinsics file scaled by 1.01), each as a fraction of the full build's wall time.
+pub fn incremental(cfg: &LoadedConfig, threads: usize) -> Result<(), BenchError> {
+    let tmp = tempfile::tempdir().map_err(|e| BenchError::Ffmpeg(e.to_string()))?;
+    let out = tmp.path().join("dataset");
+    let opts = crate::build::BuildOptions { output: out.clone(), threads, progress: false, failpoint: None };
+    let time = |c: &LoadedConfig| -> Result<f64, BenchError> {
+        let t = Instant::now();
+        crate::build::build(c, &opts)?;
+        Ok(t.elapsed().as_secs_f64())
+    };
+    let full = time(cfg)?;
+    let noop = time(cfg)?;
+    let Some(k) = cfg.config.inputs.intrinsics.as_ref().map(|k| cfg.resolve(k)).filter(|k| k.is_file()) else {
+        println!(
+            "| full build s | no-op rebuild s | no-op / full |\n|---|---|---|\n| {full:.2} | {noop:.3} | {:.2} % |",
+            100.0 * noop / full
+        );
+        return Ok(());
+    };
+    let text = std::fs::read_to_string(&k).map_err(|e| BenchError::Ffmpeg(e.to_string()))?;
+    let scaled: String = text
+        .lines()
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            match (f.len(), f.get(3).and_then(|v| v.parse::<f64>().ok())) {
+                (7, Some(fx)) if !l.starts_with('#') => {
+                    format!("{},{},{},{},{},{},{}\n", f[0], f[1], f[2], fx * 1.01, f[4].parse::<f64>().unwrap_or(1.0) * 1.01, f[5], f[6])
+                }
+                _ => format!("{l}\n"),
+            }
+        })
+        .collect();
+    let k2 = tmp.path().join("intrinsics.csv");
+    std::fs::write(&k2, scaled).map_err(|e| BenchError::Ffmpeg(e.to_string()))?;
+    let mut cfg2 = cfg.clone();
+    cfg2.config.inputs.intrinsics = Some(k2);
+    let intr = time(&cfg2)?;
+    println!("| full build s | no-op rebuild s | no-op / full | intrinsics-only rebuild s | intrinsics-only / full |");
+    println!("|---|---|---|---|---|");
+    println!("| {full:.2} | {noop:.3} | {:.2} % | {intr:.3} | {:.2} % |", 100.0 * noop / full, 100.0 * intr / full);
+    Ok(())
+}
+
 pub fn detect(cfg: &LoadedConfig, scopes: &[TrackScope]) -> Result<(), BenchError> {
     let (_, plan) = plan_build(cfg)?;
     let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;

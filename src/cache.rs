@@ -95,7 +95,8 @@ impl WorkDir {
             std::fs::create_dir_all(&p).map_err(io(&p))?;
         }
         let lock_path = root.join("lock");
-        let mut f = std::fs::OpenOptions::new().create(true).truncate(false).read(true).write(true).open(&lock_path).map_err(io(&lock_path))?;
+        let mut f =
+            std::fs::OpenOptions::new().create(true).truncate(false).read(true).write(true).open(&lock_path).map_err(io(&lock_path))?;
         match f.try_lock() {
             Ok(()) => {}
             Err(std::fs::TryLockError::WouldBlock) => {
@@ -161,14 +162,23 @@ impl WorkDir {
         Some(v.into_iter().collect())
     }
 
-    pub fn store_recon(&self, key: &str, parts: &KeyParts, video_id: &str, r: &BTreeMap<(i64, usize), Reconstruction>) -> Result<(), CacheError> {
+    pub fn store_recon(
+        &self,
+        key: &str,
+        parts: &KeyParts,
+        video_id: &str,
+        r: &BTreeMap<(i64, usize), Reconstruction>,
+    ) -> Result<(), CacheError> {
         let v: Vec<(&(i64, usize), &Reconstruction)> = r.iter().collect();
         self.store("reconstruct", key, &v)?;
         self.note(video_id, "reconstruct", parts)
     }
 
     pub fn index(&self, video_id: &str) -> IndexEntry {
-        std::fs::read(self.index_path(video_id)).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_else(|| IndexEntry { video_id: video_id.to_owned(), ..Default::default() })
+        std::fs::read(self.index_path(video_id))
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok())
+            .unwrap_or_else(|| IndexEntry { video_id: video_id.to_owned(), ..Default::default() })
     }
 
     fn note(&self, video_id: &str, stage: &str, parts: &KeyParts) -> Result<(), CacheError> {

@@ -81,6 +81,12 @@ enum BenchCmd {
         #[arg(long, default_value_t = 20)]
         repeat: usize,
     },
+    /// No-op and intrinsics-only rebuilds as a fraction of a full build.
+    Incremental {
+        config: PathBuf,
+        #[arg(long, default_value_t = default_threads())]
+        threads: usize,
+    },
     /// Per-frame detector cost of each tracking scope.
     Detect {
         config: PathBuf,
@@ -147,8 +153,8 @@ fn run() -> Result<ExitCode> {
             let cfg = LoadedConfig::load(&config)?;
             let output = cfg.output_dir(output.as_deref());
             let progress = !quiet && std::io::stderr().is_terminal();
-            let outcome =
-                build(&cfg, &BuildOptions { output, threads, progress, failpoint: std::env::var("EGOHAFL_FAILPOINT").ok() }).with_context(|| format!("building {}", config.display()))?;
+            let outcome = build(&cfg, &BuildOptions { output, threads, progress, failpoint: std::env::var("EGOHAFL_FAILPOINT").ok() })
+                .with_context(|| format!("building {}", config.display()))?;
             print_summary(&outcome);
             if outcome.rows() == 0 {
                 eprintln!("error: no clip could be annotated; see the problems above");
@@ -185,7 +191,13 @@ fn run() -> Result<ExitCode> {
             }
             for e in &rep.entries {
                 if all || !e.fresh {
-                    println!("  {:<11} {:<7} {}{}", e.stage, if e.fresh { "fresh" } else { "re-run" }, e.video, if e.fresh { String::new() } else { format!(" ({})", e.why) });
+                    println!(
+                        "  {:<11} {:<7} {}{}",
+                        e.stage,
+                        if e.fresh { "fresh" } else { "re-run" },
+                        e.video,
+                        if e.fresh { String::new() } else { format!(" ({})", e.why) }
+                    );
                 }
             }
             println!("place, write: re-run from the cache on every build (cheap)");
@@ -208,6 +220,10 @@ fn run() -> Result<ExitCode> {
             BenchCmd::Infer { config, repeat } => {
                 let cfg = LoadedConfig::load(&config)?;
                 egohafl::bench::infer(&cfg, repeat)?;
+            }
+            BenchCmd::Incremental { config, threads } => {
+                let cfg = LoadedConfig::load(&config)?;
+                egohafl::bench::incremental(&cfg, threads)?;
             }
             BenchCmd::Detect { config, scope } => {
                 let cfg = LoadedConfig::load(&config)?;

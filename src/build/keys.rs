@@ -23,7 +23,14 @@ pub fn detect_parts(cfg: &LoadedConfig, vp: &VideoPlan, models: &ModelFiles) -> 
         .with("annotation size", format!("short side {}", cfg.config.decode.short_side))
         .with(
             "detect settings",
-            format!("scope {} max_hands {} min_detection {} min_presence {} box_rescale {}", d.scope.name(), d.max_hands, d.min_detection_score, d.min_presence, d.box_rescale),
+            format!(
+                "scope {} max_hands {} min_detection {} min_presence {} box_rescale {}",
+                d.scope.name(),
+                d.max_hands,
+                d.min_detection_score,
+                d.min_presence,
+                d.box_rescale
+            ),
         ))
 }
 

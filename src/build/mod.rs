@@ -190,7 +190,6 @@ pub fn load_reconstructor(cfg: &LoadedConfig) -> Result<Option<Reconstructor>, M
     Reconstructor::new(r, &model, mano.as_deref()).map(Some)
 }
 
-
 /// One video's detect (and reconstruct) results, with where they came from.
 struct VideoWork {
     ann: VideoAnnotation,
@@ -232,7 +231,8 @@ fn video_work(
     rec: Option<&Reconstructor>,
     settings: &AnnotateSettings,
 ) -> Result<VideoWork, BuildError> {
-    let parts = detect_parts(cfg, vp, files).map_err(|e| AnnotateError::Decode(crate::decode::DecodeError::Invalid { path: vp.entry.path.clone(), message: e.to_string() }))?;
+    let parts = detect_parts(cfg, vp, files)
+        .map_err(|e| AnnotateError::Decode(crate::decode::DecodeError::Invalid { path: vp.entry.path.clone(), message: e.to_string() }))?;
     let key = parts.key();
     let recon_key = rec.map(|r| {
         let p = recon_parts(&key, r);
@@ -304,7 +304,10 @@ fn reconstruct_chunk(rec: &mut Reconstructor, work: &WorkDir, items: &mut [Resul
 pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, BuildError> {
     let t0 = Instant::now();
     let threads = opts.threads.max(1);
-    let workers = rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| BuildError::Threads { threads, message: e.to_string() })?;
+    let workers = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| BuildError::Threads { threads, message: e.to_string() })?;
     let work = WorkDir::open(&cfg.work_dir(&opts.output))?;
     let mut stages: Vec<(&'static str, StageCounters)> = Vec::new();
 
@@ -318,7 +321,12 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
     s_in.seconds = t.elapsed().as_secs_f64();
     stages.push(("inputs", s_in));
 
-    let plan = workers.install(|| plan::plan(&cfg.config.plan, &PlanInputs { videos: &inp.videos, captions: &inp.captions, intrinsics: &inp.intrinsics, test_list: inp.test_list.as_ref() }));
+    let plan = workers.install(|| {
+        plan::plan(
+            &cfg.config.plan,
+            &PlanInputs { videos: &inp.videos, captions: &inp.captions, intrinsics: &inp.intrinsics, test_list: inp.test_list.as_ref() },
+        )
+    });
     problems.extend(plan.problems.iter().cloned());
     stages.push(("plan", plan.counters.clone()));
 
@@ -370,7 +378,11 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
             };
             det_s += w.ann.detect_seconds;
             dec_s += w.ann.decode_seconds;
-            if w.detect_cached { s_det.cached += 1 } else { s_det.kept += 1 }
+            if w.detect_cached {
+                s_det.cached += 1
+            } else {
+                s_det.kept += 1
+            }
             if !w.decoded {
                 s_dec.cached += 1;
             }
@@ -386,8 +398,17 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
                     }
                     Err((planned, found)) => {
                         s_dec.drop(Reason::FramesMissing, 1);
-                        let message = format!("video {} has frames for {found} of the {planned} planned timestamps (it ends early or is truncated)", vp.entry.uid);
-                        problems.push(Problem { stage: "decode", reason: Reason::FramesMissing, subject: format!("clip {}", c.uid), message, clips: 1 });
+                        let message = format!(
+                            "video {} has frames for {found} of the {planned} planned timestamps (it ends early or is truncated)",
+                            vp.entry.uid
+                        );
+                        problems.push(Problem {
+                            stage: "decode",
+                            reason: Reason::FramesMissing,
+                            subject: format!("clip {}", c.uid),
+                            message,
+                            clips: 1,
+                        });
                     }
                 }
             }
@@ -423,7 +444,17 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
     counts.dropped.retain(|_, n| *n > 0);
     let prov = provenance(cfg, &files, rec.as_ref());
     let out = write::write_dataset(
-        &write::DatasetWrite { out_dir: &opts.output, work: &work, cfg: &cfg.config.write, name: &cfg.config.output.name, provenance: &prov, counts: &counts, problems: &problems, videos: &plan.videos, failpoint: &|n| failpoint(opts, n) },
+        &write::DatasetWrite {
+            out_dir: &opts.output,
+            work: &work,
+            cfg: &cfg.config.write,
+            name: &cfg.config.output.name,
+            provenance: &prov,
+            counts: &counts,
+            problems: &problems,
+            videos: &plan.videos,
+            failpoint: &|n| failpoint(opts, n),
+        },
         rows,
     )?;
     let s_write = StageCounters { kept: out.written, cached: out.unchanged, seconds: t.elapsed().as_secs_f64(), ..Default::default() };
@@ -442,6 +473,7 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
     };
     let report: Vec<(&str, &StageCounters)> = outcome.stages.iter().map(|(n, s)| (*n, s)).collect();
     let p = work.file("last_build.json");
-    crate::atomic::write_file(&p, &serde_json::to_vec_pretty(&report).expect("counters serialise")).map_err(|source| WriteError::Io { path: p, source })?;
+    crate::atomic::write_file(&p, &serde_json::to_vec_pretty(&report).expect("counters serialise"))
+        .map_err(|source| WriteError::Io { path: p, source })?;
     Ok(outcome)
 }

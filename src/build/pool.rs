@@ -43,4 +43,3 @@ impl DetectorPool {
         *self.counts.lock().expect("counts lock")
     }
 }
-

@@ -37,7 +37,9 @@ impl StatusReport {
 
 fn file_sha(cfg: &LoadedConfig, p: &Path) -> Result<String, BuildError> {
     let p = cfg.resolve(p);
-    std::fs::read(&p).map(|b| sha256_hex(&b)).map_err(|e| BuildError::Model(crate::runtime::ModelError::Load { model: p.display().to_string(), message: e.to_string() }))
+    std::fs::read(&p)
+        .map(|b| sha256_hex(&b))
+        .map_err(|e| BuildError::Model(crate::runtime::ModelError::Load { model: p.display().to_string(), message: e.to_string() }))
 }
 
 pub fn status(cfg: &LoadedConfig, output: &Path) -> Result<StatusReport, BuildError> {

@@ -96,7 +96,9 @@ pub fn write_dataset(w: &DatasetWrite, mut rows: BTreeMap<Split, Vec<ClipRow>>) 
                 let record_path: PathBuf = w.work.file(&format!("shards/{name}.json"));
                 let target = data_dir.join(&name);
                 let previous: Option<ShardRecord> = std::fs::read(&record_path).ok().and_then(|b| serde_json::from_slice(&b).ok());
-                let same = previous.as_ref().is_some_and(|p| p.content_key == content_key && std::fs::metadata(&target).map(|m| m.len() == p.info.bytes).unwrap_or(false));
+                let same = previous.as_ref().is_some_and(|p| {
+                    p.content_key == content_key && std::fs::metadata(&target).map(|m| m.len() == p.info.bytes).unwrap_or(false)
+                });
                 let info = if same {
                     out.unchanged += 1;
                     previous.expect("checked above").info
@@ -104,12 +106,16 @@ pub fn write_dataset(w: &DatasetWrite, mut rows: BTreeMap<Split, Vec<ClipRow>>) 
                     (w.failpoint)("rename");
                     let info = write_shard(&data_dir, &name, b, &props)?;
                     let rec = ShardRecord { content_key, info: info.clone() };
-                    crate::atomic::write_file(&record_path, &serde_json::to_vec_pretty(&rec).expect("record serialises")).map_err(io(&record_path))?;
+                    crate::atomic::write_file(&record_path, &serde_json::to_vec_pretty(&rec).expect("record serialises"))
+                        .map_err(io(&record_path))?;
                     out.written += 1;
                     info
                 };
                 if info.bytes > w.cfg.max_shard_bytes {
-                    out.warnings.push(format!("{} is {} bytes, over max_shard_bytes {}: lower [write] rows_per_shard", info.path, info.bytes, w.cfg.max_shard_bytes));
+                    out.warnings.push(format!(
+                        "{} is {} bytes, over max_shard_bytes {}: lower [write] rows_per_shard",
+                        info.path, info.bytes, w.cfg.max_shard_bytes
+                    ));
                 }
                 infos.push(info);
             }
@@ -127,8 +133,10 @@ pub fn write_dataset(w: &DatasetWrite, mut rows: BTreeMap<Split, Vec<ClipRow>>) 
 /// `sources.json`: where each annotated video was read from (for `preview`; not part of the data).
 fn write_sources(out_dir: &Path, videos: &[VideoPlan]) -> Result<(), WriteError> {
     let path = out_dir.join("sources.json");
-    let map: BTreeMap<&str, PathBuf> =
-        videos.iter().map(|v| (v.entry.uid.as_str(), std::fs::canonicalize(&v.entry.path).unwrap_or_else(|_| v.entry.path.clone()))).collect();
+    let map: BTreeMap<&str, PathBuf> = videos
+        .iter()
+        .map(|v| (v.entry.uid.as_str(), std::fs::canonicalize(&v.entry.path).unwrap_or_else(|_| v.entry.path.clone())))
+        .collect();
     let text = serde_json::to_string_pretty(&map).expect("paths serialise");
     crate::atomic::write_file(&path, text.as_bytes()).map_err(|source| WriteError::Io { path, source })
 }

@@ -7,13 +7,13 @@ pub mod schema;
 pub mod shard;
 
 pub use schema::{ClipRow, HandRow};
-pub use shard::ShardInfo;
+pub use shard::{ShardInfo, ShardWriter};
 
 #[derive(Debug, thiserror::Error)]
 pub enum WriteError {
     #[error("cannot write {path}: {source}")]
     Io { path: std::path::PathBuf, source: std::io::Error },
-    #[error("cannot encode Parquet shard {path}: {source}")]
+    #[error("cannot write Parquet shard {path}: {source} (disk full or a file-size limit? the shard it would replace is untouched; run the build again once there is room)")]
     Parquet { path: std::path::PathBuf, source: parquet::errors::ParquetError },
     #[error("cannot build the Arrow batch: {0}")]
     Arrow(#[from] arrow::error::ArrowError),

@@ -59,30 +59,70 @@ pub fn bucket(video_id: &str, n: usize) -> usize {
     (u64::from_be_bytes(h[..8].try_into().expect("8 bytes")) % n.max(1) as u64) as usize
 }
 
-/// Writes `rows` (in their final order) as one shard at `data_dir/name`, atomically.
-pub fn write_shard(data_dir: &Path, name: &str, rows: &[&ClipRow], props: &WriterProperties) -> Result<ShardInfo, WriteError> {
-    std::fs::create_dir_all(data_dir).map_err(|source| WriteError::Io { path: data_dir.to_path_buf(), source })?;
-    let target = data_dir.join(name);
-    let temp = crate::atomic::temp_path(&target);
-    let perr = |source| WriteError::Parquet { path: target.clone(), source };
-    let file = std::fs::File::create(&temp).map_err(|source| WriteError::Io { path: temp.clone(), source })?;
-    let result = (|| {
-        let mut w = ArrowWriter::try_new(file, schema(), Some(props.clone())).map_err(perr)?;
+/// One shard being written. Lifecycle as arrow-rs's writer: [`ShardWriter::try_new`], any number of
+/// [`ShardWriter::write`] (rows in their final order), [`ShardWriter::finish`], which fsyncs and renames
+/// the hidden temporary file into place. Dropped unfinished (an error, say), it leaves nothing behind.
+pub struct ShardWriter {
+    target: PathBuf,
+    temp: PathBuf,
+    name: String,
+    writer: Option<ArrowWriter<std::fs::File>>,
+    rows: u64,
+}
+
+impl ShardWriter {
+    pub fn try_new(data_dir: &Path, name: &str, props: &WriterProperties) -> Result<Self, WriteError> {
+        std::fs::create_dir_all(data_dir).map_err(|source| WriteError::Io { path: data_dir.to_path_buf(), source })?;
+        let target = data_dir.join(name);
+        let temp = crate::atomic::temp_path(&target);
+        let file = std::fs::File::create(&temp).map_err(|source| WriteError::Io { path: temp.clone(), source })?;
+        let mut w = Self { target, temp, name: name.to_owned(), writer: None, rows: 0 };
+        w.writer = Some(
+            ArrowWriter::try_new(file, schema(), Some(props.clone()))
+                .map_err(|source| WriteError::Parquet { path: w.target.clone(), source })?,
+        );
+        Ok(w)
+    }
+
+    pub fn write(&mut self, rows: &[&ClipRow]) -> Result<(), WriteError> {
+        let writer = self.writer.as_mut().expect("not finished");
         for chunk in rows.chunks(ROWS_PER_BATCH) {
             let owned: Vec<ClipRow> = chunk.iter().map(|r| (*r).clone()).collect();
-            w.write(&to_batch(&owned)?).map_err(perr)?;
+            writer.write(&to_batch(&owned)?).map_err(|source| WriteError::Parquet { path: self.target.clone(), source })?;
         }
-        let file = w.into_inner().map_err(perr)?;
-        file.sync_all().map_err(|source| WriteError::Io { path: temp.clone(), source })?;
+        self.rows += rows.len() as u64;
         Ok(())
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&temp);
-        return Err(e);
     }
-    let bytes = std::fs::read(&temp).map_err(|source| WriteError::Io { path: temp.clone(), source })?;
-    crate::atomic::rename(&temp, &target).map_err(|source| WriteError::Io { path: target.clone(), source })?;
-    Ok(ShardInfo { path: format!("data/{name}"), rows: rows.len() as u64, bytes: bytes.len() as u64, sha256: hex::encode(Sha256::digest(&bytes)) })
+
+    pub fn finish(mut self) -> Result<ShardInfo, WriteError> {
+        let writer = self.writer.take().expect("finish called once");
+        let file = writer.into_inner().map_err(|source| WriteError::Parquet { path: self.target.clone(), source })?;
+        file.sync_all().map_err(|source| WriteError::Io { path: self.temp.clone(), source })?;
+        drop(file);
+        let bytes = std::fs::read(&self.temp).map_err(|source| WriteError::Io { path: self.temp.clone(), source })?;
+        crate::atomic::rename(&self.temp, &self.target).map_err(|source| WriteError::Io { path: self.target.clone(), source })?;
+        Ok(ShardInfo {
+            path: format!("data/{}", self.name),
+            rows: self.rows,
+            bytes: bytes.len() as u64,
+            sha256: hex::encode(Sha256::digest(&bytes)),
+        })
+    }
+}
+
+impl Drop for ShardWriter {
+    fn drop(&mut self) {
+        if self.writer.is_some() {
+            let _ = std::fs::remove_file(&self.temp);
+        }
+    }
+}
+
+/// Writes `rows` (in their final order) as one shard at `data_dir/name`, atomically.
+pub fn write_shard(data_dir: &Path, name: &str, rows: &[&ClipRow], props: &WriterProperties) -> Result<ShardInfo, WriteError> {
+    let mut w = ShardWriter::try_new(data_dir, name, props)?;
+    w.write(rows)?;
+    w.finish()
 }
 
 /// Removes `data/{split}-*-of-*.parquet` files not in `keep` (left by a build with another shard count),

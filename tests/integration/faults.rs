@@ -15,7 +15,10 @@ fn failures(f: &Fixture) -> String {
 
 fn has_failure(f: &Fixture, reason: &str, subject: &str) {
     let s = failures(f);
-    assert!(s.lines().any(|l| l.contains(&format!("\"reason\":\"{reason}\"")) && l.contains(subject)), "no {reason} about {subject} in:\n{s}");
+    assert!(
+        s.lines().any(|l| l.contains(&format!("\"reason\":\"{reason}\"")) && l.contains(subject)),
+        "no {reason} about {subject} in:\n{s}"
+    );
 }
 
 /// Starts a build paused at `point`; returns it once it is waiting there, with its marker file.
@@ -149,7 +152,15 @@ fn a_full_disk_while_writing_a_shard_fails_clearly_and_loses_nothing() {
     f.write("k.csv", &crate::fixture::INTRINSICS.replace("770,770", "650,650"));
     // A file-size limit stands in for a full disk: writes past 24 KiB fail with EFBIG.
     let o = Command::new("bash")
-        .args(["-c", &format!("trap '' XFSZ; ulimit -f 24; exec {} build {} --output {} --quiet", env!("CARGO_BIN_EXE_egohafl"), f.config().display(), f.out().display())])
+        .args([
+            "-c",
+            &format!(
+                "trap '' XFSZ; ulimit -f 24; exec {} build {} --output {} --quiet",
+                env!("CARGO_BIN_EXE_egohafl"),
+                f.config().display(),
+                f.out().display()
+            ),
+        ])
         .output()
         .unwrap();
     let t = text(&o);
@@ -235,27 +246,39 @@ fn fault_truncated_video_without_its_index() {
 
 #[test]
 fn fault_zero_byte_video() {
-    input_fault(|f| {
-        std::fs::write(f.path("videos/zero.mp4"), b"").unwrap();
-        add_video(f, "zero", "zero.mp4");
-    }, "unreadable_video", "video zero");
+    input_fault(
+        |f| {
+            std::fs::write(f.path("videos/zero.mp4"), b"").unwrap();
+            add_video(f, "zero", "zero.mp4");
+        },
+        "unreadable_video",
+        "video zero",
+    );
 }
 
 #[test]
 fn fault_non_video_file() {
-    input_fault(|f| {
-        std::fs::write(f.path("videos/notes.mp4"), b"meeting notes, not a video").unwrap();
-        add_video(f, "notes", "notes.mp4");
-    }, "unreadable_video", "video notes");
+    input_fault(
+        |f| {
+            std::fs::write(f.path("videos/notes.mp4"), b"meeting notes, not a video").unwrap();
+            add_video(f, "notes", "notes.mp4");
+        },
+        "unreadable_video",
+        "video notes",
+    );
 }
 
 #[test]
 fn fault_unreadable_video() {
     // A directory where a file should be cannot be read, even by root.
-    input_fault(|f| {
-        std::fs::create_dir_all(f.path("videos/dir.mp4")).unwrap();
-        add_video(f, "dir", "dir.mp4");
-    }, "unreadable_video", "video dir");
+    input_fault(
+        |f| {
+            std::fs::create_dir_all(f.path("videos/dir.mp4")).unwrap();
+            add_video(f, "dir", "dir.mp4");
+        },
+        "unreadable_video",
+        "video dir",
+    );
 }
 
 #[test]
@@ -306,7 +329,10 @@ fn fault_missing_intrinsics_fall_back_and_say_so() {
 fn fault_manifest_paths_leaving_the_data_root_are_refused() {
     let f = Fixture::new("");
     std::fs::copy(video("bikes.mp4"), f.path("outside.mp4")).unwrap();
-    f.write("manifest.csv", &format!("video_uid,path\npexels,pexels.mp4\ncarphone,carphone.mp4\nup,../outside.mp4\nabs,{}\n", f.path("outside.mp4").display()));
+    f.write(
+        "manifest.csv",
+        &format!("video_uid,path\npexels,pexels.mp4\ncarphone,carphone.mp4\nup,../outside.mp4\nabs,{}\n", f.path("outside.mp4").display()),
+    );
     f.write("captions.csv", &format!("{CAPTIONS}up,0,3,x\nabs,0,3,x\n"));
     f.build();
     has_failure(&f, "bad_manifest_row", "manifest.csv:4");

@@ -11,7 +11,8 @@ pub struct Fixture {
 }
 
 /// The default inputs: the Pexels hand clip (3-6 s) and carphone (no hands).
-pub const CAPTIONS: &str = "video_id,start_second,end_second,text\npexels,3.0,6.0,C raises the hand.\ncarphone,0.5,3.5,C talks on the phone.\n";
+pub const CAPTIONS: &str =
+    "video_id,start_second,end_second,text\npexels,3.0,6.0,C raises the hand.\ncarphone,0.5,3.5,C talks on the phone.\n";
 pub const INTRINSICS: &str = "video_uid,start_frame,end_frame,fx,fy,cx,cy\npexels,0,471,770,770,480,270\n";
 
 impl Fixture {

@@ -184,7 +184,11 @@ fn an_export_without_joints_gets_them_from_the_mano_file() {
     python(&[root().join("tests/mano_reference.py").to_str().unwrap(), dir.path().to_str().unwrap(), "1"]);
     // The documented conversion, from the .pkl as MANO ships it.
     let npz = dir.path().join("converted.npz");
-    python(&[root().join("docs/convert_mano.py").to_str().unwrap(), dir.path().join("MANO_RIGHT.pkl").to_str().unwrap(), npz.to_str().unwrap()]);
+    python(&[
+        root().join("docs/convert_mano.py").to_str().unwrap(),
+        dir.path().join("MANO_RIGHT.pkl").to_str().unwrap(),
+        npz.to_str().unwrap(),
+    ]);
     let c = config_with_model(dir.path(), "hamer_tiny.onnx", &format!("mano_model = \"{}\"\n[place]\nrefine = false", npz.display()));
     let out = dir.path().join("out");
     let o = egohafl(&["build", c.to_str().unwrap(), "--output", out.to_str().unwrap(), "--quiet"]);
@@ -208,7 +212,8 @@ fn an_export_without_joints_gets_them_from_the_mano_file() {
 fn build_one_clip(dir: &Path, video: &Path, video_id: &str) -> Vec<serde_json::Value> {
     let r = root();
     std::fs::create_dir_all(dir).unwrap();
-    std::fs::write(dir.join("manifest.csv"), format!("video_uid,path\n{video_id},{}\n", video.file_name().unwrap().to_string_lossy())).unwrap();
+    std::fs::write(dir.join("manifest.csv"), format!("video_uid,path\n{video_id},{}\n", video.file_name().unwrap().to_string_lossy()))
+        .unwrap();
     std::fs::write(dir.join("captions.csv"), format!("video_id,start_second,end_second,text\n{video_id},3.0,6.0,a\n")).unwrap();
     std::fs::write(dir.join("k.csv"), format!("video_uid,start_frame,end_frame,fx,fy,cx,cy\n{video_id},0,400,770,770,480,270\n")).unwrap();
     let c = dir.join("build.toml");
@@ -222,12 +227,15 @@ fn build_one_clip(dir: &Path, video: &Path, video_id: &str) -> Vec<serde_json::V
     )
     .unwrap();
     crate::common::build(&c, &dir.join("out"), 2);
-    let out = python(&["-c", &format!(
-        "import pyarrow.parquet as pq, glob, json\n\
+    let out = python(&[
+        "-c",
+        &format!(
+            "import pyarrow.parquet as pq, glob, json\n\
          rows = pq.read_table(glob.glob('{}/out/data/*.parquet')).to_pylist()\n\
          print(json.dumps([{{'i': f['frame_index'], 'h': f['hands']}} for f in rows[0]['annotation']]))",
-        dir.display()
-    )]);
+            dir.display()
+        ),
+    ]);
     serde_json::from_str(out.trim()).unwrap()
 }
 
@@ -240,7 +248,23 @@ fn a_mirrored_video_gives_mirrored_left_hands() {
     std::fs::copy(crate::common::video("WolfgangLanger_Pexels.mp4"), &orig).unwrap();
     let mirrored = vids.join("mirrored.mp4");
     let o = std::process::Command::new("ffmpeg")
-        .args(["-v", "error", "-y", "-i", orig.to_str().unwrap(), "-t", "7", "-vf", "hflip", "-an", "-c:v", "libx264", "-qp", "4", mirrored.to_str().unwrap()])
+        .args([
+            "-v",
+            "error",
+            "-y",
+            "-i",
+            orig.to_str().unwrap(),
+            "-t",
+            "7",
+            "-vf",
+            "hflip",
+            "-an",
+            "-c:v",
+            "libx264",
+            "-qp",
+            "4",
+            mirrored.to_str().unwrap(),
+        ])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", text(&o));

@@ -59,6 +59,21 @@ enum Cmd {
         #[arg(long)]
         video: Option<PathBuf>,
     },
+    /// Publish a built dataset to a Hugging Face dataset repo in one commit, sending only what changed.
+    Upload {
+        dataset: PathBuf,
+        /// `owner/name`.
+        #[arg(long)]
+        repo: String,
+        #[arg(long)]
+        revision: Option<String>,
+        /// Create the repo private (when it does not exist yet).
+        #[arg(long)]
+        private: bool,
+        /// The Hub endpoint (default: HF_ENDPOINT, else huggingface.co).
+        #[arg(long)]
+        endpoint: Option<String>,
+    },
     /// Benchmarks (numbers for docs/PERFORMANCE.md).
     Bench {
         #[command(subcommand)]
@@ -207,6 +222,26 @@ fn run() -> Result<ExitCode> {
             let out = cfg.output_dir(output.as_deref());
             let (n, bytes) = egohafl::build::gc(&cfg, &out)?;
             println!("removed {n} cache entries ({bytes} bytes)");
+        }
+        Cmd::Upload { dataset, repo, revision, private, endpoint } => {
+            let endpoint = endpoint.or_else(|| std::env::var("HF_ENDPOINT").ok());
+            let r =
+                egohafl::publish::upload(&egohafl::publish::UploadOptions { dataset, repo: repo.clone(), revision, private, endpoint })?;
+            for f in &r.uploaded {
+                println!("  upload   {f}");
+            }
+            for f in &r.deleted {
+                println!("  delete   {f}");
+            }
+            match &r.commit {
+                Some(c) => println!(
+                    "{repo}: {} uploaded, {} unchanged, {} deleted in one commit ({c})",
+                    r.uploaded.len(),
+                    r.unchanged.len(),
+                    r.deleted.len()
+                ),
+                None => println!("{repo}: up to date ({} files unchanged, nothing sent)", r.unchanged.len()),
+            }
         }
         Cmd::Preview { dataset, uid, output, video } => {
             egohafl::preview::preview(&dataset, &uid, video.as_deref(), &output)?;

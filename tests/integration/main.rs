@@ -10,5 +10,6 @@ mod determinism;
 mod faults;
 mod fixture;
 mod incremental;
+mod publish;
 mod readers;
 mod reconstruct;

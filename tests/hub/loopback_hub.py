@@ -1,0 +1,187 @@
+"""A loopback stand-in for the Hugging Face Hub (and its Xet CAS), for the upload tests: the real Hub is
+unreachable here. Extends shared/hub/loopback_hub.py with what an incremental uploader needs, each route
+checked against the real `huggingface_hub` client too: repository creation, a persistent file tree per
+repo and revision (filled by commits), `paths-info` and `tree` listings. It accepts what it is sent and does
+not check xorb contents: tests check the commits (paths, sizes, sha256s) it records.
+
+Env: PORT (default 18080), MODE = xet | basic | regular, LOG (request log), STORE (bodies and tree.json),
+SLOW_XORB (seconds to wait before answering each xorb upload, so a test can kill a client mid-upload).
+Binds 127.0.0.1 only.
+"""
+import base64
+import hashlib
+import json
+import os
+import re
+import threading
+import time
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+
+MODE = os.environ.get("MODE", "xet")
+PORT = int(os.environ.get("PORT", "18080"))
+STORE = os.environ.get("STORE", "hub-store")
+SLOW_XORB = float(os.environ.get("SLOW_XORB", "0"))
+os.makedirs(STORE, exist_ok=True)
+LOG = open(os.environ.get("LOG", os.path.join(STORE, "requests.log")), "a")
+TREE_PATH = os.path.join(STORE, "tree.json")
+LOCK = threading.Lock()
+TREE = json.load(open(TREE_PATH)) if os.path.exists(TREE_PATH) else {"repos": {}, "commits": []}
+
+
+def save():
+    tmp = TREE_PATH + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(TREE, f, indent=1, sort_keys=True)
+    os.replace(tmp, TREE_PATH)
+
+
+def git_oid(raw):
+    return hashlib.sha1(b"blob %d\0" % len(raw) + raw).hexdigest()
+
+
+def entry(path, f):
+    e = {"type": "file", "path": path, "size": f["size"], "oid": f["oid"]}
+    if f.get("lfs"):
+        e["lfs"] = {"oid": f["sha256"], "sha256": f["sha256"], "size": f["size"], "pointerSize": 134}
+    return e
+
+
+class H(BaseHTTPRequestHandler):
+    protocol_version = "HTTP/1.1"
+
+    def log_message(self, *a):
+        pass
+
+    def _body(self):
+        n = int(self.headers.get("Content-Length") or 0)
+        if n:
+            return self.rfile.read(n)
+        if self.headers.get("Transfer-Encoding", "").lower() == "chunked":
+            out = b""
+            while True:
+                sz = int(self.rfile.readline().strip(), 16)
+                if sz == 0:
+                    self.rfile.readline()
+                    break
+                out += self.rfile.read(sz)
+                self.rfile.readline()
+            return out
+        return b""
+
+    def _send(self, code, obj=None, ctype="application/json"):
+        data = b"" if obj is None else (obj if isinstance(obj, bytes) else json.dumps(obj).encode())
+        self.send_response(code)
+        self.send_header("Content-Type", ctype)
+        self.send_header("Content-Length", str(len(data)))
+        self.end_headers()
+        self.wfile.write(data)
+
+    def files(self, repo, rev):
+        return TREE["repos"].get(repo, {}).get("revs", {}).get(rev, {})
+
+    def handle_any(self, method):
+        body = self._body() if method in ("POST", "PUT") else b""
+        p = self.path.split("?")[0]
+        LOG.write(f"{method} {p} len={len(body)} auth={'Authorization' in self.headers}\n")
+        LOG.flush()
+        if p == "/api/validate-yaml" and method == "POST":
+            return self._send(200, {"errors": [], "warnings": []})
+        if p == "/api/repos/create" and method == "POST":
+            req = json.loads(body)
+            repo = f"{req.get('organization') or 'user'}/{req['name']}"
+            with LOCK:
+                if repo in TREE["repos"]:
+                    return self._send(409, {"error": "You already created this dataset repo"})
+                TREE["repos"][repo] = {"type": req.get("type", "dataset"), "private": bool(req.get("private")), "revs": {"main": {}}}
+                save()
+            return self._send(200, {"url": f"http://127.0.0.1:{PORT}/datasets/{repo}", "name": repo})
+        m = re.match(r"^/api/(models|datasets|spaces)/([^/]+/[^/]+)/paths-info/([^/]+)$", p)
+        if m and method == "POST":
+            req = json.loads(body) if body else {}
+            paths = req.get("paths", [])
+            fs = self.files(m.group(2), m.group(3))
+            return self._send(200, [entry(q, fs[q]) for q in paths if q in fs])
+        m = re.match(r"^/api/(models|datasets|spaces)/([^/]+/[^/]+)/tree/([^/]+)(/(.*))?$", p)
+        if m and method == "GET":
+            if m.group(2) not in TREE["repos"]:
+                return self._send(404, {"error": "Repository not found"})
+            prefix = (m.group(5) or "").strip("/")
+            fs = self.files(m.group(2), m.group(3))
+            out = [entry(q, f) for q, f in sorted(fs.items()) if not prefix or q.startswith(prefix + "/")]
+            return self._send(200, out)
+        m = re.match(r"^/api/(models|datasets|spaces)/([^/]+/[^/]+)/preupload/([^/]+)$", p)
+        if m and method == "POST":
+            files = json.loads(body)["files"]
+            mode = lambda f: "regular" if MODE == "regular" or f["size"] < 1024 else "lfs"
+            return self._send(200, {"files": [{"path": f["path"], "uploadMode": mode(f), "shouldIgnore": False} for f in files]})
+        m = re.match(r"^/(datasets/|spaces/)?([^/]+/[^/]+)\.git/info/lfs/objects/batch$", p)
+        if m and method == "POST":
+            req = json.loads(body)
+            t = "xet" if MODE == "xet" else "basic"
+            return self._send(200, {"transfer": t, "objects": [{"oid": o["oid"], "size": o["size"]} for o in req["objects"]]}, "application/vnd.git-lfs+json")
+        m = re.match(r"^/api/(models|datasets|spaces)/([^/]+/[^/]+)/xet-write-token/([^/]+)$", p)
+        if m and method == "GET":
+            return self._send(200, {"accessToken": "xet-tok", "exp": int(time.time()) + 3600, "casUrl": f"http://127.0.0.1:{PORT}"})
+        if p.startswith("/v1/xorb-grants/"):
+            return self._send(404, {"error": "no grants"})
+        m = re.match(r"^/v1/xorbs/([^/]+)/([0-9a-f]{64})$", p)
+        if m and method == "POST":
+            if SLOW_XORB:
+                time.sleep(SLOW_XORB)
+            open(f"{STORE}/xorb_{m.group(2)}", "wb").write(body)
+            return self._send(200, {"was_inserted": True})
+        if p == "/v2/shards":
+            return self._send(404, {"error": "v2 not here"})
+        if p == "/v1/shards" and method == "POST":
+            h = hashlib.sha256(body).hexdigest()
+            open(f"{STORE}/shard_{h}", "wb").write(body)
+            return self._send(200, {"result": 1})
+        if p.startswith("/v1/chunks/"):
+            return self._send(404, {"error": "not found"})
+        if p == "/v1/telemetry":
+            return self._send(200, {})
+        m = re.match(r"^/api/(models|datasets|spaces)/([^/]+/[^/]+)/commit/([^/]+)$", p)
+        if m and method == "POST":
+            repo, rev = m.group(2), m.group(3)
+            lines = [json.loads(l) for l in body.decode().splitlines() if l.strip()]
+            summ = []
+            with LOCK:
+                fs = TREE["repos"].setdefault(repo, {"type": "dataset", "private": False, "revs": {}}).setdefault("revs", {}).setdefault(rev, {})
+                for l in lines:
+                    v = l["value"]
+                    if l["key"] == "file":
+                        raw = base64.b64decode(v["content"])
+                        sha = hashlib.sha256(raw).hexdigest()
+                        fs[v["path"]] = {"size": len(raw), "sha256": sha, "oid": git_oid(raw), "lfs": False}
+                        summ.append({"op": "file", "path": v["path"], "size": len(raw), "sha256": sha})
+                    elif l["key"] == "lfsFile":
+                        fs[v["path"]] = {"size": v["size"], "sha256": v["oid"], "oid": hashlib.sha1(v["oid"].encode()).hexdigest(), "lfs": True}
+                        summ.append({"op": "lfsFile", "path": v["path"], "size": v["size"], "sha256": v["oid"]})
+                    elif l["key"] == "deletedFile":
+                        fs.pop(v["path"], None)
+                        summ.append({"op": "delete", "path": v["path"]})
+                    elif l["key"] == "header":
+                        summ.append({"op": "header", "summary": v.get("summary")})
+                TREE["commits"].append({"repo": repo, "rev": rev, "ops": summ})
+                save()
+            LOG.write("  COMMIT " + json.dumps(summ) + "\n")
+            LOG.flush()
+            oid = hashlib.sha1(json.dumps(summ).encode()).hexdigest()
+            return self._send(200, {"commitUrl": f"http://127.0.0.1:{PORT}/datasets/{repo}/commit/{oid}", "commitOid": oid, "commitMessage": lines[0]["value"].get("summary", "")})
+        return self._send(404, {"error": f"unhandled {method} {p}"})
+
+    def do_GET(self):
+        self.handle_any("GET")
+
+    def do_POST(self):
+        self.handle_any("POST")
+
+    def do_PUT(self):
+        self.handle_any("PUT")
+
+    def do_HEAD(self):
+        self.handle_any("HEAD")
+
+
+if __name__ == "__main__":
+    ThreadingHTTPServer(("127.0.0.1", PORT), H).serve_forever()

@@ -1,0 +1,210 @@
+//! `egohafl upload` against a loopback stand-in for the Hub (tests/hub/loopback_hub.py; the real Hub is
+//! unreachable here): one commit listing every file with the right sha256 and size, nothing sent for
+//! an unchanged dataset, an upload killed half-way completing on re-run, the stand-in accepting the real
+//! `huggingface_hub` client's upload too, and the token never appearing anywhere.
+
+use crate::common::{python, root, sample, text};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const TOKEN: &str = "hf_egohafl_test_SECRET_7f3a9c";
+
+struct Hub {
+    child: Child,
+    port: u16,
+    store: PathBuf,
+    _dir: tempfile::TempDir,
+}
+
+impl Hub {
+    fn start(mode: &str, slow_xorb: &str) -> Hub {
+        let dir = tempfile::tempdir().unwrap();
+        let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+        let store = dir.path().join("store");
+        let child = Command::new("python3")
+            .arg(root().join("tests/hub/loopback_hub.py"))
+            .env("PORT", port.to_string())
+            .env("MODE", mode)
+            .env("STORE", &store)
+            .env("SLOW_XORB", slow_xorb)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let t = Instant::now();
+        while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+            assert!(t.elapsed() < Duration::from_secs(20), "loopback hub did not start");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        Hub { child, port, store, _dir: dir }
+    }
+
+    fn endpoint(&self) -> String {
+        format!("http://127.0.0.1:{}", self.port)
+    }
+
+    fn tree(&self) -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(self.store.join("tree.json")).unwrap_or_else(|_| b"{\"repos\":{},\"commits\":[]}".to_vec()))
+            .unwrap()
+    }
+
+    fn log(&self) -> String {
+        std::fs::read_to_string(self.store.join("requests.log")).unwrap_or_default()
+    }
+}
+
+impl Drop for Hub {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn upload_cmd(hub: &Hub, dataset: &Path, repo: &str, hf_home: &Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_egohafl"));
+    c.args(["upload", dataset.to_str().unwrap(), "--repo", repo, "--endpoint", &hub.endpoint()])
+        .env("HF_TOKEN", TOKEN)
+        .env("HF_HOME", hf_home)
+        .env("HF_HUB_DISABLE_TELEMETRY", "1")
+        .env("HF_XET_CLIENT_LEGACY_DIRECT_XORB_UPLOAD", "1")
+        .env("HF_XET_CLIENT_SHARD_API_VERSION", "1")
+        .env_remove("HF_ENDPOINT");
+    c
+}
+
+fn sha256_file(p: &Path) -> String {
+    egohafl::detect::sha256_hex(&std::fs::read(p).unwrap())
+}
+
+fn all_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            all_files(&p, out)
+        } else {
+            out.push(p)
+        }
+    }
+}
+
+#[test]
+fn upload_commits_every_file_once_and_then_nothing() {
+    let s = sample();
+    let hub = Hub::start("xet", "0");
+    let home = tempfile::tempdir().unwrap();
+    let o = upload_cmd(&hub, &s.out, "lab/egohafl-sample", home.path()).output().unwrap();
+    let first = text(&o);
+    assert!(o.status.success(), "{first}");
+    assert!(first.contains("in one commit"), "{first}");
+    let tree = hub.tree();
+    assert_eq!(tree["commits"].as_array().unwrap().len(), 1, "one commit: {tree}");
+    let files = &tree["repos"]["lab/egohafl-sample"]["revs"]["main"];
+    let mut expected = vec![("README.md".to_string(), s.out.join("README.md"))];
+    for p in crate::common::shard_files(&s.out) {
+        expected.push((format!("data/{}", p.file_name().unwrap().to_string_lossy()), p));
+    }
+    assert_eq!(files.as_object().unwrap().len(), expected.len(), "{files}");
+    for (path, local) in &expected {
+        let f = &files[path];
+        assert_eq!(f["sha256"], sha256_file(local), "{path}");
+        assert_eq!(f["size"], std::fs::metadata(local).unwrap().len(), "{path}");
+    }
+    assert!(!files.as_object().unwrap().keys().any(|k| k.contains("failures") || k.contains("sources") || k.contains(".egohafl")));
+    // Unchanged dataset, fresh Xet cache: nothing sent, no commit.
+    let log_before = hub.log().len();
+    let home2 = tempfile::tempdir().unwrap();
+    let o = upload_cmd(&hub, &s.out, "lab/egohafl-sample", home2.path()).output().unwrap();
+    let second = text(&o);
+    assert!(o.status.success(), "{second}");
+    assert!(second.contains("up to date"), "{second}");
+    let new_requests = &hub.log()[log_before..];
+    assert!(
+        !new_requests.contains("/commit/") && !new_requests.contains("/v1/xorbs/") && !new_requests.contains("/preupload/"),
+        "an unchanged upload sent content:\n{new_requests}"
+    );
+    assert_eq!(hub.tree()["commits"].as_array().unwrap().len(), 1);
+    // The token appears nowhere: output, the Hub's log, the Xet cache, the dataset folder.
+    for t in [&first, &second] {
+        assert!(!t.contains(TOKEN));
+    }
+    assert!(!hub.log().contains(TOKEN));
+    let mut files = Vec::new();
+    for d in [home.path(), home2.path(), s.out.as_path(), hub.store.as_path()] {
+        all_files(d, &mut files);
+    }
+    for f in files {
+        let bytes = std::fs::read(&f).unwrap();
+        assert!(!bytes.windows(TOKEN.len()).any(|w| w == TOKEN.as_bytes()), "the token is written in {}", f.display());
+    }
+}
+
+#[test]
+fn an_upload_killed_half_way_completes_on_rerun() {
+    let s = sample();
+    let hub = Hub::start("xet", "3");
+    let home = tempfile::tempdir().unwrap();
+    let mut child = upload_cmd(&hub, &s.out, "lab/killed", home.path()).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    let t = Instant::now();
+    while !hub.log().contains("/v1/xorbs/") {
+        assert!(t.elapsed() < Duration::from_secs(60), "the upload never reached the content transfer:\n{}", hub.log());
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(hub.tree()["commits"].as_array().unwrap().is_empty(), "no commit from the killed upload");
+    drop(hub);
+    let hub = Hub::start("xet", "0");
+    let o = upload_cmd(&hub, &s.out, "lab/killed", home.path()).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let tree = hub.tree();
+    assert_eq!(tree["commits"].as_array().unwrap().len(), 1);
+    assert_eq!(tree["repos"]["lab/killed"]["revs"]["main"]["README.md"]["sha256"], sha256_file(&s.out.join("README.md")));
+}
+
+#[test]
+fn the_stand_in_hub_accepts_the_real_python_client() {
+    let s = sample();
+    for mode in ["xet", "regular"] {
+        let hub = Hub::start(mode, "0");
+        let home = tempfile::tempdir().unwrap();
+        let script = format!(
+            "import os\nos.environ['HF_HOME'] = {home:?}\nos.environ['HF_HUB_DISABLE_TELEMETRY'] = '1'\n\
+             os.environ['HF_XET_CLIENT_LEGACY_DIRECT_XORB_UPLOAD'] = '1'\nos.environ['HF_XET_CLIENT_SHARD_API_VERSION'] = '1'\n\
+             from huggingface_hub import HfApi\napi = HfApi(endpoint={ep:?}, token='hf_python_client')\n\
+             api.create_repo('lab/py', repo_type='dataset', exist_ok=True)\n\
+             api.upload_folder(repo_id='lab/py', repo_type='dataset', folder_path={dir:?}, allow_patterns=['README.md', 'data/*.parquet'])\n\
+             print(sorted(e.path for e in api.list_repo_tree('lab/py', repo_type='dataset', recursive=True)))\n",
+            home = home.path().display().to_string(),
+            ep = hub.endpoint(),
+            dir = s.out.display().to_string()
+        );
+        let out = python(&["-c", &script]);
+        assert!(out.contains("README.md") && out.contains("data/train-00000-of-00001.parquet"), "{mode}: {out}");
+        let tree = hub.tree();
+        let f = &tree["repos"]["lab/py"]["revs"]["main"]["data/train-00000-of-00001.parquet"];
+        assert_eq!(f["sha256"], sha256_file(&s.out.join("data/train-00000-of-00001.parquet")), "{mode}");
+    }
+}
+
+#[test]
+fn upload_refuses_incomplete_datasets_and_missing_tokens() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir_all(dir.path().join("data")).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_egohafl"))
+        .args(["upload", dir.path().to_str().unwrap(), "--repo", "a/b", "--endpoint", "http://127.0.0.1:9"])
+        .env("HF_TOKEN", TOKEN)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(text(&o).contains("not a complete dataset"), "{}", text(&o));
+    let home = tempfile::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_egohafl"))
+        .args(["upload", sample().out.to_str().unwrap(), "--repo", "a/b", "--endpoint", "http://127.0.0.1:9"])
+        .env_remove("HF_TOKEN")
+        .env_remove("HF_TOKEN_PATH")
+        .env("HF_HOME", home.path())
+        .output()
+        .unwrap();
+    assert!(text(&o).contains("no Hugging Face token"), "{}", text(&o));
+}

@@ -17,6 +17,7 @@ pub mod build;
 pub mod cache;
 pub mod config;
 pub mod dataset;
+pub mod export;
 pub mod decode;
 pub mod detect;
 pub mod image_ops;

@@ -74,11 +74,26 @@ enum Cmd {
         #[arg(long)]
         endpoint: Option<String>,
     },
+    /// Export a built dataset to another layout (`sfhand`: the CSVs + LMDB SFHand's loader reads).
+    Export {
+        #[arg(long, value_enum, default_value = "sfhand")]
+        format: ExportFormat,
+        dataset: PathBuf,
+        out: PathBuf,
+        /// MANO `.npz` (docs/models.md): adds `vertices (N,778,3)` to every frame with MANO parameters.
+        #[arg(long)]
+        mano: Option<PathBuf>,
+    },
     /// Benchmarks (numbers for docs/PERFORMANCE.md).
     Bench {
         #[command(subcommand)]
         what: BenchCmd,
     },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum ExportFormat {
+    Sfhand,
 }
 
 #[derive(Subcommand)]
@@ -242,6 +257,10 @@ fn run() -> Result<ExitCode> {
                 ),
                 None => println!("{repo}: up to date ({} files unchanged, nothing sent)", r.unchanged.len()),
             }
+        }
+        Cmd::Export { format: ExportFormat::Sfhand, dataset, out, mano } => {
+            let r = egohafl::export::export_sfhand(&dataset, &out, mano.as_deref())?;
+            println!("wrote {}: {} clips, {} hands ({} hands without 3D left out)", out.display(), r.clips, r.hands, r.hands_without_3d);
         }
         Cmd::Preview { dataset, uid, output, video } => {
             egohafl::preview::preview(&dataset, &uid, video.as_deref(), &output)?;

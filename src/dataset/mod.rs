@@ -3,6 +3,7 @@
 //! atomically; [`card`] writes the dataset card (`README.md`) that `datasets` and the Hub read.
 
 pub mod card;
+pub mod read;
 pub mod schema;
 pub mod shard;
 

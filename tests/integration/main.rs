@@ -7,6 +7,7 @@ mod bad_inputs;
 mod cli;
 mod common;
 mod determinism;
+mod export;
 mod faults;
 mod fixture;
 mod incremental;

@@ -60,3 +60,22 @@ fn card_has_configs_counts_and_provenance() {
     assert!(card.contains("Mode: `world-landmarks`"), "{card}");
     assert!(card.contains(&format!("egohafl {}", env!("CARGO_PKG_VERSION"))));
 }
+
+#[test]
+fn the_card_parses_as_hub_metadata() {
+    let s = sample();
+    let out = python(&["-c", &format!(
+        "from huggingface_hub import DatasetCard\nimport json\nc = DatasetCard.load({:?})\nd = c.data.to_dict()\n\
+         print(json.dumps({{k: d.get(k) for k in ('license', 'license_name', 'task_categories', 'size_categories', 'pretty_name', 'configs')}}))\n\
+         print('bibtex' in c.text and 'SFHand' in c.text)",
+        s.out.join("README.md").display().to_string()
+    )]);
+    let mut lines = out.lines();
+    let j: serde_json::Value = serde_json::from_str(lines.next().unwrap()).unwrap();
+    assert_eq!(j["license"], "other");
+    assert_eq!(j["license_name"], "ego4d-license");
+    assert_eq!(j["size_categories"], serde_json::json!(["n<1K"]));
+    assert!(j["task_categories"].as_array().unwrap().iter().any(|t| t == "robotics"));
+    assert_eq!(j["configs"][0]["data_files"][0]["path"], "data/train-*");
+    assert_eq!(lines.next(), Some("True"), "the card cites the paper");
+}

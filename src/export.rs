@@ -1,0 +1,163 @@
+//! export: a built dataset -> the layout SFHand's own training code reads. `EgoHaFL_train.csv` and
+//! `EgoHaFL_test.csv` (`uid, video_id, start_second, end_second, caption, fx, fy, cx, cy, vid_w, vid_h`,
+//! `fx..cy` at a 540-px short side as in the dataset) and an LMDB (`EgoHaFL_lmdb/`) keyed by `uid` whose
+//! value is a pickle (protocol 2, written in Rust by [`crate::pickle`]) of a list of 16 dicts, one per
+//! annotated frame: `{}` without a hand, else numpy arrays `camera_t (N,3)`, `is_right (N,)`,
+//! `mano_params {global_orient (N,1,3,3), hand_pose (N,15,3,3), betas (N,10)}`, `keypoints_3d (N,21,3)`,
+//! `box_center (N,2)`, `box_size (N,)`, and `vertices (N,778,3)` when a MANO model is given.
+//! Hands without 3D (a detect-only dataset) are left out of the dicts. No Python runs at export time.
+//! The export is written in a temporary sibling folder and renamed into place when complete.
+
+use crate::dataset::read::{read_dataset, ReadClip, ReadHand};
+use crate::pickle::{dumps, Py};
+use crate::reconstruct::mano::Mano;
+use crate::reconstruct::mirror_rotation;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    #[error(transparent)]
+    Read(#[from] crate::dataset::read::ReadError),
+    #[error("cannot write {path}: {message}")]
+    Write { path: PathBuf, message: String },
+    #[error(transparent)]
+    Mano(#[from] crate::reconstruct::mano::ManoError),
+}
+
+fn werr(path: &Path, e: impl std::fmt::Display) -> ExportError {
+    ExportError::Write { path: path.to_path_buf(), message: e.to_string() }
+}
+
+#[derive(Debug, Default)]
+pub struct ExportReport {
+    pub clips: u64,
+    pub hands: u64,
+    pub hands_without_3d: u64,
+}
+
+/// Vertices of a stored (un-mirrored) hand with the right-hand MANO model: left hands are mirrored back
+/// into the frame the network saw, posed, and mirrored again, as HaMeR does.
+fn vertices(mano: &Mano, h: &ReadHand) -> Option<Vec<f32>> {
+    let (go, hp, betas) = h.mano.as_ref()?;
+    let mut rots = [[0f32; 9]; 16];
+    rots[0].copy_from_slice(&go[..9]);
+    for k in 0..15 {
+        rots[k + 1].copy_from_slice(&hp[k * 9..k * 9 + 9]);
+    }
+    if !h.is_right {
+        for r in rots.iter_mut() {
+            mirror_rotation(r);
+        }
+    }
+    let out = mano.forward(betas, &rots);
+    Some(out.vertices.iter().flat_map(|v| [if h.is_right { v[0] } else { -v[0] } as f32, v[1] as f32, v[2] as f32]).collect())
+}
+
+/// The per-frame dicts of one clip.
+pub fn clip_value(c: &ReadClip, mano: Option<&Mano>, report: &mut ExportReport) -> Py {
+    let frames = c
+        .frames
+        .iter()
+        .map(|hands| {
+            let placed: Vec<&ReadHand> = hands.iter().filter(|h| h.camera_t.is_some() && h.keypoints_3d.is_some()).collect();
+            report.hands_without_3d += (hands.len() - placed.len()) as u64;
+            report.hands += placed.len() as u64;
+            if placed.is_empty() {
+                return Py::Dict(vec![]);
+            }
+            let n = placed.len();
+            let cat = |f: &dyn Fn(&ReadHand) -> Vec<f32>| placed.iter().flat_map(|h| f(h)).collect::<Vec<f32>>();
+            let mut d = vec![
+                ("camera_t".to_owned(), Py::F32(vec![n, 3], cat(&|h| h.camera_t.unwrap().to_vec()))),
+                ("is_right".to_owned(), Py::Bool(vec![n], placed.iter().map(|h| h.is_right).collect())),
+            ];
+            if placed.iter().all(|h| h.mano.is_some()) {
+                d.push((
+                    "mano_params".to_owned(),
+                    Py::Dict(vec![
+                        ("global_orient".to_owned(), Py::F32(vec![n, 1, 3, 3], cat(&|h| h.mano.as_ref().unwrap().0.clone()))),
+                        ("hand_pose".to_owned(), Py::F32(vec![n, 15, 3, 3], cat(&|h| h.mano.as_ref().unwrap().1.clone()))),
+                        ("betas".to_owned(), Py::F32(vec![n, 10], cat(&|h| h.mano.as_ref().unwrap().2.clone()))),
+                    ]),
+                ));
+            }
+            d.push(("keypoints_3d".to_owned(), Py::F32(vec![n, 21, 3], cat(&|h| h.keypoints_3d.clone().unwrap()))));
+            d.push(("box_center".to_owned(), Py::F32(vec![n, 2], cat(&|h| h.box_center.to_vec()))));
+            d.push(("box_size".to_owned(), Py::F32(vec![n], cat(&|h| vec![h.box_size]))));
+            if let Some(m) = mano {
+                if let Some(v) = placed.iter().map(|h| vertices(m, h)).collect::<Option<Vec<_>>>() {
+                    d.push(("vertices".to_owned(), Py::F32(vec![n, 778, 3], v.concat())));
+                }
+            }
+            Py::Dict(d)
+        })
+        .collect();
+    Py::List(frames)
+}
+
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) { format!("\"{}\"", s.replace('"', "\"\"")) } else { s.to_owned() }
+}
+
+fn opt(v: Option<f32>) -> String {
+    v.map(|x| x.to_string()).unwrap_or_default()
+}
+
+pub fn export_sfhand(dataset: &Path, out: &Path, mano_model: Option<&Path>) -> Result<ExportReport, ExportError> {
+    let clips = read_dataset(dataset)?;
+    let mano = mano_model.map(Mano::load).transpose()?;
+    let parent = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent).map_err(|e| werr(parent, e))?;
+    let tmp = parent.join(format!(".{}.tmp-{}", out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(), std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    let lmdb_dir = tmp.join("EgoHaFL_lmdb");
+    std::fs::create_dir_all(&lmdb_dir).map_err(|e| werr(&lmdb_dir, e))?;
+    let mut report = ExportReport::default();
+    // CSVs, one per split.
+    for split in ["train", "test"] {
+        let mut s = String::from("uid,video_id,start_second,end_second,caption,fx,fy,cx,cy,vid_w,vid_h\n");
+        for c in clips.iter().filter(|c| c.split == split) {
+            s.push_str(&format!(
+                "{},{},{},{},{},{},{},{},{},{},{}\n",
+                csv_field(&c.uid),
+                csv_field(&c.video_id),
+                c.start_second,
+                c.end_second,
+                csv_field(&c.caption),
+                opt(c.k.map(|k| k[0])),
+                opt(c.k.map(|k| k[1])),
+                opt(c.k.map(|k| k[2])),
+                opt(c.k.map(|k| k[3])),
+                c.vid_w,
+                c.vid_h
+            ));
+        }
+        let p = tmp.join(format!("EgoHaFL_{split}.csv"));
+        crate::atomic::write_file(&p, s.as_bytes()).map_err(|e| werr(&p, e))?;
+    }
+    // LMDB.
+    let values: Vec<(Vec<u8>, Vec<u8>)> = clips
+        .iter()
+        .map(|c| {
+            report.clips += 1;
+            (c.uid.as_bytes().to_vec(), dumps(&clip_value(c, mano.as_ref(), &mut report)))
+        })
+        .collect();
+    let total: usize = values.iter().map(|(k, v)| k.len() + v.len() + 64).sum();
+    let map_size = ((total * 2 + (16 << 20)) / 4096 + 1) * 4096;
+    {
+        let env = unsafe { heed::EnvOpenOptions::new().map_size(map_size).max_dbs(1).open(&lmdb_dir) }.map_err(|e| werr(&lmdb_dir, e))?;
+        let mut wtxn = env.write_txn().map_err(|e| werr(&lmdb_dir, e))?;
+        let db: heed::Database<heed::types::Bytes, heed::types::Bytes> = env.create_database(&mut wtxn, None).map_err(|e| werr(&lmdb_dir, e))?;
+        for (k, v) in &values {
+            db.put(&mut wtxn, k, v).map_err(|e| werr(&lmdb_dir, e))?;
+        }
+        wtxn.commit().map_err(|e| werr(&lmdb_dir, e))?;
+        env.force_sync().map_err(|e| werr(&lmdb_dir, e))?;
+    }
+    if out.exists() {
+        std::fs::remove_dir_all(out).map_err(|e| werr(out, e))?;
+    }
+    crate::atomic::rename(&tmp, out).map_err(|e| werr(out, e))?;
+    Ok(report)
+}

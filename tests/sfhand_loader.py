@@ -1,0 +1,79 @@
+"""Loads an `egohafl export --format sfhand` folder the way SFHand's own loader does (CSV with pandas,
+`lmdb.open(readonly=True, lock=False)`, `pickle.loads`, index the per-frame fields, keep hands with
+0 < z < 2.5, take every other frame) and compares every value with the dataset's Parquet rows.
+
+Usage: python3 tests/sfhand_loader.py EXPORT_DIR DATASET_DIR [--no-parquet]
+Prints JSON: what was checked. With --no-parquet (an environment without pyarrow, e.g. numpy 1.23),
+it only loads every pickle and checks the arrays' shapes and dtypes.
+"""
+import glob
+import json
+import os
+import pickle
+import sys
+
+import lmdb
+import numpy as np
+
+export, dataset = sys.argv[1], sys.argv[2]
+compare = "--no-parquet" not in sys.argv
+checked = {"clips": 0, "frames_kept": 0, "hands": 0, "values": 0, "numpy": np.__version__}
+rows = {}
+if compare:
+    import pandas as pd
+    import pyarrow.parquet as pq
+
+    for p in sorted(glob.glob(os.path.join(dataset, "data", "*.parquet"))):
+        for r in pq.read_table(p).to_pylist():
+            rows[r["uid"]] = r
+env = lmdb.open(os.path.join(export, "EgoHaFL_lmdb"), readonly=True, lock=False)
+for split in ("train", "test"):
+    if compare:
+        df = pd.read_csv(os.path.join(export, f"EgoHaFL_{split}.csv"))
+        assert "dataset" not in df.columns
+        assert list(df.columns) == ["uid", "video_id", "start_second", "end_second", "caption", "fx", "fy", "cx", "cy", "vid_w", "vid_h"], list(df.columns)
+        uids = list(df["uid"])
+    else:
+        uids = [l.split(",")[0] for l in open(os.path.join(export, f"EgoHaFL_{split}.csv")).read().splitlines()[1:]]
+    with env.begin() as txn:
+        for i, uid in enumerate(uids):
+            frames = pickle.loads(txn.get(str(uid).encode()))
+            assert isinstance(frames, list) and len(frames) == 16, (uid, len(frames))
+            checked["clips"] += 1
+            if compare:
+                r = rows[uid]
+                row = df.iloc[i]
+                for k in ("video_id", "caption"):
+                    assert row[k] == r[k], (uid, k)
+                for k in ("start_second", "end_second", "vid_w", "vid_h"):
+                    assert abs(float(row[k]) - r[k]) < 1e-9, (uid, k)
+                for k in ("fx", "fy", "cx", "cy"):
+                    assert (np.isnan(row[k]) and r[k] is None) or abs(row[k] - r[k]) < 1e-4, (uid, k)
+            for t, fr in enumerate(frames):
+                if not fr:
+                    continue
+                n = fr["camera_t"].shape[0]
+                assert fr["camera_t"].dtype == np.float32 and fr["camera_t"].shape == (n, 3)
+                assert fr["is_right"].shape == (n,)
+                assert fr["keypoints_3d"].shape == (n, 21, 3) and fr["box_center"].shape == (n, 2) and fr["box_size"].shape == (n,)
+                if "mano_params" in fr:
+                    m = fr["mano_params"]
+                    assert m["global_orient"].shape == (n, 1, 3, 3) and m["hand_pose"].shape == (n, 15, 3, 3) and m["betas"].shape == (n, 10)
+                if not compare:
+                    continue
+                hands = [h for h in r["annotation"][t]["hands"] if h["camera_t"] is not None and h["keypoints_3d"] is not None]
+                assert len(hands) == n, (uid, t, len(hands), n)
+                for j, h in enumerate(hands):
+                    assert bool(fr["is_right"][j]) == h["is_right"]
+                    for k, shape in (("camera_t", (3,)), ("keypoints_3d", (21, 3)), ("box_center", (2,))):
+                        assert np.array_equal(fr[k][j], np.array(h[k], np.float32).reshape(shape)), (uid, t, k)
+                        checked["values"] += int(np.prod(shape))
+                    assert fr["box_size"][j] == np.float32(h["box_size"])
+                    if "mano_params" in fr:
+                        for k in ("global_orient", "hand_pose", "betas"):
+                            assert np.array_equal(fr["mano_params"][k][j].reshape(-1), np.array(h["mano_params"][k], np.float32)), (uid, t, k)
+                    checked["hands"] += 1
+            # SFHand's own selection: hands in the depth window, every other frame.
+            kept = [f for f in frames[::2] if f and ((f["camera_t"][:, 2] > 0) & (f["camera_t"][:, 2] < 2.5)).any()]
+            checked["frames_kept"] += len(kept)
+print(json.dumps(checked))

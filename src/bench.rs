@@ -163,7 +163,7 @@ pub fn infer(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
 pub fn incremental(cfg: &LoadedConfig, threads: usize) -> Result<(), BenchError> {
     let tmp = tempfile::tempdir().map_err(|e| BenchError::Ffmpeg(e.to_string()))?;
     let out = tmp.path().join("dataset");
-    let opts = crate::build::BuildOptions { output: out.clone(), threads, progress: false, failpoint: None };
+    let opts = crate::build::BuildOptions { run: crate::build::Run::Full, output: out.clone(), threads, progress: false, failpoint: None };
     let time = |c: &LoadedConfig| -> Result<f64, BenchError> {
         let t = Instant::now();
         crate::build::build(c, &opts)?;

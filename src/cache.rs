@@ -90,11 +90,17 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> CacheError + '_ {
 impl WorkDir {
     /// Opens (creating) `root` and takes its lock, or says who holds it.
     pub fn open(root: &Path) -> Result<Self, CacheError> {
-        for d in ["cache/detect", "cache/reconstruct", "index", "shards"] {
+        Self::open_with_lock(root, "lock")
+    }
+
+    /// Opens with a named lock: annotate shards of one work directory each take their own
+    /// (`locks/annotate-I-of-N`), so they run side by side; a build or write takes `lock`.
+    pub fn open_with_lock(root: &Path, lock_name: &str) -> Result<Self, CacheError> {
+        for d in ["cache/detect", "cache/reconstruct", "index", "shards", "locks", "annotate"] {
             let p = root.join(d);
             std::fs::create_dir_all(&p).map_err(io(&p))?;
         }
-        let lock_path = root.join("lock");
+        let lock_path = root.join(lock_name);
         let mut f =
             std::fs::OpenOptions::new().create(true).truncate(false).read(true).write(true).open(&lock_path).map_err(io(&lock_path))?;
         match f.try_lock() {

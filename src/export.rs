@@ -96,7 +96,11 @@ pub fn clip_value(c: &ReadClip, mano: Option<&Mano>, report: &mut ExportReport) 
 }
 
 fn csv_field(s: &str) -> String {
-    if s.contains([',', '"', '\n', '\r']) { format!("\"{}\"", s.replace('"', "\"\"")) } else { s.to_owned() }
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_owned()
+    }
 }
 
 fn opt(v: Option<f32>) -> String {
@@ -108,7 +112,11 @@ pub fn export_sfhand(dataset: &Path, out: &Path, mano_model: Option<&Path>) -> R
     let mano = mano_model.map(Mano::load).transpose()?;
     let parent = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     std::fs::create_dir_all(parent).map_err(|e| werr(parent, e))?;
-    let tmp = parent.join(format!(".{}.tmp-{}", out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(), std::process::id()));
+    let tmp = parent.join(format!(
+        ".{}.tmp-{}",
+        out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+        std::process::id()
+    ));
     let _ = std::fs::remove_dir_all(&tmp);
     let lmdb_dir = tmp.join("EgoHaFL_lmdb");
     std::fs::create_dir_all(&lmdb_dir).map_err(|e| werr(&lmdb_dir, e))?;
@@ -148,7 +156,8 @@ pub fn export_sfhand(dataset: &Path, out: &Path, mano_model: Option<&Path>) -> R
     {
         let env = unsafe { heed::EnvOpenOptions::new().map_size(map_size).max_dbs(1).open(&lmdb_dir) }.map_err(|e| werr(&lmdb_dir, e))?;
         let mut wtxn = env.write_txn().map_err(|e| werr(&lmdb_dir, e))?;
-        let db: heed::Database<heed::types::Bytes, heed::types::Bytes> = env.create_database(&mut wtxn, None).map_err(|e| werr(&lmdb_dir, e))?;
+        let db: heed::Database<heed::types::Bytes, heed::types::Bytes> =
+            env.create_database(&mut wtxn, None).map_err(|e| werr(&lmdb_dir, e))?;
         for (k, v) in &values {
             db.put(&mut wtxn, k, v).map_err(|e| werr(&lmdb_dir, e))?;
         }

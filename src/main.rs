@@ -3,7 +3,7 @@
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use egohafl::build::{build, plan_build, BuildOptions, BuildOutcome};
+use egohafl::build::{build, plan_build, BuildOptions, BuildOutcome, Run};
 use egohafl::config::{LoadedConfig, TrackScope};
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -30,6 +30,31 @@ enum Cmd {
         /// No progress bars even on a terminal.
         #[arg(long)]
         quiet: bool,
+    },
+    /// Annotate a deterministic 1/N of the videos into the shared work directory (one cluster task).
+    Annotate {
+        config: PathBuf,
+        /// This task's index, 0-based (`$SLURM_ARRAY_TASK_ID`).
+        #[arg(long)]
+        shard: usize,
+        /// How many annotate tasks there are. Always explicit: a resubmitted array task cannot know it.
+        #[arg(long)]
+        of: usize,
+        #[arg(long, short)]
+        output: Option<PathBuf>,
+        #[arg(long, default_value_t = default_threads())]
+        threads: usize,
+    },
+    /// Assemble shards and card from the work directory once every annotate task has finished.
+    Write {
+        config: PathBuf,
+        /// The annotate task count (default: from the tasks' completion markers).
+        #[arg(long)]
+        of: Option<usize>,
+        #[arg(long, short)]
+        output: Option<PathBuf>,
+        #[arg(long, default_value_t = default_threads())]
+        threads: usize,
     },
     /// Read the inputs and print the plan (clips per split, what would be dropped) without decoding.
     Plan { config: PathBuf },
@@ -183,8 +208,32 @@ fn run() -> Result<ExitCode> {
             let cfg = LoadedConfig::load(&config)?;
             let output = cfg.output_dir(output.as_deref());
             let progress = !quiet && std::io::stderr().is_terminal();
-            let outcome = build(&cfg, &BuildOptions { output, threads, progress, failpoint: std::env::var("EGOHAFL_FAILPOINT").ok() })
+            let outcome = build(&cfg, &BuildOptions { run: Run::Full, output, threads, progress, failpoint: std::env::var("EGOHAFL_FAILPOINT").ok() })
                 .with_context(|| format!("building {}", config.display()))?;
+            print_summary(&outcome);
+            if outcome.rows() == 0 {
+                eprintln!("error: no clip could be annotated; see the problems above");
+                return Ok(ExitCode::from(2));
+            }
+        }
+        Cmd::Annotate { config, shard, of, output, threads } => {
+            let cfg = LoadedConfig::load(&config)?;
+            let output = cfg.output_dir(output.as_deref());
+            let o = build(&cfg, &BuildOptions { run: Run::Annotate { shard, of }, output, threads, progress: false, failpoint: std::env::var("EGOHAFL_FAILPOINT").ok() })
+                .with_context(|| format!("annotate shard {shard} of {of} of {}", config.display()))?;
+            for (name, s) in &o.stages {
+                println!("  {:<11} ran {:>6}  cached {:>6}  dropped {:>6}", name, s.kept, s.cached, s.dropped_total());
+            }
+            for p in &o.problems {
+                println!("  {p}");
+            }
+            println!("annotate shard {shard} of {of}: done ({:.2} s)", o.seconds);
+        }
+        Cmd::Write { config, of, output, threads } => {
+            let cfg = LoadedConfig::load(&config)?;
+            let output = cfg.output_dir(output.as_deref());
+            let outcome = build(&cfg, &BuildOptions { run: Run::Write { of }, output, threads, progress: false, failpoint: None })
+                .with_context(|| format!("writing {}", config.display()))?;
             print_summary(&outcome);
             if outcome.rows() == 0 {
                 eprintln!("error: no clip could be annotated; see the problems above");

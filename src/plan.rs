@@ -156,7 +156,7 @@ pub fn plan(cfg: &PlanConfig, inp: &PlanInputs) -> Plan {
     for row in inp.captions {
         if !seen.insert(row.uid.as_str()) {
             out.problems.push(Problem {
-                stage: "plan",
+                stage: "plan".into(),
                 reason: Reason::DuplicateUid,
                 subject: row.subject.clone(),
                 message: format!("uid `{}` appears again; the first row is kept", row.uid),
@@ -167,7 +167,7 @@ pub fn plan(cfg: &PlanConfig, inp: &PlanInputs) -> Plan {
         }
         if !inp.videos.contains_key(&row.video_id) {
             out.problems.push(Problem {
-                stage: "plan",
+                stage: "plan".into(),
                 reason: Reason::UnknownVideo,
                 subject: row.subject.clone(),
                 message: format!("video `{}` is not in the video list; add it to the manifest or drop the row", row.video_id),
@@ -195,7 +195,7 @@ pub fn plan(cfg: &PlanConfig, inp: &PlanInputs) -> Plan {
             Err(e) => {
                 let reason = if entry.path.exists() { Reason::UnreadableVideo } else { Reason::MissingVideo };
                 out.problems.push(Problem {
-                    stage: "plan",
+                    stage: "plan".into(),
                     reason,
                     subject: format!("video {vid}"),
                     message: e.to_string(),
@@ -212,7 +212,7 @@ pub fn plan(cfg: &PlanConfig, inp: &PlanInputs) -> Plan {
             let (ws, we) = (row.start_second, row.start_second + cfg.clip_seconds);
             if we > duration + END_SLACK_SECONDS {
                 out.problems.push(Problem {
-                    stage: "plan",
+                    stage: "plan".into(),
                     reason: Reason::PastVideoEnd,
                     subject: format!("clip {}", row.uid),
                     message: format!("window {ws:.3}-{we:.3} s runs past the end of video {vid} ({duration:.3} s)"),

@@ -6,7 +6,7 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 
 /// Why something was dropped; the names are stable (they appear in the card and `failures.jsonl`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Reason {
     BadCaptionRow,
@@ -42,9 +42,9 @@ impl Reason {
 }
 
 /// One reported problem: which stage met it, about what (a file and row, a video, a clip), and why.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Problem {
-    pub stage: &'static str,
+    pub stage: String,
     pub reason: Reason,
     /// What it is about: `captions.csv:12`, `video bikes`, `clip bikes_6`.
     pub subject: String,

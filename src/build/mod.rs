@@ -52,12 +52,30 @@ pub enum BuildError {
     Video(String, Reason),
     #[error(transparent)]
     Cache(#[from] CacheError),
+    #[error("annotate shards {missing:?} of {of} have not completed (no annotate/I-of-{of}.json in the work directory); run or resubmit them first")]
+    ShardsMissing { missing: Vec<usize>, of: usize },
+    #[error("--shard {shard} is not below --of {of}")]
+    BadShard { shard: usize, of: usize },
     #[error("cannot start {threads} worker threads: {message}")]
     Threads { threads: usize, message: String },
 }
 
+/// What a run does: everything, one annotate shard of a cluster job, or the final write.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Run {
+    /// Plan, annotate every video, write.
+    #[default]
+    Full,
+    /// Annotate a deterministic 1/`of` of the videos (plan order, index mod `of` == `shard`) into the
+    /// shared work directory; write `annotate/{shard}-of-{of}.json` (the completion marker) last.
+    Annotate { shard: usize, of: usize },
+    /// Assemble the dataset from the cache once every annotate shard has its marker; runs no model.
+    Write { of: Option<usize> },
+}
+
 #[derive(Debug, Clone)]
 pub struct BuildOptions {
+    pub run: Run,
     pub output: PathBuf,
     /// Stop (as if killed) at a named point: for the fault tests only (`EGOHAFL_FAILPOINT`).
     pub failpoint: Option<String>,
@@ -190,6 +208,28 @@ pub fn load_reconstructor(cfg: &LoadedConfig) -> Result<Option<Reconstructor>, M
     Reconstructor::new(r, &model, mano.as_deref()).map(Some)
 }
 
+/// What an annotate shard leaves in the work directory when it completes.
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
+pub struct AnnotateMarker {
+    pub shard: usize,
+    pub of: usize,
+    pub videos: Vec<String>,
+    pub problems: Vec<Problem>,
+}
+
+fn read_markers(work: &WorkDir) -> Vec<AnnotateMarker> {
+    let dir = work.file("annotate");
+    let mut v: Vec<AnnotateMarker> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| std::fs::read(e.path()).ok())
+        .filter_map(|b| serde_json::from_slice(&b).ok())
+        .collect();
+    v.sort_by_key(|m| (m.of, m.shard));
+    v
+}
+
 /// One video's detect (and reconstruct) results, with where they came from.
 struct VideoWork {
     ann: VideoAnnotation,
@@ -223,6 +263,7 @@ pub fn failpoint(opts: &BuildOptions, name: &str) {
 }
 
 fn video_work(
+    cache_only: bool,
     cfg: &LoadedConfig,
     vp: &VideoPlan,
     pool: &DetectorPool,
@@ -240,6 +281,9 @@ fn video_work(
     });
     let recon_fresh = recon_key.as_ref().is_some_and(|(k, _)| work.has("reconstruct", k));
     let cached = work.load_detect(&key);
+    if cache_only && (cached.is_none() || (rec.is_some() && !recon_fresh)) {
+        return Err(BuildError::Video("no annotate shard produced this video's results (see that shard's problems)".into(), Reason::UnreadableVideo));
+    }
     let (mut ann, detect_cached, decoded) = match cached {
         Some(a) => (a, true, false),
         None => {
@@ -308,7 +352,28 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
         .num_threads(threads)
         .build()
         .map_err(|e| BuildError::Threads { threads, message: e.to_string() })?;
-    let work = WorkDir::open(&cfg.work_dir(&opts.output))?;
+    let root = cfg.work_dir(&opts.output);
+    let work = match opts.run {
+        Run::Annotate { shard, of } if shard >= of => return Err(BuildError::BadShard { shard, of }),
+        Run::Annotate { shard, of } => WorkDir::open_with_lock(&root, &format!("locks/annotate-{shard}-of-{of}"))?,
+        _ => WorkDir::open(&root)?,
+    };
+    // write: every annotate shard must have finished; their problems are carried into the dataset's.
+    let mut shard_problems: BTreeMap<String, Problem> = BTreeMap::new();
+    if let Run::Write { of } = opts.run {
+        let markers = read_markers(&work);
+        let of = of.or_else(|| markers.iter().map(|m| m.of).max()).unwrap_or(1);
+        let done: std::collections::BTreeSet<usize> = markers.iter().filter(|m| m.of == of).map(|m| m.shard).collect();
+        let missing: Vec<usize> = (0..of).filter(|i| !done.contains(i)).collect();
+        if !missing.is_empty() {
+            return Err(BuildError::ShardsMissing { missing, of });
+        }
+        for m in markers.into_iter().filter(|m| m.of == of) {
+            for p in m.problems {
+                shard_problems.insert(p.subject.clone(), p);
+            }
+        }
+    }
     let mut stages: Vec<(&'static str, StageCounters)> = Vec::new();
 
     let t = Instant::now();
@@ -342,14 +407,20 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
     let pb = progress_bar(plan.videos.len() as u64, opts.progress, "annotate");
     // Videos run in chunks of a fixed size (so batches never depend on the thread count): decode + detect
     // in parallel, then the chunk's crops through the reconstructor in shared batches.
-    for chunk in plan.videos.chunks(cfg.config.reconstruct.chunk_videos) {
+    let selected: Vec<&VideoPlan> = match opts.run {
+        Run::Annotate { shard, of } => plan.videos.iter().enumerate().filter(|(i, _)| i % of == shard).map(|(_, v)| v).collect(),
+        _ => plan.videos.iter().collect(),
+    };
+    let cache_only = matches!(opts.run, Run::Write { .. });
+    let mut video_problems: Vec<Problem> = Vec::new();
+    for chunk in selected.chunks(cfg.config.reconstruct.chunk_videos) {
         failpoint(opts, "decode");
         let t = Instant::now();
         let mut items: Vec<Result<VideoWork, BuildError>> = workers.install(|| {
             chunk
                 .par_iter()
                 .map(|vp| {
-                    let r = video_work(cfg, vp, &pool, &work, &files, rec.as_ref(), &settings);
+                    let r = video_work(cache_only, cfg, vp, &pool, &work, &files, rec.as_ref(), &settings);
                     pb.inc(1);
                     r
                 })
@@ -370,8 +441,11 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
                 Ok(w) => w,
                 Err(BuildError::Video(message, reason)) => {
                     let n = vp.clips.len() as u64;
-                    problems.push(Problem { stage: "decode", reason, subject: format!("video {}", vp.entry.uid), message, clips: n });
-                    s_dec.drop(reason, n);
+                    let subject = format!("video {}", vp.entry.uid);
+                    let p = shard_problems.remove(&subject).unwrap_or(Problem { stage: "decode".into(), reason, subject, message, clips: n });
+                    s_dec.drop(p.reason, n);
+                    video_problems.push(p.clone());
+                    problems.push(p);
                     continue;
                 }
                 Err(e) => return Err(e),
@@ -403,7 +477,7 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
                             vp.entry.uid
                         );
                         problems.push(Problem {
-                            stage: "decode",
+                            stage: "decode".into(),
                             reason: Reason::FramesMissing,
                             subject: format!("clip {}", c.uid),
                             message,
@@ -419,6 +493,29 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
         let _ = annotate_s;
     }
     pb.finish_and_clear();
+    if let Run::Annotate { shard, of } = opts.run {
+        // The shard's completion marker, written last.
+        let marker = AnnotateMarker { shard, of, videos: selected.iter().map(|v| v.entry.uid.clone()).collect(), problems: video_problems };
+        let p = work.file(&format!("annotate/{shard}-of-{of}.json"));
+        crate::atomic::write_file(&p, &serde_json::to_vec_pretty(&marker).expect("marker serialises")).map_err(|source| WriteError::Io { path: p, source })?;
+        stages.push(("decode", s_dec));
+        stages.push(("detect", s_det));
+        if rec.is_some() {
+            stages.push(("reconstruct", s_rec));
+        }
+        return Ok(BuildOutcome {
+            output: opts.output.clone(),
+            shards: Vec::new(),
+            counts,
+            problems,
+            stages,
+            detect: pool.counts(),
+            seconds: t0.elapsed().as_secs_f64(),
+            shards_written: 0,
+            shards_unchanged: 0,
+            warnings: Vec::new(),
+        });
+    }
     counts.hands_dropped = assembler.hands_dropped.clone();
     counts.mean_reprojection_error_px = assembler.mean_reprojection_error().map(|e| (e * 1000.0).round() / 1000.0);
     stages.push(("decode", s_dec));

@@ -69,13 +69,13 @@ pub fn status(cfg: &LoadedConfig, output: &Path) -> Result<StatusReport, BuildEr
             }
         };
         let fresh = work.has("detect", &key);
-        rep.entries.push(StageStatus { video: vp.entry.uid.clone(), stage: "detect", fresh, why: why("detect", fresh, &parts) });
+        rep.entries.push(StageStatus { video: vp.entry.uid.clone(), stage: "detect".into(), fresh, why: why("detect", fresh, &parts) });
         rep.keys.insert(key.clone());
         if let Some((model, mano)) = &hamer {
             let rp = keys::recon_parts_of(&key, model, mano.as_deref());
             let rk = rp.key();
             let fresh = work.has("reconstruct", &rk);
-            rep.entries.push(StageStatus { video: vp.entry.uid.clone(), stage: "reconstruct", fresh, why: why("reconstruct", fresh, &rp) });
+            rep.entries.push(StageStatus { video: vp.entry.uid.clone(), stage: "reconstruct".into(), fresh, why: why("reconstruct", fresh, &rp) });
             rep.keys.insert(rk);
         }
     }

@@ -51,7 +51,11 @@ fn hands(h: &StructArray) -> Vec<ReadHand> {
     let cam = col("camera_t").as_fixed_size_list();
     let k3 = col("keypoints_3d").as_fixed_size_list();
     let mano = col("mano_params").as_struct();
-    let (go, hp, be) = (mano.column_by_name("global_orient").unwrap().as_fixed_size_list(), mano.column_by_name("hand_pose").unwrap().as_fixed_size_list(), mano.column_by_name("betas").unwrap().as_fixed_size_list());
+    let (go, hp, be) = (
+        mano.column_by_name("global_orient").unwrap().as_fixed_size_list(),
+        mano.column_by_name("hand_pose").unwrap().as_fixed_size_list(),
+        mano.column_by_name("betas").unwrap().as_fixed_size_list(),
+    );
     (0..h.len())
         .map(|j| {
             let c = floats(center, j).unwrap_or_default();
@@ -60,7 +64,9 @@ fn hands(h: &StructArray) -> Vec<ReadHand> {
                 box_center: [c[0], c[1]],
                 box_size: size.value(j),
                 camera_t: floats(cam, j).map(|v| [v[0], v[1], v[2]]),
-                mano: mano.is_valid(j).then(|| (floats(go, j).unwrap_or_default(), floats(hp, j).unwrap_or_default(), floats(be, j).unwrap_or_default())),
+                mano: mano
+                    .is_valid(j)
+                    .then(|| (floats(go, j).unwrap_or_default(), floats(hp, j).unwrap_or_default(), floats(be, j).unwrap_or_default())),
                 keypoints_3d: floats(k3, j),
             }
         })

@@ -43,7 +43,7 @@ pub fn read_captions(path: &Path) -> Result<(Vec<CaptionRow>, Vec<Problem>), Inp
                 let line = e.position().map(|p| p.line()).unwrap_or(0);
                 let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
                 problems.push(Problem {
-                    stage: "inputs",
+                    stage: "inputs".into(),
                     reason: Reason::BadCaptionRow,
                     subject: format!("{name}:{line}"),
                     message: e.to_string(),
@@ -57,7 +57,7 @@ pub fn read_captions(path: &Path) -> Result<(Vec<CaptionRow>, Vec<Problem>), Inp
             Ok((uid, video_id, s, e, sentences)) => {
                 rows.push(CaptionRow { uid, video_id, start_second: s, end_second: e, sentences, subject })
             }
-            Err(message) => problems.push(Problem { stage: "inputs", reason: Reason::BadCaptionRow, subject, message, clips: 1 }),
+            Err(message) => problems.push(Problem { stage: "inputs".into(), reason: Reason::BadCaptionRow, subject, message, clips: 1 }),
         }
     }
     Ok((rows, problems))

@@ -97,7 +97,7 @@ pub fn read_intrinsics(path: &Path) -> Result<(IntrinsicsIndex, Vec<Problem>), I
 }
 
 fn bad(subject: String, message: String) -> Problem {
-    Problem { stage: "inputs", reason: Reason::BadIntrinsics, subject, message, clips: 0 }
+    Problem { stage: "inputs".into(), reason: Reason::BadIntrinsics, subject, message, clips: 0 }
 }
 
 fn read_poses_tree(dir: &Path) -> Result<(IntrinsicsIndex, Vec<Problem>), InputError> {

@@ -10,10 +10,23 @@ fn the_sfhand_export_loads_like_sfhand_and_matches_the_parquet() {
     crate::common::build(&root().join("manifests/sample-hamer.toml"), &ds, 2);
     python(&[root().join("tests/mano_reference.py").to_str().unwrap(), dir.path().to_str().unwrap(), "1"]);
     let out = dir.path().join("sfhand");
-    let o = egohafl(&["export", "--format", "sfhand", ds.to_str().unwrap(), out.to_str().unwrap(), "--mano", dir.path().join("mano.npz").to_str().unwrap()]);
+    let o = egohafl(&[
+        "export",
+        "--format",
+        "sfhand",
+        ds.to_str().unwrap(),
+        out.to_str().unwrap(),
+        "--mano",
+        dir.path().join("mano.npz").to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", text(&o));
-    assert!(out.join("EgoHaFL_train.csv").is_file() && out.join("EgoHaFL_test.csv").is_file() && out.join("EgoHaFL_lmdb/data.mdb").is_file());
-    let j: serde_json::Value = serde_json::from_str(python(&[root().join("tests/sfhand_loader.py").to_str().unwrap(), out.to_str().unwrap(), ds.to_str().unwrap()]).trim()).unwrap();
+    assert!(
+        out.join("EgoHaFL_train.csv").is_file() && out.join("EgoHaFL_test.csv").is_file() && out.join("EgoHaFL_lmdb/data.mdb").is_file()
+    );
+    let j: serde_json::Value = serde_json::from_str(
+        python(&[root().join("tests/sfhand_loader.py").to_str().unwrap(), out.to_str().unwrap(), ds.to_str().unwrap()]).trim(),
+    )
+    .unwrap();
     assert_eq!(j["clips"], 10, "{j}");
     assert!(j["hands"].as_u64().unwrap() >= 30, "{j}");
     assert!(j["values"].as_u64().unwrap() > 1000, "{j}");
@@ -28,7 +41,10 @@ fn the_sfhand_export_loads_like_sfhand_and_matches_the_parquet() {
     // numpy 1.23 (set up by .ci/setup.sh --test) loads the same pickles.
     let old = root().join(".cache/py-numpy123/bin/python");
     assert!(old.is_file(), "{} missing: run `bash .ci/setup.sh --test`", old.display());
-    let o = std::process::Command::new(&old).args([root().join("tests/sfhand_loader.py").to_str().unwrap(), out.to_str().unwrap(), ds.to_str().unwrap(), "--no-parquet"]).output().unwrap();
+    let o = std::process::Command::new(&old)
+        .args([root().join("tests/sfhand_loader.py").to_str().unwrap(), out.to_str().unwrap(), ds.to_str().unwrap(), "--no-parquet"])
+        .output()
+        .unwrap();
     let t = text(&o);
     assert!(o.status.success(), "{t}");
     assert!(t.contains("\"numpy\": \"1.23.5\"") && t.contains("\"clips\": 10"), "{t}");

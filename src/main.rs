@@ -208,8 +208,11 @@ fn run() -> Result<ExitCode> {
             let cfg = LoadedConfig::load(&config)?;
             let output = cfg.output_dir(output.as_deref());
             let progress = !quiet && std::io::stderr().is_terminal();
-            let outcome = build(&cfg, &BuildOptions { run: Run::Full, output, threads, progress, failpoint: std::env::var("EGOHAFL_FAILPOINT").ok() })
-                .with_context(|| format!("building {}", config.display()))?;
+            let outcome = build(
+                &cfg,
+                &BuildOptions { run: Run::Full, output, threads, progress, failpoint: std::env::var("EGOHAFL_FAILPOINT").ok() },
+            )
+            .with_context(|| format!("building {}", config.display()))?;
             print_summary(&outcome);
             if outcome.rows() == 0 {
                 eprintln!("error: no clip could be annotated; see the problems above");
@@ -219,8 +222,17 @@ fn run() -> Result<ExitCode> {
         Cmd::Annotate { config, shard, of, output, threads } => {
             let cfg = LoadedConfig::load(&config)?;
             let output = cfg.output_dir(output.as_deref());
-            let o = build(&cfg, &BuildOptions { run: Run::Annotate { shard, of }, output, threads, progress: false, failpoint: std::env::var("EGOHAFL_FAILPOINT").ok() })
-                .with_context(|| format!("annotate shard {shard} of {of} of {}", config.display()))?;
+            let o = build(
+                &cfg,
+                &BuildOptions {
+                    run: Run::Annotate { shard, of },
+                    output,
+                    threads,
+                    progress: false,
+                    failpoint: std::env::var("EGOHAFL_FAILPOINT").ok(),
+                },
+            )
+            .with_context(|| format!("annotate shard {shard} of {of} of {}", config.display()))?;
             for (name, s) in &o.stages {
                 println!("  {:<11} ran {:>6}  cached {:>6}  dropped {:>6}", name, s.kept, s.cached, s.dropped_total());
             }

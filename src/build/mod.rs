@@ -282,7 +282,10 @@ fn video_work(
     let recon_fresh = recon_key.as_ref().is_some_and(|(k, _)| work.has("reconstruct", k));
     let cached = work.load_detect(&key);
     if cache_only && (cached.is_none() || (rec.is_some() && !recon_fresh)) {
-        return Err(BuildError::Video("no annotate shard produced this video's results (see that shard's problems)".into(), Reason::UnreadableVideo));
+        return Err(BuildError::Video(
+            "no annotate shard produced this video's results (see that shard's problems)".into(),
+            Reason::UnreadableVideo,
+        ));
     }
     let (mut ann, detect_cached, decoded) = match cached {
         Some(a) => (a, true, false),
@@ -442,7 +445,8 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
                 Err(BuildError::Video(message, reason)) => {
                     let n = vp.clips.len() as u64;
                     let subject = format!("video {}", vp.entry.uid);
-                    let p = shard_problems.remove(&subject).unwrap_or(Problem { stage: "decode".into(), reason, subject, message, clips: n });
+                    let p =
+                        shard_problems.remove(&subject).unwrap_or(Problem { stage: "decode".into(), reason, subject, message, clips: n });
                     s_dec.drop(p.reason, n);
                     video_problems.push(p.clone());
                     problems.push(p);
@@ -497,7 +501,8 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
         // The shard's completion marker, written last.
         let marker = AnnotateMarker { shard, of, videos: selected.iter().map(|v| v.entry.uid.clone()).collect(), problems: video_problems };
         let p = work.file(&format!("annotate/{shard}-of-{of}.json"));
-        crate::atomic::write_file(&p, &serde_json::to_vec_pretty(&marker).expect("marker serialises")).map_err(|source| WriteError::Io { path: p, source })?;
+        crate::atomic::write_file(&p, &serde_json::to_vec_pretty(&marker).expect("marker serialises"))
+            .map_err(|source| WriteError::Io { path: p, source })?;
         stages.push(("decode", s_dec));
         stages.push(("detect", s_det));
         if rec.is_some() {

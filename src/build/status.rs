@@ -75,7 +75,12 @@ pub fn status(cfg: &LoadedConfig, output: &Path) -> Result<StatusReport, BuildEr
             let rp = keys::recon_parts_of(&key, model, mano.as_deref());
             let rk = rp.key();
             let fresh = work.has("reconstruct", &rk);
-            rep.entries.push(StageStatus { video: vp.entry.uid.clone(), stage: "reconstruct".into(), fresh, why: why("reconstruct", fresh, &rp) });
+            rep.entries.push(StageStatus {
+                video: vp.entry.uid.clone(),
+                stage: "reconstruct".into(),
+                fresh,
+                why: why("reconstruct", fresh, &rp),
+            });
             rep.keys.insert(rk);
         }
     }

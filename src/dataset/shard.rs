@@ -68,6 +68,7 @@ pub struct ShardWriter {
     name: String,
     writer: Option<ArrowWriter<std::fs::File>>,
     rows: u64,
+    renamed: bool,
 }
 
 impl ShardWriter {
@@ -76,7 +77,7 @@ impl ShardWriter {
         let target = data_dir.join(name);
         let temp = crate::atomic::temp_path(&target);
         let file = std::fs::File::create(&temp).map_err(|source| WriteError::Io { path: temp.clone(), source })?;
-        let mut w = Self { target, temp, name: name.to_owned(), writer: None, rows: 0 };
+        let mut w = Self { target, temp, name: name.to_owned(), writer: None, rows: 0, renamed: false };
         w.writer = Some(
             ArrowWriter::try_new(file, schema(), Some(props.clone()))
                 .map_err(|source| WriteError::Parquet { path: w.target.clone(), source })?,
@@ -101,6 +102,7 @@ impl ShardWriter {
         drop(file);
         let bytes = std::fs::read(&self.temp).map_err(|source| WriteError::Io { path: self.temp.clone(), source })?;
         crate::atomic::rename(&self.temp, &self.target).map_err(|source| WriteError::Io { path: self.target.clone(), source })?;
+        self.renamed = true;
         Ok(ShardInfo {
             path: format!("data/{}", self.name),
             rows: self.rows,
@@ -112,7 +114,8 @@ impl ShardWriter {
 
 impl Drop for ShardWriter {
     fn drop(&mut self) {
-        if self.writer.is_some() {
+        // Unfinished or failed (in `finish` too): the temporary file goes; the target is untouched.
+        if !self.renamed {
             let _ = std::fs::remove_file(&self.temp);
         }
     }

@@ -60,8 +60,13 @@ pub fn read_manifest(path: &Path, data_root: &Path) -> Result<VideoList, InputEr
     for rec in rdr.records() {
         let rec = rec.map_err(|source| InputError::Csv { path: path.to_path_buf(), source })?;
         let subject = row_subject(path, &rec);
-        let bad =
-            |message: String| Problem { stage: "inputs".into(), reason: Reason::BadManifestRow, subject: subject.clone(), message, clips: 0 };
+        let bad = |message: String| Problem {
+            stage: "inputs".into(),
+            reason: Reason::BadManifestRow,
+            subject: subject.clone(),
+            message,
+            clips: 0,
+        };
         let (Some(uid), Some(rel)) = (rec.get(uid_col), rec.get(path_col)) else {
             problems.push(bad(format!("row has {} fields, the header {}", rec.len(), headers.len())));
             continue;

@@ -150,12 +150,13 @@ fn a_full_disk_while_writing_a_shard_fails_clearly_and_loses_nothing() {
     f.build();
     let good = Fixture::shards(&f.out());
     f.write("k.csv", &crate::fixture::INTRINSICS.replace("770,770", "650,650"));
-    // A file-size limit stands in for a full disk: writes past 24 KiB fail with EFBIG.
+    // A file-size limit stands in for a full disk: writes past half the shard's size fail with EFBIG.
+    let limit_kib = (good[0].1.len() / 2048).max(1);
     let o = Command::new("bash")
         .args([
             "-c",
             &format!(
-                "trap '' XFSZ; ulimit -f 24; exec {} build {} --output {} --quiet",
+                "trap '' XFSZ; ulimit -f {limit_kib}; exec {} build {} --output {} --quiet",
                 env!("CARGO_BIN_EXE_egohafl"),
                 f.config().display(),
                 f.out().display()
@@ -168,7 +169,8 @@ fn a_full_disk_while_writing_a_shard_fails_clearly_and_loses_nothing() {
     assert!(t.contains("data/") && t.contains(".parquet"), "the message names the shard: {t}");
     assert!(t.to_lowercase().contains("file too large") || t.contains("No space"), "{t}");
     // The old shard is still there, whole; no half file; the cache is intact (no model re-runs).
-    assert_eq!(good, Fixture::shards(&f.out()));
+    let digest = |v: &[(String, Vec<u8>)]| v.iter().map(|(n, b)| (n.clone(), egohafl::detect::sha256_hex(b))).collect::<Vec<_>>();
+    assert_eq!(digest(&good), digest(&Fixture::shards(&f.out())), "the old shard must survive untouched");
     assert_no_half_files(&f.out());
     f.build();
     assert_eq!(f.counters("detect"), (0, 2));

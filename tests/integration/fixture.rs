@@ -99,6 +99,7 @@ impl Fixture {
         for (x, y) in a.iter().zip(&b) {
             assert!(x.1 == y.1, "{} differs from a clean build", x.0);
         }
+        // (compared whole above; messages stay short)
         assert_eq!(std::fs::read(self.out().join("README.md")).unwrap(), std::fs::read(clean.join("README.md")).unwrap(), "card differs");
         std::fs::remove_dir_all(&clean).unwrap();
     }

@@ -14,3 +14,4 @@ mod incremental;
 mod publish;
 mod readers;
 mod reconstruct;
+mod slurm;

@@ -26,6 +26,8 @@ pub enum BenchError {
     Model(#[from] crate::runtime::ModelError),
     #[error("the ffmpeg CLI failed ({0}); install it (apt-get install ffmpeg) to compare against it")]
     Ffmpeg(String),
+    #[error("benchmark set-up: {0}")]
+    Setup(String),
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -115,7 +117,7 @@ pub fn infer(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
     let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
     let pool = DetectorPool::new(files, &cfg.config.detect)?;
     let Some(mut rec) = crate::build::load_reconstructor(cfg)? else {
-        return Err(BenchError::Ffmpeg("bench infer needs a config with [reconstruct] model (HaMeR mode)".into()));
+        return Err(BenchError::Setup("bench infer needs a config with [reconstruct] model (HaMeR mode)".into()));
     };
     let settings = AnnotateSettings { crops: true, ..crate::build::annotate_settings(cfg) };
     let mut crops: Vec<(Vec<f32>, bool)> = Vec::new();
@@ -161,7 +163,7 @@ pub fn infer(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
 /// A full build of `cfg` into a fresh folder, then a no-op rebuild and an intrinsics-only rebuild (every
 /// K of a flat-CSV intrinsics file scaled by 1.01), each as a fraction of the full build's wall time.
 pub fn incremental(cfg: &LoadedConfig, threads: usize) -> Result<(), BenchError> {
-    let tmp = tempfile::tempdir().map_err(|e| BenchError::Ffmpeg(e.to_string()))?;
+    let tmp = tempfile::tempdir().map_err(|e| BenchError::Setup(e.to_string()))?;
     let out = tmp.path().join("dataset");
     let opts = crate::build::BuildOptions { run: crate::build::Run::Full, output: out.clone(), threads, progress: false, failpoint: None };
     let time = |c: &LoadedConfig| -> Result<f64, BenchError> {
@@ -178,7 +180,7 @@ pub fn incremental(cfg: &LoadedConfig, threads: usize) -> Result<(), BenchError>
         );
         return Ok(());
     };
-    let text = std::fs::read_to_string(&k).map_err(|e| BenchError::Ffmpeg(e.to_string()))?;
+    let text = std::fs::read_to_string(&k).map_err(|e| BenchError::Setup(e.to_string()))?;
     let scaled: String = text
         .lines()
         .map(|l| {
@@ -192,7 +194,7 @@ pub fn incremental(cfg: &LoadedConfig, threads: usize) -> Result<(), BenchError>
         })
         .collect();
     let k2 = tmp.path().join("intrinsics.csv");
-    std::fs::write(&k2, scaled).map_err(|e| BenchError::Ffmpeg(e.to_string()))?;
+    std::fs::write(&k2, scaled).map_err(|e| BenchError::Setup(e.to_string()))?;
     let mut cfg2 = cfg.clone();
     cfg2.config.inputs.intrinsics = Some(k2);
     let intr = time(&cfg2)?;
@@ -200,6 +202,172 @@ pub fn incremental(cfg: &LoadedConfig, threads: usize) -> Result<(), BenchError>
     println!("|---|---|---|---|---|");
     println!("| {full:.2} | {noop:.3} | {:.2} % | {intr:.3} | {:.2} % |", 100.0 * noop / full, 100.0 * intr / full);
     Ok(())
+}
+
+/// Writes a copy of a manifest-based config with every video listed `k` times (uids `_c0`..), with its
+/// captions, intrinsics (flat CSV) and test list to match; returns the new config's path.
+pub fn replicate_config(cfg: &LoadedConfig, k: usize, dir: &std::path::Path) -> Result<std::path::PathBuf, BenchError> {
+    let e = |m: String| BenchError::Setup(m);
+    let abs = |p: std::path::PathBuf| std::fs::canonicalize(&p).unwrap_or(p);
+    let i = &cfg.config.inputs;
+    let manifest =
+        i.manifest.as_ref().map(|m| cfg.resolve(m)).ok_or_else(|| e("bench scale needs a config with [inputs] manifest".into()))?;
+    let root = i.data_root.as_ref().map(|r| cfg.resolve(r)).unwrap_or_else(|| manifest.parent().unwrap().to_path_buf());
+    let copy_csv = |src: &std::path::Path, dst: &std::path::Path, col: &str, comment: bool| -> Result<(), BenchError> {
+        let mut r =
+            csv::ReaderBuilder::new().flexible(true).comment(comment.then_some(b'#')).from_path(src).map_err(|x| e(x.to_string()))?;
+        let h = r.headers().map_err(|x| e(x.to_string()))?.clone();
+        let c = h.iter().position(|x| x == col).ok_or_else(|| e(format!("{} has no {col}", src.display())))?;
+        let mut w = csv::Writer::from_path(dst).map_err(|x| e(x.to_string()))?;
+        w.write_record(&h).map_err(|x| e(x.to_string()))?;
+        let recs: Vec<csv::StringRecord> = r.records().collect::<Result<_, _>>().map_err(|x| e(x.to_string()))?;
+        for n in 0..k {
+            for rec in &recs {
+                let f: Vec<String> = rec.iter().enumerate().map(|(j, v)| if j == c { format!("{v}_c{n}") } else { v.to_owned() }).collect();
+                w.write_record(&f).map_err(|x| e(x.to_string()))?;
+            }
+        }
+        w.flush().map_err(|x| e(x.to_string()))
+    };
+    copy_csv(&manifest, &dir.join("manifest.csv"), "video_uid", false)?;
+    // Each copy is its own file (the stage cache is content-addressed: identical files would share
+    // results): the video with a few bytes appended, which demuxers ignore.
+    let videos = dir.join("videos");
+    std::fs::create_dir_all(&videos).map_err(|x| e(x.to_string()))?;
+    {
+        let mut r = csv::Reader::from_path(dir.join("manifest.csv")).map_err(|x| e(x.to_string()))?;
+        let h = r.headers().map_err(|x| e(x.to_string()))?.clone();
+        let (ui, pi) = (h.iter().position(|x| x == "video_uid").unwrap_or(0), h.iter().position(|x| x == "path").unwrap_or(1));
+        let recs: Vec<csv::StringRecord> = r.records().collect::<Result<_, _>>().map_err(|x| e(x.to_string()))?;
+        let mut w = csv::Writer::from_path(dir.join("manifest.csv")).map_err(|x| e(x.to_string()))?;
+        w.write_record(&h).map_err(|x| e(x.to_string()))?;
+        for rec in &recs {
+            let uid = rec.get(ui).unwrap_or_default();
+            let src = crate::inputs::manifest::confine(&root, rec.get(pi).unwrap_or_default()).map_err(e)?;
+            let mut bytes = std::fs::read(&src).map_err(|x| e(format!("{}: {x}", src.display())))?;
+            bytes.extend_from_slice(format!("egohafl-copy-{uid}").as_bytes());
+            let name = format!("{uid}.mp4");
+            std::fs::write(videos.join(&name), bytes).map_err(|x| e(x.to_string()))?;
+            let f: Vec<&str> = rec.iter().enumerate().map(|(j, v)| if j == pi { name.as_str() } else { v }).collect();
+            w.write_record(&f).map_err(|x| e(x.to_string()))?;
+        }
+        w.flush().map_err(|x| e(x.to_string()))?;
+    }
+    copy_csv(&cfg.resolve(&i.captions), &dir.join("captions.csv"), "video_id", false)?;
+    let mut c = cfg.config.clone();
+    c.inputs.manifest = Some(dir.join("manifest.csv"));
+    c.inputs.data_root = Some(abs(videos));
+    c.inputs.captions = dir.join("captions.csv");
+    c.inputs.videos_dir = None;
+    if let Some(k0) = &i.intrinsics {
+        let k0 = cfg.resolve(k0);
+        if k0.is_file() {
+            copy_csv(&k0, &dir.join("intrinsics.csv"), "video_uid", true)?;
+            c.inputs.intrinsics = Some(dir.join("intrinsics.csv"));
+        } else {
+            c.inputs.intrinsics = Some(abs(k0));
+        }
+    }
+    if let Some(t) = &i.test_list {
+        let ids = crate::inputs::read_test_list(&cfg.resolve(t)).map_err(|x| e(x.to_string()))?;
+        let text: String = (0..k).flat_map(|n| ids.iter().map(move |v| format!("{v}_c{n}\n"))).collect();
+        std::fs::write(dir.join("test.txt"), text).map_err(|x| e(x.to_string()))?;
+        c.inputs.test_list = Some(dir.join("test.txt"));
+    }
+    if let Some(d) = &c.detect.models_dir {
+        c.detect.models_dir = Some(abs(cfg.resolve(d)));
+    }
+    if let Some(m) = &c.reconstruct.model {
+        c.reconstruct.model = Some(abs(cfg.resolve(m)));
+    }
+    if let Some(m) = &c.reconstruct.mano_model {
+        c.reconstruct.mano_model = Some(abs(cfg.resolve(m)));
+    }
+    c.output.work_dir = None;
+    let p = dir.join("build.toml");
+    std::fs::write(&p, toml::to_string(&c).map_err(|x| e(x.to_string()))?).map_err(|x| e(x.to_string()))?;
+    Ok(p)
+}
+
+/// Runs `egohafl build` as a child process into a fresh folder; `(wall seconds, peak RSS KiB, stages)`.
+fn child_build(
+    config: &std::path::Path,
+    out: &std::path::Path,
+    threads: usize,
+) -> Result<(f64, u64, serde_json::Value, String), BenchError> {
+    let exe = std::env::current_exe().map_err(|x| BenchError::Setup(x.to_string()))?;
+    let t = Instant::now();
+    let o = Command::new(exe)
+        .args([
+            "build",
+            &config.display().to_string(),
+            "--output",
+            &out.display().to_string(),
+            "--quiet",
+            "--threads",
+            &threads.to_string(),
+        ])
+        .output()
+        .map_err(|x| BenchError::Setup(x.to_string()))?;
+    let wall = t.elapsed().as_secs_f64();
+    if !o.status.success() {
+        return Err(BenchError::Setup(format!(
+            "build failed: {}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        )));
+    }
+    let read = |f: &str| -> serde_json::Value {
+        std::fs::read(out.join(".egohafl").join(f)).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_default()
+    };
+    let clips = String::from_utf8_lossy(&o.stdout).lines().find(|l| l.trim_start().starts_with("clips:")).unwrap_or("").trim().to_owned();
+    Ok((wall, read("last_run.json")["peak_rss_kib"].as_u64().unwrap_or(0), read("last_build.json"), clips))
+}
+
+fn stage_seconds(stages: &serde_json::Value, name: &str) -> f64 {
+    stages.as_array().and_then(|a| a.iter().find(|s| s[0] == name)).map(|s| s[1]["seconds"].as_f64().unwrap_or(0.0)).unwrap_or(0.0)
+}
+
+/// One machine's scaling figures, each a ratio measured in this one run: the whole pipeline against
+/// decode alone plus inference alone (1 thread), peak RSS at 1x and 4x the config's videos, and 1 vs 2
+/// threads on the 4x set.
+pub fn scale(cfg: &LoadedConfig) -> Result<(), BenchError> {
+    let tmp = tempfile::tempdir().map_err(|x| BenchError::Setup(x.to_string()))?;
+    let one = replicate_config(cfg, 1, &mkdir(tmp.path().join("x1"))?)?;
+    let four = replicate_config(cfg, 4, &mkdir(tmp.path().join("x4"))?)?;
+    // Decode alone, one thread, the same segments as the pipeline's.
+    let (_, plan) = plan_build(cfg)?;
+    let settings = crate::build::annotate_settings(cfg);
+    let t = Instant::now();
+    for vp in &plan.videos {
+        let mut dec = Decoder::open(&vp.entry.path, settings.short_side, cfg.config.decode.decoder_threads.max(1))?;
+        sample(&mut dec, &segments(vp, settings.scope), &mut |_| {})?;
+    }
+    let decode_alone = t.elapsed().as_secs_f64();
+    let (w1, rss1, st1, clips1) = child_build(&one, &tmp.path().join("o1"), 1)?;
+    let inference_alone = stage_seconds(&st1, "detect") + stage_seconds(&st1, "reconstruct");
+    let (w4a, rss4, _, clips4) = child_build(&four, &tmp.path().join("o4a"), 1)?;
+    let (w4b, _, _, _) = child_build(&four, &tmp.path().join("o4b"), 2)?;
+    let overhead = w1 / (decode_alone + inference_alone) - 1.0;
+    println!("| measure | value | target |");
+    println!("|---|---|---|");
+    println!("| sets | 1x: {clips1}; 4x: {clips4} | |");
+    println!("| whole pipeline, 1 thread (s) | {w1:.2} | |");
+    println!(
+        "| decode alone + inference alone, 1 thread (s) | {decode_alone:.2} + {inference_alone:.2} = {:.2} | |",
+        decode_alone + inference_alone
+    );
+    println!("| pipeline overhead | {:.1} % | < 10 % |", 100.0 * overhead);
+    println!("| peak RSS 1x / 4x (MiB) | {:.0} / {:.0} | |", rss1 as f64 / 1024.0, rss4 as f64 / 1024.0);
+    println!("| peak RSS 4x vs 1x | {:+.1} % | flat within 10 % |", 100.0 * (rss4 as f64 / rss1.max(1) as f64 - 1.0));
+    println!("| 4x build, 1 / 2 threads (s) | {w4a:.2} / {w4b:.2} | |");
+    println!("| speed-up 1 -> 2 threads | {:.2}x | >= 1.8x |", w4a / w4b);
+    Ok(())
+}
+
+fn mkdir(p: std::path::PathBuf) -> Result<std::path::PathBuf, BenchError> {
+    std::fs::create_dir_all(&p).map_err(|x| BenchError::Setup(x.to_string()))?;
+    Ok(p)
 }
 
 pub fn detect(cfg: &LoadedConfig, scopes: &[TrackScope]) -> Result<(), BenchError> {

@@ -136,6 +136,8 @@ enum BenchCmd {
         #[arg(long, default_value_t = 20)]
         repeat: usize,
     },
+    /// Pipeline overhead, peak RSS at 1x and 4x the videos, and 1 vs 2 threads, in one run.
+    Scale { config: PathBuf },
     /// No-op and intrinsics-only rebuilds as a fraction of a full build.
     Incremental {
         config: PathBuf,
@@ -335,6 +337,10 @@ fn run() -> Result<ExitCode> {
             BenchCmd::Infer { config, repeat } => {
                 let cfg = LoadedConfig::load(&config)?;
                 egohafl::bench::infer(&cfg, repeat)?;
+            }
+            BenchCmd::Scale { config } => {
+                let cfg = LoadedConfig::load(&config)?;
+                egohafl::bench::scale(&cfg)?;
             }
             BenchCmd::Incremental { config, threads } => {
                 let cfg = LoadedConfig::load(&config)?;

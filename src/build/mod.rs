@@ -14,7 +14,7 @@ mod pool;
 mod status;
 mod write;
 
-pub use keys::{detect_parts, recon_parts};
+pub use keys::{detect_parts, recon_parts, recon_parts_of};
 pub use pool::DetectorPool;
 pub use status::{gc, status, StageStatus, StatusReport};
 pub use write::WriteOutcome;
@@ -208,6 +208,14 @@ pub fn load_reconstructor(cfg: &LoadedConfig) -> Result<Option<Reconstructor>, M
     Reconstructor::new(r, &model, mano.as_deref()).map(Some)
 }
 
+/// This process's peak resident set size (Linux `VmHWM`), in KiB; 0 where unknown.
+pub fn peak_rss_kib() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| l.split_whitespace().nth(1)?.parse().ok()))
+        .unwrap_or(0)
+}
+
 /// What an annotate shard leaves in the work directory when it completes.
 #[derive(Debug, serde::Serialize, serde::Deserialize)]
 pub struct AnnotateMarker {
@@ -269,14 +277,14 @@ fn video_work(
     pool: &DetectorPool,
     work: &WorkDir,
     files: &ModelFiles,
-    rec: Option<&Reconstructor>,
+    rec: Option<&(String, Option<String>)>,
     settings: &AnnotateSettings,
 ) -> Result<VideoWork, BuildError> {
     let parts = detect_parts(cfg, vp, files)
         .map_err(|e| AnnotateError::Decode(crate::decode::DecodeError::Invalid { path: vp.entry.path.clone(), message: e.to_string() }))?;
     let key = parts.key();
-    let recon_key = rec.map(|r| {
-        let p = recon_parts(&key, r);
+    let recon_key = rec.map(|(model, mano)| {
+        let p = keys::recon_parts_of(&key, model, mano.as_deref());
         (p.key(), p)
     });
     let recon_fresh = recon_key.as_ref().is_some_and(|(k, _)| work.has("reconstruct", k));
@@ -288,7 +296,8 @@ fn video_work(
         ));
     }
     let (mut ann, detect_cached, decoded) = match cached {
-        Some(a) => (a, true, false),
+        // Content-addressed: another video id with the same file and timestamps shares the entry.
+        Some(a) => (VideoAnnotation { video_id: vp.entry.uid.clone(), ..a }, true, false),
         None => {
             let s = AnnotateSettings { crops: rec.is_some() && !recon_fresh, ..settings.clone() };
             let a = pool.with(|det| annotate_video(vp, &s, det, &mut |_| {}))?.map_err(BuildError::from)?;
@@ -416,86 +425,108 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
     };
     let cache_only = matches!(opts.run, Run::Write { .. });
     let mut video_problems: Vec<Problem> = Vec::new();
-    for chunk in selected.chunks(cfg.config.reconstruct.chunk_videos) {
-        failpoint(opts, "decode");
-        let t = Instant::now();
-        let mut items: Vec<Result<VideoWork, BuildError>> = workers.install(|| {
-            chunk
-                .par_iter()
-                .map(|vp| {
-                    let r = video_work(cache_only, cfg, vp, &pool, &work, &files, rec.as_ref(), &settings);
-                    pb.inc(1);
-                    r
-                })
-                .collect()
+    // A bounded pipeline: a producer thread annotates chunk k+1 (decode + detect on the workers) while
+    // this thread reconstructs, places and assembles chunk k. At most two chunks are in flight, so memory
+    // is bounded by `chunk_videos`, not by the input size. Chunks have a fixed size and are consumed in
+    // order, so batches (and bytes) never depend on the thread count or on timing.
+    let rec_keys: Option<(String, Option<String>)> = rec.as_ref().map(|r| (r.model_sha256.clone(), r.mano_sha256().map(str::to_owned)));
+    let chunks: Vec<&[&VideoPlan]> = selected.chunks(cfg.config.reconstruct.chunk_videos).collect();
+    std::thread::scope(|scope| -> Result<(), BuildError> {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<(Vec<Result<VideoWork, BuildError>>, f64)>(1);
+        let (pool, work, files, settings, pb, rec_keys, chunks) = (&pool, &work, &files, &settings, &pb, rec_keys.as_ref(), &chunks);
+        scope.spawn(move || {
+            for chunk in chunks.iter() {
+                failpoint(opts, "decode");
+                let t = Instant::now();
+                let items: Vec<Result<VideoWork, BuildError>> = workers.install(|| {
+                    chunk
+                        .par_iter()
+                        .map(|vp| {
+                            let r = video_work(cache_only, cfg, vp, pool, work, files, rec_keys, settings);
+                            pb.inc(1);
+                            r
+                        })
+                        .collect()
+                });
+                if tx.send((items, t.elapsed().as_secs_f64())).is_err() {
+                    break;
+                }
+            }
         });
-        let annotate_s = t.elapsed().as_secs_f64();
-        failpoint(opts, "inference");
-        if let Some(r) = rec.as_mut() {
-            let t = Instant::now();
-            let before = r.crops_run;
-            reconstruct_chunk(r, &work, &mut items)?;
-            s_rec.kept += r.crops_run - before;
-            s_rec.seconds += t.elapsed().as_secs_f64();
-        }
-        let (mut det_s, mut dec_s) = (0.0, 0.0);
-        for (vp, item) in chunk.iter().zip(items) {
-            let w = match item {
-                Ok(w) => w,
-                Err(BuildError::Video(message, reason)) => {
-                    let n = vp.clips.len() as u64;
-                    let subject = format!("video {}", vp.entry.uid);
-                    let p =
-                        shard_problems.remove(&subject).unwrap_or(Problem { stage: "decode".into(), reason, subject, message, clips: n });
-                    s_dec.drop(p.reason, n);
-                    video_problems.push(p.clone());
-                    problems.push(p);
-                    continue;
-                }
-                Err(e) => return Err(e),
-            };
-            det_s += w.ann.detect_seconds;
-            dec_s += w.ann.decode_seconds;
-            if w.detect_cached {
-                s_det.cached += 1
-            } else {
-                s_det.kept += 1
+        for (chunk, (mut items, annotate_s)) in chunks.iter().zip(rx) {
+            failpoint(opts, "inference");
+            if let Some(r) = rec.as_mut() {
+                let t = Instant::now();
+                let before = r.crops_run;
+                reconstruct_chunk(r, work, &mut items)?;
+                s_rec.kept += r.crops_run - before;
+                s_rec.seconds += t.elapsed().as_secs_f64();
             }
-            if !w.decoded {
-                s_dec.cached += 1;
-            }
-            if let Some((_, _, true)) = w.recon {
-                s_rec.cached += 1;
-            }
-            counts.videos += 1;
-            for c in &vp.clips {
-                match w.ann.clip_frames(c) {
-                    Ok(frames) => {
-                        s_dec.kept += 1;
-                        rows.entry(c.split).or_default().push(assembler.clip_row(c, &w.ann, &frames));
-                    }
-                    Err((planned, found)) => {
-                        s_dec.drop(Reason::FramesMissing, 1);
-                        let message = format!(
-                            "video {} has frames for {found} of the {planned} planned timestamps (it ends early or is truncated)",
-                            vp.entry.uid
-                        );
-                        problems.push(Problem {
+            let (mut det_s, mut dec_s) = (0.0, 0.0);
+            for (vp, item) in chunk.iter().zip(items) {
+                let w = match item {
+                    Ok(w) => w,
+                    Err(BuildError::Video(message, reason)) => {
+                        let n = vp.clips.len() as u64;
+                        let subject = format!("video {}", vp.entry.uid);
+                        let p = shard_problems.remove(&subject).unwrap_or(Problem {
                             stage: "decode".into(),
-                            reason: Reason::FramesMissing,
-                            subject: format!("clip {}", c.uid),
+                            reason,
+                            subject,
                             message,
-                            clips: 1,
+                            clips: n,
                         });
+                        s_dec.drop(p.reason, n);
+                        video_problems.push(p.clone());
+                        problems.push(p);
+                        continue;
+                    }
+                    Err(e) => return Err(e),
+                };
+                det_s += w.ann.detect_seconds;
+                dec_s += w.ann.decode_seconds;
+                if w.detect_cached {
+                    s_det.cached += 1
+                } else {
+                    s_det.kept += 1
+                }
+                if !w.decoded {
+                    s_dec.cached += 1;
+                }
+                if let Some((_, _, true)) = w.recon {
+                    s_rec.cached += 1;
+                }
+                counts.videos += 1;
+                for c in &vp.clips {
+                    match w.ann.clip_frames(c) {
+                        Ok(frames) => {
+                            s_dec.kept += 1;
+                            rows.entry(c.split).or_default().push(assembler.clip_row(c, &w.ann, &frames));
+                        }
+                        Err((planned, found)) => {
+                            s_dec.drop(Reason::FramesMissing, 1);
+                            let message = format!(
+                                "video {} has frames for {found} of the {planned} planned timestamps (it ends early or is truncated)",
+                                vp.entry.uid
+                            );
+                            problems.push(Problem {
+                                stage: "decode".into(),
+                                reason: Reason::FramesMissing,
+                                subject: format!("clip {}", c.uid),
+                                message,
+                                clips: 1,
+                            });
+                        }
                     }
                 }
             }
+            // Per-video seconds summed over the workers (busy time, not wall time).
+            s_det.seconds += det_s;
+            s_dec.seconds += dec_s;
+            let _ = annotate_s;
         }
-        // Per-video seconds summed over the workers (busy time, not wall time).
-        s_det.seconds += det_s;
-        s_dec.seconds += dec_s;
-        let _ = annotate_s;
-    }
+        Ok(())
+    })?;
     pb.finish_and_clear();
     if let Run::Annotate { shard, of } = opts.run {
         // The shard's completion marker, written last.
@@ -573,6 +604,9 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
         shards_unchanged: out.unchanged,
         warnings: out.warnings,
     };
+    let run = serde_json::json!({ "wall_seconds": outcome.seconds, "peak_rss_kib": peak_rss_kib() });
+    let p = work.file("last_run.json");
+    crate::atomic::write_file(&p, &serde_json::to_vec_pretty(&run).expect("json")).map_err(|source| WriteError::Io { path: p, source })?;
     let report: Vec<(&str, &StageCounters)> = outcome.stages.iter().map(|(n, s)| (*n, s)).collect();
     let p = work.file("last_build.json");
     crate::atomic::write_file(&p, &serde_json::to_vec_pretty(&report).expect("counters serialise"))

@@ -54,19 +54,22 @@ os.replace(dest + ".part", dest)
 PYEOF
 }
 
-# 1. system packages
-APT_PKGS=(pkg-config clang libclang-dev ffmpeg libavcodec-dev libavformat-dev libavutil-dev
-          libswscale-dev libavfilter-dev libavdevice-dev libswresample-dev)
-missing=()
-for p in "${APT_PKGS[@]}"; do
-  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
-done
-if [ ${#missing[@]} -gt 0 ]; then
+# apt_install PKG...: installs the packages that are not installed yet (returns apt's status).
+apt_install() {
+  local missing=() p
+  for p in "$@"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+  done
+  [ ${#missing[@]} -eq 0 ] && return 0
   log "installing system packages: ${missing[*]}"
-  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO=sudo
+  local SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO=sudo
   $SUDO apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${missing[@]}" >/dev/null
-fi
+}
+
+# 1. system packages
+apt_install pkg-config clang libclang-dev ffmpeg libavcodec-dev libavformat-dev libavutil-dev \
+  libswscale-dev libavfilter-dev libavdevice-dev libswresample-dev
 
 # 2. ONNX Runtime shared library
 ORT_LIB=$CACHE/onnxruntime/libonnxruntime.so.$ORT_VERSION
@@ -109,16 +112,7 @@ if [ "$TEST_DEPS" = 1 ]; then
 fi
 # 5. with --test: a single-node Slurm for the cluster test (daemons are started by the test itself)
 if [ "$TEST_DEPS" = 1 ]; then
-  slurm_missing=()
-  for p in slurm-wlm munge; do
-    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || slurm_missing+=("$p")
-  done
-  if [ ${#slurm_missing[@]} -gt 0 ]; then
-    log "installing ${slurm_missing[*]} for the Slurm test"
-    SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO=sudo
-    $SUDO apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${slurm_missing[@]}" >/dev/null || log "slurm-wlm could not be installed: the Slurm test will say it skipped"
-  fi
+  apt_install slurm-wlm munge || log "slurm-wlm could not be installed: the Slurm test will say it skipped"
 fi
 
 # 6. with --test: numpy 1.23 beside the current numpy, to check the SFHand export's pickles load there too

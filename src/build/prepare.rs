@@ -1,0 +1,82 @@
+//! Preparing a build: reading the inputs a config names (video list, captions, intrinsics, test list),
+//! planning (no decoding), and the provenance every output records.
+
+use super::BuildError;
+use crate::config::LoadedConfig;
+use crate::dataset::card::Provenance;
+use crate::detect::ModelFiles;
+use crate::inputs::{self, captions, intrinsics, manifest, InputError, IntrinsicsIndex};
+use crate::plan::{self, PlanInputs};
+use crate::reconstruct::Reconstructor;
+use crate::report::Problem;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// The inputs of a build, read.
+pub struct ReadInputs {
+    pub videos: BTreeMap<String, inputs::VideoEntry>,
+    pub captions: Vec<captions::CaptionRow>,
+    pub intrinsics: IntrinsicsIndex,
+    pub test_list: Option<std::collections::BTreeSet<String>>,
+    pub problems: Vec<Problem>,
+}
+
+pub fn read_inputs(cfg: &LoadedConfig) -> Result<ReadInputs, InputError> {
+    let i = &cfg.config.inputs;
+    let (videos, mut problems) = match (&i.manifest, &i.videos_dir) {
+        (Some(m), _) => {
+            let m = cfg.resolve(m);
+            let root =
+                i.data_root.as_ref().map(|r| cfg.resolve(r)).unwrap_or_else(|| m.parent().map(Path::to_path_buf).unwrap_or_default());
+            manifest::read_manifest(&m, &root)?
+        }
+        (None, Some(d)) => manifest::read_videos_dir(&cfg.resolve(d))?,
+        (None, None) => unreachable!("validated in LoadedConfig::load"),
+    };
+    let (captions, p) = captions::read_captions(&cfg.resolve(&i.captions))?;
+    problems.extend(p);
+    let intrinsics = match &i.intrinsics {
+        Some(k) => {
+            let (idx, p) = intrinsics::read_intrinsics(&cfg.resolve(k))?;
+            problems.extend(p);
+            idx
+        }
+        None => IntrinsicsIndex::default(),
+    };
+    let test_list = i.test_list.as_ref().map(|t| inputs::read_test_list(&cfg.resolve(t))).transpose()?;
+    Ok(ReadInputs { videos, captions, intrinsics, test_list, problems })
+}
+
+/// Reads the inputs and plans (no decoding).
+pub fn plan_build(cfg: &LoadedConfig) -> Result<(ReadInputs, plan::Plan), BuildError> {
+    let inp = read_inputs(cfg)?;
+    let p = plan::plan(
+        &cfg.config.plan,
+        &PlanInputs { videos: &inp.videos, captions: &inp.captions, intrinsics: &inp.intrinsics, test_list: inp.test_list.as_ref() },
+    );
+    Ok((inp, p))
+}
+
+pub fn provenance(cfg: &LoadedConfig, models: &ModelFiles, rec: Option<&Reconstructor>) -> Provenance {
+    let mut p = Provenance {
+        code_version: crate::CODE_VERSION.to_owned(),
+        mode: cfg.config.reconstruct.effective_mode().name().into(),
+        detector: format!("MediaPipe Hands (ONNX, {})", models.origin),
+        models: BTreeMap::from([
+            (crate::detect::PALM_MODEL_FILE.to_owned(), models.palm_sha256.clone()),
+            (crate::detect::LANDMARK_MODEL_FILE.to_owned(), models.landmark_sha256.clone()),
+        ]),
+        track_scope: cfg.config.detect.scope.name().into(),
+        config_sha256: crate::detect::sha256_hex(cfg.text.as_bytes()),
+        config: cfg.text.clone(),
+    };
+    if let Some(r) = rec {
+        let name =
+            cfg.config.reconstruct.model.as_ref().and_then(|m| m.file_name()).map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        p.models.insert(format!("hamer: {name}"), r.model_sha256.clone());
+        if let Some(m) = r.mano_sha256() {
+            p.models.insert("mano".into(), m.to_owned());
+        }
+    }
+    p
+}

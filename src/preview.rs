@@ -109,7 +109,10 @@ pub fn read_clip(dataset: &Path, uid: &str) -> Result<ClipView, PreviewError> {
     for path in shard_paths(dataset)? {
         let bad = |m: String| PreviewError::Dataset { path: path.clone(), message: m };
         let f = std::fs::File::open(&path).map_err(|e| bad(e.to_string()))?;
-        let reader = ParquetRecordBatchReaderBuilder::try_new(f).and_then(|b| b.build()).map_err(|e| bad(e.to_string()))?;
+        let builder = ParquetRecordBatchReaderBuilder::try_new(f).map_err(|e| bad(e.to_string()))?;
+        // Only shards with egohafl's schema are read (the column accesses below rely on it).
+        crate::dataset::schema::check_schema(builder.schema()).map_err(bad)?;
+        let reader = builder.build().map_err(|e| bad(e.to_string()))?;
         for batch in reader {
             let batch = batch.map_err(|e| bad(e.to_string()))?;
             let uids = batch.column_by_name("uid").ok_or_else(|| bad("no uid column".into()))?.as_string::<i32>();

@@ -88,7 +88,10 @@ pub fn read_dataset(dir: &Path) -> Result<Vec<ReadClip>, ReadError> {
         let bad = |m: String| ReadError { path: path.clone(), message: m };
         let split = path.file_name().unwrap().to_string_lossy().split('-').next().unwrap_or("train").to_owned();
         let f = std::fs::File::open(&path).map_err(|e| bad(e.to_string()))?;
-        let reader = ParquetRecordBatchReaderBuilder::try_new(f).and_then(|b| b.build()).map_err(|e| bad(e.to_string()))?;
+        let builder = ParquetRecordBatchReaderBuilder::try_new(f).map_err(|e| bad(e.to_string()))?;
+        // Only shards with egohafl's schema are read (the column accesses below rely on it).
+        crate::dataset::schema::check_schema(builder.schema()).map_err(bad)?;
+        let reader = builder.build().map_err(|e| bad(e.to_string()))?;
         for batch in reader {
             let b = batch.map_err(|e| bad(e.to_string()))?;
             let col = |n: &str| b.column_by_name(n).ok_or_else(|| bad(format!("no column {n}")));

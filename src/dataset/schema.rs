@@ -110,6 +110,40 @@ pub fn schema() -> SchemaRef {
     ]))
 }
 
+/// Type equality up to field nullability and metadata (which readers and writers may add or drop).
+fn same_type(a: &DataType, b: &DataType) -> bool {
+    match (a, b) {
+        (DataType::List(x), DataType::List(y)) | (DataType::LargeList(x), DataType::LargeList(y)) => {
+            same_type(x.data_type(), y.data_type())
+        }
+        (DataType::FixedSizeList(x, n), DataType::FixedSizeList(y, m)) => n == m && same_type(x.data_type(), y.data_type()),
+        (DataType::Struct(x), DataType::Struct(y)) => {
+            x.len() == y.len() && x.iter().zip(y.iter()).all(|(p, q)| p.name() == q.name() && same_type(p.data_type(), q.data_type()))
+        }
+        _ => a == b,
+    }
+}
+
+/// Checks that a shard read back has egohafl's schema (names and types; nullability and metadata aside).
+pub fn check_schema(found: &Schema) -> Result<(), String> {
+    let want = schema();
+    for f in want.fields() {
+        match found.field_with_name(f.name()) {
+            Ok(g) if same_type(g.data_type(), f.data_type()) => {}
+            Ok(g) => {
+                return Err(format!(
+                    "column `{}` is {:?}, not egohafl's {:?}: not an egohafl shard of this version",
+                    f.name(),
+                    g.data_type(),
+                    f.data_type()
+                ))
+            }
+            Err(_) => return Err(format!("column `{}` is missing: not an egohafl dataset shard", f.name())),
+        }
+    }
+    Ok(())
+}
+
 fn fsl(n: i32, values: Vec<f32>, valid: Option<Vec<bool>>) -> ArrayRef {
     let item = Arc::new(Field::new("item", DataType::Float32, true));
     Arc::new(FixedSizeListArray::new(item, n, Arc::new(Float32Array::from(values)), valid.map(NullBuffer::from)))
@@ -264,6 +298,13 @@ pub(crate) mod tests {
                 .map(|i| FrameRow { frame_index: i, timestamp: i as f64 / 30.0, hands: vec![hand.clone(); hands_per_frame] })
                 .collect(),
         }
+    }
+
+    #[test]
+    fn foreign_schemas_are_refused() {
+        assert!(check_schema(&schema()).is_ok());
+        let other = Schema::new(vec![Field::new("uid", DataType::Int32, false)]);
+        assert!(check_schema(&other).unwrap_err().contains("uid"));
     }
 
     #[test]

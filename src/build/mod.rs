@@ -365,12 +365,11 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
     let rec_keys: Option<(String, Option<String>)> = rec.as_ref().map(|r| (r.model_sha256.clone(), r.mano_sha256().map(str::to_owned)));
     let chunks: Vec<&[&VideoPlan]> = selected.chunks(cfg.config.reconstruct.chunk_videos).collect();
     std::thread::scope(|scope| -> Result<(), BuildError> {
-        let (tx, rx) = std::sync::mpsc::sync_channel::<(Vec<Result<VideoWork, BuildError>>, f64)>(1);
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<Result<VideoWork, BuildError>>>(1);
         let (pool, work, files, settings, pb, rec_keys, chunks) = (&pool, &work, &files, &settings, &pb, rec_keys.as_ref(), &chunks);
         scope.spawn(move || {
             for chunk in chunks.iter() {
                 failpoint(opts, "decode");
-                let t = Instant::now();
                 let items: Vec<Result<VideoWork, BuildError>> = workers.install(|| {
                     chunk
                         .par_iter()
@@ -381,12 +380,12 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
                         })
                         .collect()
                 });
-                if tx.send((items, t.elapsed().as_secs_f64())).is_err() {
+                if tx.send(items).is_err() {
                     break;
                 }
             }
         });
-        for (chunk, (mut items, annotate_s)) in chunks.iter().zip(rx) {
+        for (chunk, mut items) in chunks.iter().zip(rx) {
             failpoint(opts, "inference");
             if let Some(r) = rec.as_mut() {
                 let t = Instant::now();
@@ -456,7 +455,6 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
             // Per-video seconds summed over the workers (busy time, not wall time).
             s_det.seconds += det_s;
             s_dec.seconds += dec_s;
-            let _ = annotate_s;
         }
         Ok(())
     })?;
@@ -494,9 +492,9 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
     }
     if mode != ReconstructMode::Off {
         let mut s_place = StageCounters { kept: assembler.hands_placed, ..Default::default() };
-        for (r, n) in &assembler.hands_dropped {
-            *s_place.dropped.entry(Reason::HandFiltered).or_default() += n;
-            let _ = r;
+        let filtered: u64 = assembler.hands_dropped.values().sum();
+        if filtered > 0 {
+            s_place.drop(Reason::HandFiltered, filtered);
         }
         stages.push(("place", s_place));
     }

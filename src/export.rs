@@ -58,7 +58,8 @@ pub fn clip_value(c: &ReadClip, mano: Option<&Mano>, report: &mut ExportReport) 
     let frames = c
         .frames
         .iter()
-        .map(|hands| {
+        .map(|frame| {
+            let hands = &frame.hands;
             let placed: Vec<&ReadHand> = hands.iter().filter(|h| h.camera_t.is_some() && h.keypoints_3d.is_some()).collect();
             report.hands_without_3d += (hands.len() - placed.len()) as u64;
             report.hands += placed.len() as u64;

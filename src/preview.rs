@@ -7,10 +7,7 @@
 
 use crate::decode::{sample, Decoder, Event, Segment};
 use crate::image_ops::{draw_line, draw_rect, fill_square};
-use arrow::array::{Array, AsArray};
-use arrow::datatypes::{Float32Type, Float64Type, Int32Type, Int64Type};
 use image::{Rgb, RgbImage};
-use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use std::path::{Path, PathBuf};
 
 pub const RIGHT: Rgb<u8> = Rgb([255, 120, 0]);
@@ -92,83 +89,33 @@ impl ClipView {
     }
 }
 
-fn shard_paths(dataset: &Path) -> Result<Vec<PathBuf>, PreviewError> {
-    let data = dataset.join("data");
-    let rd = std::fs::read_dir(&data).map_err(|e| PreviewError::Dataset { path: data.clone(), message: e.to_string() })?;
-    let mut v: Vec<PathBuf> = rd
-        .flatten()
-        .map(|e| e.path())
-        .filter(|p| p.extension().is_some_and(|e| e == "parquet") && !p.file_name().unwrap().to_string_lossy().starts_with('.'))
-        .collect();
-    v.sort();
-    Ok(v)
-}
-
 /// Finds a clip's row in the dataset's shards.
 pub fn read_clip(dataset: &Path, uid: &str) -> Result<ClipView, PreviewError> {
-    for path in shard_paths(dataset)? {
-        let bad = |m: String| PreviewError::Dataset { path: path.clone(), message: m };
-        let f = std::fs::File::open(&path).map_err(|e| bad(e.to_string()))?;
-        let builder = ParquetRecordBatchReaderBuilder::try_new(f).map_err(|e| bad(e.to_string()))?;
-        // Only shards with egohafl's schema are read (the column accesses below rely on it).
-        crate::dataset::schema::check_schema(builder.schema()).map_err(bad)?;
-        let reader = builder.build().map_err(|e| bad(e.to_string()))?;
-        for batch in reader {
-            let batch = batch.map_err(|e| bad(e.to_string()))?;
-            let uids = batch.column_by_name("uid").ok_or_else(|| bad("no uid column".into()))?.as_string::<i32>();
-            let Some(row) = (0..uids.len()).find(|&i| uids.value(i) == uid) else {
-                continue;
-            };
-            let col = |n: &str| batch.column_by_name(n).ok_or_else(|| bad(format!("no {n} column")));
-            let video_id = col("video_id")?.as_string::<i32>().value(row).to_owned();
-            let vid_w = col("vid_w")?.as_primitive::<Int32Type>().value(row) as u32;
-            let vid_h = col("vid_h")?.as_primitive::<Int32Type>().value(row) as u32;
-            let kcol = |n: &str| col(n).map(|c| c.as_primitive::<Float32Type>().clone());
-            let (fx, fy, cx, cy) = (kcol("fx")?, kcol("fy")?, kcol("cx")?, kcol("cy")?);
-            let k = fx.is_valid(row).then(|| [fx.value(row), fy.value(row), cx.value(row), cy.value(row)]);
-            let ann = col("annotation")?.as_list::<i32>().value(row);
-            let fr = ann.as_struct();
-            let idx = fr.column_by_name("frame_index").unwrap().as_primitive::<Int64Type>();
-            let ts = fr.column_by_name("timestamp").unwrap().as_primitive::<Float64Type>();
-            let hands = fr.column_by_name("hands").unwrap().as_list::<i32>();
-            let mut frames = Vec::new();
-            for i in 0..fr.len() {
-                let h = hands.value(i);
-                let h = h.as_struct();
-                let right = h.column_by_name("is_right").unwrap().as_boolean();
-                let center = h.column_by_name("box_center").unwrap().as_fixed_size_list();
-                let size = h.column_by_name("box_size").unwrap().as_primitive::<Float32Type>();
-                let kp = h.column_by_name("keypoints_2d").unwrap().as_fixed_size_list();
-                let cam = h.column_by_name("camera_t").unwrap().as_fixed_size_list();
-                let k3 = h.column_by_name("keypoints_3d").unwrap().as_fixed_size_list();
-                let drawn = (0..h.len())
-                    .map(|j| {
-                        let c = center.value(j);
-                        let c = c.as_primitive::<Float32Type>();
-                        let k = kp.value(j);
-                        let k = k.as_primitive::<Float32Type>();
-                        let camera_t = cam.is_valid(j).then(|| {
-                            let v = cam.value(j);
-                            let v = v.as_primitive::<Float32Type>();
-                            [v.value(0), v.value(1), v.value(2)]
-                        });
-                        let keypoints_3d = k3.is_valid(j).then(|| k3.value(j).as_primitive::<Float32Type>().values().to_vec());
-                        DrawnHand {
-                            is_right: right.value(j),
-                            box_center: [c.value(0), c.value(1)],
-                            box_size: size.value(j),
-                            keypoints: (0..21).map(|q| [k.value(2 * q), k.value(2 * q + 1)]).collect(),
-                            camera_t,
-                            keypoints_3d,
-                        }
-                    })
-                    .collect();
-                frames.push((idx.value(i), ts.value(i), drawn));
-            }
-            return Ok(ClipView { video_id, vid_w, vid_h, k, frames });
-        }
-    }
-    Err(PreviewError::NoSuchClip { uid: uid.to_owned(), path: dataset.to_path_buf() })
+    let clips = crate::dataset::read::read_dataset(dataset).map_err(|e| PreviewError::Dataset { path: e.path, message: e.message })?;
+    let c = clips
+        .into_iter()
+        .find(|c| c.uid == uid)
+        .ok_or_else(|| PreviewError::NoSuchClip { uid: uid.to_owned(), path: dataset.to_path_buf() })?;
+    let frames = c
+        .frames
+        .iter()
+        .map(|f| {
+            let hands = f
+                .hands
+                .iter()
+                .map(|h| DrawnHand {
+                    is_right: h.is_right,
+                    box_center: h.box_center,
+                    box_size: h.box_size,
+                    keypoints: h.keypoints_2d.chunks_exact(2).map(|p| [p[0], p[1]]).collect(),
+                    camera_t: h.camera_t,
+                    keypoints_3d: h.keypoints_3d.clone(),
+                })
+                .collect();
+            (f.frame_index, f.timestamp, hands)
+        })
+        .collect();
+    Ok(ClipView { video_id: c.video_id, vid_w: c.vid_w.max(1) as u32, vid_h: c.vid_h.max(1) as u32, k: c.k, frames })
 }
 
 /// Draws one hand onto a frame (with its 3D joints reprojected through `cam`, when it has them).

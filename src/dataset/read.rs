@@ -1,8 +1,8 @@
-//! Reading a built dataset back (for export): every row of every shard, with the fields downstream
-//! formats need, through arrow-rs.
+//! Reading a built dataset back (for export and preview): every row of every shard, with the fields
+//! downstream formats need, through arrow-rs. Shards without egohafl's schema are refused.
 
 use arrow::array::{Array, AsArray, FixedSizeListArray, StructArray};
-use arrow::datatypes::{Float32Type, Float64Type, Int32Type};
+use arrow::datatypes::{Float32Type, Float64Type, Int32Type, Int64Type};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use std::path::{Path, PathBuf};
 
@@ -22,6 +22,16 @@ pub struct ReadHand {
     /// `(global_orient 9, hand_pose 135, betas 10)`.
     pub mano: Option<(Vec<f32>, Vec<f32>, Vec<f32>)>,
     pub keypoints_3d: Option<Vec<f32>>,
+    /// 21 x (x, y) in annotation-frame pixels.
+    pub keypoints_2d: Vec<f32>,
+}
+
+/// One annotated frame.
+#[derive(Debug, Clone)]
+pub struct ReadFrame {
+    pub frame_index: i64,
+    pub timestamp: f64,
+    pub hands: Vec<ReadHand>,
 }
 
 #[derive(Debug, Clone)]
@@ -35,8 +45,7 @@ pub struct ReadClip {
     pub k: Option<[f32; 4]>,
     pub vid_w: i32,
     pub vid_h: i32,
-    /// Hands per annotated frame.
-    pub frames: Vec<Vec<ReadHand>>,
+    pub frames: Vec<ReadFrame>,
 }
 
 fn floats(a: &FixedSizeListArray, i: usize) -> Option<Vec<f32>> {
@@ -50,6 +59,7 @@ fn hands(h: &StructArray) -> Vec<ReadHand> {
     let size = col("box_size").as_primitive::<Float32Type>();
     let cam = col("camera_t").as_fixed_size_list();
     let k3 = col("keypoints_3d").as_fixed_size_list();
+    let k2 = col("keypoints_2d").as_fixed_size_list();
     let mano = col("mano_params").as_struct();
     let (go, hp, be) = (
         mano.column_by_name("global_orient").unwrap().as_fixed_size_list(),
@@ -68,6 +78,7 @@ fn hands(h: &StructArray) -> Vec<ReadHand> {
                     .is_valid(j)
                     .then(|| (floats(go, j).unwrap_or_default(), floats(hp, j).unwrap_or_default(), floats(be, j).unwrap_or_default())),
                 keypoints_3d: floats(k3, j),
+                keypoints_2d: floats(k2, j).unwrap_or_default(),
             }
         })
         .collect()
@@ -107,7 +118,11 @@ pub fn read_dataset(dir: &Path) -> Result<Vec<ReadClip>, ReadError> {
                 let fr = ann.value(i);
                 let fr = fr.as_struct();
                 let hl = fr.column_by_name("hands").unwrap().as_list::<i32>();
-                let frames = (0..fr.len()).map(|j| hands(hl.value(j).as_struct())).collect();
+                let fi = fr.column_by_name("frame_index").unwrap().as_primitive::<Int64Type>();
+                let ts = fr.column_by_name("timestamp").unwrap().as_primitive::<Float64Type>();
+                let frames = (0..fr.len())
+                    .map(|j| ReadFrame { frame_index: fi.value(j), timestamp: ts.value(j), hands: hands(hl.value(j).as_struct()) })
+                    .collect();
                 out.push(ReadClip {
                     split: split.clone(),
                     uid: uid.value(i).to_owned(),

@@ -243,12 +243,10 @@ pub fn annotate_video(
 /// only the picked frames' windows and cuts each cached hand's crop, running no detector.
 pub fn recrop_video(vp: &VideoPlan, ann: &VideoAnnotation, settings: &AnnotateSettings) -> Result<Vec<Crop>, AnnotateError> {
     let mut dec = Decoder::open(&vp.entry.path, settings.short_side, settings.decoder_threads)?;
-    let times = planned_times(vp);
     let segs = segments(vp, TrackScope::Sampled);
     let by_index: BTreeMap<i64, &FrameAnnotation> = ann.picks.iter().map(|p| (p.frame.frame_index, &p.frame)).collect();
     let mut crops: Vec<Crop> = Vec::new();
     let mut done = std::collections::BTreeSet::new();
-    let _ = times;
     sample(&mut dec, &segs, &mut |ev| {
         if let Event::Pick { frame, .. } = ev {
             if let Some(f) = by_index.get(&frame.index) {

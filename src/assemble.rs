@@ -38,8 +38,8 @@ impl<'a> Assembler<'a> {
         (self.reprojection_n > 0).then(|| self.reprojection_sum / self.reprojection_n as f64)
     }
 
-    fn drop(&mut self, reason: &str) {
-        *self.hands_dropped.entry(reason.to_owned()).or_default() += 1;
+    fn drop(&mut self, reason: &str, n: u64) {
+        *self.hands_dropped.entry(reason.to_owned()).or_default() += n;
     }
 
     /// One hand through place and the filters; `None` when a filter drops it.
@@ -65,11 +65,11 @@ impl<'a> Assembler<'a> {
             ReconstructMode::Off => return Some(row),
             ReconstructMode::Hamer => {
                 let Some(r) = recon else {
-                    self.drop("not_reconstructed");
+                    self.drop("not_reconstructed", 1);
                     return None;
                 };
                 if !r.is_finite() {
-                    self.drop("non_finite");
+                    self.drop("non_finite", 1);
                     return None;
                 }
                 let joints: Option<Vec<[f64; 3]>> = r.joints.map(|j| j.iter().map(|p| f64s(*p)).collect());
@@ -83,7 +83,7 @@ impl<'a> Assembler<'a> {
                 match place_world(&joints, &kp64, cam) {
                     Some(p) => p,
                     None => {
-                        self.drop("placement_failed");
+                        self.drop("placement_failed", 1);
                         return None;
                     }
                 }
@@ -91,11 +91,11 @@ impl<'a> Assembler<'a> {
         };
         let t = placement.camera_t;
         if !t.iter().all(|v| v.is_finite()) || placement.reprojection_error.is_some_and(|e| !e.is_finite()) {
-            self.drop("non_finite");
+            self.drop("non_finite", 1);
             return None;
         }
         if !(t[2] > self.place.min_depth && t[2] < self.place.max_depth) {
-            self.drop("depth_window");
+            self.drop("depth_window", 1);
             return None;
         }
         row.camera_t = Some(t.map(|v| v as f32));
@@ -129,9 +129,7 @@ impl<'a> Assembler<'a> {
                     let keep: std::collections::BTreeSet<usize> = order.into_iter().take(self.place.max_hands_per_frame).collect();
                     let n = hands.len() - keep.len();
                     hands = hands.into_iter().enumerate().filter(|(i, _)| keep.contains(i)).map(|(_, h)| h).collect();
-                    for _ in 0..n {
-                        self.drop("max_hands");
-                    }
+                    self.drop("max_hands", n as u64);
                 }
                 FrameRow { frame_index: f.frame_index, timestamp: f.timestamp, hands }
             })

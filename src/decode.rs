@@ -303,9 +303,8 @@ pub enum Event<'a> {
     SegmentStart(usize),
     /// A decoded frame inside the current segment.
     Frame(&'a Frame),
-    /// `frame` is the nearest decoded frame to the targets `ids`. Always emitted after
-    /// `Frame(frame)` and before any later frame's `Frame`... except that it may follow the next
-    /// frame's `Frame` event (the pick is only known once a later frame is seen).
+    /// `frame` is the nearest decoded frame to the targets `ids`. Emitted after `Frame(frame)`, and
+    /// possibly after the next frame's `Frame` too: a pick is only known once a later frame is seen.
     Pick { frame: &'a Frame, ids: &'a [usize] },
 }
 

@@ -220,40 +220,39 @@ fn video_work(
         let p = keys::recon_parts_of(&key, model, mano.as_deref());
         (p.key(), p)
     });
-    let recon_fresh = recon_key.as_ref().is_some_and(|(k, _)| work.has("reconstruct", k));
+    // A reconstruct entry counts as fresh only if it loads: an unreadable one is recomputed.
+    let cached_recon = recon_key.as_ref().and_then(|(k, _)| work.load_recon(k));
+    let needs_recon = recon_key.is_some() && cached_recon.is_none();
     let cached = work.load_detect(&key);
-    if cache_only && (cached.is_none() || (rec.is_some() && !recon_fresh)) {
+    if cache_only && (cached.is_none() || needs_recon) {
         return Err(BuildError::Video(
             "no annotate shard produced this video's results (see that shard's problems)".into(),
             Reason::UnreadableVideo,
         ));
     }
-    let (mut ann, detect_cached, decoded) = match cached {
+    let (mut ann, detect_cached, mut decoded) = match cached {
         // Content-addressed: another video id with the same file and timestamps shares the entry.
         Some(a) => (VideoAnnotation { video_id: vp.entry.uid.clone(), ..a }, true, false),
         None => {
-            let s = AnnotateSettings { crops: rec.is_some() && !recon_fresh, ..settings.clone() };
+            let s = AnnotateSettings { crops: needs_recon, ..settings.clone() };
             let a = pool.with(|det| annotate_video(vp, &s, det, &mut |_| {}))?.map_err(BuildError::from)?;
             work.store_detect(&key, &parts, &a)?;
             (a, false, true)
         }
     };
-    let mut decoded = decoded;
-    if let Some((k, _)) = &recon_key {
-        match work.load_recon(k) {
-            Some(r) => {
-                ann.recon = r;
-                ann.crops.clear();
-            }
-            None if detect_cached => {
-                // A new reconstructor over cached detections: decode the picked frames again, detect nothing.
-                ann.crops = recrop_video(vp, &ann, settings).map_err(BuildError::from)?;
-                decoded = true;
-            }
-            None => {}
+    match cached_recon {
+        Some(r) => {
+            ann.recon = r;
+            ann.crops.clear();
         }
+        None if needs_recon && detect_cached => {
+            // A new reconstructor over cached detections: decode the picked frames again, detect nothing.
+            ann.crops = recrop_video(vp, &ann, settings).map_err(BuildError::from)?;
+            decoded = true;
+        }
+        None => {}
     }
-    Ok(VideoWork { ann, detect_cached, decoded, recon: recon_key.map(|(k, p)| (k.clone(), p, recon_fresh && work.has("reconstruct", &k))) })
+    Ok(VideoWork { ann, detect_cached, decoded, recon: recon_key.map(|(k, p)| (k, p, !needs_recon)) })
 }
 
 impl From<AnnotateError> for BuildError {

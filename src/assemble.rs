@@ -186,13 +186,13 @@ impl<'a> Assembler<'a> {
         hands.into_iter().enumerate().filter(|(i, _)| keep.contains(i)).map(|(_, h)| h).collect()
     }
 
-    pub fn clip_row(&mut self, c: &ClipPlan, ann: &VideoAnnotation, frames: &[FrameAnnotation]) -> ClipRow {
+    pub fn clip_row(&mut self, c: &ClipPlan, ann: &VideoAnnotation, frames: &[&FrameAnnotation]) -> ClipRow {
         let (cam, source, k) = self.camera(c, ann.width, ann.height);
         let frames = frames
             .iter()
             .map(|f| {
                 let hands: Vec<HandRow> =
-                    f.hands.iter().enumerate().map(|(j, h)| self.hand(h, ann.recon.get(&(f.frame_index, j)), &cam)).collect();
+                    f.hands.iter().enumerate().map(|(j, h)| self.hand(h, f.recon.get(j).and_then(Option::as_ref), &cam)).collect();
                 FrameRow { frame_index: f.frame_index, timestamp: f.timestamp, hands: self.cap_hands(hands) }
             })
             .collect();

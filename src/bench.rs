@@ -6,11 +6,12 @@
 //!   CLI decoding and scaling the same frames with the same filter and thread count.
 //! - `detect`: the detector's cost per annotated frame for each tracking scope.
 
-use crate::annotate::{annotate_video, segments, AnnotateSettings};
-use crate::build::{plan_build, BuildError, DetectorPool};
-use crate::config::{LoadedConfig, TrackScope};
-use crate::decode::{sample, Decoder};
-use crate::detect::ModelFiles;
+use crate::config::{DetectConfig, LoadedConfig, TrackScope};
+use crate::decode::{sample, Decoder, Frame, Segment};
+use crate::detect::{Hand, HandDetector, ModelFiles};
+use crate::pipeline::{plan_build, BuildError, DetectorPool};
+use crate::plan::VideoPlan;
+use crate::track::{run_unit, units, Hands, Track, TrackError, TrackUnit};
 use std::process::Command;
 use std::time::Instant;
 
@@ -21,13 +22,33 @@ pub enum BenchError {
     #[error(transparent)]
     Decode(#[from] crate::decode::DecodeError),
     #[error(transparent)]
-    Annotate(#[from] crate::annotate::AnnotateError),
+    Track(#[from] TrackError),
     #[error(transparent)]
     Model(#[from] crate::runtime::ModelError),
     #[error("the ffmpeg CLI failed ({0}); install it (apt-get install ffmpeg) to compare against it")]
     Ffmpeg(String),
     #[error("benchmark set-up: {0}")]
     Setup(String),
+}
+
+/// A video's tracking units for `scope`, tracked with `det`; `on_pick` sees every picked frame.
+pub fn track_video(
+    cfg: &LoadedConfig,
+    d: &DetectConfig,
+    vp: &VideoPlan,
+    det: &mut HandDetector,
+    on_pick: &mut dyn FnMut(&Frame, &[Hand]),
+) -> Result<Vec<(TrackUnit, Track)>, TrackError> {
+    let io = (cfg.config.decode.short_side, cfg.config.decode.decoder_threads);
+    units(vp, d).into_iter().map(|u| Ok((u.clone(), run_unit(&vp.entry.path, &u, io, Hands::Detect(&mut *det), on_pick, &|| {})?))).collect()
+}
+
+/// The decode segments of a scope's units.
+fn unit_segments(vp: &VideoPlan, d: &DetectConfig) -> Vec<Segment> {
+    units(vp, d)
+        .into_iter()
+        .map(|u| Segment { start: u.start, end: u.end.min(vp.info.duration + 1.0), targets: u.targets.iter().enumerate().map(|(i, &t)| (t, i)).collect() })
+        .collect()
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -51,8 +72,8 @@ pub fn decode(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
     println!("|---|---|---|---|---|---|");
     let (mut ours_total, mut cli_total) = (0.0, 0.0);
     for vp in &plan.videos {
-        for scope in [TrackScope::Video, TrackScope::Clip] {
-            let segs = segments(vp, scope);
+        for scope in [TrackScope::Video, TrackScope::Window] {
+            let segs = unit_segments(vp, &DetectConfig { scope, ..cfg.config.detect.clone() });
             let mut ours = Vec::new();
             let mut cli = Vec::new();
             let mut frames = 0;
@@ -101,7 +122,7 @@ pub fn decode(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
                 vp.entry.uid,
                 size.0,
                 size.1,
-                if scope == TrackScope::Video { "whole video" } else { "clip windows" },
+                if scope == TrackScope::Video { "whole video" } else { "window blocks" },
                 o / c
             );
         }
@@ -116,14 +137,15 @@ pub fn infer(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
     let (_, plan) = plan_build(cfg)?;
     let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
     let pool = DetectorPool::new(files, &cfg.config.detect)?;
-    let Some(mut rec) = crate::build::load_reconstructor(cfg)? else {
+    let Some(mut rec) = crate::pipeline::load_reconstructor(cfg)? else {
         return Err(BenchError::Setup("bench infer needs a config with [reconstruct] model (HaMeR mode)".into()));
     };
-    let settings = AnnotateSettings { crops: true, ..crate::build::annotate_settings(cfg) };
     let mut crops: Vec<(Vec<f32>, bool)> = Vec::new();
     for vp in &plan.videos {
-        let a = pool.with(|det| annotate_video(vp, &settings, det, &mut |_| {}))??;
-        crops.extend(a.crops.into_iter().map(|c| (c.3, c.2)));
+        let mut cut = |f: &Frame, hands: &[Hand]| {
+            crops.extend(hands.iter().map(|h| (crate::reconstruct::crop::hamer_crop(&f.image, h.box_center, h.box_size, h.is_right), h.is_right)))
+        };
+        pool.with(|det| track_video(cfg, &cfg.config.detect, vp, det, &mut cut))??;
     }
     if crops.is_empty() {
         println!("no hand crops in this config's videos");
@@ -165,10 +187,10 @@ pub fn infer(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
 pub fn incremental(cfg: &LoadedConfig, threads: usize) -> Result<(), BenchError> {
     let tmp = tempfile::tempdir().map_err(|e| BenchError::Setup(e.to_string()))?;
     let out = tmp.path().join("dataset");
-    let opts = crate::build::BuildOptions { run: crate::build::Run::Full, output: out.clone(), threads, progress: false, failpoint: None };
+    let opts = crate::pipeline::BuildOptions { run: crate::pipeline::Run::Full, output: out.clone(), threads, progress: false, failpoint: None };
     let time = |c: &LoadedConfig| -> Result<f64, BenchError> {
         let t = Instant::now();
-        crate::build::build(c, &opts)?;
+        crate::pipeline::build(c, &opts)?;
         Ok(t.elapsed().as_secs_f64())
     };
     let full = time(cfg)?;
@@ -337,11 +359,12 @@ pub fn scale(cfg: &LoadedConfig) -> Result<(), BenchError> {
     let four = replicate_config(cfg, 4, &mkdir(tmp.path().join("x4"))?)?;
     // Decode alone, one thread, the same segments as the pipeline's.
     let (_, plan) = plan_build(cfg)?;
-    let settings = crate::build::annotate_settings(cfg);
     let t = Instant::now();
     for vp in &plan.videos {
-        let mut dec = Decoder::open(&vp.entry.path, settings.short_side, cfg.config.decode.decoder_threads.max(1))?;
-        sample(&mut dec, &segments(vp, settings.scope), &mut |_| {})?;
+        for seg in unit_segments(vp, &cfg.config.detect) {
+            let mut dec = Decoder::open(&vp.entry.path, cfg.config.decode.short_side, cfg.config.decode.decoder_threads.max(1))?;
+            sample(&mut dec, &[seg], &mut |_| {})?;
+        }
     }
     let decode_alone = t.elapsed().as_secs_f64();
     let (w1, rss1, st1, clips1) = child_build(&one, &tmp.path().join("o1"), 1)?;
@@ -378,14 +401,18 @@ pub fn detect(cfg: &LoadedConfig, scopes: &[TrackScope]) -> Result<(), BenchErro
     println!("| scope | frames tracked | palm runs | landmark runs | detect s | ms / tracked frame | ms / annotated frame | annotated frames with a hand |");
     println!("|---|---|---|---|---|---|---|---|");
     for &scope in scopes {
-        let settings = AnnotateSettings { scope, crops: false, ..crate::build::annotate_settings(cfg) };
+        let d = DetectConfig { scope, ..cfg.config.detect.clone() };
         let (mut secs, mut tracked, mut palm, mut lm, mut with_hand) = (0.0, 0, 0, 0, 0u64);
         for vp in &plan.videos {
-            let a = pool.with(|det| annotate_video(vp, &settings, det, &mut |_| {}))??;
-            secs += a.detect_seconds;
-            tracked += a.counts.frames;
-            palm += a.counts.palm_runs;
-            lm += a.counts.landmark_runs;
+            let tracks = pool.with(|det| track_video(cfg, &d, vp, det, &mut |_, _| {}))??;
+            let parts: Vec<_> = tracks.iter().map(|(u, t)| (u, t, None)).collect();
+            let a = crate::annotate::VideoAnnotation::gather(&vp.entry.uid, &parts);
+            for (_, t) in &tracks {
+                secs += t.detect_seconds;
+                tracked += t.counts.frames;
+                palm += t.counts.palm_runs;
+                lm += t.counts.landmark_runs;
+            }
             for c in &vp.clips {
                 if let Ok(f) = a.clip_frames(c) {
                     with_hand += f.iter().filter(|f| !f.hands.is_empty()).count() as u64;

@@ -1,8 +1,9 @@
 //! The work directory and its stage cache: what makes re-annotation incremental and builds resumable.
 //!
-//! The expensive per-video results (detect; reconstruct) are stored under `cache/` keyed by the sha256
-//! of everything they depend on ([`KeyParts`]: the video file's identity, the planned timestamps, the
-//! model files' sha256s, the settings that change their output, the cache format). Entries are
+//! The expensive results (detect: one track per tracking unit; reconstruct: one map of hands per unit)
+//! are stored under `cache/{stage}/` keyed by the sha256 of everything they depend on ([`KeyParts`]: the
+//! video file's identity, the unit, the model files' sha256s, the settings that change their output,
+//! the cache format; never the caption rows). Entries are
 //! written atomically, so a crash never leaves one half written.
 //!
 //! An entry keeps exactly what the stage computed: a binary encoding (postcard) in which every float,
@@ -15,8 +16,7 @@
 //! something would re-run. A lock file (an OS advisory lock, released by the kernel when the process
 //! dies) keeps two builds off one work directory.
 
-use crate::annotate::VideoAnnotation;
-use crate::reconstruct::Reconstruction;
+use crate::stage::StageName;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
@@ -25,7 +25,7 @@ use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 /// Bump when a stage's output for the same inputs changes (a new cache format, a changed algorithm).
-pub const CACHE_FORMAT: u32 = 2;
+pub const CACHE_FORMAT: u32 = 3;
 /// The first bytes of every cache entry (then 32 bytes of sha256, then the payload).
 const ENTRY_MAGIC: &[u8] = b"egohafl-cache-v2\n";
 /// Bytes hashed at each end of a video for its identity (with size and modification time).
@@ -51,6 +51,11 @@ impl KeyParts {
 
     pub fn key(&self) -> String {
         hex::encode(Sha256::digest(serde_json::to_vec(&self.0).expect("strings serialise")))
+    }
+
+    /// The parts without those named (to compare keys of different units of one video).
+    pub fn without(&self, names: &[&str]) -> Self {
+        Self(self.0.iter().filter(|(k, _)| !names.contains(&k.as_str())).map(|(k, v)| (k.clone(), v.clone())).collect())
     }
 
     /// The names of the parts that differ from `old`.
@@ -79,7 +84,7 @@ pub fn video_identity(path: &Path) -> std::io::Result<String> {
     Ok(format!("{} bytes, mtime {mtime}, sha256(ends) {}", meta.len(), hex::encode(h.finalize())))
 }
 
-/// The last keys stored for a video, per stage.
+/// The parts of the last key stored for a video, per stage (any of its units).
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct IndexEntry {
     pub video_id: String,
@@ -198,7 +203,7 @@ impl WorkDir {
     }
 
     /// Loads and verifies an entry.
-    fn load<T: serde::de::DeserializeOwned>(&self, stage: &str, key: &str) -> Loaded<T> {
+    fn load_entry<T: serde::de::DeserializeOwned>(&self, stage: &str, key: &str) -> Loaded<T> {
         let p = self.entry(stage, key);
         match std::fs::read(&p) {
             Ok(bytes) => match decode_entry(&bytes) {
@@ -210,34 +215,20 @@ impl WorkDir {
         }
     }
 
-    fn store<T: Serialize>(&self, stage: &str, key: &str, value: &T) -> Result<(), CacheError> {
+    fn store_entry<T: Serialize>(&self, stage: &str, key: &str, value: &T) -> Result<(), CacheError> {
         let p = self.entry(stage, key);
         crate::atomic::write_file(&p, &encode_entry(value)).map_err(io(&p))
     }
 
-    pub fn load_detect(&self, key: &str) -> Loaded<VideoAnnotation> {
-        self.load("detect", key)
+    /// A stage's entry, loaded and verified: what "fresh" means for the build, `write` and `status` alike.
+    pub fn load<T: serde::de::DeserializeOwned>(&self, stage: StageName, key: &str) -> Loaded<T> {
+        self.load_entry(stage.as_str(), key)
     }
 
-    pub fn store_detect(&self, key: &str, parts: &KeyParts, a: &VideoAnnotation) -> Result<(), CacheError> {
-        self.store("detect", key, a)?;
-        self.note(&a.video_id, "detect", parts)
-    }
-
-    pub fn load_recon(&self, key: &str) -> Loaded<BTreeMap<(i64, usize), Reconstruction>> {
-        self.load::<Vec<((i64, usize), Reconstruction)>>("reconstruct", key).map(|v| v.into_iter().collect())
-    }
-
-    pub fn store_recon(
-        &self,
-        key: &str,
-        parts: &KeyParts,
-        video_id: &str,
-        r: &BTreeMap<(i64, usize), Reconstruction>,
-    ) -> Result<(), CacheError> {
-        let v: Vec<(&(i64, usize), &Reconstruction)> = r.iter().collect();
-        self.store("reconstruct", key, &v)?;
-        self.note(video_id, "reconstruct", parts)
+    /// Stores a stage's entry (atomically) and notes its key's parts in the video's index.
+    pub fn store<T: Serialize>(&self, stage: StageName, key: &str, parts: &KeyParts, video_id: &str, value: &T) -> Result<(), CacheError> {
+        self.store_entry(stage.as_str(), key, value)?;
+        self.note(video_id, stage.as_str(), parts)
     }
 
     pub fn index(&self, video_id: &str) -> IndexEntry {

@@ -15,6 +15,12 @@ pub const DEFAULT_MAX_HANDS: usize = 2;
 pub const DEFAULT_MIN_DETECTION_SCORE: f32 = 0.5;
 pub const DEFAULT_MIN_PRESENCE: f32 = 0.5;
 pub const DEFAULT_BOX_RESCALE: f32 = 2.0;
+/// `window` scope: the fixed grid of tracking blocks (seconds) and how far before its block each one
+/// starts tracking (seconds; measured in docs/PERFORMANCE.md, "Tracking scope").
+pub const DEFAULT_BLOCK_SECONDS: f64 = 10.0;
+pub const DEFAULT_PREROLL_SECONDS: f64 = 3.0;
+/// Reconstruct batches waiting for the reconstructor, at most (the workers block beyond it).
+pub const DEFAULT_QUEUE_BATCHES: usize = 2;
 pub const DEFAULT_MAX_SHARD_BYTES: u64 = 512 << 20;
 /// About 16 KB a clip with 3D hands: 16384 rows make shards of a few hundred MB.
 pub const DEFAULT_ROWS_PER_SHARD: usize = 16384;
@@ -120,8 +126,12 @@ impl Default for DecodeConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum TrackScope {
-    /// Through every decoded frame of the video, as MediaPipe's video mode does (the default).
+    /// Through every decoded frame of the whole video, as MediaPipe's video mode does.
     Video,
+    /// Through every frame of each fixed block (`block_seconds`) holding a planned frame, starting
+    /// `preroll_seconds` before the block (the default). Blocks are independent of each other and of
+    /// the clips: they run in parallel, and their tracks are cached by video, not by caption rows.
+    Window,
     /// Through every frame of each clip's window, restarting at each clip.
     Clip,
     /// Through the sampled frames of each clip only.
@@ -132,6 +142,7 @@ impl TrackScope {
     pub fn name(self) -> &'static str {
         match self {
             TrackScope::Video => "video",
+            TrackScope::Window => "window",
             TrackScope::Clip => "clip",
             TrackScope::Sampled => "sampled",
         }
@@ -150,17 +161,24 @@ pub struct DetectConfig {
     pub min_presence: f32,
     /// HaMeR's crop rescale factor applied to the tight keypoint box.
     pub box_rescale: f32,
+    /// `window` scope: the length of the blocks of the fixed tracking grid (seconds).
+    pub block_seconds: f64,
+    /// `window` scope: tracking starts this long before each block (seconds), so that hands already
+    /// in view at the block's start are held when it starts.
+    pub preroll_seconds: f64,
 }
 
 impl Default for DetectConfig {
     fn default() -> Self {
         Self {
             models_dir: None,
-            scope: TrackScope::Video,
+            scope: TrackScope::Window,
             max_hands: DEFAULT_MAX_HANDS,
             min_detection_score: DEFAULT_MIN_DETECTION_SCORE,
             min_presence: DEFAULT_MIN_PRESENCE,
             box_rescale: DEFAULT_BOX_RESCALE,
+            block_seconds: DEFAULT_BLOCK_SECONDS,
+            preroll_seconds: DEFAULT_PREROLL_SECONDS,
         }
     }
 }
@@ -204,8 +222,14 @@ pub struct ReconstructConfig {
     pub model: Option<PathBuf>,
     /// MANO `.npz` (converted from MANO_RIGHT.pkl): 3D joints when the export has no `pred_keypoints_3d`.
     pub mano_model: Option<PathBuf>,
+    /// Crops per reconstructor run. Batches are cut within one tracking block, in frame order, so their
+    /// make-up never depends on the thread count.
     pub batch_size: usize,
+    /// Videos assembled together (their rows are made once all their hands are reconstructed).
     pub chunk_videos: usize,
+    /// Full batches waiting for the reconstructor, at most; a worker with one more waits. Crops held:
+    /// at most `batch_size x (queue_batches + 1 + build threads)` (0.79 MB each).
+    pub queue_batches: usize,
     pub execution_provider: ExecutionProvider,
     /// ONNX Runtime intra-op threads for the reconstructor; 0 (default): every core.
     pub threads: usize,
@@ -219,6 +243,7 @@ impl Default for ReconstructConfig {
             mano_model: None,
             batch_size: DEFAULT_BATCH_SIZE,
             chunk_videos: DEFAULT_CHUNK_VIDEOS,
+            queue_batches: DEFAULT_QUEUE_BATCHES,
             execution_provider: ExecutionProvider::Cpu,
             threads: DEFAULT_RECONSTRUCT_THREADS,
         }
@@ -427,12 +452,14 @@ impl LoadedConfig {
         let p = &c.place;
         let w = &c.write;
         let d = &c.detect;
-        let float_ranges: [(&str, f64, f64, f64); 8] = [
+        let float_ranges: [(&str, f64, f64, f64); 10] = [
             ("[plan] clip_seconds", c.plan.clip_seconds, 0.1, 600.0),
             ("[plan] test_fraction", c.plan.test_fraction, 0.0, 1.0),
             ("[detect] min_detection_score", d.min_detection_score as f64, 0.0, 1.0),
             ("[detect] min_presence", d.min_presence as f64, 0.0, 1.0),
             ("[detect] box_rescale", d.box_rescale as f64, 0.1, 10.0),
+            ("[detect] block_seconds", d.block_seconds, 1.0, 3600.0),
+            ("[detect] preroll_seconds", d.preroll_seconds, 0.0, 600.0),
             ("[place] min_depth", p.min_depth, 0.0, 100.0),
             ("[place] max_depth", p.max_depth, 0.0, 100.0),
             ("[place] fallback_hfov_deg", p.fallback_hfov_deg, 1.0, 179.0),
@@ -442,13 +469,14 @@ impl LoadedConfig {
                 return Err(self.invalid(format!("{key} = {v} is outside the allowed range {lo} ..= {hi}")));
             }
         }
-        let int_ranges: [(&str, i64, i64, i64); 13] = [
+        let int_ranges: [(&str, i64, i64, i64); 14] = [
             ("[plan] frames_per_clip", c.plan.frames_per_clip as i64, 1, MAX_FRAMES_PER_CLIP as i64),
             ("[decode] short_side", c.decode.short_side as i64, 16, 4320),
             ("[decode] decoder_threads", c.decode.decoder_threads as i64, 1, 64),
             ("[detect] max_hands", d.max_hands as i64, 1, 16),
             ("[reconstruct] batch_size", r.batch_size as i64, 1, 4096),
             ("[reconstruct] chunk_videos", r.chunk_videos as i64, 1, 4096),
+            ("[reconstruct] queue_batches", r.queue_batches as i64, 1, 1024),
             ("[reconstruct] threads", r.threads as i64, 0, MAX_THREADS as i64),
             ("[place] max_hands_per_frame", p.max_hands_per_frame as i64, 1, 16),
             ("[write] rows_per_shard", w.rows_per_shard as i64, 1, 1 << 24),
@@ -500,7 +528,7 @@ mod tests {
     fn defaults_fill_missing_sections() {
         let c = load_str("[inputs]\nvideos_dir = 'v'\ncaptions = 'c.csv'\n").unwrap();
         assert_eq!(c.config.plan.frames_per_clip, 16);
-        assert_eq!(c.config.detect.scope, TrackScope::Video);
+        assert_eq!(c.config.detect.scope, TrackScope::Window);
         assert_eq!(c.config.decode.short_side, 540);
     }
 

@@ -347,6 +347,8 @@ impl Decoder {
 #[derive(Debug, Clone)]
 pub struct Segment {
     pub start: f64,
+    /// Decoded through the first frame at or after `end` (`f64::INFINITY`: the stream's end), however
+    /// early the targets are served.
     pub end: f64,
     /// `(time, id)`, sorted by time; `id` is the caller's.
     pub targets: Vec<(f64, usize)>,
@@ -417,7 +419,8 @@ pub fn sample(dec: &mut Decoder, segments: &[Segment], visit: &mut dyn FnMut(Eve
                 visit(Event::Pick { frame, ids: &ids });
             }
             prev = Some(frame.clone());
-            if next >= seg.targets.len() || frame.time > last_target + half_frame * 2.0 {
+            // Through the segment's end (so what is decoded never depends on the targets inside it).
+            if (next >= seg.targets.len() && frame.time >= seg.end) || frame.time > last_target.max(seg.end) + half_frame * 2.0 {
                 Flow::Stop
             } else {
                 Flow::Continue

@@ -5,7 +5,7 @@
 //!
 //! `inputs` (manifest, captions, intrinsics) -> [`plan`] (clips, timestamps, split, K) ->
 //! [`decode`] (FFmpeg frames at the annotation size) -> [`detect`] (MediaPipe Hands, tracked) ->
-//! [`dataset`] (Parquet shards + dataset card). [`build`] is the local executor that runs them.
+//! [`dataset`] (Parquet shards + dataset card). [`pipeline`] is the local executor that runs them.
 //!
 //! Only `main.rs` uses `anyhow`; every boundary here has its own `thiserror` enum.
 
@@ -13,7 +13,7 @@ pub mod annotate;
 pub mod assemble;
 pub mod atomic;
 pub mod bench;
-pub mod build;
+pub mod pipeline;
 pub mod cache;
 pub mod config;
 pub mod dataset;
@@ -26,11 +26,13 @@ pub mod inputs;
 pub mod pickle;
 pub mod place;
 pub mod plan;
+pub mod stage;
 pub mod preview;
 pub mod publish;
 pub mod reconstruct;
 pub mod report;
 pub mod runtime;
+pub mod track;
 
 /// The code version recorded in every output's provenance.
 pub const CODE_VERSION: &str = env!("CARGO_PKG_VERSION");

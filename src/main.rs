@@ -3,7 +3,7 @@
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use egohafl::build::{build, plan_build, BuildOptions, BuildOutcome, Run};
+use egohafl::pipeline::{build, plan_build, BuildOptions, BuildOutcome, Run};
 use egohafl::config::{LoadedConfig, TrackScope};
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -289,11 +289,11 @@ fn run() -> Result<ExitCode> {
         Cmd::Status { config, output, all } => {
             let cfg = LoadedConfig::load(&config)?;
             let out = cfg.output_dir(output.as_deref());
-            let rep = egohafl::build::status(&cfg, &out)?;
+            let rep = egohafl::pipeline::status(&cfg, &out)?;
             if !rep.built {
                 println!("no build has used {} yet: every stage would run", cfg.work_dir(&out).display());
             }
-            for stage in ["detect", "reconstruct"] {
+            for stage in [egohafl::stage::StageName::Detect, egohafl::stage::StageName::Reconstruct] {
                 let (f, s) = (rep.fresh(stage), rep.stale(stage));
                 if f + s > 0 {
                     println!("{stage}: {f} video(s) fresh, {s} would re-run");
@@ -315,7 +315,7 @@ fn run() -> Result<ExitCode> {
         Cmd::Gc { config, output } => {
             let cfg = LoadedConfig::load(&config)?;
             let out = cfg.output_dir(output.as_deref());
-            match egohafl::build::gc(&cfg, &out)? {
+            match egohafl::pipeline::gc(&cfg, &out)? {
                 Some((n, bytes)) => println!("removed {n} cache entries ({bytes} bytes)"),
                 None => println!("no build has used {} yet: nothing to remove", cfg.work_dir(&out).display()),
             }
@@ -373,7 +373,7 @@ fn run() -> Result<ExitCode> {
             }
             BenchCmd::Detect { config, scope } => {
                 let cfg = LoadedConfig::load(&config)?;
-                let scopes = if scope.is_empty() { vec![TrackScope::Video, TrackScope::Clip, TrackScope::Sampled] } else { scope };
+                let scopes = if scope.is_empty() { vec![TrackScope::Video, TrackScope::Window, TrackScope::Clip, TrackScope::Sampled] } else { scope };
                 egohafl::bench::detect(&cfg, &scopes)?;
             }
         },

@@ -2,6 +2,7 @@
 //! the list of problems met (bad rows, broken videos, dropped clips), each naming what it is about
 //! and what to do. Problems are data, never panics: one broken input is counted and skipped.
 
+use crate::stage::{StageName, Unit};
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -59,9 +60,10 @@ impl std::fmt::Display for Problem {
     }
 }
 
-/// Counters of one stage.
+/// Counters of one stage, in the stage's [`Unit`].
 #[derive(Debug, Clone, Default, Serialize, PartialEq)]
 pub struct StageCounters {
+    pub unit: Unit,
     pub kept: u64,
     /// Units served from the stage cache instead of being computed.
     pub cached: u64,
@@ -70,6 +72,10 @@ pub struct StageCounters {
 }
 
 impl StageCounters {
+    /// Zeroed counters in `stage`'s unit.
+    pub fn of(stage: StageName) -> Self {
+        Self { unit: stage.unit(), ..Default::default() }
+    }
     pub fn drop(&mut self, reason: Reason, n: u64) {
         *self.dropped.entry(reason).or_default() += n;
     }

@@ -45,7 +45,7 @@ impl Roi {
 }
 
 /// One detected hand on one frame.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Hand {
     /// A physical right hand (MediaPipe's label, which assumes a mirrored image, says "Left").
     pub is_right: bool,

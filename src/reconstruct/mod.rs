@@ -20,7 +20,7 @@ pub const INPUT: &str = "img";
 pub const KEYPOINTS_3D: &str = "pred_keypoints_3d";
 
 /// One hand's HaMeR output, in the frame of the real (un-mirrored) hand.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Reconstruction {
     /// Row-major 3x3.
     pub global_orient: [f32; 9],

@@ -1,7 +1,7 @@
 //! Annotate shards' completion markers (`annotate/{I}-of-{N}.json`, written last by a shard) and what
 //! `write` checks before it trusts them: every shard of the run has its marker, and each marker was made
-//! for the plan `write` sees now. A marker records a fingerprint of its videos' cache keys (video files,
-//! planned timestamps, models, settings); captions, videos or models that changed since make it stale,
+//! for the plan `write` sees now. A marker records a fingerprint of its videos' planned timestamps and
+//! cache keys (video files, models, settings); captions, videos or models that changed since make it stale,
 //! and `write` names the shards to re-run instead of silently dropping their videos.
 
 use super::{keys, BuildError};
@@ -30,17 +30,22 @@ pub fn shard_videos(videos: &[VideoPlan], shard: usize, of: usize) -> Vec<&Video
     videos.iter().enumerate().filter(|(i, _)| i % of == shard).map(|(_, v)| v).collect()
 }
 
-/// A fingerprint of everything a shard's results depend on: each video's detect (and reconstruct) key.
-pub fn fingerprint(cfg: &LoadedConfig, videos: &[&VideoPlan], files: &ModelFiles, rec: Option<&(String, Option<String>)>) -> String {
+/// A fingerprint of everything a shard's results depend on: each video's planned timestamps and its
+/// units' track (and reconstruct) keys.
+pub fn fingerprint(cfg: &LoadedConfig, videos: &[&VideoPlan], files: &ModelFiles, rec: Option<&keys::ReconId>) -> String {
     let mut h = Sha256::new();
     for vp in videos {
         h.update(vp.entry.uid.as_bytes());
-        match keys::detect_parts(cfg, vp, files) {
-            Ok(parts) => {
-                let key = parts.key();
-                h.update(key.as_bytes());
-                if let Some((model, mano)) = rec {
-                    h.update(keys::recon_parts_of(&key, model, mano.as_deref()).key().as_bytes());
+        for t in crate::track::planned_times(vp) {
+            h.update(t.to_bits().to_le_bytes());
+        }
+        match keys::unit_keys(cfg, vp, files, rec) {
+            Ok(units) => {
+                for u in units {
+                    h.update(u.track_key.as_bytes());
+                    if let Some((k, _)) = &u.recon {
+                        h.update(k.as_bytes());
+                    }
                 }
             }
             Err(e) => h.update(format!("unreadable: {e}").as_bytes()),
@@ -85,7 +90,7 @@ pub fn verify(
     cfg: &LoadedConfig,
     videos: &[VideoPlan],
     files: &ModelFiles,
-    rec: Option<&(String, Option<String>)>,
+    rec: Option<&keys::ReconId>,
 ) -> Result<BTreeMap<String, Problem>, BuildError> {
     let stale: Vec<usize> =
         markers.iter().filter(|m| m.plan != fingerprint(cfg, &shard_videos(videos, m.shard, of), files, rec)).map(|m| m.shard).collect();

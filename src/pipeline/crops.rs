@@ -1,0 +1,91 @@
+//! The bounded crop flow from the annotate workers to the reconstructor. A worker cuts HaMeR crops
+//! while a frame is in hand and groups them, in frame order, into batches of `batch_size` within one
+//! tracking unit (the last batch of a unit may be short), so a batch's make-up depends only on the unit,
+//! never on the thread count. Full batches go through a channel of `queue_batches`; a worker with one
+//! more waits. What is held is therefore bounded by the configuration, not by the video:
+//! `batch_size x (queue_batches + 1 + workers)` crops of 0.79 MB, whatever the video's length.
+
+use crate::annotate::UnitRecon;
+use crate::reconstruct::Reconstructor;
+use crate::runtime::ModelError;
+use std::collections::BTreeMap;
+use std::sync::mpsc::{Receiver, SyncSender};
+
+/// One hand's crop, 3x256x256 CHW.
+pub struct CropItem {
+    pub frame_index: i64,
+    pub hand: usize,
+    pub is_right: bool,
+    pub pixels: Vec<f32>,
+}
+
+/// Crops of one unit (`job`, the caller's number for it).
+pub struct CropBatch {
+    pub job: usize,
+    pub items: Vec<CropItem>,
+}
+
+/// Groups one unit's crops into batches and sends each as it fills.
+pub struct Batcher<'a> {
+    job: usize,
+    size: usize,
+    tx: &'a SyncSender<CropBatch>,
+    buf: Vec<CropItem>,
+    /// Crops sent so far.
+    pub sent: u64,
+}
+
+impl<'a> Batcher<'a> {
+    pub fn new(job: usize, size: usize, tx: &'a SyncSender<CropBatch>) -> Self {
+        Self { job, size: size.max(1), tx, buf: Vec::new(), sent: 0 }
+    }
+
+    pub fn push(&mut self, item: CropItem) {
+        self.buf.push(item);
+        if self.buf.len() >= self.size {
+            self.flush();
+        }
+    }
+
+    fn flush(&mut self) {
+        if self.buf.is_empty() {
+            return;
+        }
+        let items = std::mem::take(&mut self.buf);
+        self.sent += items.len() as u64;
+        // The receiver lives until every sender is gone; a closed channel means the build is ending.
+        let _ = self.tx.send(CropBatch { job: self.job, items });
+    }
+
+    /// Sends the last, short batch; returns the crops sent.
+    pub fn finish(mut self) -> u64 {
+        self.flush();
+        self.sent
+    }
+}
+
+/// Runs every batch received through the reconstructor, filing results by unit. After a model error
+/// the remaining batches are drained unrun (so no worker waits forever) and the error is returned.
+pub fn reconstruct_batches(rec: &mut Reconstructor, rx: Receiver<CropBatch>) -> Result<BTreeMap<usize, UnitRecon>, ModelError> {
+    let mut out: BTreeMap<usize, UnitRecon> = BTreeMap::new();
+    let mut failure = None;
+    for batch in rx {
+        if failure.is_some() {
+            continue;
+        }
+        let jobs: Vec<(&[f32], bool)> = batch.items.iter().map(|c| (c.pixels.as_slice(), c.is_right)).collect();
+        match rec.run(&jobs) {
+            Ok(results) => {
+                let unit = out.entry(batch.job).or_default();
+                for (c, r) in batch.items.iter().zip(results) {
+                    unit.insert((c.frame_index, c.hand), r);
+                }
+            }
+            Err(e) => failure = Some(e),
+        }
+    }
+    match failure {
+        Some(e) => Err(e),
+        None => Ok(out),
+    }
+}

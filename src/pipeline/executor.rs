@@ -1,0 +1,222 @@
+//! The local executor's annotate loop: videos in chunks of `chunk_videos`; within a chunk every
+//! tracking unit of every video runs on the rayon workers (so spare threads work on the same long
+//! video), while one thread runs the reconstructor on the crop batches they send through a bounded
+//! channel. Once a chunk's units and batches are done, its new reconstructions are stored per unit and
+//! its rows assembled. Results are gathered in plan order and every batch is cut within one unit, so
+//! nothing depends on the thread count or on timing.
+
+use super::crops::{reconstruct_batches, CropBatch};
+use super::keys::{unit_keys, ReconId, UnitKeys};
+use super::unit::{run_job, UnitCtx, UnitOutcome};
+use super::{BuildError, DetectorPool};
+use crate::annotate::{UnitRecon, VideoAnnotation};
+use crate::assemble::Assembler;
+use crate::cache::WorkDir;
+use crate::config::LoadedConfig;
+use crate::dataset::card::Counts;
+use crate::dataset::schema::ClipRow;
+use crate::detect::ModelFiles;
+use crate::plan::{Split, VideoPlan};
+use crate::reconstruct::Reconstructor;
+use crate::report::{Problem, Reason, StageCounters};
+use crate::stage::StageName;
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+
+/// What the annotate loop needs.
+pub struct Annotate<'a> {
+    pub cfg: &'a LoadedConfig,
+    pub work: &'a WorkDir,
+    pub pool: &'a DetectorPool,
+    pub files: &'a ModelFiles,
+    pub workers: &'a rayon::ThreadPool,
+    pub cache_only: bool,
+    pub rec_id: Option<&'a ReconId>,
+    pub progress: &'a indicatif::ProgressBar,
+    /// The fault tests' failpoint spec ([`crate::failpoint`]).
+    pub failpoint: Option<&'a str>,
+    /// Problems recorded by annotate shards, by subject (used by `write` for their videos).
+    pub shard_problems: BTreeMap<String, Problem>,
+}
+
+/// What the annotate loop produced.
+#[derive(Default)]
+pub struct Annotated {
+    pub rows: BTreeMap<Split, Vec<ClipRow>>,
+    pub counts: Counts,
+    pub problems: Vec<Problem>,
+    /// Problems of whole videos (an annotate shard's marker carries them).
+    pub video_problems: Vec<Problem>,
+    pub warnings: Vec<String>,
+    pub decode: StageCounters,
+    pub detect: StageCounters,
+    pub reconstruct: StageCounters,
+}
+
+impl Annotate<'_> {
+    pub fn run(mut self, videos: &[&VideoPlan], assembler: &mut Assembler, mut rec: Option<&mut Reconstructor>) -> Result<Annotated, BuildError> {
+        let mut out = Annotated {
+            decode: StageCounters::of(StageName::Decode),
+            detect: StageCounters::of(StageName::Detect),
+            reconstruct: StageCounters::of(StageName::Reconstruct),
+            ..Default::default()
+        };
+        for chunk in videos.chunks(self.cfg.config.reconstruct.chunk_videos) {
+            self.failpoint("decode");
+            let keys: Vec<Result<Vec<UnitKeys>, String>> = chunk
+                .iter()
+                .map(|vp| unit_keys(self.cfg, vp, self.files, self.rec_id).map_err(|e| format!("cannot read {}: {e}", vp.entry.path.display())))
+                .collect();
+            let jobs: Vec<(usize, &UnitKeys)> =
+                keys.iter().enumerate().filter_map(|(v, k)| k.as_ref().ok().map(|k| (v, k))).flat_map(|(v, ks)| ks.iter().map(move |k| (v, k))).collect();
+            let before = rec.as_ref().map_or(0.0, |r| r.infer_seconds);
+            let (outcomes, mut fresh) = self.run_units(chunk, &jobs, rec.as_deref_mut())?;
+            drop(jobs);
+            if let Some(r) = rec.as_ref() {
+                out.reconstruct.seconds += r.infer_seconds - before;
+            }
+            let mut outcomes = outcomes.into_iter().enumerate();
+            for (vp, k) in chunk.iter().zip(keys) {
+                let mine: Vec<(usize, Result<UnitOutcome, BuildError>)> = match &k {
+                    Ok(ks) => outcomes.by_ref().take(ks.len()).collect(),
+                    Err(_) => Vec::new(),
+                };
+                let k = k.map_err(|m| BuildError::Video(m, Reason::UnreadableVideo));
+                self.finish_video(vp, k, mine, &mut fresh, assembler, &mut out)?;
+            }
+        }
+        Ok(out)
+    }
+
+    /// Runs a chunk's units on the workers and its crops through the reconstructor, side by side.
+    #[allow(clippy::type_complexity)]
+    fn run_units(
+        &self,
+        chunk: &[&VideoPlan],
+        jobs: &[(usize, &UnitKeys)],
+        rec: Option<&mut Reconstructor>,
+    ) -> Result<(Vec<Result<UnitOutcome, BuildError>>, BTreeMap<usize, UnitRecon>), BuildError> {
+        let queue = self.cfg.config.reconstruct.queue_batches;
+        let (tx, rx) = std::sync::mpsc::sync_channel::<CropBatch>(queue);
+        let progress = self.progress;
+        let tick = move || progress.inc(1);
+        std::thread::scope(|s| {
+            let has_rec = rec.is_some();
+            let handle = rec.map(|r| {
+                s.spawn(move || {
+                    self.failpoint("inference");
+                    reconstruct_batches(r, rx)
+                })
+            });
+            let outcomes = {
+                let ctx = UnitCtx {
+                    cfg: self.cfg,
+                    work: self.work,
+                    pool: self.pool,
+                    cache_only: self.cache_only,
+                    crops: has_rec.then_some(&tx),
+                    tick: &tick,
+                };
+                self.workers.install(|| jobs.par_iter().enumerate().map(|(j, (v, k))| run_job(&ctx, j, chunk[*v], k)).collect())
+            };
+            drop(tx);
+            let fresh = match handle {
+                Some(h) => h.join().expect("the reconstruct thread does not panic")?,
+                None => BTreeMap::new(),
+            };
+            Ok((outcomes, fresh))
+        })
+    }
+
+    fn failpoint(&self, name: &str) {
+        if let Some(fp) = self.failpoint {
+            crate::failpoint::act(fp, name);
+        }
+    }
+
+    fn finish_video(
+        &mut self,
+        vp: &VideoPlan,
+        keys: Result<Vec<UnitKeys>, BuildError>,
+        units: Vec<(usize, Result<UnitOutcome, BuildError>)>,
+        fresh: &mut BTreeMap<usize, UnitRecon>,
+        assembler: &mut Assembler,
+        out: &mut Annotated,
+    ) -> Result<(), BuildError> {
+        let keys = keys.and_then(|k| {
+            let mut done = Vec::new();
+            for (j, r) in units {
+                done.push((j, r?));
+            }
+            Ok((k, done))
+        });
+        let (keys, mut done) = match keys {
+            Ok(v) => v,
+            Err(BuildError::Video(message, reason)) => {
+                self.video_failed(vp, message, reason, out);
+                return Ok(());
+            }
+            Err(e) => return Err(e),
+        };
+        for ((j, u), k) in done.iter_mut().zip(&keys) {
+            out.warnings.extend(u.corrupt.iter().map(|c| format!("video {}: {c}; recomputed", vp.entry.uid)));
+            if let (Some(new), Some(have), Some((key, parts))) = (fresh.remove(j), u.recon.as_mut(), k.recon.as_ref()) {
+                have.extend(new);
+                self.work.store(StageName::Reconstruct, key, parts, &vp.entry.uid, &*have)?;
+            }
+            if u.tracked {
+                out.detect.kept += 1;
+            } else {
+                out.detect.cached += 1;
+            }
+            out.detect.seconds += u.track.detect_seconds;
+            out.decode.seconds += u.track.decode_seconds;
+            out.reconstruct.kept += u.crops_sent;
+            out.reconstruct.cached += u.recon_cached;
+        }
+        let decoded = done.iter().any(|(_, u)| u.decoded);
+        let gathered: Vec<_> = keys.iter().zip(&done).map(|(k, (_, u))| (&k.unit, &u.track, u.recon.as_ref())).collect();
+        let ann = VideoAnnotation::gather(&vp.entry.uid, &gathered);
+        out.counts.videos += 1;
+        for c in &vp.clips {
+            match ann.clip_frames(c) {
+                Ok(frames) => {
+                    out.decode.kept += 1;
+                    if !decoded {
+                        out.decode.cached += 1;
+                    }
+                    out.rows.entry(c.split).or_default().push(assembler.clip_row(c, &ann, &frames));
+                }
+                Err((planned, found)) => {
+                    out.decode.drop(Reason::FramesMissing, 1);
+                    out.problems.push(Problem {
+                        stage: StageName::Decode.as_str().into(),
+                        reason: Reason::FramesMissing,
+                        subject: format!("clip {}", c.uid),
+                        message: format!(
+                            "video {} has a decoded frame within half a frame interval for {found} of the {planned} planned timestamps (it ends early, is truncated, has a hole in its timestamps or starts without a keyframe); the clip is dropped",
+                            vp.entry.uid
+                        ),
+                        clips: 1,
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn video_failed(&mut self, vp: &VideoPlan, message: String, reason: Reason, out: &mut Annotated) {
+        let n = vp.clips.len() as u64;
+        let subject = format!("video {}", vp.entry.uid);
+        let p = self.shard_problems.remove(&subject).unwrap_or(Problem {
+            stage: StageName::Decode.as_str().into(),
+            reason,
+            subject,
+            message,
+            clips: n,
+        });
+        out.decode.drop(p.reason, n);
+        out.video_problems.push(p.clone());
+        out.problems.push(p);
+    }
+}

@@ -1,0 +1,394 @@
+//! The local executor: reads the inputs, plans, and runs the stages over the videos: each video's
+//! tracking units (decode + detect) on the rayon workers, one detector per worker, their crops through
+//! the reconstructor in bounded batches ([`executor`]), then place and write. The expensive results come
+//! from the work directory's stage cache when their key is fresh ([`crate::cache`]), so a rebuild does
+//! only the work whose inputs changed and a killed build resumes where it stopped. Every problem met
+//! is collected, counted by reason and written to `failures.jsonl`; one broken video never stops the
+//! build.
+//!
+//! Output is a function of the inputs alone: units are independent, results are gathered in plan
+//! order, batches are cut within a unit and rows are sorted by uid, so the shards are byte-identical
+//! whatever the thread count and whatever was cached.
+
+mod crops;
+mod executor;
+pub mod keys;
+mod markers;
+mod pool;
+mod prepare;
+mod status;
+mod unit;
+mod write;
+
+pub use keys::{recon_parts_of, unit_keys, video_parts, ReconId};
+pub use markers::AnnotateMarker;
+pub use pool::DetectorPool;
+pub use prepare::{plan_build, provenance, read_inputs, ReadInputs};
+pub use status::{gc, status, StageStatus, StatusReport};
+pub use write::WriteOutcome;
+
+use crate::assemble::Assembler;
+use crate::cache::{CacheError, WorkDir};
+use crate::config::{ConfigError, LoadedConfig, ReconstructMode};
+use crate::dataset::card::Counts;
+use crate::dataset::schema::ClipRow;
+use crate::dataset::{ShardInfo, WriteError};
+use crate::detect::{DetectCounts, ModelFiles};
+use crate::inputs::InputError;
+use crate::plan::{self, Plan, PlanInputs, Split, VideoPlan};
+use crate::reconstruct::Reconstructor;
+use crate::stage::StageName;
+use crate::report::{Problem, Reason, StageCounters};
+use crate::runtime::ModelError;
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Debug, thiserror::Error)]
+pub enum BuildError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    Input(#[from] InputError),
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error(transparent)]
+    Write(#[from] WriteError),
+    /// One video could not be annotated (reported and skipped by the executor).
+    #[error("{0}")]
+    Video(String, Reason),
+    #[error(transparent)]
+    Cache(#[from] CacheError),
+    #[error("annotate shards {missing:?} of {of} have not completed (no annotate/I-of-{of}.json in the work directory); run or resubmit them first")]
+    ShardsMissing { missing: Vec<usize>, of: usize },
+    #[error("no annotate shard has completed in this work directory{}; run `egohafl annotate --shard I --of N` for every shard first", of.map(|n| format!(" (for --of {n})")).unwrap_or_default())]
+    NoMarkers { of: Option<usize> },
+    #[error("annotate shards {stale:?} of {of} were run for another plan (captions, videos, models or settings changed since); re-run them with `egohafl annotate --shard I --of {of}`, then write")]
+    ShardsStale { stale: Vec<usize>, of: usize },
+    #[error("--shard {shard} is not below --of {of}")]
+    BadShard { shard: usize, of: usize },
+    #[error("cannot start {threads} worker threads: {message}")]
+    Threads { threads: usize, message: String },
+}
+
+/// What a run does: everything, one annotate shard of a cluster job, or the final write.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Run {
+    /// Plan, annotate every video, write.
+    #[default]
+    Full,
+    /// Annotate a deterministic 1/`of` of the videos (plan order, index mod `of` == `shard`) into the
+    /// shared work directory; write `annotate/{shard}-of-{of}.json` (the completion marker) last.
+    Annotate { shard: usize, of: usize },
+    /// Assemble the dataset from the cache once every annotate shard has its marker; runs no model.
+    Write { of: Option<usize> },
+}
+
+#[derive(Debug, Clone)]
+pub struct BuildOptions {
+    pub run: Run,
+    pub output: PathBuf,
+    /// Stop (as if killed) at a named point: for the fault tests only (`EGOHAFL_FAILPOINT`).
+    pub failpoint: Option<String>,
+    pub threads: usize,
+    pub progress: bool,
+}
+
+/// Everything a build found and did.
+#[derive(Debug)]
+pub struct BuildOutcome {
+    pub output: PathBuf,
+    pub shards: Vec<(String, Vec<ShardInfo>)>,
+    pub counts: Counts,
+    pub problems: Vec<Problem>,
+    /// Per-stage counters in pipeline order.
+    pub stages: Vec<(StageName, StageCounters)>,
+    pub detect: DetectCounts,
+    pub seconds: f64,
+    pub shards_written: u64,
+    pub shards_unchanged: u64,
+    /// Shards (`data/...`) left as they were.
+    pub unchanged_paths: std::collections::BTreeSet<String>,
+    pub warnings: Vec<String>,
+}
+
+impl BuildOutcome {
+    pub fn rows(&self) -> u64 {
+        self.counts.clips.values().sum()
+    }
+}
+
+/// A bar that moves with every decoded frame, with rate and ETA: its length is the frames the selected
+/// videos' tracking units span (estimated from their durations and frame rates).
+fn frames_progress(cfg: &LoadedConfig, videos: &[&VideoPlan], enabled: bool, what: &str) -> indicatif::ProgressBar {
+    if !enabled {
+        return indicatif::ProgressBar::hidden();
+    }
+    let frames: f64 = videos
+        .iter()
+        .map(|vp| {
+            let duration = vp.info.duration.max(0.0);
+            let spans: f64 = crate::track::units(vp, &cfg.config.detect).iter().map(|u| u.end.min(duration) - u.start.min(duration)).sum();
+            spans.max(0.0) * vp.info.fps
+        })
+        .sum();
+    let pb = indicatif::ProgressBar::with_draw_target(Some(frames as u64), indicatif::ProgressDrawTarget::stderr());
+    pb.set_style(
+        indicatif::ProgressStyle::with_template("{prefix:>9} [{bar:30}] {human_pos}/{human_len} frames {per_sec} ETA {eta} ({elapsed})")
+            .expect("static template")
+            .progress_chars("=> "),
+    );
+    pb.set_prefix(what.to_owned());
+    pb
+}
+
+/// Loads the reconstructor a config asks for (HaMeR mode only), refusing a broken export at start.
+pub fn load_reconstructor(cfg: &LoadedConfig) -> Result<Option<Reconstructor>, ModelError> {
+    let r = &cfg.config.reconstruct;
+    if r.effective_mode() != ReconstructMode::Hamer {
+        return Ok(None);
+    }
+    let model = cfg.resolve(r.model.as_ref().expect("validated: hamer mode has a model"));
+    let mano = r.mano_model.as_ref().map(|m| cfg.resolve(m));
+    Reconstructor::new(r, &model, mano.as_deref()).map(Some)
+}
+
+/// This process's peak resident set size (Linux `VmHWM`), in KiB; 0 where unknown.
+pub fn peak_rss_kib() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| l.split_whitespace().nth(1)?.parse().ok()))
+        .unwrap_or(0)
+}
+
+/// A failpoint for the fault tests (see [`crate::failpoint`]), from the options rather than the environment.
+pub fn failpoint(opts: &BuildOptions, name: &str) {
+    if let Some(fp) = opts.failpoint.as_deref() {
+        crate::failpoint::act(fp, name);
+    }
+}
+
+/// The outcome of a run that wrote no dataset (an annotate shard, or a build with no usable clip).
+fn unwritten(
+    opts: &BuildOptions,
+    counts: Counts,
+    problems: Vec<Problem>,
+    stages: Vec<(StageName, StageCounters)>,
+    detect: DetectCounts,
+    t0: Instant,
+    warnings: Vec<String>,
+) -> BuildOutcome {
+    BuildOutcome {
+        output: opts.output.clone(),
+        shards: Vec::new(),
+        counts,
+        problems,
+        stages,
+        detect,
+        seconds: t0.elapsed().as_secs_f64(),
+        shards_written: 0,
+        shards_unchanged: 0,
+        unchanged_paths: Default::default(),
+        warnings,
+    }
+}
+
+fn thread_pool(threads: usize) -> Result<rayon::ThreadPool, BuildError> {
+    if !(1..=crate::config::MAX_THREADS).contains(&threads) {
+        return Err(BuildError::Threads { threads, message: format!("--threads must be in 1 ..= {}", crate::config::MAX_THREADS) });
+    }
+    rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| BuildError::Threads { threads, message: e.to_string() })
+}
+
+fn open_work(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<WorkDir, BuildError> {
+    let root = cfg.work_dir(&opts.output);
+    Ok(match opts.run {
+        Run::Annotate { shard, of } if shard >= of => return Err(BuildError::BadShard { shard, of }),
+        Run::Annotate { shard, of } => WorkDir::open_with_lock(&root, &format!("locks/annotate-{shard}-of-{of}"))?,
+        _ => WorkDir::open(&root)?,
+    })
+}
+
+/// The inputs and plan stages: problems met so far and their counters.
+fn read_and_plan(
+    cfg: &LoadedConfig,
+    workers: &rayon::ThreadPool,
+    stages: &mut Vec<(StageName, StageCounters)>,
+) -> Result<(Plan, Vec<Problem>), BuildError> {
+    let t = Instant::now();
+    let inp = read_inputs(cfg)?;
+    let mut problems = inp.problems.clone();
+    let mut s_in = StageCounters { kept: inp.captions.len() as u64, ..StageCounters::of(StageName::Inputs) };
+    for p in &inp.problems {
+        s_in.drop(p.reason, p.clips);
+    }
+    s_in.seconds = t.elapsed().as_secs_f64();
+    stages.push((StageName::Inputs, s_in));
+    let plan = workers.install(|| {
+        plan::plan(
+            &cfg.config.plan,
+            &PlanInputs { videos: &inp.videos, captions: &inp.captions, intrinsics: &inp.intrinsics, test_list: inp.test_list.as_ref() },
+        )
+    });
+    problems.extend(plan.problems.iter().cloned());
+    stages.push((StageName::Plan, plan.counters.clone()));
+    Ok((plan, problems))
+}
+
+pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, BuildError> {
+    let t0 = Instant::now();
+    let workers = thread_pool(opts.threads)?;
+    if !matches!(opts.run, Run::Annotate { .. }) {
+        // Before any work: a folder holding someone else's README.md or data/ is refused, not overwritten.
+        write::check_output_folder(&opts.output)?;
+    }
+    let work = open_work(cfg, opts)?;
+    // write: every annotate shard must have finished (checked here, before any input is read) for the
+    // plan seen now (checked once the plan is made); their problems are carried into the dataset's.
+    let markers = match opts.run {
+        Run::Write { of } => Some(markers::completed(&work, of)?),
+        _ => None,
+    };
+    let mut stages = Vec::new();
+    let (plan, mut problems) = read_and_plan(cfg, &workers, &mut stages)?;
+    let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
+    let pool = DetectorPool::new(files.clone(), &cfg.config.detect)?;
+    let mut rec = load_reconstructor(cfg)?;
+    let rec_id: Option<ReconId> = rec.as_ref().map(|r| (r.model_sha256.clone(), r.mano_sha256().map(str::to_owned)));
+    let selected: Vec<&VideoPlan> = match opts.run {
+        Run::Annotate { shard, of } => markers::shard_videos(&plan.videos, shard, of),
+        _ => plan.videos.iter().collect(),
+    };
+    let shard_problems = match markers {
+        Some((of, m)) => markers::verify(m, of, cfg, &plan.videos, &files, rec_id.as_ref())?,
+        None => BTreeMap::new(),
+    };
+    let mut assembler = Assembler::new(cfg.config.reconstruct.effective_mode(), &cfg.config.place);
+    let pb = frames_progress(cfg, &selected, opts.progress, "annotate");
+    let a = executor::Annotate {
+        cfg,
+        work: &work,
+        pool: &pool,
+        files: &files,
+        workers: &workers,
+        cache_only: matches!(opts.run, Run::Write { .. }),
+        rec_id: rec_id.as_ref(),
+        progress: &pb,
+        failpoint: opts.failpoint.as_deref(),
+        shard_problems,
+    }
+    .run(&selected, &mut assembler, rec.as_mut())?;
+    pb.finish_and_clear();
+    problems.extend(a.problems.iter().cloned());
+    stages.push((StageName::Decode, a.decode.clone()));
+    stages.push((StageName::Detect, a.detect.clone()));
+    if rec.is_some() {
+        stages.push((StageName::Reconstruct, a.reconstruct.clone()));
+    }
+    if let Run::Annotate { shard, of } = opts.run {
+        // The shard's completion marker, written last.
+        let plan_fp = markers::fingerprint(cfg, &selected, &files, rec_id.as_ref());
+        let videos = selected.iter().map(|v| v.entry.uid.clone()).collect();
+        markers::write(&work, &AnnotateMarker { shard, of, videos, plan: plan_fp, problems: a.video_problems })?;
+        return Ok(unwritten(opts, a.counts, problems, stages, pool.counts(), t0, a.warnings));
+    }
+    let done = Annotated { counts: a.counts, rows: a.rows, warnings: a.warnings };
+    finish(cfg, opts, &Finish { work: &work, plan: &plan, files: &files, rec: rec.as_ref(), pool: &pool, t0 }, &assembler, done, problems, stages)
+}
+
+/// A full build's or `write`'s annotated clips, ready to place and write.
+struct Annotated {
+    counts: Counts,
+    rows: BTreeMap<Split, Vec<ClipRow>>,
+    warnings: Vec<String>,
+}
+
+struct Finish<'a> {
+    work: &'a WorkDir,
+    plan: &'a Plan,
+    files: &'a ModelFiles,
+    rec: Option<&'a Reconstructor>,
+    pool: &'a DetectorPool,
+    t0: Instant,
+}
+
+/// The place counters, the write stage and the run's records in the work directory.
+fn finish(
+    cfg: &LoadedConfig,
+    opts: &BuildOptions,
+    f: &Finish,
+    assembler: &Assembler,
+    done: Annotated,
+    problems: Vec<Problem>,
+    mut stages: Vec<(StageName, StageCounters)>,
+) -> Result<BuildOutcome, BuildError> {
+    let Annotated { mut counts, rows, mut warnings } = done;
+    counts.hands_dropped = assembler.hands_dropped.clone();
+    counts.hands_rejected = assembler.hands_rejected.clone();
+    counts.hands_placed = assembler.hands_placed;
+    counts.reprojection = assembler.reprojection_stats();
+    if cfg.config.reconstruct.effective_mode() != ReconstructMode::Off {
+        let mut s_place = StageCounters { kept: assembler.hands_placed, ..StageCounters::of(StageName::Place) };
+        let rejected: u64 = assembler.hands_rejected.values().sum();
+        if rejected > 0 {
+            s_place.drop(Reason::Hand3dRejected, rejected);
+        }
+        stages.push((StageName::Place, s_place));
+    }
+    failpoint(opts, "write");
+    let t = Instant::now();
+    write::count_rows(&mut counts, &rows);
+    for p in &problems {
+        *counts.dropped.entry(p.reason.as_str().to_owned()).or_default() += p.clips;
+    }
+    counts.dropped.retain(|_, n| *n > 0);
+    if rows.values().all(Vec::is_empty) {
+        // Nothing usable (every video missing, say an unmounted disk): the previous output stays whole.
+        warnings.push(format!("no clip could be annotated: nothing was written, {} is left as it was", opts.output.display()));
+        return Ok(unwritten(opts, counts, problems, stages, f.pool.counts(), f.t0, warnings));
+    }
+    let prov = provenance(cfg, f.files, f.rec);
+    let out = write::write_dataset(
+        &write::DatasetWrite {
+            out_dir: &opts.output,
+            work: f.work,
+            cfg: &cfg.config.write,
+            name: &cfg.config.output.name,
+            provenance: &prov,
+            counts: &counts,
+            problems: &problems,
+            videos: &f.plan.videos,
+            failpoint: &|n| failpoint(opts, n),
+        },
+        rows,
+    )?;
+    let s_write = StageCounters { kept: out.written, cached: out.unchanged, seconds: t.elapsed().as_secs_f64(), ..StageCounters::of(StageName::Write) };
+    stages.push((StageName::Write, s_write));
+    let outcome = BuildOutcome {
+        output: opts.output.clone(),
+        shards: out.shards,
+        counts,
+        problems,
+        stages,
+        detect: f.pool.counts(),
+        seconds: f.t0.elapsed().as_secs_f64(),
+        shards_written: out.written,
+        shards_unchanged: out.unchanged,
+        unchanged_paths: out.unchanged_paths,
+        warnings: warnings.into_iter().chain(out.warnings).collect(),
+    };
+    record_run(f.work, &outcome)?;
+    Ok(outcome)
+}
+
+/// `last_run.json` (wall time, peak RSS) and `last_build.json` (the stage counters) in the work directory.
+fn record_run(work: &WorkDir, outcome: &BuildOutcome) -> Result<(), BuildError> {
+    let run = serde_json::json!({ "wall_seconds": outcome.seconds, "peak_rss_kib": peak_rss_kib() });
+    let p = work.file("last_run.json");
+    crate::atomic::write_file(&p, &serde_json::to_vec_pretty(&run).expect("json")).map_err(|source| WriteError::Io { path: p, source })?;
+    let p = work.file("last_build.json");
+    crate::atomic::write_file(&p, &serde_json::to_vec_pretty(&outcome.stages).expect("counters serialise"))
+        .map_err(|source| WriteError::Io { path: p, source })?;
+    Ok(())
+}

@@ -1,0 +1,117 @@
+//! One tracking unit's work in a build: its track from the cache or from the tracker, and the crops of
+//! the hands on its picked frames that have no reconstruction yet (cut while the frame is decoded and
+//! sent to the reconstructor in batches, [`super::crops`]). A unit whose track is cached but which has
+//! new hands to reconstruct is decoded again around its picked frames only, running no detector.
+
+use super::crops::{Batcher, CropBatch, CropItem};
+use super::keys::UnitKeys;
+use super::{BuildError, DetectorPool};
+use crate::annotate::UnitRecon;
+use crate::cache::{Loaded, WorkDir};
+use crate::config::LoadedConfig;
+use crate::decode::Frame;
+use crate::detect::Hand;
+use crate::plan::VideoPlan;
+use crate::report::Reason;
+use crate::stage::StageName;
+use crate::track::{run_unit, Hands, Track, TrackError};
+use std::collections::BTreeSet;
+use std::sync::mpsc::SyncSender;
+
+/// What the units of a build share.
+pub struct UnitCtx<'a> {
+    pub cfg: &'a LoadedConfig,
+    pub work: &'a WorkDir,
+    pub pool: &'a DetectorPool,
+    /// `write`: results must come from the cache; nothing runs.
+    pub cache_only: bool,
+    /// The reconstructor's queue (HaMeR mode).
+    pub crops: Option<&'a SyncSender<CropBatch>>,
+    pub tick: &'a (dyn Fn() + Sync),
+}
+
+/// A unit's results and where they came from.
+pub struct UnitOutcome {
+    pub track: Track,
+    /// The detector ran (no fresh track in the cache).
+    pub tracked: bool,
+    pub decoded: bool,
+    /// The unit's cached reconstructions (HaMeR mode), to which the new ones are added.
+    pub recon: Option<UnitRecon>,
+    /// Crops sent to the reconstructor, and needed hands whose reconstruction was cached.
+    pub crops_sent: u64,
+    pub recon_cached: u64,
+    /// Cache entries that were present but did not load (recomputed), in words.
+    pub corrupt: Vec<String>,
+}
+
+/// The loaded value of a fresh entry; a corrupt entry is noted (to be reported) and treated as missing.
+pub fn fresh_or_note<T>(l: Loaded<T>, corrupt: &mut Vec<String>) -> Option<T> {
+    match l {
+        Loaded::Fresh(v) => Some(v),
+        Loaded::Missing => None,
+        Loaded::Corrupt(why) => {
+            corrupt.push(why);
+            None
+        }
+    }
+}
+
+/// The hands on a unit's picked frames: `(frame_index, hand)`.
+pub fn needed_hands(track: &Track, targets: &[f64]) -> BTreeSet<(i64, usize)> {
+    targets.iter().filter_map(|&t| track.pick(t)).flat_map(|f| (0..f.hands.len()).map(move |j| (f.index, j))).collect()
+}
+
+impl From<TrackError> for BuildError {
+    fn from(e: TrackError) -> Self {
+        match e {
+            TrackError::Decode(d) => BuildError::Video(d.to_string(), Reason::UnreadableVideo),
+            TrackError::Model(m) => BuildError::Video(m.to_string(), Reason::ModelError),
+        }
+    }
+}
+
+fn missing_from_cache(what: &[String]) -> BuildError {
+    let what = if what.is_empty() { "no cache entry".to_owned() } else { what.join("; ") };
+    BuildError::Video(
+        format!("this video's annotate results are missing from the work directory ({what}): re-run the annotate shard that holds it (or a full build)"),
+        Reason::UnreadableVideo,
+    )
+}
+
+pub fn run_job(ctx: &UnitCtx, job: usize, vp: &VideoPlan, k: &UnitKeys) -> Result<UnitOutcome, BuildError> {
+    let mut corrupt = Vec::new();
+    let cached = fresh_or_note(ctx.work.load::<Track>(StageName::Detect, &k.track_key), &mut corrupt);
+    let recon: Option<UnitRecon> =
+        k.recon.as_ref().map(|(key, _)| fresh_or_note(ctx.work.load(StageName::Reconstruct, key), &mut corrupt).unwrap_or_default());
+    let have = recon.as_ref();
+    let lacking = |t: &Track| have.is_some_and(|h| needed_hands(t, &k.unit.targets).iter().any(|n| !h.contains_key(n)));
+    if ctx.cache_only && cached.as_ref().is_none_or(lacking) {
+        return Err(missing_from_cache(&corrupt));
+    }
+    let mut batcher = ctx.crops.filter(|_| have.is_some()).map(|tx| Batcher::new(job, ctx.cfg.config.reconstruct.batch_size, tx));
+    let mut cut = |frame: &Frame, hands: &[Hand]| {
+        let (Some(b), Some(have)) = (batcher.as_mut(), have) else { return };
+        for (j, h) in hands.iter().enumerate().filter(|(j, _)| !have.contains_key(&(frame.index, *j))) {
+            let pixels = crate::reconstruct::crop::hamer_crop(&frame.image, h.box_center, h.box_size, h.is_right);
+            b.push(CropItem { frame_index: frame.index, hand: j, is_right: h.is_right, pixels });
+        }
+    };
+    let d = &ctx.cfg.config.decode;
+    let io = (d.short_side, d.decoder_threads);
+    let (track, tracked, decoded) = match cached {
+        Some(t) if lacking(&t) => {
+            run_unit(&vp.entry.path, &k.unit, io, Hands::Replay(&t), &mut cut, ctx.tick)?;
+            (t, false, true)
+        }
+        Some(t) => (t, false, false),
+        None => {
+            let t = ctx.pool.with(|det| run_unit(&vp.entry.path, &k.unit, io, Hands::Detect(det), &mut cut, ctx.tick))??;
+            ctx.work.store(StageName::Detect, &k.track_key, &k.track_parts, &vp.entry.uid, &t)?;
+            (t, true, true)
+        }
+    };
+    let crops_sent = batcher.map(Batcher::finish).unwrap_or(0);
+    let needed = if recon.is_some() { needed_hands(&track, &k.unit.targets).len() as u64 } else { 0 };
+    Ok(UnitOutcome { track, tracked, decoded, recon, crops_sent, recon_cached: needed.saturating_sub(crops_sent), corrupt })
+}

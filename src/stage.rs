@@ -1,0 +1,95 @@
+//! The stage contract: every stage of the pipeline by name, and the unit each stage's counters count.
+//!
+//! A stage is one module with one small contract (docs/design.md has the table); the executor
+//! ([`crate::pipeline`]) runs them in [`StageName::ALL`] order and keeps one [`crate::report::StageCounters`]
+//! per stage. Adding a stage means one variant here and one module.
+
+use serde::{Deserialize, Serialize};
+
+/// The stages, in pipeline order. Their names are stable: they appear in summaries, `last_build.json`
+/// and `failures.jsonl`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StageName {
+    Inputs,
+    Plan,
+    Decode,
+    Detect,
+    Reconstruct,
+    Place,
+    Write,
+}
+
+/// What a stage's `kept`, `cached` and `dropped` count.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Unit {
+    #[default]
+    Clips,
+    Videos,
+    Blocks,
+    Crops,
+    Hands,
+    Shards,
+}
+
+impl StageName {
+    pub const ALL: [StageName; 7] =
+        [StageName::Inputs, StageName::Plan, StageName::Decode, StageName::Detect, StageName::Reconstruct, StageName::Place, StageName::Write];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            StageName::Inputs => "inputs",
+            StageName::Plan => "plan",
+            StageName::Decode => "decode",
+            StageName::Detect => "detect",
+            StageName::Reconstruct => "reconstruct",
+            StageName::Place => "place",
+            StageName::Write => "write",
+        }
+    }
+
+    /// The unit of this stage's counters.
+    pub fn unit(self) -> Unit {
+        match self {
+            StageName::Inputs | StageName::Plan | StageName::Decode => Unit::Clips,
+            StageName::Detect => Unit::Blocks,
+            StageName::Reconstruct => Unit::Crops,
+            StageName::Place => Unit::Hands,
+            StageName::Write => Unit::Shards,
+        }
+    }
+}
+
+impl Unit {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Unit::Clips => "clips",
+            Unit::Videos => "videos",
+            Unit::Blocks => "blocks",
+            Unit::Crops => "crops",
+            Unit::Hands => "hands",
+            Unit::Shards => "shards",
+        }
+    }
+}
+
+impl std::fmt::Display for StageName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(self.as_str())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_serialise_as_they_print_and_in_order() {
+        for s in StageName::ALL {
+            assert_eq!(serde_json::to_value(s).unwrap(), serde_json::Value::String(s.as_str().to_owned()));
+        }
+        assert!(StageName::ALL.windows(2).all(|w| w[0] < w[1]));
+        assert_eq!(StageName::Reconstruct.unit().as_str(), "crops");
+    }
+}

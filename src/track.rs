@@ -1,0 +1,309 @@
+//! track: the detect stage. Cuts a video into tracking units (per the scope), runs the hand tracker
+//! over each unit's frames and records every tracked frame's hands: the unit's [`Track`].
+//!
+//! Contract: a [`TrackUnit`] in, a [`Track`] out. For the `video` and `window` scopes a unit's track
+//! depends only on the video, the detector and its settings, never on the caption rows: rows choose
+//! which units run and which of their frames are picked ([`Track::pick`]), so new rows on a tracked
+//! video run no detector. Units are independent of each other (each starts with an empty tracker), so
+//! they run side by side, on one video as on many, with the same result. While a unit is decoded,
+//! `on_pick` sees each picked frame with its hands (the reconstruct stage cuts its crops there, so no
+//! frame is kept). A track serialises exactly (the stage cache stores it).
+
+use crate::config::{DetectConfig, TrackScope};
+use crate::decode::{sample, DecodeError, Decoder, Event, Frame, Segment};
+use crate::detect::{DetectCounts, Hand, HandDetector, Tracker};
+use crate::plan::{ClipPlan, VideoPlan};
+use crate::runtime::ModelError;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use std::time::Instant;
+
+#[derive(Debug, thiserror::Error)]
+pub enum TrackError {
+    #[error(transparent)]
+    Decode(#[from] DecodeError),
+    #[error(transparent)]
+    Model(#[from] ModelError),
+}
+
+/// One stretch of a video tracked in one pass with a fresh tracker.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackUnit {
+    /// The block number (`window`), 0 (`video`), or the window's rank (`clip`, `sampled`).
+    pub index: u32,
+    /// Decoding and tracking start here (seconds).
+    pub start: f64,
+    /// Frames before this are tracked but not recorded (the pre-roll).
+    pub keep_from: f64,
+    /// Tracked through the first frame at or after this (`f64::INFINITY`: the video's end).
+    pub end: f64,
+    /// The planned timestamps picked from this unit, sorted.
+    pub targets: Vec<f64>,
+    pub scope: TrackScope,
+}
+
+impl TrackUnit {
+    /// What the unit's track depends on besides the video and the detector, in words (a cache key part).
+    /// Clip-bound scopes name their timestamps; `video` and `window` do not depend on them.
+    pub fn identity(&self, d: &DetectConfig) -> String {
+        match self.scope {
+            TrackScope::Video => "whole video".into(),
+            TrackScope::Window => format!("block {} of {} s, pre-roll {} s", self.index, d.block_seconds, d.preroll_seconds),
+        TrackScope::Clip | TrackScope::Sampled => {
+                let bytes: Vec<u8> = self.targets.iter().flat_map(|t| t.to_bits().to_le_bytes()).collect();
+                format!("{} window {}..{} timestamps {}", self.scope.name(), self.start, self.end, hex::encode(Sha256::digest(&bytes)))
+            }
+        }
+    }
+}
+
+/// Hands on one tracked frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrackFrame {
+    pub index: i64,
+    /// Presentation time (seconds).
+    pub time: f64,
+    pub hands: Vec<Hand>,
+}
+
+/// One unit's result: every recorded frame's hands, in presentation order.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct Track {
+    /// The annotation frame size: the pixel frame of every box and keypoint.
+    pub width: u32,
+    pub height: u32,
+    pub fps: f64,
+    pub frames: Vec<TrackFrame>,
+    pub counts: DetectCounts,
+    pub decoded_frames: u64,
+    pub corrupt_packets: u64,
+    #[serde(skip)]
+    pub decode_seconds: f64,
+    #[serde(skip)]
+    pub detect_seconds: f64,
+}
+
+/// The frame nearest `t` among `frames` (sorted by time; ties go to the earlier), if within half a
+/// frame interval plus a millisecond: the same rule as [`crate::decode::sample`]'s picks.
+pub fn pick_in(frames: &[TrackFrame], fps: f64, t: f64) -> Option<&TrackFrame> {
+    let tolerance = 0.5 / fps + 1e-3;
+    let i = frames.partition_point(|f| f.time < t);
+    let best = match (i.checked_sub(1).map(|j| &frames[j]), frames.get(i)) {
+        (Some(b), Some(a)) if t - b.time <= a.time - t => b,
+        (_, Some(a)) => a,
+        (Some(b), None) => b,
+        (None, None) => return None,
+    };
+    ((best.time - t).abs() <= tolerance).then_some(best)
+}
+
+impl Track {
+    pub fn pick(&self, t: f64) -> Option<&TrackFrame> {
+        pick_in(&self.frames, self.fps, t)
+    }
+}
+
+/// The distinct planned timestamps of a video, sorted.
+pub fn planned_times(vp: &VideoPlan) -> Vec<f64> {
+    let mut t: Vec<f64> = vp.clips.iter().flat_map(|c| c.timestamps.iter().copied()).collect();
+    t.sort_by(f64::total_cmp);
+    t.dedup_by(|a, b| a.total_cmp(b).is_eq());
+    t
+}
+
+/// The tracking units of a video for the configured scope, in time order.
+pub fn units(vp: &VideoPlan, d: &DetectConfig) -> Vec<TrackUnit> {
+    let times = planned_times(vp);
+    let unit = |index, start: f64, keep_from, end, targets| TrackUnit { index, start: start.max(0.0), keep_from, end, targets, scope: d.scope };
+    match d.scope {
+        TrackScope::Video if times.is_empty() => Vec::new(),
+        TrackScope::Video => vec![unit(0, 0.0, 0.0, f64::INFINITY, times)],
+        TrackScope::Window => window_units(&times, d),
+        TrackScope::Clip | TrackScope::Sampled => {
+            let mut order: Vec<&ClipPlan> = vp.clips.iter().collect();
+            order.sort_by(|a, b| a.window_start.total_cmp(&b.window_start).then(a.uid.cmp(&b.uid)));
+            let mut out: Vec<TrackUnit> = Vec::new();
+            for c in order {
+                match out.last_mut() {
+                    Some(u) if c.window_start < u.end => {
+                        u.end = u.end.max(c.window_end);
+                        u.targets.extend(c.timestamps.iter().copied());
+                    }
+                    _ => out.push(unit(out.len() as u32, c.window_start, c.window_start, c.window_end, c.timestamps.clone())),
+                }
+            }
+            for u in &mut out {
+                u.targets.sort_by(f64::total_cmp);
+                u.targets.dedup_by(|a, b| a.total_cmp(b).is_eq());
+            }
+            out
+        }
+    }
+}
+
+/// The `window` scope's units for sorted planned times: the fixed blocks holding one, each starting its
+/// pre-roll before the block.
+pub fn window_units(times: &[f64], d: &DetectConfig) -> Vec<TrackUnit> {
+    let mut out: Vec<TrackUnit> = Vec::new();
+    for &t in times {
+        let b = (t.max(0.0) / d.block_seconds).floor() as u32;
+        match out.last_mut() {
+            Some(u) if u.index == b => u.targets.push(t),
+            _ => {
+                let from = b as f64 * d.block_seconds;
+                let start = (from - d.preroll_seconds).max(0.0);
+                out.push(TrackUnit { index: b, start, keep_from: from, end: from + d.block_seconds, targets: vec![t], scope: TrackScope::Window });
+            }
+        }
+    }
+    out
+}
+
+/// Where a pass takes its hands from: the tracker, or an earlier pass's track (to cut crops again).
+pub enum Hands<'a> {
+    Detect(&'a mut HandDetector),
+    Replay(&'a Track),
+}
+
+/// Decodes one unit; with [`Hands::Detect`] tracks it and returns its track, with [`Hands::Replay`]
+/// decodes only around its picked frames and returns the replayed track. `on_pick(frame, hands)` is
+/// called once per picked frame, with the hands [`Track::pick`] gives it; `tick` once per decoded frame
+/// (for progress).
+pub fn run_unit(
+    path: &std::path::Path,
+    unit: &TrackUnit,
+    (short_side, decoder_threads): (u32, usize),
+    mut hands: Hands,
+    on_pick: &mut dyn FnMut(&Frame, &[Hand]),
+    tick: &dyn Fn(),
+) -> Result<Track, TrackError> {
+    let t0 = Instant::now();
+    let mut dec = Decoder::open(path, short_side, decoder_threads)?;
+    let (width, height) = dec.out_size();
+    let fps = dec.fps();
+    let half = 0.5 / fps;
+    let replay = matches!(hands, Hands::Replay(_));
+    let seg = match (&hands, unit.targets.first(), unit.targets.last()) {
+        // Around the picked frames only: half a second ahead is well before any frame a pick could use.
+        (Hands::Replay(_), Some(&a), Some(&b)) => Segment { start: (a - 0.5).max(unit.start), end: b, targets: Vec::new() },
+        _ => Segment { start: unit.start, end: unit.end, targets: Vec::new() },
+    };
+    let seg = Segment { targets: unit.targets.iter().enumerate().map(|(i, &t)| (t, i)).collect(), ..seg };
+    let mut tracker = Tracker::default();
+    let mut frames: Vec<TrackFrame> = Vec::new();
+    let mut failure: Option<ModelError> = None;
+    let mut detect_seconds = 0.0;
+    let mut seen: Vec<i64> = Vec::new();
+    let counts_before = match &hands {
+        Hands::Detect(det) => det.counts,
+        Hands::Replay(_) => DetectCounts::default(),
+    };
+    let sampled = unit.scope == TrackScope::Sampled;
+    sample(&mut dec, std::slice::from_ref(&seg), &mut |ev| {
+        if failure.is_some() {
+            return;
+        }
+        let mut detect = |det: &mut HandDetector, tracker: &mut Tracker, f: &Frame, frames: &mut Vec<TrackFrame>| {
+            let t = Instant::now();
+            match det.track(&f.image, tracker) {
+                Ok(h) => frames.push(TrackFrame { index: f.index, time: f.time, hands: h }),
+                Err(e) => failure = Some(e),
+            }
+            detect_seconds += t.elapsed().as_secs_f64();
+        };
+        if let Event::Frame(_) = ev {
+            tick();
+        }
+        match (ev, &mut hands) {
+            (Event::SegmentStart(_), _) => tracker.reset(),
+            (Event::Frame(f), Hands::Detect(det)) if !sampled && f.time >= unit.keep_from - 2.0 * half => {
+                detect(det, &mut tracker, f, &mut frames)
+            }
+            (Event::Frame(f), Hands::Detect(det)) if !sampled => {
+                // The pre-roll: tracked, not recorded.
+                let mut pre = Vec::new();
+                detect(det, &mut tracker, f, &mut pre);
+            }
+            (Event::Frame(_), _) => {}
+            (Event::Pick { frame, ids }, hands) => {
+                if seen.contains(&frame.index) {
+                    return;
+                }
+                seen.push(frame.index);
+                let source: &[TrackFrame] = match hands {
+                    Hands::Detect(det) if sampled => {
+                        detect(det, &mut tracker, frame, &mut frames);
+                        &frames
+                    }
+                    Hands::Detect(_) => &frames,
+                    Hands::Replay(t) => &t.frames,
+                };
+                // Only a frame the track's own rule picks (the same frame, decided the same way).
+                let chosen = ids.iter().filter_map(|&i| pick_in(source, fps, unit.targets[i])).find(|f| f.index == frame.index);
+                if let Some(tf) = chosen {
+                    on_pick(frame, &tf.hands);
+                }
+            }
+        }
+    })?;
+    if let Some(e) = failure {
+        return Err(e.into());
+    }
+    if let Hands::Replay(t) = hands {
+        return Ok(Track { decoded_frames: dec.decoded_frames, corrupt_packets: dec.corrupt_packets, ..t.clone() });
+    }
+    debug_assert!(!replay);
+    frames.sort_by(|a, b| a.time.total_cmp(&b.time));
+    let counts = match &hands {
+        Hands::Detect(det) => DetectCounts {
+            frames: det.counts.frames - counts_before.frames,
+            palm_runs: det.counts.palm_runs - counts_before.palm_runs,
+            landmark_runs: det.counts.landmark_runs - counts_before.landmark_runs,
+        },
+        Hands::Replay(_) => DetectCounts::default(),
+    };
+    let total = t0.elapsed().as_secs_f64();
+    Ok(Track {
+        width,
+        height,
+        fps,
+        frames,
+        counts,
+        decoded_frames: dec.decoded_frames,
+        corrupt_packets: dec.corrupt_packets,
+        decode_seconds: (total - detect_seconds).max(0.0),
+        detect_seconds,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frames(times: &[f64]) -> Vec<TrackFrame> {
+        times.iter().enumerate().map(|(i, &t)| TrackFrame { index: i as i64, time: t, hands: Vec::new() }).collect()
+    }
+
+    #[test]
+    fn picks_are_the_nearest_frame_within_half_a_frame_ties_to_the_earlier() {
+        let f = frames(&[0.0, 0.1, 0.2, 0.5]);
+        assert_eq!(pick_in(&f, 10.0, 0.12).unwrap().index, 1);
+        assert_eq!(pick_in(&f, 10.0, 0.15).unwrap().index, 1, "a tie goes to the earlier frame");
+        assert_eq!(pick_in(&f, 10.0, 0.16).unwrap().index, 2);
+        assert!(pick_in(&f, 10.0, 0.35).is_none(), "in a hole: no distant frame");
+        assert_eq!(pick_in(&f, 10.0, 0.54).unwrap().index, 3, "after the last frame, within half a frame");
+        assert!(pick_in(&f, 10.0, 0.6).is_none());
+        assert!(pick_in(&[], 10.0, 0.0).is_none());
+    }
+
+    #[test]
+    fn window_units_are_fixed_blocks_whatever_the_clips() {
+        let d = DetectConfig { scope: TrackScope::Window, block_seconds: 10.0, preroll_seconds: 3.0, ..Default::default() };
+        let u = window_units(&[1.0, 9.9, 10.0, 35.0], &d);
+        let got: Vec<(u32, f64, f64, f64, usize)> = u.iter().map(|u| (u.index, u.start, u.keep_from, u.end, u.targets.len())).collect();
+        assert_eq!(got, vec![(0, 0.0, 0.0, 10.0, 2), (1, 7.0, 10.0, 20.0, 1), (3, 27.0, 30.0, 40.0, 1)]);
+        // Another set of rows in the same blocks gives the same units, so the same tracks.
+        let v = window_units(&[2.0, 12.0, 31.0], &d);
+        assert_eq!(u.iter().map(|u| u.identity(&d)).collect::<Vec<_>>(), v.iter().map(|u| u.identity(&d)).collect::<Vec<_>>());
+    }
+}

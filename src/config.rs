@@ -19,6 +19,9 @@ pub const DEFAULT_BOX_RESCALE: f32 = 2.0;
 /// starts tracking (seconds; measured in docs/PERFORMANCE.md, "Tracking scope").
 pub const DEFAULT_BLOCK_SECONDS: f64 = 10.0;
 pub const DEFAULT_PREROLL_SECONDS: f64 = 3.0;
+/// While at least one hand but fewer than `max_hands` are tracked, the palm detector runs on every
+/// `palm_stride`-th frame (1: every frame, as MediaPipe does).
+pub const DEFAULT_PALM_STRIDE: usize = 1;
 /// Reconstruct batches waiting for the reconstructor, at most (the workers block beyond it).
 pub const DEFAULT_QUEUE_BATCHES: usize = 2;
 pub const DEFAULT_MAX_SHARD_BYTES: u64 = 512 << 20;
@@ -166,6 +169,10 @@ pub struct DetectConfig {
     /// `window` scope: tracking starts this long before each block (seconds), so that hands already
     /// in view at the block's start are held when it starts.
     pub preroll_seconds: f64,
+    /// While at least one hand but fewer than `max_hands` are tracked, look for more hands with the
+    /// palm detector on every `palm_stride`-th frame only (1: every frame). With no hand tracked it
+    /// runs on every frame.
+    pub palm_stride: usize,
 }
 
 impl Default for DetectConfig {
@@ -179,6 +186,7 @@ impl Default for DetectConfig {
             box_rescale: DEFAULT_BOX_RESCALE,
             block_seconds: DEFAULT_BLOCK_SECONDS,
             preroll_seconds: DEFAULT_PREROLL_SECONDS,
+            palm_stride: DEFAULT_PALM_STRIDE,
         }
     }
 }
@@ -469,11 +477,12 @@ impl LoadedConfig {
                 return Err(self.invalid(format!("{key} = {v} is outside the allowed range {lo} ..= {hi}")));
             }
         }
-        let int_ranges: [(&str, i64, i64, i64); 14] = [
+        let int_ranges: [(&str, i64, i64, i64); 15] = [
             ("[plan] frames_per_clip", c.plan.frames_per_clip as i64, 1, MAX_FRAMES_PER_CLIP as i64),
             ("[decode] short_side", c.decode.short_side as i64, 16, 4320),
             ("[decode] decoder_threads", c.decode.decoder_threads as i64, 1, 64),
             ("[detect] max_hands", d.max_hands as i64, 1, 16),
+            ("[detect] palm_stride", d.palm_stride as i64, 1, 1000),
             ("[reconstruct] batch_size", r.batch_size as i64, 1, 4096),
             ("[reconstruct] chunk_videos", r.chunk_videos as i64, 1, 4096),
             ("[reconstruct] queue_batches", r.queue_batches as i64, 1, 1024),

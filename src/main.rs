@@ -153,9 +153,37 @@ enum BenchCmd {
     /// Per-frame detector cost of each tracking scope.
     Detect {
         config: PathBuf,
-        /// Scopes to measure (default: all three).
+        /// Scopes to measure (default: all four).
         #[arg(long, value_enum)]
         scope: Vec<TrackScope>,
+    },
+    /// Ego4D-shaped work made from the sample: a two-handed 1280x720 video looped to N minutes, each
+    /// setting a child build, against the `video` scope.
+    Long {
+        /// Minutes of video.
+        #[arg(long, default_value_t = 10.0)]
+        minutes: f64,
+        /// Captions covering ~6 % of the video (as EgoHaFL covers Ego4D) instead of every 3 s.
+        #[arg(long)]
+        sparse: bool,
+        /// Settings: `video`, `window:PREROLL[:BLOCK[:PALM_STRIDE]]` (seconds); the first is the reference.
+        #[arg(long, value_delimiter = ',', default_value = "video,window:0,window:1,window:2,window:3")]
+        settings: Vec<String>,
+        /// A HaMeR ONNX export: hamer mode (else world-landmarks).
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Where the generated video and the builds go.
+        #[arg(long, default_value = "out/bench-long")]
+        work: PathBuf,
+        /// The clip to loop.
+        #[arg(long, default_value = ".cache/videos/WolfgangLanger_Pexels.mp4")]
+        source: PathBuf,
+        #[arg(long, default_value_t = 1)]
+        threads: usize,
+        /// A Python with mediapipe==0.10.21 (its own virtual environment): adds MediaPipe's own video
+        /// mode on the same frames, one core (`docs/bench/mediapipe_video.py`).
+        #[arg(long)]
+        mediapipe: Option<PathBuf>,
     },
 }
 
@@ -219,99 +247,18 @@ fn print_summary(o: &BuildOutcome) {
 
 fn run() -> Result<ExitCode> {
     let cli = Cli::parse();
+    let failpoint = std::env::var("EGOHAFL_FAILPOINT").ok();
     match cli.cmd {
         Cmd::Build { config, output, threads, quiet } => {
-            let cfg = LoadedConfig::load(&config)?;
-            let output = cfg.output_dir(output.as_deref());
             let progress = !quiet && std::io::stderr().is_terminal();
-            let outcome = build(
-                &cfg,
-                &BuildOptions { run: Run::Full, output, threads, progress, failpoint: std::env::var("EGOHAFL_FAILPOINT").ok() },
-            )
-            .with_context(|| format!("building {}", config.display()))?;
-            print_summary(&outcome);
-            if outcome.rows() == 0 {
-                eprintln!("error: no clip could be annotated; see the problems above");
-                return Ok(ExitCode::from(2));
-            }
-        }
-        Cmd::Annotate { config, shard, of, output, threads } => {
-            let cfg = LoadedConfig::load(&config)?;
-            let output = cfg.output_dir(output.as_deref());
-            let o = build(
-                &cfg,
-                &BuildOptions {
-                    run: Run::Annotate { shard, of },
-                    output,
-                    threads,
-                    progress: false,
-                    failpoint: std::env::var("EGOHAFL_FAILPOINT").ok(),
-                },
-            )
-            .with_context(|| format!("annotate shard {shard} of {of} of {}", config.display()))?;
-            for (name, s) in &o.stages {
-                println!("  {:<11} ran {:>6}  cached {:>6}  dropped {:>6}", name, s.kept, s.cached, s.dropped_total());
-            }
-            for p in &o.problems {
-                println!("  {p}");
-            }
-            println!("annotate shard {shard} of {of}: done ({:.2} s)", o.seconds);
+            return build_or_write(&config, output, BuildOptions { run: Run::Full, output: PathBuf::new(), threads, progress, failpoint });
         }
         Cmd::Write { config, of, output, threads } => {
-            let cfg = LoadedConfig::load(&config)?;
-            let output = cfg.output_dir(output.as_deref());
-            let outcome = build(&cfg, &BuildOptions { run: Run::Write { of }, output, threads, progress: false, failpoint: None })
-                .with_context(|| format!("writing {}", config.display()))?;
-            print_summary(&outcome);
-            if outcome.rows() == 0 {
-                eprintln!("error: no clip could be annotated; see the problems above");
-                return Ok(ExitCode::from(2));
-            }
+            return build_or_write(&config, output, BuildOptions { run: Run::Write { of }, output: PathBuf::new(), threads, progress: false, failpoint: None });
         }
-        Cmd::Plan { config } => {
-            let cfg = LoadedConfig::load(&config)?;
-            let (inp, plan) = plan_build(&cfg)?;
-            println!(
-                "videos listed: {}  caption rows read: {}  EgoVid clips with K: {}",
-                inp.videos.len(),
-                inp.captions.len(),
-                inp.intrinsics.len()
-            );
-            println!("videos planned: {}  clips planned: {}", plan.videos.len(), plan.clip_count());
-            for split in egohafl::plan::Split::ALL {
-                let n: usize = plan.videos.iter().flat_map(|v| &v.clips).filter(|c| c.split == split).count();
-                println!("  {}: {n} clips", split.name());
-            }
-            for p in inp.problems.iter().chain(&plan.problems) {
-                println!("  {p}");
-            }
-        }
-        Cmd::Status { config, output, all } => {
-            let cfg = LoadedConfig::load(&config)?;
-            let out = cfg.output_dir(output.as_deref());
-            let rep = egohafl::pipeline::status(&cfg, &out)?;
-            if !rep.built {
-                println!("no build has used {} yet: every stage would run", cfg.work_dir(&out).display());
-            }
-            for stage in [egohafl::stage::StageName::Detect, egohafl::stage::StageName::Reconstruct] {
-                let (f, s) = (rep.fresh(stage), rep.stale(stage));
-                if f + s > 0 {
-                    println!("{stage}: {f} video(s) fresh, {s} would re-run");
-                }
-            }
-            for e in &rep.entries {
-                if all || !e.fresh {
-                    println!(
-                        "  {:<11} {:<7} {}{}",
-                        e.stage,
-                        if e.fresh { "fresh" } else { "re-run" },
-                        e.video,
-                        if e.fresh { String::new() } else { format!(" ({})", e.why) }
-                    );
-                }
-            }
-            println!("place, write: re-run from the cache on every build (cheap)");
-        }
+        Cmd::Annotate { config, shard, of, output, threads } => annotate(&config, shard, of, output, threads, failpoint)?,
+        Cmd::Plan { config } => print_plan(&config)?,
+        Cmd::Status { config, output, all } => print_status(&config, output, all)?,
         Cmd::Gc { config, output } => {
             let cfg = LoadedConfig::load(&config)?;
             let out = cfg.output_dir(output.as_deref());
@@ -322,29 +269,7 @@ fn run() -> Result<ExitCode> {
         }
         Cmd::Upload { dataset, repo, revision, private, endpoint, allow_empty } => {
             let endpoint = endpoint.or_else(|| std::env::var("HF_ENDPOINT").ok());
-            let r = egohafl::publish::upload(&egohafl::publish::UploadOptions {
-                dataset,
-                repo: repo.clone(),
-                revision,
-                private,
-                endpoint,
-                allow_empty,
-            })?;
-            for f in &r.uploaded {
-                println!("  upload   {f}");
-            }
-            for f in &r.deleted {
-                println!("  delete   {f}");
-            }
-            match &r.commit {
-                Some(c) => println!(
-                    "{repo}: {} uploaded, {} unchanged, {} deleted in one commit ({c})",
-                    r.uploaded.len(),
-                    r.unchanged.len(),
-                    r.deleted.len()
-                ),
-                None => println!("{repo}: up to date ({} files unchanged, nothing sent)", r.unchanged.len()),
-            }
+            upload(egohafl::publish::UploadOptions { dataset, repo, revision, private, endpoint, allow_empty })?
         }
         Cmd::Export { format: ExportFormat::Sfhand, dataset, out, mano, force } => {
             let r = egohafl::export::export_sfhand(&dataset, &out, mano.as_deref(), force)?;
@@ -354,31 +279,109 @@ fn run() -> Result<ExitCode> {
             egohafl::preview::preview(&dataset, &uid, video.as_deref(), &output)?;
             println!("wrote {}", output.display());
         }
-        Cmd::Bench { what } => match what {
-            BenchCmd::Decode { config, repeat } => {
-                let cfg = LoadedConfig::load(&config)?;
-                egohafl::bench::decode(&cfg, repeat)?;
-            }
-            BenchCmd::Infer { config, repeat } => {
-                let cfg = LoadedConfig::load(&config)?;
-                egohafl::bench::infer(&cfg, repeat)?;
-            }
-            BenchCmd::Scale { config } => {
-                let cfg = LoadedConfig::load(&config)?;
-                egohafl::bench::scale(&cfg)?;
-            }
-            BenchCmd::Incremental { config, threads } => {
-                let cfg = LoadedConfig::load(&config)?;
-                egohafl::bench::incremental(&cfg, threads)?;
-            }
-            BenchCmd::Detect { config, scope } => {
-                let cfg = LoadedConfig::load(&config)?;
-                let scopes = if scope.is_empty() { vec![TrackScope::Video, TrackScope::Window, TrackScope::Clip, TrackScope::Sampled] } else { scope };
-                egohafl::bench::detect(&cfg, &scopes)?;
-            }
-        },
+        Cmd::Bench { what } => bench(what)?,
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `build` and `write`: the summary, and exit status 2 when no clip could be annotated.
+fn build_or_write(config: &std::path::Path, output: Option<PathBuf>, opts: BuildOptions) -> Result<ExitCode> {
+    let cfg = LoadedConfig::load(config)?;
+    let opts = BuildOptions { output: cfg.output_dir(output.as_deref()), ..opts };
+    let what = if matches!(opts.run, Run::Write { .. }) { "writing" } else { "building" };
+    let outcome = build(&cfg, &opts).with_context(|| format!("{what} {}", config.display()))?;
+    print_summary(&outcome);
+    if outcome.rows() == 0 {
+        eprintln!("error: no clip could be annotated; see the problems above");
+        return Ok(ExitCode::from(2));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn annotate(config: &std::path::Path, shard: usize, of: usize, output: Option<PathBuf>, threads: usize, failpoint: Option<String>) -> Result<()> {
+    let cfg = LoadedConfig::load(config)?;
+    let output = cfg.output_dir(output.as_deref());
+    let o = build(&cfg, &BuildOptions { run: Run::Annotate { shard, of }, output, threads, progress: false, failpoint })
+        .with_context(|| format!("annotate shard {shard} of {of} of {}", config.display()))?;
+    for (name, s) in &o.stages {
+        println!("  {:<11} ran {:>6}  cached {:>6}  dropped {:>6}  ({})", name, s.kept, s.cached, s.dropped_total(), s.unit.as_str());
+    }
+    for p in &o.problems {
+        println!("  {p}");
+    }
+    println!("annotate shard {shard} of {of}: done ({:.2} s)", o.seconds);
+    Ok(())
+}
+
+fn print_plan(config: &std::path::Path) -> Result<()> {
+    let cfg = LoadedConfig::load(config)?;
+    let (inp, plan) = plan_build(&cfg)?;
+    println!("videos listed: {}  caption rows read: {}  EgoVid clips with K: {}", inp.videos.len(), inp.captions.len(), inp.intrinsics.len());
+    println!("videos planned: {}  clips planned: {}", plan.videos.len(), plan.clip_count());
+    for split in egohafl::plan::Split::ALL {
+        let n: usize = plan.videos.iter().flat_map(|v| &v.clips).filter(|c| c.split == split).count();
+        println!("  {}: {n} clips", split.name());
+    }
+    for p in inp.problems.iter().chain(&plan.problems) {
+        println!("  {p}");
+    }
+    Ok(())
+}
+
+fn print_status(config: &std::path::Path, output: Option<PathBuf>, all: bool) -> Result<()> {
+    let cfg = LoadedConfig::load(config)?;
+    let out = cfg.output_dir(output.as_deref());
+    let rep = egohafl::pipeline::status(&cfg, &out)?;
+    if !rep.built {
+        println!("no build has used {} yet: every stage would run", cfg.work_dir(&out).display());
+    }
+    for stage in [egohafl::stage::StageName::Detect, egohafl::stage::StageName::Reconstruct] {
+        let (f, s) = (rep.fresh(stage), rep.stale(stage));
+        if f + s > 0 {
+            println!("{stage}: {f} video(s) fresh, {s} would re-run");
+        }
+    }
+    for e in rep.entries.iter().filter(|e| all || !e.fresh) {
+        let why = if e.fresh { String::new() } else { format!(" ({})", e.why) };
+        println!("  {:<11} {:<7} {}{why}", e.stage, if e.fresh { "fresh" } else { "re-run" }, e.video);
+    }
+    println!("place, write: re-run from the cache on every build (cheap)");
+    Ok(())
+}
+
+fn upload(o: egohafl::publish::UploadOptions) -> Result<()> {
+    let repo = o.repo.clone();
+    let r = egohafl::publish::upload(&o)?;
+    for f in &r.uploaded {
+        println!("  upload   {f}");
+    }
+    for f in &r.deleted {
+        println!("  delete   {f}");
+    }
+    match &r.commit {
+        Some(c) => println!("{repo}: {} uploaded, {} unchanged, {} deleted in one commit ({c})", r.uploaded.len(), r.unchanged.len(), r.deleted.len()),
+        None => println!("{repo}: up to date ({} files unchanged, nothing sent)", r.unchanged.len()),
+    }
+    Ok(())
+}
+
+fn bench(what: BenchCmd) -> Result<()> {
+    let load = |c: &PathBuf| LoadedConfig::load(c);
+    match what {
+        BenchCmd::Decode { config, repeat } => egohafl::bench::decode(&load(&config)?, repeat)?,
+        BenchCmd::Infer { config, repeat } => egohafl::bench::infer(&load(&config)?, repeat)?,
+        BenchCmd::Scale { config } => egohafl::bench::scale(&load(&config)?)?,
+        BenchCmd::Incremental { config, threads } => egohafl::bench::incremental(&load(&config)?, threads)?,
+        BenchCmd::Detect { config, scope } => {
+            let scopes = if scope.is_empty() { vec![TrackScope::Video, TrackScope::Window, TrackScope::Clip, TrackScope::Sampled] } else { scope };
+            egohafl::bench::detect(&load(&config)?, &scopes)?
+        }
+        BenchCmd::Long { minutes, sparse, settings, model, work, source, threads, mediapipe } => {
+            let settings = settings.iter().map(|s| egohafl::bench::long::Setting::parse(s)).collect::<Result<Vec<_>, _>>()?;
+            egohafl::bench::long::long(&egohafl::bench::long::LongOptions { minutes, sparse, work, threads, model, settings, source, mediapipe })?
+        }
+    }
+    Ok(())
 }
 
 /// The error and its causes, each said once: a cause whose text its parent's message already holds

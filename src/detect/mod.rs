@@ -127,11 +127,14 @@ pub struct DetectCounts {
 #[derive(Debug, Clone, Default)]
 pub struct Tracker {
     rois: Vec<Roi>,
+    /// Frames since the palm detector last ran.
+    since_palm: usize,
 }
 
 impl Tracker {
     pub fn reset(&mut self) {
         self.rois.clear();
+        self.since_palm = 0;
     }
     pub fn tracked(&self) -> usize {
         self.rois.len()
@@ -216,7 +219,9 @@ impl HandDetector {
         self.counts.frames += 1;
         let max = self.cfg.max_hands;
         let mut rois = std::mem::take(&mut tracker.rois);
-        if rois.len() < max {
+        tracker.since_palm += 1;
+        if rois.len() < max && (rois.is_empty() || tracker.since_palm >= self.cfg.palm_stride) {
+            tracker.since_palm = 0;
             let (w, h) = (frame.width() as f64, frame.height() as f64);
             for p in self.palms(frame)? {
                 if rois.len() >= max {

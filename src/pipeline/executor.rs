@@ -160,9 +160,12 @@ impl Annotate<'_> {
         };
         for ((j, u), k) in done.iter_mut().zip(&keys) {
             out.warnings.extend(u.corrupt.iter().map(|c| format!("video {}: {c}; recomputed", vp.entry.uid)));
-            if let (Some(new), Some(have), Some((key, parts))) = (fresh.remove(j), u.recon.as_mut(), k.recon.as_ref()) {
-                have.extend(new);
-                self.work.store(StageName::Reconstruct, key, parts, &vp.entry.uid, &*have)?;
+            if let (Some(have), Some((key, parts))) = (u.recon.as_mut(), k.recon.as_ref()) {
+                let new = fresh.remove(j);
+                if new.is_some() || !u.recon_loaded {
+                    have.extend(new.unwrap_or_default());
+                    self.work.store(StageName::Reconstruct, key, parts, &vp.entry.uid, &*have)?;
+                }
             }
             if u.tracked {
                 out.detect.kept += 1;

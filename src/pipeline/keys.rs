@@ -22,12 +22,13 @@ pub fn video_parts(cfg: &LoadedConfig, vp: &VideoPlan, models: &ModelFiles) -> s
         .with(
             "detect settings",
             format!(
-                "scope {} max_hands {} min_detection {} min_presence {} box_rescale {}",
+                "scope {} max_hands {} min_detection {} min_presence {} box_rescale {} palm_stride {}",
                 d.scope.name(),
                 d.max_hands,
                 d.min_detection_score,
                 d.min_presence,
-                d.box_rescale
+                d.box_rescale,
+                d.palm_stride
             ),
         ))
 }

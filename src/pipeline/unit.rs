@@ -38,6 +38,8 @@ pub struct UnitOutcome {
     pub decoded: bool,
     /// The unit's cached reconstructions (HaMeR mode), to which the new ones are added.
     pub recon: Option<UnitRecon>,
+    /// The reconstruct entry loaded (else it is stored, even empty, once the unit is done).
+    pub recon_loaded: bool,
     /// Crops sent to the reconstructor, and needed hands whose reconstruction was cached.
     pub crops_sent: u64,
     pub recon_cached: u64,
@@ -82,11 +84,12 @@ fn missing_from_cache(what: &[String]) -> BuildError {
 pub fn run_job(ctx: &UnitCtx, job: usize, vp: &VideoPlan, k: &UnitKeys) -> Result<UnitOutcome, BuildError> {
     let mut corrupt = Vec::new();
     let cached = fresh_or_note(ctx.work.load::<Track>(StageName::Detect, &k.track_key), &mut corrupt);
-    let recon: Option<UnitRecon> =
-        k.recon.as_ref().map(|(key, _)| fresh_or_note(ctx.work.load(StageName::Reconstruct, key), &mut corrupt).unwrap_or_default());
+    let loaded: Option<Option<UnitRecon>> = k.recon.as_ref().map(|(key, _)| fresh_or_note(ctx.work.load(StageName::Reconstruct, key), &mut corrupt));
+    let recon_loaded = loaded.as_ref().is_some_and(Option::is_some);
+    let recon: Option<UnitRecon> = loaded.map(Option::unwrap_or_default);
     let have = recon.as_ref();
     let lacking = |t: &Track| have.is_some_and(|h| needed_hands(t, &k.unit.targets).iter().any(|n| !h.contains_key(n)));
-    if ctx.cache_only && cached.as_ref().is_none_or(lacking) {
+    if ctx.cache_only && (cached.as_ref().is_none_or(lacking) || (have.is_some() && !recon_loaded)) {
         return Err(missing_from_cache(&corrupt));
     }
     let mut batcher = ctx.crops.filter(|_| have.is_some()).map(|tx| Batcher::new(job, ctx.cfg.config.reconstruct.batch_size, tx));
@@ -113,5 +116,5 @@ pub fn run_job(ctx: &UnitCtx, job: usize, vp: &VideoPlan, k: &UnitKeys) -> Resul
     };
     let crops_sent = batcher.map(Batcher::finish).unwrap_or(0);
     let needed = if recon.is_some() { needed_hands(&track, &k.unit.targets).len() as u64 } else { 0 };
-    Ok(UnitOutcome { track, tracked, decoded, recon, crops_sent, recon_cached: needed.saturating_sub(crops_sent), corrupt })
+    Ok(UnitOutcome { track, tracked, decoded, recon, recon_loaded, crops_sent, recon_cached: needed.saturating_sub(crops_sent), corrupt })
 }

@@ -71,7 +71,7 @@ fn a_nan_model_keeps_the_2d_and_a_second_build_runs_no_model() {
     assert!(ran > 0);
     // The NaN outputs round-trip through the cache: nothing re-runs, and status agrees.
     f.build();
-    assert_eq!(f.counters("reconstruct"), (0, 2), "a second build runs no model");
+    assert_eq!(f.counters("reconstruct"), (0, 16), "a second build runs no model: its 16 hands are cached");
     assert_eq!(f.counters("detect").0, 0);
     let st = f.status();
     assert!(st.contains("reconstruct: 2 video(s) fresh, 0 would re-run"), "{st}");

@@ -13,6 +13,8 @@ use crate::pipeline::{plan_build, BuildError, DetectorPool};
 use crate::plan::VideoPlan;
 use crate::track::{run_unit, units, Hands, Track, TrackError, TrackUnit};
 use std::process::Command;
+
+pub mod long;
 use std::time::Instant;
 
 #[derive(Debug, thiserror::Error)]
@@ -311,39 +313,49 @@ pub fn replicate_config(cfg: &LoadedConfig, k: usize, dir: &std::path::Path) -> 
     Ok(p)
 }
 
-/// Runs `egohafl build` as a child process into a fresh folder; `(wall seconds, peak RSS KiB, stages)`.
-fn child_build(
-    config: &std::path::Path,
-    out: &std::path::Path,
-    threads: usize,
-) -> Result<(f64, u64, serde_json::Value, String), BenchError> {
+/// One child build's figures.
+pub struct ChildRun {
+    pub wall: f64,
+    /// The child's peak RSS (its own `VmHWM`, from `last_run.json`).
+    pub rss_kib: u64,
+    /// User + system CPU seconds of the child.
+    pub cpu: f64,
+    /// `last_build.json`: the stage counters.
+    pub stages: serde_json::Value,
+    /// The build's printed summary.
+    pub summary: String,
+}
+
+fn children_cpu() -> f64 {
+    // SAFETY: getrusage fills the struct it is given; RUSAGE_CHILDREN covers waited-for children.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut u) };
+    let t = |v: libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
+    t(u.ru_utime) + t(u.ru_stime)
+}
+
+/// Runs `egohafl build` as a child process into a fresh folder.
+pub fn child_build(config: &std::path::Path, out: &std::path::Path, threads: usize) -> Result<ChildRun, BenchError> {
     let exe = std::env::current_exe().map_err(|x| BenchError::Setup(x.to_string()))?;
-    let t = Instant::now();
+    let (t, cpu0) = (Instant::now(), children_cpu());
     let o = Command::new(exe)
-        .args([
-            "build",
-            &config.display().to_string(),
-            "--output",
-            &out.display().to_string(),
-            "--quiet",
-            "--threads",
-            &threads.to_string(),
-        ])
+        .args(["build", &config.display().to_string(), "--output", &out.display().to_string(), "--quiet", "--threads", &threads.to_string()])
         .output()
         .map_err(|x| BenchError::Setup(x.to_string()))?;
-    let wall = t.elapsed().as_secs_f64();
+    let (wall, cpu) = (t.elapsed().as_secs_f64(), children_cpu() - cpu0);
+    let summary = String::from_utf8_lossy(&o.stdout).into_owned();
     if !o.status.success() {
-        return Err(BenchError::Setup(format!(
-            "build failed: {}{}",
-            String::from_utf8_lossy(&o.stdout),
-            String::from_utf8_lossy(&o.stderr)
-        )));
+        return Err(BenchError::Setup(format!("build failed: {summary}{}", String::from_utf8_lossy(&o.stderr))));
     }
     let read = |f: &str| -> serde_json::Value {
         std::fs::read(out.join(".egohafl").join(f)).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_default()
     };
-    let clips = String::from_utf8_lossy(&o.stdout).lines().find(|l| l.trim_start().starts_with("clips:")).unwrap_or("").trim().to_owned();
-    Ok((wall, read("last_run.json")["peak_rss_kib"].as_u64().unwrap_or(0), read("last_build.json"), clips))
+    let rss_kib = read("last_run.json")["peak_rss_kib"].as_u64().unwrap_or(0);
+    Ok(ChildRun { wall, rss_kib, cpu, stages: read("last_build.json"), summary })
+}
+
+fn clips_line(summary: &str) -> String {
+    summary.lines().find(|l| l.trim_start().starts_with("clips:")).unwrap_or("").trim().to_owned()
 }
 
 fn stage_seconds(stages: &serde_json::Value, name: &str) -> f64 {
@@ -367,10 +379,12 @@ pub fn scale(cfg: &LoadedConfig) -> Result<(), BenchError> {
         }
     }
     let decode_alone = t.elapsed().as_secs_f64();
-    let (w1, rss1, st1, clips1) = child_build(&one, &tmp.path().join("o1"), 1)?;
-    let inference_alone = stage_seconds(&st1, "detect") + stage_seconds(&st1, "reconstruct");
-    let (w4a, rss4, _, clips4) = child_build(&four, &tmp.path().join("o4a"), 1)?;
-    let (w4b, _, _, _) = child_build(&four, &tmp.path().join("o4b"), 2)?;
+    let r1 = child_build(&one, &tmp.path().join("o1"), 1)?;
+    let (w1, rss1, clips1) = (r1.wall, r1.rss_kib, clips_line(&r1.summary));
+    let inference_alone = stage_seconds(&r1.stages, "detect") + stage_seconds(&r1.stages, "reconstruct");
+    let r4 = child_build(&four, &tmp.path().join("o4a"), 1)?;
+    let (w4a, rss4, clips4) = (r4.wall, r4.rss_kib, clips_line(&r4.summary));
+    let w4b = child_build(&four, &tmp.path().join("o4b"), 2)?.wall;
     let overhead = w1 / (decode_alone + inference_alone) - 1.0;
     println!("| measure | value | target |");
     println!("|---|---|---|");

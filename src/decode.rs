@@ -252,8 +252,10 @@ impl Decoder {
     /// the stream ends.
     pub fn run(&mut self, f: &mut dyn FnMut(&Frame) -> Flow) -> Result<(), DecodeError> {
         let mut raw = ffmpeg::frame::Video::empty();
-        let mut packet = ffmpeg::Packet::empty();
         loop {
+            // A fresh packet per read: `av_read_frame` does not unreference the packet it is given, so
+            // reusing one would leak every packet's data (about 1 MB per second of 1080p video).
+            let mut packet = ffmpeg::Packet::empty();
             match packet.read(&mut self.ictx) {
                 Ok(()) => {
                     if packet.stream() != self.stream {

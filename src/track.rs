@@ -101,6 +101,14 @@ impl Track {
     pub fn pick(&self, t: f64) -> Option<&TrackFrame> {
         pick_in(&self.frames, self.fps, t)
     }
+
+    /// Keeps only the frames picked for `targets` (what assembly needs), so a finished unit holds a
+    /// few frames, not its whole block. [`Track::pick`] gives the same frames afterwards.
+    pub fn keep_picked(&mut self, targets: &[f64]) {
+        let keep: std::collections::BTreeSet<i64> = targets.iter().filter_map(|&t| self.pick(t)).map(|f| f.index).collect();
+        self.frames.retain(|f| keep.contains(&f.index));
+        self.frames.shrink_to_fit();
+    }
 }
 
 /// The distinct planned timestamps of a video, sorted.
@@ -206,7 +214,10 @@ pub fn run_unit(
         let mut detect = |det: &mut HandDetector, tracker: &mut Tracker, f: &Frame, frames: &mut Vec<TrackFrame>| {
             let t = Instant::now();
             match det.track(&f.image, tracker) {
-                Ok(h) => frames.push(TrackFrame { index: f.index, time: f.time, hands: h }),
+                Ok(mut h) => {
+                    h.shrink_to_fit();
+                    frames.push(TrackFrame { index: f.index, time: f.time, hands: h })
+                }
                 Err(e) => failure = Some(e),
             }
             detect_seconds += t.elapsed().as_secs_f64();

@@ -119,14 +119,17 @@ pub fn captions(minutes: f64, sparse: bool) -> String {
 
 fn write_config(o: &LongOptions, video: &Path, setting: &Setting, dir: &Path) -> Result<PathBuf, BenchError> {
     std::fs::create_dir_all(dir).map_err(setup)?;
-    std::fs::write(dir.join("manifest.csv"), format!("video_uid,path\nlong,{}\n", video.display())).map_err(setup)?;
+    let name = video.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let root = std::fs::canonicalize(video.parent().unwrap_or(Path::new("."))).map_err(setup)?;
+    std::fs::write(dir.join("manifest.csv"), format!("video_uid,path\nlong,{name}\n")).map_err(setup)?;
     std::fs::write(dir.join("captions.csv"), captions(o.minutes, o.sparse)).map_err(setup)?;
     let reconstruct = match &o.model {
         Some(m) => format!("[reconstruct]\nmodel = \"{}\"\n", std::fs::canonicalize(m).map_err(setup)?.display()),
         None => String::new(),
     };
     let cfg = format!(
-        "[inputs]\nmanifest = \"manifest.csv\"\ndata_root = \"/\"\ncaptions = \"captions.csv\"\n[plan]\ntest_fraction = 0.0\n[detect]\n{}{reconstruct}",
+        "[inputs]\nmanifest = \"manifest.csv\"\ndata_root = \"{}\"\ncaptions = \"captions.csv\"\n[plan]\ntest_fraction = 0.0\n[detect]\n{}{reconstruct}",
+        root.display(),
         setting.detect
     );
     let p = dir.join("build.toml");

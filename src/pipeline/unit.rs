@@ -116,5 +116,7 @@ pub fn run_job(ctx: &UnitCtx, job: usize, vp: &VideoPlan, k: &UnitKeys) -> Resul
     };
     let crops_sent = batcher.map(Batcher::finish).unwrap_or(0);
     let needed = if recon.is_some() { needed_hands(&track, &k.unit.targets).len() as u64 } else { 0 };
+    let mut track = track;
+    track.keep_picked(&k.unit.targets);
     Ok(UnitOutcome { track, tracked, decoded, recon, recon_loaded, crops_sent, recon_cached: needed.saturating_sub(crops_sent), corrupt })
 }

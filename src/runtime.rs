@@ -68,6 +68,10 @@ fn builder(model: &str, intra_threads: usize, ep: ExecutionProvider) -> Result<o
         .with_intra_threads(intra_threads.max(1))
         .map_err(|e| err(e.to_string()))?
         .with_inter_threads(1)
+        .map_err(|e| err(e.to_string()))?
+        // Idle pool threads sleep instead of spinning: the reconstructor's pool shares the cores with
+        // the annotate workers, whose time a spinning pool would take.
+        .with_intra_op_spinning(false)
         .map_err(|e| err(e.to_string()))?;
     match ep {
         ExecutionProvider::Cpu => Ok(b),

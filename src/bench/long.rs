@@ -1,6 +1,6 @@
 //! `egohafl bench long`: Ego4D-shaped work made from the sample. A two-handed 1280x720 video (a 2x2
-//! grid of the Pexels clip and its mirror, so two hands are in view most of the time) looped to N
-//! minutes, with captions either dense (a 3-second clip every 3 s) or sparse (3-second clips covering
+//! grid of the Pexels clip and its mirror, so two hands are in view most of the time; one minute of it
+//! looped to N minutes), with captions either dense (a 3-second clip every 3 s) or sparse (3-second clips covering
 //! about 6 % of the video, as EgoHaFL's 247K clips cover of Ego4D). Each setting is one child
 //! `egohafl build` (so its peak RSS and CPU are its own), reported against the `video` scope:
 //! clips/s, CPU seconds per clip, frames tracked, detector ms per tracked frame, peak RSS and the hand
@@ -76,7 +76,8 @@ fn setup(e: impl std::fmt::Display) -> BenchError {
     BenchError::Setup(e.to_string())
 }
 
-/// Makes (once) the looped two-handed video from the Pexels clip.
+/// Makes (once) the two-handed video: one minute encoded from the Pexels clip, longer ones that minute
+/// looped by stream copy (no re-encode, so an hour-long input takes seconds).
 pub fn make_video(source: &Path, minutes: f64, dir: &Path) -> Result<PathBuf, BenchError> {
     std::fs::create_dir_all(dir).map_err(setup)?;
     let out = dir.join(format!("two-handed-{minutes}min.mp4"));
@@ -84,15 +85,16 @@ pub fn make_video(source: &Path, minutes: f64, dir: &Path) -> Result<PathBuf, Be
         return Ok(out);
     }
     let tmp = dir.join(format!(".two-handed-{minutes}min.tmp.mp4"));
-    let grid = "[0:v]split=2[a][b];[b]hflip[m];[a]split=2[a1][a2];[m]split=2[m1][m2];[a1][m1]hstack[t];[m2][a2]hstack[u];[t][u]vstack,format=yuv420p[v]";
-    let o = Command::new("ffmpeg")
-        .args(["-v", "error", "-y", "-stream_loop", "-1", "-i"])
-        .arg(source)
-        .args(["-t", &format!("{}", minutes * 60.0), "-filter_complex", grid, "-map", "[v]", "-an"])
-        .args(["-c:v", "libx264", "-preset", "veryfast", "-crf", "23", "-g", "96"])
-        .arg(&tmp)
-        .output()
-        .map_err(|e| BenchError::Ffmpeg(e.to_string()))?;
+    let mut cmd = Command::new("ffmpeg");
+    cmd.args(["-v", "error", "-y", "-stream_loop", "-1", "-i"]);
+    if minutes <= 1.0 {
+        let grid = "[0:v]split=2[a][b];[b]hflip[m];[a]split=2[a1][a2];[m]split=2[m1][m2];[a1][m1]hstack[t];[m2][a2]hstack[u];[t][u]vstack,format=yuv420p[v]";
+        cmd.arg(source).args(["-t", &format!("{}", minutes * 60.0), "-filter_complex", grid, "-map", "[v]", "-an"]);
+        cmd.args(["-c:v", "libx264", "-preset", "veryfast", "-crf", "23", "-g", "96"]);
+    } else {
+        cmd.arg(make_video(source, 1.0, dir)?).args(["-t", &format!("{}", minutes * 60.0), "-c", "copy"]);
+    }
+    let o = cmd.arg(&tmp).output().map_err(|e| BenchError::Ffmpeg(e.to_string()))?;
     if !o.status.success() {
         return Err(BenchError::Ffmpeg(String::from_utf8_lossy(&o.stderr).trim().to_owned()));
     }

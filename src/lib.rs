@@ -13,7 +13,6 @@ pub mod annotate;
 pub mod assemble;
 pub mod atomic;
 pub mod bench;
-pub mod pipeline;
 pub mod cache;
 pub mod config;
 pub mod dataset;
@@ -24,14 +23,15 @@ pub mod failpoint;
 pub mod image_ops;
 pub mod inputs;
 pub mod pickle;
+pub mod pipeline;
 pub mod place;
 pub mod plan;
-pub mod stage;
 pub mod preview;
 pub mod publish;
 pub mod reconstruct;
 pub mod report;
 pub mod runtime;
+pub mod stage;
 pub mod track;
 
 /// The code version recorded in every output's provenance.

@@ -3,8 +3,8 @@
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use egohafl::pipeline::{build, plan_build, BuildOptions, BuildOutcome, Run};
 use egohafl::config::{LoadedConfig, TrackScope};
+use egohafl::pipeline::{build, plan_build, BuildOptions, BuildOutcome, Run};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -254,7 +254,11 @@ fn run() -> Result<ExitCode> {
             return build_or_write(&config, output, BuildOptions { run: Run::Full, output: PathBuf::new(), threads, progress, failpoint });
         }
         Cmd::Write { config, of, output, threads } => {
-            return build_or_write(&config, output, BuildOptions { run: Run::Write { of }, output: PathBuf::new(), threads, progress: false, failpoint: None });
+            return build_or_write(
+                &config,
+                output,
+                BuildOptions { run: Run::Write { of }, output: PathBuf::new(), threads, progress: false, failpoint: None },
+            );
         }
         Cmd::Annotate { config, shard, of, output, threads } => annotate(&config, shard, of, output, threads, failpoint)?,
         Cmd::Plan { config } => print_plan(&config)?,
@@ -298,7 +302,14 @@ fn build_or_write(config: &std::path::Path, output: Option<PathBuf>, opts: Build
     Ok(ExitCode::SUCCESS)
 }
 
-fn annotate(config: &std::path::Path, shard: usize, of: usize, output: Option<PathBuf>, threads: usize, failpoint: Option<String>) -> Result<()> {
+fn annotate(
+    config: &std::path::Path,
+    shard: usize,
+    of: usize,
+    output: Option<PathBuf>,
+    threads: usize,
+    failpoint: Option<String>,
+) -> Result<()> {
     let cfg = LoadedConfig::load(config)?;
     let output = cfg.output_dir(output.as_deref());
     let o = build(&cfg, &BuildOptions { run: Run::Annotate { shard, of }, output, threads, progress: false, failpoint })
@@ -316,7 +327,12 @@ fn annotate(config: &std::path::Path, shard: usize, of: usize, output: Option<Pa
 fn print_plan(config: &std::path::Path) -> Result<()> {
     let cfg = LoadedConfig::load(config)?;
     let (inp, plan) = plan_build(&cfg)?;
-    println!("videos listed: {}  caption rows read: {}  EgoVid clips with K: {}", inp.videos.len(), inp.captions.len(), inp.intrinsics.len());
+    println!(
+        "videos listed: {}  caption rows read: {}  EgoVid clips with K: {}",
+        inp.videos.len(),
+        inp.captions.len(),
+        inp.intrinsics.len()
+    );
     println!("videos planned: {}  clips planned: {}", plan.videos.len(), plan.clip_count());
     for split in egohafl::plan::Split::ALL {
         let n: usize = plan.videos.iter().flat_map(|v| &v.clips).filter(|c| c.split == split).count();
@@ -359,7 +375,12 @@ fn upload(o: egohafl::publish::UploadOptions) -> Result<()> {
         println!("  delete   {f}");
     }
     match &r.commit {
-        Some(c) => println!("{repo}: {} uploaded, {} unchanged, {} deleted in one commit ({c})", r.uploaded.len(), r.unchanged.len(), r.deleted.len()),
+        Some(c) => println!(
+            "{repo}: {} uploaded, {} unchanged, {} deleted in one commit ({c})",
+            r.uploaded.len(),
+            r.unchanged.len(),
+            r.deleted.len()
+        ),
         None => println!("{repo}: up to date ({} files unchanged, nothing sent)", r.unchanged.len()),
     }
     Ok(())
@@ -373,12 +394,22 @@ fn bench(what: BenchCmd) -> Result<()> {
         BenchCmd::Scale { config } => egohafl::bench::scale(&load(&config)?)?,
         BenchCmd::Incremental { config, threads } => egohafl::bench::incremental(&load(&config)?, threads)?,
         BenchCmd::Detect { config, scope } => {
-            let scopes = if scope.is_empty() { vec![TrackScope::Video, TrackScope::Window, TrackScope::Clip, TrackScope::Sampled] } else { scope };
+            let scopes =
+                if scope.is_empty() { vec![TrackScope::Video, TrackScope::Window, TrackScope::Clip, TrackScope::Sampled] } else { scope };
             egohafl::bench::detect(&load(&config)?, &scopes)?
         }
         BenchCmd::Long { minutes, sparse, settings, model, work, source, threads, mediapipe } => {
             let settings = settings.iter().map(|s| egohafl::bench::long::Setting::parse(s)).collect::<Result<Vec<_>, _>>()?;
-            egohafl::bench::long::long(&egohafl::bench::long::LongOptions { minutes, sparse, work, threads, model, settings, source, mediapipe })?
+            egohafl::bench::long::long(&egohafl::bench::long::LongOptions {
+                minutes,
+                sparse,
+                work,
+                threads,
+                model,
+                settings,
+                source,
+                mediapipe,
+            })?
         }
     }
     Ok(())

@@ -11,6 +11,7 @@ use crate::config::PlanConfig;
 use crate::decode::{probe, VideoInfo};
 use crate::inputs::{CaptionRow, Intrinsics, IntrinsicsIndex, VideoEntry};
 use crate::report::{Problem, Reason, StageCounters};
+use crate::stage::StageName;
 use rayon::prelude::*;
 use sha2::{Digest, Sha256};
 use std::collections::{BTreeMap, BTreeSet, HashSet};
@@ -148,95 +149,87 @@ pub struct PlanInputs<'a> {
     pub test_list: Option<&'a BTreeSet<String>>,
 }
 
-pub fn plan(cfg: &PlanConfig, inp: &PlanInputs) -> Plan {
-    let t0 = std::time::Instant::now();
-    let mut out = Plan::default();
+impl Plan {
+    fn problem(&mut self, reason: Reason, subject: String, message: String, clips: u64) {
+        self.problems.push(Problem { stage: StageName::Plan.as_str().into(), reason, subject, message, clips });
+        self.counters.drop(reason, clips);
+    }
+}
+
+/// The caption rows by video: a repeated uid or an unknown video is a problem, and the row is dropped.
+fn rows_by_video<'a>(inp: &PlanInputs<'a>, out: &mut Plan) -> BTreeMap<&'a str, Vec<&'a CaptionRow>> {
     let mut seen = HashSet::new();
     let mut by_video: BTreeMap<&str, Vec<&CaptionRow>> = BTreeMap::new();
     for row in inp.captions {
         if !seen.insert(row.uid.as_str()) {
-            out.problems.push(Problem {
-                stage: "plan".into(),
-                reason: Reason::DuplicateUid,
-                subject: row.subject.clone(),
-                message: format!("uid `{}` appears again; the first row is kept", row.uid),
-                clips: 1,
-            });
-            out.counters.drop(Reason::DuplicateUid, 1);
-            continue;
+            out.problem(Reason::DuplicateUid, row.subject.clone(), format!("uid `{}` appears again; the first row is kept", row.uid), 1);
+        } else if !inp.videos.contains_key(&row.video_id) {
+            let message = format!("video `{}` is not in the video list; add it to the manifest or drop the row", row.video_id);
+            out.problem(Reason::UnknownVideo, row.subject.clone(), message, 1);
+        } else {
+            by_video.entry(&row.video_id).or_default().push(row);
         }
-        if !inp.videos.contains_key(&row.video_id) {
-            out.problems.push(Problem {
-                stage: "plan".into(),
-                reason: Reason::UnknownVideo,
-                subject: row.subject.clone(),
-                message: format!("video `{}` is not in the video list; add it to the manifest or drop the row", row.video_id),
-                clips: 1,
-            });
-            out.counters.drop(Reason::UnknownVideo, 1);
-            continue;
-        }
-        by_video.entry(&row.video_id).or_default().push(row);
     }
+    by_video
+}
+
+/// One probed video's clips: a window past the video's end is a problem, and the clip is dropped.
+fn video_clips(
+    cfg: &PlanConfig,
+    inp: &PlanInputs,
+    vid: &str,
+    rows: Vec<&CaptionRow>,
+    fps: f64,
+    duration: f64,
+    out: &mut Plan,
+) -> Vec<ClipPlan> {
+    let mut clips = Vec::new();
+    for row in rows {
+        let (ws, we) = (row.start_second, row.start_second + cfg.clip_seconds);
+        if we > duration + END_SLACK_SECONDS {
+            let message = format!("window {ws:.3}-{we:.3} s runs past the end of video {vid} ({duration:.3} s)");
+            out.problem(Reason::PastVideoEnd, format!("clip {}", row.uid), message, 1);
+            continue;
+        }
+        let (k, m) = match_intrinsics(inp.intrinsics, vid, fps, ws, we);
+        clips.push(ClipPlan {
+            uid: row.uid.clone(),
+            video_id: vid.to_owned(),
+            start_second: row.start_second,
+            end_second: row.end_second,
+            window_start: ws,
+            window_end: we,
+            sentences: row.sentences.clone(),
+            split: split_of(vid, inp.test_list, cfg.test_fraction),
+            intrinsics: k,
+            intrinsics_match: m,
+            timestamps: frame_times(ws, cfg.clip_seconds, cfg.frames_per_clip),
+        });
+    }
+    clips.sort_by(|a, b| a.window_start.total_cmp(&b.window_start).then_with(|| a.uid.cmp(&b.uid)));
+    clips
+}
+
+pub fn plan(cfg: &PlanConfig, inp: &PlanInputs) -> Plan {
+    let t0 = std::time::Instant::now();
+    let mut out = Plan::default();
+    let by_video = rows_by_video(inp, &mut out);
     // Probe every video that has clips (in parallel; results are collected in uid order).
-    let probed: Vec<(&str, Vec<&CaptionRow>, Result<VideoInfo, crate::decode::DecodeError>)> = by_video
-        .into_iter()
-        .collect::<Vec<_>>()
-        .into_par_iter()
-        .map(|(vid, rows)| {
-            let entry = &inp.videos[vid];
-            (vid, rows, probe(&entry.path))
-        })
-        .collect();
+    let probed: Vec<(&str, Vec<&CaptionRow>, Result<VideoInfo, crate::decode::DecodeError>)> =
+        by_video.into_iter().collect::<Vec<_>>().into_par_iter().map(|(vid, rows)| (vid, rows, probe(&inp.videos[vid].path))).collect();
     for (vid, rows, info) in probed {
         let entry = inp.videos[vid].clone();
         let info = match info {
             Ok(i) => i,
             Err(e) => {
                 let reason = if entry.path.exists() { Reason::UnreadableVideo } else { Reason::MissingVideo };
-                out.problems.push(Problem {
-                    stage: "plan".into(),
-                    reason,
-                    subject: format!("video {vid}"),
-                    message: e.to_string(),
-                    clips: rows.len() as u64,
-                });
-                out.counters.drop(reason, rows.len() as u64);
+                out.problem(reason, format!("video {vid}"), e.to_string(), rows.len() as u64);
                 continue;
             }
         };
         let fps = entry.fps.unwrap_or(info.fps);
         let duration = entry.duration.map_or(info.duration, |d| d.min(info.duration));
-        let mut clips = Vec::new();
-        for row in rows {
-            let (ws, we) = (row.start_second, row.start_second + cfg.clip_seconds);
-            if we > duration + END_SLACK_SECONDS {
-                out.problems.push(Problem {
-                    stage: "plan".into(),
-                    reason: Reason::PastVideoEnd,
-                    subject: format!("clip {}", row.uid),
-                    message: format!("window {ws:.3}-{we:.3} s runs past the end of video {vid} ({duration:.3} s)"),
-                    clips: 1,
-                });
-                out.counters.drop(Reason::PastVideoEnd, 1);
-                continue;
-            }
-            let (k, m) = match_intrinsics(inp.intrinsics, vid, fps, ws, we);
-            clips.push(ClipPlan {
-                uid: row.uid.clone(),
-                video_id: vid.to_owned(),
-                start_second: row.start_second,
-                end_second: row.end_second,
-                window_start: ws,
-                window_end: we,
-                sentences: row.sentences.clone(),
-                split: split_of(vid, inp.test_list, cfg.test_fraction),
-                intrinsics: k,
-                intrinsics_match: m,
-                timestamps: frame_times(ws, cfg.clip_seconds, cfg.frames_per_clip),
-            });
-        }
-        clips.sort_by(|a, b| a.window_start.total_cmp(&b.window_start).then_with(|| a.uid.cmp(&b.uid)));
+        let clips = video_clips(cfg, inp, vid, rows, fps, duration, &mut out);
         out.counters.kept += clips.len() as u64;
         if !clips.is_empty() {
             out.videos.push(VideoPlan { entry, info, clips });

@@ -34,8 +34,15 @@ pub enum Unit {
 }
 
 impl StageName {
-    pub const ALL: [StageName; 7] =
-        [StageName::Inputs, StageName::Plan, StageName::Decode, StageName::Detect, StageName::Reconstruct, StageName::Place, StageName::Write];
+    pub const ALL: [StageName; 7] = [
+        StageName::Inputs,
+        StageName::Plan,
+        StageName::Decode,
+        StageName::Detect,
+        StageName::Reconstruct,
+        StageName::Place,
+        StageName::Write,
+    ];
 
     pub fn as_str(self) -> &'static str {
         match self {

@@ -49,7 +49,7 @@ impl TrackUnit {
         match self.scope {
             TrackScope::Video => "whole video".into(),
             TrackScope::Window => format!("block {} of {} s, pre-roll {} s", self.index, d.block_seconds, d.preroll_seconds),
-        TrackScope::Clip | TrackScope::Sampled => {
+            TrackScope::Clip | TrackScope::Sampled => {
                 let bytes: Vec<u8> = self.targets.iter().flat_map(|t| t.to_bits().to_le_bytes()).collect();
                 format!("{} window {}..{} timestamps {}", self.scope.name(), self.start, self.end, hex::encode(Sha256::digest(&bytes)))
             }
@@ -122,7 +122,8 @@ pub fn planned_times(vp: &VideoPlan) -> Vec<f64> {
 /// The tracking units of a video for the configured scope, in time order.
 pub fn units(vp: &VideoPlan, d: &DetectConfig) -> Vec<TrackUnit> {
     let times = planned_times(vp);
-    let unit = |index, start: f64, keep_from, end, targets| TrackUnit { index, start: start.max(0.0), keep_from, end, targets, scope: d.scope };
+    let unit =
+        |index, start: f64, keep_from, end, targets| TrackUnit { index, start: start.max(0.0), keep_from, end, targets, scope: d.scope };
     match d.scope {
         TrackScope::Video if times.is_empty() => Vec::new(),
         TrackScope::Video => vec![unit(0, 0.0, 0.0, f64::INFINITY, times)],
@@ -160,7 +161,14 @@ pub fn window_units(times: &[f64], d: &DetectConfig) -> Vec<TrackUnit> {
             _ => {
                 let from = b as f64 * d.block_seconds;
                 let start = (from - d.preroll_seconds).max(0.0);
-                out.push(TrackUnit { index: b, start, keep_from: from, end: from + d.block_seconds, targets: vec![t], scope: TrackScope::Window });
+                out.push(TrackUnit {
+                    index: b,
+                    start,
+                    keep_from: from,
+                    end: from + d.block_seconds,
+                    targets: vec![t],
+                    scope: TrackScope::Window,
+                });
             }
         }
     }
@@ -173,6 +181,67 @@ pub enum Hands<'a> {
     Replay(&'a Track),
 }
 
+/// One pass over a unit's frames: the tracker's state and what it has recorded.
+struct Pass<'u, 'h, 'c> {
+    unit: &'u TrackUnit,
+    fps: f64,
+    hands: Hands<'h>,
+    tracker: Tracker,
+    frames: Vec<TrackFrame>,
+    failure: Option<ModelError>,
+    detect_seconds: f64,
+    /// Frames already handed to `on_pick`.
+    seen: Vec<i64>,
+    on_pick: &'c mut dyn FnMut(&Frame, &[Hand]),
+}
+
+impl Pass<'_, '_, '_> {
+    /// Tracks one frame; records it unless it lies in the pre-roll.
+    fn detect(&mut self, f: &Frame) {
+        let Hands::Detect(det) = &mut self.hands else { return };
+        let t = Instant::now();
+        match det.track(&f.image, &mut self.tracker) {
+            Ok(mut h) if f.time >= self.unit.keep_from - 1.0 / self.fps || self.unit.scope == TrackScope::Sampled => {
+                h.shrink_to_fit();
+                self.frames.push(TrackFrame { index: f.index, time: f.time, hands: h });
+            }
+            Ok(_) => {}
+            Err(e) => self.failure = Some(e),
+        }
+        self.detect_seconds += t.elapsed().as_secs_f64();
+    }
+
+    fn visit(&mut self, ev: Event) {
+        if self.failure.is_some() {
+            return;
+        }
+        let sampled = self.unit.scope == TrackScope::Sampled;
+        match ev {
+            Event::SegmentStart(_) => self.tracker.reset(),
+            Event::Frame(f) if !sampled => self.detect(f),
+            Event::Frame(_) => {}
+            Event::Pick { frame, ids } => {
+                if self.seen.contains(&frame.index) {
+                    return;
+                }
+                self.seen.push(frame.index);
+                if sampled {
+                    self.detect(frame);
+                }
+                let source: &[TrackFrame] = match &self.hands {
+                    Hands::Replay(t) => &t.frames,
+                    Hands::Detect(_) => &self.frames,
+                };
+                // Only a frame the track's own rule picks (the same frame, decided the same way).
+                let chosen = ids.iter().filter_map(|&i| pick_in(source, self.fps, self.unit.targets[i])).find(|f| f.index == frame.index);
+                if let Some(tf) = chosen {
+                    (self.on_pick)(frame, &tf.hands);
+                }
+            }
+        }
+    }
+}
+
 /// Decodes one unit; with [`Hands::Detect`] tracks it and returns its track, with [`Hands::Replay`]
 /// decodes only around its picked frames and returns the replayed track. `on_pick(frame, hands)` is
 /// called once per picked frame, with the hands [`Track::pick`] gives it; `tick` once per decoded frame
@@ -181,7 +250,7 @@ pub fn run_unit(
     path: &std::path::Path,
     unit: &TrackUnit,
     (short_side, decoder_threads): (u32, usize),
-    mut hands: Hands,
+    hands: Hands,
     on_pick: &mut dyn FnMut(&Frame, &[Hand]),
     tick: &dyn Fn(),
 ) -> Result<Track, TrackError> {
@@ -189,102 +258,52 @@ pub fn run_unit(
     let mut dec = Decoder::open(path, short_side, decoder_threads)?;
     let (width, height) = dec.out_size();
     let fps = dec.fps();
-    let half = 0.5 / fps;
-    let replay = matches!(hands, Hands::Replay(_));
     let seg = match (&hands, unit.targets.first(), unit.targets.last()) {
         // Around the picked frames only: half a second ahead is well before any frame a pick could use.
         (Hands::Replay(_), Some(&a), Some(&b)) => Segment { start: (a - 0.5).max(unit.start), end: b, targets: Vec::new() },
         _ => Segment { start: unit.start, end: unit.end, targets: Vec::new() },
     };
     let seg = Segment { targets: unit.targets.iter().enumerate().map(|(i, &t)| (t, i)).collect(), ..seg };
-    let mut tracker = Tracker::default();
-    let mut frames: Vec<TrackFrame> = Vec::new();
-    let mut failure: Option<ModelError> = None;
-    let mut detect_seconds = 0.0;
-    let mut seen: Vec<i64> = Vec::new();
-    let counts_before = match &hands {
+    let before = match &hands {
         Hands::Detect(det) => det.counts,
         Hands::Replay(_) => DetectCounts::default(),
     };
-    let sampled = unit.scope == TrackScope::Sampled;
+    let mut pass = Pass {
+        unit,
+        fps,
+        hands,
+        tracker: Tracker::default(),
+        frames: Vec::new(),
+        failure: None,
+        detect_seconds: 0.0,
+        seen: Vec::new(),
+        on_pick,
+    };
     sample(&mut dec, std::slice::from_ref(&seg), &mut |ev| {
-        if failure.is_some() {
-            return;
-        }
-        let mut detect = |det: &mut HandDetector, tracker: &mut Tracker, f: &Frame, frames: &mut Vec<TrackFrame>| {
-            let t = Instant::now();
-            match det.track(&f.image, tracker) {
-                Ok(mut h) => {
-                    h.shrink_to_fit();
-                    frames.push(TrackFrame { index: f.index, time: f.time, hands: h })
-                }
-                Err(e) => failure = Some(e),
-            }
-            detect_seconds += t.elapsed().as_secs_f64();
-        };
         if let Event::Frame(_) = ev {
             tick();
         }
-        match (ev, &mut hands) {
-            (Event::SegmentStart(_), _) => tracker.reset(),
-            (Event::Frame(f), Hands::Detect(det)) if !sampled && f.time >= unit.keep_from - 2.0 * half => {
-                detect(det, &mut tracker, f, &mut frames)
-            }
-            (Event::Frame(f), Hands::Detect(det)) if !sampled => {
-                // The pre-roll: tracked, not recorded.
-                let mut pre = Vec::new();
-                detect(det, &mut tracker, f, &mut pre);
-            }
-            (Event::Frame(_), _) => {}
-            (Event::Pick { frame, ids }, hands) => {
-                if seen.contains(&frame.index) {
-                    return;
-                }
-                seen.push(frame.index);
-                let source: &[TrackFrame] = match hands {
-                    Hands::Detect(det) if sampled => {
-                        detect(det, &mut tracker, frame, &mut frames);
-                        &frames
-                    }
-                    Hands::Detect(_) => &frames,
-                    Hands::Replay(t) => &t.frames,
-                };
-                // Only a frame the track's own rule picks (the same frame, decided the same way).
-                let chosen = ids.iter().filter_map(|&i| pick_in(source, fps, unit.targets[i])).find(|f| f.index == frame.index);
-                if let Some(tf) = chosen {
-                    on_pick(frame, &tf.hands);
-                }
-            }
-        }
+        pass.visit(ev)
     })?;
-    if let Some(e) = failure {
+    if let Some(e) = pass.failure {
         return Err(e.into());
     }
-    if let Hands::Replay(t) = hands {
-        return Ok(Track { decoded_frames: dec.decoded_frames, corrupt_packets: dec.corrupt_packets, ..t.clone() });
-    }
-    debug_assert!(!replay);
-    frames.sort_by(|a, b| a.time.total_cmp(&b.time));
-    let counts = match &hands {
-        Hands::Detect(det) => DetectCounts {
-            frames: det.counts.frames - counts_before.frames,
-            palm_runs: det.counts.palm_runs - counts_before.palm_runs,
-            landmark_runs: det.counts.landmark_runs - counts_before.landmark_runs,
-        },
-        Hands::Replay(_) => DetectCounts::default(),
+    let (decoded_frames, corrupt_packets) = (dec.decoded_frames, dec.corrupt_packets);
+    let det = match pass.hands {
+        Hands::Replay(t) => return Ok(Track { decoded_frames, corrupt_packets, ..t.clone() }),
+        Hands::Detect(det) => det,
     };
-    let total = t0.elapsed().as_secs_f64();
-    Ok(Track {
-        width,
-        height,
-        fps,
-        frames,
-        counts,
-        decoded_frames: dec.decoded_frames,
-        corrupt_packets: dec.corrupt_packets,
-        decode_seconds: (total - detect_seconds).max(0.0),
-        detect_seconds,
-    })
+    let mut frames = pass.frames;
+    frames.sort_by(|a, b| a.time.total_cmp(&b.time));
+    let c = det.counts;
+    let counts = DetectCounts {
+        frames: c.frames - before.frames,
+        palm_runs: c.palm_runs - before.palm_runs,
+        landmark_runs: c.landmark_runs - before.landmark_runs,
+    };
+    let detect_seconds = pass.detect_seconds;
+    let decode_seconds = (t0.elapsed().as_secs_f64() - detect_seconds).max(0.0);
+    Ok(Track { width, height, fps, frames, counts, decoded_frames, corrupt_packets, decode_seconds, detect_seconds })
 }
 
 #[cfg(test)]

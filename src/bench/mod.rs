@@ -42,14 +42,21 @@ pub fn track_video(
     on_pick: &mut dyn FnMut(&Frame, &[Hand]),
 ) -> Result<Vec<(TrackUnit, Track)>, TrackError> {
     let io = (cfg.config.decode.short_side, cfg.config.decode.decoder_threads);
-    units(vp, d).into_iter().map(|u| Ok((u.clone(), run_unit(&vp.entry.path, &u, io, Hands::Detect(&mut *det), on_pick, &|| {})?))).collect()
+    units(vp, d)
+        .into_iter()
+        .map(|u| Ok((u.clone(), run_unit(&vp.entry.path, &u, io, Hands::Detect(&mut *det), on_pick, &|| {})?)))
+        .collect()
 }
 
 /// The decode segments of a scope's units.
 fn unit_segments(vp: &VideoPlan, d: &DetectConfig) -> Vec<Segment> {
     units(vp, d)
         .into_iter()
-        .map(|u| Segment { start: u.start, end: u.end.min(vp.info.duration + 1.0), targets: u.targets.iter().enumerate().map(|(i, &t)| (t, i)).collect() })
+        .map(|u| Segment {
+            start: u.start,
+            end: u.end.min(vp.info.duration + 1.0),
+            targets: u.targets.iter().enumerate().map(|(i, &t)| (t, i)).collect(),
+        })
         .collect()
 }
 
@@ -145,7 +152,9 @@ pub fn infer(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
     let mut crops: Vec<(Vec<f32>, bool)> = Vec::new();
     for vp in &plan.videos {
         let mut cut = |f: &Frame, hands: &[Hand]| {
-            crops.extend(hands.iter().map(|h| (crate::reconstruct::crop::hamer_crop(&f.image, h.box_center, h.box_size, h.is_right), h.is_right)))
+            crops.extend(
+                hands.iter().map(|h| (crate::reconstruct::crop::hamer_crop(&f.image, h.box_center, h.box_size, h.is_right), h.is_right)),
+            )
         };
         pool.with(|det| track_video(cfg, &cfg.config.detect, vp, det, &mut cut))??;
     }
@@ -189,7 +198,8 @@ pub fn infer(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
 pub fn incremental(cfg: &LoadedConfig, threads: usize) -> Result<(), BenchError> {
     let tmp = tempfile::tempdir().map_err(|e| BenchError::Setup(e.to_string()))?;
     let out = tmp.path().join("dataset");
-    let opts = crate::pipeline::BuildOptions { run: crate::pipeline::Run::Full, output: out.clone(), threads, progress: false, failpoint: None };
+    let opts =
+        crate::pipeline::BuildOptions { run: crate::pipeline::Run::Full, output: out.clone(), threads, progress: false, failpoint: None };
     let time = |c: &LoadedConfig| -> Result<f64, BenchError> {
         let t = Instant::now();
         crate::pipeline::build(c, &opts)?;
@@ -339,7 +349,15 @@ pub fn child_build(config: &std::path::Path, out: &std::path::Path, threads: usi
     let exe = std::env::current_exe().map_err(|x| BenchError::Setup(x.to_string()))?;
     let (t, cpu0) = (Instant::now(), children_cpu());
     let o = Command::new(exe)
-        .args(["build", &config.display().to_string(), "--output", &out.display().to_string(), "--quiet", "--threads", &threads.to_string()])
+        .args([
+            "build",
+            &config.display().to_string(),
+            "--output",
+            &out.display().to_string(),
+            "--quiet",
+            "--threads",
+            &threads.to_string(),
+        ])
         .output()
         .map_err(|x| BenchError::Setup(x.to_string()))?;
     let (wall, cpu) = (t.elapsed().as_secs_f64(), children_cpu() - cpu0);

@@ -54,7 +54,12 @@ pub struct Annotated {
 }
 
 impl Annotate<'_> {
-    pub fn run(mut self, videos: &[&VideoPlan], assembler: &mut Assembler, mut rec: Option<&mut Reconstructor>) -> Result<Annotated, BuildError> {
+    pub fn run(
+        mut self,
+        videos: &[&VideoPlan],
+        assembler: &mut Assembler,
+        mut rec: Option<&mut Reconstructor>,
+    ) -> Result<Annotated, BuildError> {
         let mut out = Annotated {
             decode: StageCounters::of(StageName::Decode),
             detect: StageCounters::of(StageName::Detect),
@@ -65,10 +70,16 @@ impl Annotate<'_> {
             self.failpoint("decode");
             let keys: Vec<Result<Vec<UnitKeys>, String>> = chunk
                 .iter()
-                .map(|vp| unit_keys(self.cfg, vp, self.files, self.rec_id).map_err(|e| format!("cannot read {}: {e}", vp.entry.path.display())))
+                .map(|vp| {
+                    unit_keys(self.cfg, vp, self.files, self.rec_id).map_err(|e| format!("cannot read {}: {e}", vp.entry.path.display()))
+                })
                 .collect();
-            let jobs: Vec<(usize, &UnitKeys)> =
-                keys.iter().enumerate().filter_map(|(v, k)| k.as_ref().ok().map(|k| (v, k))).flat_map(|(v, ks)| ks.iter().map(move |k| (v, k))).collect();
+            let jobs: Vec<(usize, &UnitKeys)> = keys
+                .iter()
+                .enumerate()
+                .filter_map(|(v, k)| k.as_ref().ok().map(|k| (v, k)))
+                .flat_map(|(v, ks)| ks.iter().map(move |k| (v, k)))
+                .collect();
             let before = rec.as_ref().map_or(0.0, |r| r.infer_seconds);
             let (outcomes, mut fresh) = self.run_units(chunk, &jobs, rec.as_deref_mut())?;
             drop(jobs);

@@ -37,9 +37,9 @@ use crate::detect::{DetectCounts, ModelFiles};
 use crate::inputs::InputError;
 use crate::plan::{self, Plan, PlanInputs, Split, VideoPlan};
 use crate::reconstruct::Reconstructor;
-use crate::stage::StageName;
 use crate::report::{Problem, Reason, StageCounters};
 use crate::runtime::ModelError;
+use crate::stage::StageName;
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -294,7 +294,15 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
         return Ok(unwritten(opts, a.counts, problems, stages, pool.counts(), t0, a.warnings));
     }
     let done = Annotated { counts: a.counts, rows: a.rows, warnings: a.warnings };
-    finish(cfg, opts, &Finish { work: &work, plan: &plan, files: &files, rec: rec.as_ref(), pool: &pool, t0 }, &assembler, done, problems, stages)
+    finish(
+        cfg,
+        opts,
+        &Finish { work: &work, plan: &plan, files: &files, rec: rec.as_ref(), pool: &pool, t0 },
+        &assembler,
+        done,
+        problems,
+        stages,
+    )
 }
 
 /// A full build's or `write`'s annotated clips, ready to place and write.
@@ -363,7 +371,12 @@ fn finish(
         },
         rows,
     )?;
-    let s_write = StageCounters { kept: out.written, cached: out.unchanged, seconds: t.elapsed().as_secs_f64(), ..StageCounters::of(StageName::Write) };
+    let s_write = StageCounters {
+        kept: out.written,
+        cached: out.unchanged,
+        seconds: t.elapsed().as_secs_f64(),
+        ..StageCounters::of(StageName::Write)
+    };
     stages.push((StageName::Write, s_write));
     let outcome = BuildOutcome {
         output: opts.output.clone(),

@@ -11,10 +11,10 @@ use super::unit::needed_hands;
 use super::{plan_build, BuildError};
 use crate::annotate::UnitRecon;
 use crate::cache::{IndexEntry, KeyParts, Loaded, WorkDir};
-use crate::stage::StageName;
-use crate::track::Track;
 use crate::config::{LoadedConfig, ReconstructMode};
 use crate::detect::{sha256_hex, ModelFiles};
+use crate::stage::StageName;
+use crate::track::Track;
 use std::collections::BTreeSet;
 use std::path::Path;
 
@@ -110,7 +110,9 @@ pub fn status(cfg: &LoadedConfig, output: &Path) -> Result<StatusReport, BuildEr
                 (Loaded::Corrupt(why), _) => rec.push(why),
                 (Loaded::Missing, _) => rec.push(why_missing(&index, StageName::Reconstruct, parts)),
                 (Loaded::Fresh(_), None) => rec.push("its track would re-run first".into()),
-                (Loaded::Fresh(have), Some(t)) => new_hands += needed_hands(t, &u.unit.targets).iter().filter(|h| !have.contains_key(h)).count(),
+                (Loaded::Fresh(have), Some(t)) => {
+                    new_hands += needed_hands(t, &u.unit.targets).iter().filter(|h| !have.contains_key(h)).count()
+                }
             }
         }
         if new_hands > 0 {

@@ -84,7 +84,8 @@ fn missing_from_cache(what: &[String]) -> BuildError {
 pub fn run_job(ctx: &UnitCtx, job: usize, vp: &VideoPlan, k: &UnitKeys) -> Result<UnitOutcome, BuildError> {
     let mut corrupt = Vec::new();
     let cached = fresh_or_note(ctx.work.load::<Track>(StageName::Detect, &k.track_key), &mut corrupt);
-    let loaded: Option<Option<UnitRecon>> = k.recon.as_ref().map(|(key, _)| fresh_or_note(ctx.work.load(StageName::Reconstruct, key), &mut corrupt));
+    let loaded: Option<Option<UnitRecon>> =
+        k.recon.as_ref().map(|(key, _)| fresh_or_note(ctx.work.load(StageName::Reconstruct, key), &mut corrupt));
     let recon_loaded = loaded.as_ref().is_some_and(Option::is_some);
     let recon: Option<UnitRecon> = loaded.map(Option::unwrap_or_default);
     let have = recon.as_ref();

@@ -4,7 +4,7 @@
 //! docs/operations.md lists every scenario and what the user sees.
 
 use crate::common::{python, text, video};
-use crate::fixture::{Fixture, CAPTIONS};
+use crate::fixture::{Fixture, BLOCKS, CAPTIONS};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -140,7 +140,7 @@ fn a_model_replaced_mid_build_does_not_mix_models() {
     let s = f.status();
     assert!(s.contains("changed: hamer model"), "the next build re-runs reconstruct for the new model: {s}");
     f.build();
-    assert_eq!(f.counters("detect"), (0, 2));
+    assert_eq!(f.counters("detect"), (0, BLOCKS));
     f.assert_equals_clean_build();
 }
 
@@ -173,7 +173,7 @@ fn a_full_disk_while_writing_a_shard_fails_clearly_and_loses_nothing() {
     assert_eq!(digest(&good), digest(&Fixture::shards(&f.out())), "the old shard must survive untouched");
     assert_no_half_files(&f.out());
     f.build();
-    assert_eq!(f.counters("detect"), (0, 2));
+    assert_eq!(f.counters("detect"), (0, BLOCKS));
     f.assert_equals_clean_build();
 }
 
@@ -185,7 +185,7 @@ fn a_corrupt_cache_entry_is_recomputed() {
         std::fs::write(e.path(), b"{\"truncated").unwrap();
     }
     f.build();
-    assert_eq!(f.counters("detect"), (2, 0), "unreadable entries are recomputed");
+    assert_eq!(f.counters("detect"), (BLOCKS, 0), "unreadable entries are recomputed");
     f.assert_equals_clean_build();
 }
 
@@ -197,7 +197,7 @@ fn gc_removes_only_unreferenced_entries() {
     let o = crate::common::egohafl(&["gc", f.config().to_str().unwrap(), "--output", f.out().to_str().unwrap()]);
     assert!(text(&o).contains("removed 2 cache entries"), "carphone's detect and reconstruct: {}", text(&o));
     f.build();
-    assert_eq!(f.counters("detect"), (0, 1), "pexels still cached");
+    assert_eq!(f.counters("detect"), (0, 2), "pexels' two blocks still cached");
 }
 
 /// Input faults: each gives a counted skip and a message naming it, and the rest completes.

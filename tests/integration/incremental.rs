@@ -1,7 +1,7 @@
 //! Re-annotation runs only the stages whose inputs changed (asserted on the stage counters, never on
 //! timings), and the result equals a clean build of the new inputs byte for byte.
 
-use crate::fixture::{Fixture, CAPTIONS, INTRINSICS};
+use crate::fixture::{Fixture, BLOCKS, CAPTIONS, INTRINSICS};
 
 /// The fixture's hands: one on each of pexels' 16 frames (3-6 s), none on carphone.
 const PEXELS_HANDS: u64 = 16;
@@ -11,13 +11,13 @@ fn new_caption_rows_on_a_tracked_video_run_no_detector_and_reconstruct_only_the_
     let f = Fixture::new("");
     f.build();
     assert_eq!(f.counters("reconstruct"), (PEXELS_HANDS, 0));
-    // A new row 6-9 s lies in pexels' tracked block (0-10 s): new frames, the same track.
+    // A new row 6-9 s lies in pexels' tracked block 5-10 s: new frames, the same track.
     f.write("captions.csv", &format!("{CAPTIONS}pexels,6.0,9.0,C holds the hand to the face.\n"));
     let s = f.status();
     assert!(s.contains("detect: 2 video(s) fresh, 0 would re-run"), "{s}");
     assert!(s.contains("16 hand(s) of new caption rows to reconstruct, no detector"), "{s}");
     f.build();
-    assert_eq!(f.counters("detect"), (0, 2), "no detector run");
+    assert_eq!(f.counters("detect"), (0, BLOCKS), "no detector run");
     assert_eq!(f.counters("reconstruct"), (16, PEXELS_HANDS), "only the new row's 16 hands are reconstructed");
     assert!(f.status().contains("reconstruct: 2 video(s) fresh, 0 would re-run"));
     f.assert_equals_clean_build();
@@ -27,10 +27,10 @@ fn new_caption_rows_on_a_tracked_video_run_no_detector_and_reconstruct_only_the_
 fn a_no_op_rebuild_runs_no_model_and_rewrites_nothing() {
     let f = Fixture::new("");
     f.build();
-    assert_eq!(f.counters("detect"), (2, 0));
+    assert_eq!(f.counters("detect"), (BLOCKS, 0));
     let before = Fixture::shards(&f.out());
     f.build();
-    assert_eq!(f.counters("detect"), (0, 2), "detect ran again");
+    assert_eq!(f.counters("detect"), (0, BLOCKS), "detect ran again");
     assert_eq!(f.counters("reconstruct"), (0, PEXELS_HANDS), "reconstruct ran again");
     assert_eq!(f.counters("decode").1, 2, "no video decoded");
     assert_eq!(f.counters("write"), (0, 1), "the shard was rewritten");
@@ -46,7 +46,7 @@ fn changed_intrinsics_run_no_model() {
     let s = f.status();
     assert!(s.contains("detect: 2 video(s) fresh"), "{s}");
     f.build();
-    assert_eq!(f.counters("detect"), (0, 2));
+    assert_eq!(f.counters("detect"), (0, BLOCKS));
     assert_eq!(f.counters("reconstruct"), (0, PEXELS_HANDS));
     assert_eq!(f.counters("write").0, 1, "the shard changes with its K");
     f.assert_equals_clean_build();
@@ -58,7 +58,7 @@ fn changed_caption_text_runs_no_model() {
     f.build();
     f.write("captions.csv", &CAPTIONS.replace("C raises the hand.", "\"['C raises the right hand.', 'C touches the face.']\""));
     f.build();
-    assert_eq!(f.counters("detect"), (0, 2));
+    assert_eq!(f.counters("detect"), (0, BLOCKS));
     assert_eq!(f.counters("reconstruct"), (0, PEXELS_HANDS));
     f.assert_equals_clean_build();
 }
@@ -73,7 +73,7 @@ fn a_new_reconstructor_reruns_no_detector() {
     assert!(s.contains("reconstruct: 0 video(s) fresh, 2 would re-run"), "{s}");
     assert!(s.contains("changed: hamer model"), "{s}");
     f.build();
-    assert_eq!(f.counters("detect"), (0, 2), "no detector run");
+    assert_eq!(f.counters("detect"), (0, BLOCKS), "no detector run");
     let (crops, cached) = f.counters("reconstruct");
     assert!(crops > 10 && cached == 0, "reconstruct ran on the cached detections: {crops} crops");
     f.assert_equals_clean_build();
@@ -92,8 +92,8 @@ fn a_new_video_annotates_only_that_video_and_rewrites_one_shard() {
     f.write("manifest.csv", "video_uid,path\npexels,pexels.mp4\ncarphone,carphone.mp4\nbikes,bikes.mp4\n");
     f.write("captions.csv", &format!("{CAPTIONS}{more}bikes,0.0,3.0,x\nbikes,3.5,6.5,y\nbikes,6.8,9.8,z\n"));
     f.build();
-    // Blocks: pexels 0-10 s and 10-20 s, carphone 0-10 s cached; bikes 0-10 s tracked.
-    assert_eq!(f.counters("detect"), (1, 3), "only the new video is detected");
+    // Blocks of 5 s: pexels' four (0-20 s) and carphone's one cached; bikes' two (0-10 s) tracked.
+    assert_eq!(f.counters("detect"), (2, 5), "only the new video is detected");
     assert_eq!(f.counters("write"), (1, 3), "one shard rewritten, three untouched");
     let after = Fixture::shards(&f.out());
     let same = before.iter().zip(&after).filter(|(a, b)| a == b).count();

@@ -2,7 +2,7 @@
 //! and nothing already produced is lost). docs/operations.md lists what the user sees for each.
 
 use crate::common::{egohafl, ffmpeg, python, text, video};
-use crate::fixture::{Fixture, CAPTIONS};
+use crate::fixture::{Fixture, BLOCKS, CAPTIONS};
 use std::path::Path;
 use std::process::Command;
 
@@ -115,7 +115,7 @@ fn probe_4_an_altered_cache_entry_is_reported_and_recomputed() {
     assert!(st.contains("detect: 0 video(s) fresh, 2 would re-run"), "{st}");
     let t = f.build();
     assert!(t.contains("checksum mismatch") && t.contains("recomputed"), "{t}");
-    assert_eq!(f.counters("detect"), (2, 0));
+    assert_eq!(f.counters("detect"), (BLOCKS, 0));
     f.assert_equals_clean_build();
 }
 

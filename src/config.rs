@@ -17,11 +17,11 @@ pub const DEFAULT_MIN_PRESENCE: f32 = 0.5;
 pub const DEFAULT_BOX_RESCALE: f32 = 2.0;
 /// `window` scope: the fixed grid of tracking blocks (seconds) and how far before its block each one
 /// starts tracking (seconds; measured in docs/PERFORMANCE.md, "Tracking scope").
-pub const DEFAULT_BLOCK_SECONDS: f64 = 5.0;
-pub const DEFAULT_PREROLL_SECONDS: f64 = 2.0;
+pub const DEFAULT_BLOCK_SECONDS: f64 = 10.0;
+pub const DEFAULT_PREROLL_SECONDS: f64 = 3.0;
 /// While at least one hand but fewer than `max_hands` are tracked, the palm detector runs on every
 /// `palm_stride`-th frame (1: every frame, as MediaPipe does).
-pub const DEFAULT_PALM_STRIDE: usize = 3;
+pub const DEFAULT_PALM_STRIDE: usize = 1;
 /// Reconstruct batches waiting for the reconstructor, at most (the workers block beyond it).
 pub const DEFAULT_QUEUE_BATCHES: usize = 2;
 pub const DEFAULT_MAX_SHARD_BYTES: u64 = 512 << 20;

@@ -197,7 +197,7 @@ fn gc_removes_only_unreferenced_entries() {
     let o = crate::common::egohafl(&["gc", f.config().to_str().unwrap(), "--output", f.out().to_str().unwrap()]);
     assert!(text(&o).contains("removed 2 cache entries"), "carphone's detect and reconstruct: {}", text(&o));
     f.build();
-    assert_eq!(f.counters("detect"), (0, 2), "pexels' two blocks still cached");
+    assert_eq!(f.counters("detect"), (0, 1), "pexels' block still cached");
 }
 
 /// Input faults: each gives a counted skip and a message naming it, and the rest completes.

@@ -11,7 +11,7 @@ fn new_caption_rows_on_a_tracked_video_run_no_detector_and_reconstruct_only_the_
     let f = Fixture::new("");
     f.build();
     assert_eq!(f.counters("reconstruct"), (PEXELS_HANDS, 0));
-    // A new row 6-9 s lies in pexels' tracked block 5-10 s: new frames, the same track.
+    // A new row 6-9 s lies in pexels' tracked block 0-10 s: new frames, the same track.
     f.write("captions.csv", &format!("{CAPTIONS}pexels,6.0,9.0,C holds the hand to the face.\n"));
     let s = f.status();
     assert!(s.contains("detect: 2 video(s) fresh, 0 would re-run"), "{s}");
@@ -92,8 +92,8 @@ fn a_new_video_annotates_only_that_video_and_rewrites_one_shard() {
     f.write("manifest.csv", "video_uid,path\npexels,pexels.mp4\ncarphone,carphone.mp4\nbikes,bikes.mp4\n");
     f.write("captions.csv", &format!("{CAPTIONS}{more}bikes,0.0,3.0,x\nbikes,3.5,6.5,y\nbikes,6.8,9.8,z\n"));
     f.build();
-    // Blocks of 5 s: pexels' four (0-20 s) and carphone's one cached; bikes' two (0-10 s) tracked.
-    assert_eq!(f.counters("detect"), (2, 5), "only the new video is detected");
+    // Blocks of 10 s: pexels' two (0-20 s) and carphone's one cached; bikes' one (0-10 s) tracked.
+    assert_eq!(f.counters("detect"), (1, 3), "only the new video is detected");
     assert_eq!(f.counters("write"), (1, 3), "one shard rewritten, three untouched");
     let after = Fixture::shards(&f.out());
     let same = before.iter().zip(&after).filter(|(a, b)| a == b).count();

@@ -312,7 +312,9 @@ fn annotate(
 ) -> Result<()> {
     let cfg = LoadedConfig::load(config)?;
     let output = cfg.output_dir(output.as_deref());
-    let o = build(&cfg, &BuildOptions { run: Run::Annotate { shard, of }, output, threads, progress: false, failpoint })
+    // A bar on a terminal; none in a cluster task's log.
+    let progress = std::io::stderr().is_terminal();
+    let o = build(&cfg, &BuildOptions { run: Run::Annotate { shard, of }, output, threads, progress, failpoint })
         .with_context(|| format!("annotate shard {shard} of {of} of {}", config.display()))?;
     for (name, s) in &o.stages {
         println!("  {:<11} ran {:>6}  cached {:>6}  dropped {:>6}  ({})", name, s.kept, s.cached, s.dropped_total(), s.unit.as_str());

@@ -89,3 +89,28 @@ pub fn reconstruct_batches(rec: &mut Reconstructor, rx: Receiver<CropBatch>) -> 
         None => Ok(out),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn item(i: i64) -> CropItem {
+        CropItem { frame_index: i, hand: 0, is_right: true, pixels: vec![i as f32] }
+    }
+
+    #[test]
+    fn batches_are_cut_in_frame_order_at_the_batch_size_with_a_short_last_one() {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<CropBatch>(1);
+        let worker = std::thread::spawn(move || {
+            let mut b = Batcher::new(7, 3, &tx);
+            for i in 0..8 {
+                b.push(item(i));
+            }
+            b.finish()
+        });
+        // A queue of one: the worker waits on each further batch until this side takes one.
+        let got: Vec<(usize, Vec<i64>)> = rx.iter().map(|b| (b.job, b.items.iter().map(|c| c.frame_index).collect())).collect();
+        assert_eq!(worker.join().unwrap(), 8);
+        assert_eq!(got, vec![(7, vec![0, 1, 2]), (7, vec![3, 4, 5]), (7, vec![6, 7])]);
+    }
+}

@@ -260,9 +260,9 @@ impl Default for ReconstructConfig {
 
 impl ReconstructConfig {
     /// The reconstructor's intra-op threads: `threads`, or for 0 every core. The reconstructor runs on
-    /// the build's main thread while the workers annotate the next chunk, but a HaMeR ViT-H crop costs
-    /// about fifty tracked frames, so the workers spend most of the build waiting on the bounded channel:
-    /// the cores they leave idle are the reconstructor's. Outputs do not depend on it (ONNX Runtime's CPU
+    /// its own thread beside the annotate workers, but a HaMeR ViT-H crop costs about fifty tracked
+    /// frames, so the workers spend most of the build waiting on the bounded crop queue: the cores they
+    /// leave idle are the reconstructor's (its pool sleeps rather than spins when idle). Outputs do not depend on it (ONNX Runtime's CPU
     /// kernels split work over outputs, not over reductions; measured byte-identical, docs/PERFORMANCE.md).
     pub fn intra_threads(&self) -> usize {
         match self.threads {

@@ -43,6 +43,11 @@ pub struct TrackUnit {
 }
 
 impl TrackUnit {
+    /// The decode segment of the unit: its span, its targets numbered in order.
+    pub fn segment(&self) -> Segment {
+        Segment { start: self.start, end: self.end, targets: self.targets.iter().enumerate().map(|(i, &t)| (t, i)).collect() }
+    }
+
     /// What the unit's track depends on besides the video and the detector, in words (a cache key part).
     /// Clip-bound scopes name their timestamps; `video` and `window` do not depend on them.
     pub fn identity(&self, d: &DetectConfig) -> String {
@@ -190,8 +195,9 @@ struct Pass<'u, 'h, 'c> {
     frames: Vec<TrackFrame>,
     failure: Option<ModelError>,
     detect_seconds: f64,
-    /// Frames already handed to `on_pick`.
-    seen: Vec<i64>,
+    /// The frame last handed to `on_pick` (picks come in frame order, and a frame is picked again
+    /// only by the next event: as the previous frame once the next one is seen).
+    last_pick: Option<i64>,
     on_pick: &'c mut dyn FnMut(&Frame, &[Hand]),
 }
 
@@ -221,10 +227,10 @@ impl Pass<'_, '_, '_> {
             Event::Frame(f) if !sampled => self.detect(f),
             Event::Frame(_) => {}
             Event::Pick { frame, ids } => {
-                if self.seen.contains(&frame.index) {
+                if self.last_pick == Some(frame.index) {
                     return;
                 }
-                self.seen.push(frame.index);
+                self.last_pick = Some(frame.index);
                 if sampled {
                     self.detect(frame);
                 }
@@ -243,7 +249,7 @@ impl Pass<'_, '_, '_> {
 }
 
 /// Decodes one unit; with [`Hands::Detect`] tracks it and returns its track, with [`Hands::Replay`]
-/// decodes only around its picked frames and returns the replayed track. `on_pick(frame, hands)` is
+/// decodes only around its picked frames and returns a track with no frames (the pass's figures). `on_pick(frame, hands)` is
 /// called once per picked frame, with the hands [`Track::pick`] gives it; `tick` once per decoded frame
 /// (for progress).
 pub fn run_unit(
@@ -260,10 +266,9 @@ pub fn run_unit(
     let fps = dec.fps();
     let seg = match (&hands, unit.targets.first(), unit.targets.last()) {
         // Around the picked frames only: half a second ahead is well before any frame a pick could use.
-        (Hands::Replay(_), Some(&a), Some(&b)) => Segment { start: (a - 0.5).max(unit.start), end: b, targets: Vec::new() },
-        _ => Segment { start: unit.start, end: unit.end, targets: Vec::new() },
+        (Hands::Replay(_), Some(&a), Some(&b)) => Segment { start: (a - 0.5).max(unit.start), end: b, ..unit.segment() },
+        _ => unit.segment(),
     };
-    let seg = Segment { targets: unit.targets.iter().enumerate().map(|(i, &t)| (t, i)).collect(), ..seg };
     let before = match &hands {
         Hands::Detect(det) => det.counts,
         Hands::Replay(_) => DetectCounts::default(),
@@ -276,7 +281,7 @@ pub fn run_unit(
         frames: Vec::new(),
         failure: None,
         detect_seconds: 0.0,
-        seen: Vec::new(),
+        last_pick: None,
         on_pick,
     };
     sample(&mut dec, std::slice::from_ref(&seg), &mut |ev| {
@@ -290,7 +295,8 @@ pub fn run_unit(
     }
     let (decoded_frames, corrupt_packets) = (dec.decoded_frames, dec.corrupt_packets);
     let det = match pass.hands {
-        Hands::Replay(t) => return Ok(Track { decoded_frames, corrupt_packets, ..t.clone() }),
+        // A replay records nothing: its frames are the cached track's.
+        Hands::Replay(_) => return Ok(Track { width, height, fps, decoded_frames, corrupt_packets, ..Track::default() }),
         Hands::Detect(det) => det,
     };
     let mut frames = pass.frames;

@@ -50,14 +50,7 @@ pub fn track_video(
 
 /// The decode segments of a scope's units.
 fn unit_segments(vp: &VideoPlan, d: &DetectConfig) -> Vec<Segment> {
-    units(vp, d)
-        .into_iter()
-        .map(|u| Segment {
-            start: u.start,
-            end: u.end.min(vp.info.duration + 1.0),
-            targets: u.targets.iter().enumerate().map(|(i, &t)| (t, i)).collect(),
-        })
-        .collect()
+    units(vp, d).into_iter().map(|u| Segment { end: u.end.min(vp.info.duration + 1.0), ..u.segment() }).collect()
 }
 
 fn median(mut v: Vec<f64>) -> f64 {

@@ -32,7 +32,7 @@ pub struct Batcher<'a> {
     tx: &'a SyncSender<CropBatch>,
     buf: Vec<CropItem>,
     /// Crops sent so far.
-    pub sent: u64,
+    sent: u64,
 }
 
 impl<'a> Batcher<'a> {

@@ -31,11 +31,10 @@ use crate::assemble::Assembler;
 use crate::cache::{CacheError, WorkDir};
 use crate::config::{ConfigError, LoadedConfig, ReconstructMode};
 use crate::dataset::card::Counts;
-use crate::dataset::schema::ClipRow;
 use crate::dataset::{ShardInfo, WriteError};
 use crate::detect::{DetectCounts, ModelFiles};
 use crate::inputs::InputError;
-use crate::plan::{self, Plan, PlanInputs, Split, VideoPlan};
+use crate::plan::{self, Plan, PlanInputs, VideoPlan};
 use crate::reconstruct::Reconstructor;
 use crate::report::{Problem, Reason, StageCounters};
 use crate::runtime::ModelError;
@@ -293,23 +292,15 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
         markers::write(&work, &AnnotateMarker { shard, of, videos, plan: plan_fp, problems: a.video_problems })?;
         return Ok(unwritten(opts, a.counts, problems, stages, pool.counts(), t0, a.warnings));
     }
-    let done = Annotated { counts: a.counts, rows: a.rows, warnings: a.warnings };
     finish(
         cfg,
         opts,
         &Finish { work: &work, plan: &plan, files: &files, rec: rec.as_ref(), pool: &pool, t0 },
         &assembler,
-        done,
+        a,
         problems,
         stages,
     )
-}
-
-/// A full build's or `write`'s annotated clips, ready to place and write.
-struct Annotated {
-    counts: Counts,
-    rows: BTreeMap<Split, Vec<ClipRow>>,
-    warnings: Vec<String>,
 }
 
 struct Finish<'a> {
@@ -327,11 +318,11 @@ fn finish(
     opts: &BuildOptions,
     f: &Finish,
     assembler: &Assembler,
-    done: Annotated,
+    done: executor::Annotated,
     problems: Vec<Problem>,
     mut stages: Vec<(StageName, StageCounters)>,
 ) -> Result<BuildOutcome, BuildError> {
-    let Annotated { mut counts, rows, mut warnings } = done;
+    let executor::Annotated { mut counts, rows, mut warnings, .. } = done;
     counts.hands_dropped = assembler.hands_dropped.clone();
     counts.hands_rejected = assembler.hands_rejected.clone();
     counts.hands_placed = assembler.hands_placed;

@@ -89,8 +89,10 @@ pub fn run_job(ctx: &UnitCtx, job: usize, vp: &VideoPlan, k: &UnitKeys) -> Resul
     let recon_loaded = loaded.as_ref().is_some_and(Option::is_some);
     let recon: Option<UnitRecon> = loaded.map(Option::unwrap_or_default);
     let have = recon.as_ref();
-    let lacking = |t: &Track| have.is_some_and(|h| needed_hands(t, &k.unit.targets).iter().any(|n| !h.contains_key(n)));
-    if ctx.cache_only && (cached.as_ref().is_none_or(lacking) || (have.is_some() && !recon_loaded)) {
+    // Whether the cached track has hands on its picked frames that are not reconstructed yet.
+    let lacking =
+        cached.as_ref().is_some_and(|t| have.is_some_and(|h| needed_hands(t, &k.unit.targets).iter().any(|n| !h.contains_key(n))));
+    if ctx.cache_only && (cached.is_none() || lacking || (have.is_some() && !recon_loaded)) {
         return Err(missing_from_cache(&corrupt));
     }
     let mut batcher = ctx.crops.filter(|_| have.is_some()).map(|tx| Batcher::new(job, ctx.cfg.config.reconstruct.batch_size, tx));
@@ -104,7 +106,7 @@ pub fn run_job(ctx: &UnitCtx, job: usize, vp: &VideoPlan, k: &UnitKeys) -> Resul
     let d = &ctx.cfg.config.decode;
     let io = (d.short_side, d.decoder_threads);
     let (track, tracked, decoded) = match cached {
-        Some(t) if lacking(&t) => {
+        Some(t) if lacking => {
             run_unit(&vp.entry.path, &k.unit, io, Hands::Replay(&t), &mut cut, ctx.tick)?;
             (t, false, true)
         }

@@ -126,16 +126,6 @@ pub enum Loaded<T> {
     Corrupt(String),
 }
 
-impl<T> Loaded<T> {
-    pub fn map<U>(self, f: impl FnOnce(T) -> U) -> Loaded<U> {
-        match self {
-            Loaded::Fresh(v) => Loaded::Fresh(f(v)),
-            Loaded::Missing => Loaded::Missing,
-            Loaded::Corrupt(why) => Loaded::Corrupt(why),
-        }
-    }
-}
-
 /// An entry's bytes: magic, its key, sha256 of key and payload, payload.
 pub fn encode_entry<T: Serialize>(key: &str, value: &T) -> Vec<u8> {
     let payload = postcard::to_stdvec(value).expect("cache entries serialise");
@@ -224,10 +214,6 @@ impl WorkDir {
     /// Whether a build ever used this work directory.
     pub fn exists(&self) -> bool {
         self.root.join("cache").is_dir()
-    }
-
-    pub fn root(&self) -> &Path {
-        &self.root
     }
 
     fn entry(&self, stage: &str, key: &str) -> PathBuf {

@@ -139,9 +139,14 @@ fn token_available() -> bool {
 const HUB_ATTEMPTS: u32 = 3;
 const HUB_RETRY_WAIT: std::time::Duration = std::time::Duration::from_millis(500);
 
+/// Whether the Hub said "not found", read from the error's kind and HTTP status, never its text.
 fn is_not_found(e: &hf_hub::HFError) -> bool {
-    let m = e.to_string();
-    m.contains("404") || m.to_lowercase().contains("not found")
+    use hf_hub::HFError as E;
+    match e {
+        E::RepoNotFound { .. } | E::RevisionNotFound { .. } | E::EntryNotFound { .. } => true,
+        E::Http { context } => context.status.as_u16() == 404,
+        _ => false,
+    }
 }
 
 /// Anything that looks like a Hugging Face token (`hf_...`) replaced, so no error message can leak one.

@@ -87,8 +87,6 @@ pub struct Reconstructor {
     /// The model's identity ([`crate::runtime::model_identity`]): its file's sha256, or, with external
     /// data files, the sha256 over its own and theirs.
     pub model_sha256: String,
-    pub crops_run: u64,
-    pub batches_run: u64,
     pub infer_seconds: f64,
 }
 
@@ -117,19 +115,12 @@ impl Reconstructor {
             has_joints,
             mano,
             model_sha256: identity,
-            crops_run: 0,
-            batches_run: 0,
             infer_seconds: 0.0,
         })
     }
 
     pub fn batch_size(&self) -> usize {
         self.batch
-    }
-
-    /// Whether this reconstructor gives 3D joints (from the export or from MANO).
-    pub fn gives_joints(&self) -> bool {
-        self.has_joints || self.mano.is_some()
     }
 
     pub fn mano_sha256(&self) -> Option<&str> {
@@ -184,8 +175,6 @@ impl Reconstructor {
             joints: if self.has_joints { Some(take(KEYPOINTS_3D, 63)?) } else { None },
         };
         self.infer_seconds += t0.elapsed().as_secs_f64();
-        self.crops_run += n as u64;
-        self.batches_run += 1;
         Ok(raw)
     }
 

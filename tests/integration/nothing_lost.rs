@@ -87,6 +87,12 @@ fn the_depth_window_rejects_the_3d_and_keeps_the_hand() {
     let s = summary(&f.out());
     assert!(s["rejections"]["depth_window"].as_u64().unwrap() >= 10, "{s}");
     assert_nothing_lost(&s, s["hands"].as_u64().unwrap(), &f.out());
+    // At 5 cm no hand's 3D passes: none is placed, so the card reports no reprojection error, and every
+    // hand is kept with its 2D and the reason.
+    assert_eq!(s["with_3d"], 0, "{s}");
+    let rejected: u64 = s["rejections"].as_object().unwrap().values().map(|v| v.as_u64().unwrap()).sum();
+    assert_eq!(rejected, s["hands"].as_u64().unwrap(), "every hand is kept with a reason: {s}");
     let card = std::fs::read_to_string(f.out().join("README.md")).unwrap();
-    assert!(card.contains("reprojection error, median (px)") || s["with_3d"] == 0, "{card}");
+    assert!(!card.contains("reprojection error, median (px)"), "{card}");
+    assert!(card.contains("| `depth_window` |"), "{card}");
 }

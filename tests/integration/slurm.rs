@@ -66,6 +66,11 @@ fn a_slurm_array_with_a_killed_task_resubmitted_equals_a_local_build() {
         .filter(|t| Command::new("sh").args(["-c", &format!("command -v {t}")]).output().map(|o| !o.status.success()).unwrap_or(true))
         .collect();
     if !missing.is_empty() {
+        // Under CI `.ci/setup.sh --test` has installed Slurm, so a missing tool is a failure there.
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "CI=true but {missing:?} are not installed: .ci/setup.sh --test installs slurm-wlm and munge"
+        );
         // The only allowed skip: slurm-wlm could not be installed on this machine (.ci/setup.sh --test installs it).
         eprintln!("SKIPPED a_slurm_array_with_a_killed_task_resubmitted_equals_a_local_build: {missing:?} not installed (apt-get install slurm-wlm munge)");
         return;

@@ -183,6 +183,9 @@ pub struct Decoder {
     position: f64,
     pub corrupt_packets: u64,
     pub decoded_frames: u64,
+    /// Frames before this time (the run-up from the keyframe before a seek target) are decoded but
+    /// neither converted to RGB nor handed out.
+    skip_before: f64,
 }
 
 /// What the frame callback wants next.
@@ -227,6 +230,7 @@ impl Decoder {
             position: f64::NEG_INFINITY,
             corrupt_packets: 0,
             decoded_frames: 0,
+            skip_before: f64::NEG_INFINITY,
         })
     }
 
@@ -294,6 +298,10 @@ impl Decoder {
                     self.decoded_frames += 1;
                     let pts = raw.timestamp().or(raw.pts()).unwrap_or(0);
                     let time = (pts - self.start_pts) as f64 * self.time_base;
+                    if time < self.skip_before {
+                        self.position = time;
+                        continue;
+                    }
                     let frame = Frame { index: (time * self.fps).round() as i64, time, image: self.to_rgb(raw)? };
                     self.position = time;
                     if f(&frame) == Flow::Stop {
@@ -385,6 +393,8 @@ pub fn sample(dec: &mut Decoder, segments: &[Segment], visit: &mut dyn FnMut(Eve
             dec.seek(seg.start)?;
         }
         visit(Event::SegmentStart(si));
+        // The run-up from the keyframe is decoded, not converted (it is never handed to `visit`).
+        dec.skip_before = seg.start - half_frame * 2.0;
         let mut next = 0usize;
         let mut prev: Option<Frame> = None;
         let last_target = seg.targets.last().map(|t| t.0).unwrap_or(seg.end);
@@ -442,6 +452,7 @@ pub fn sample(dec: &mut Decoder, segments: &[Segment], visit: &mut dyn FnMut(Eve
             visit(Event::Pick { frame: p, ids: &tail });
         }
     }
+    dec.skip_before = f64::NEG_INFINITY;
     Ok(unresolved)
 }
 

@@ -207,7 +207,8 @@ enum BenchCmd {
         /// Captions covering ~6 % of the video (as EgoHaFL covers Ego4D) instead of every 3 s.
         #[arg(long)]
         sparse: bool,
-        /// Settings: `video`, `window:PREROLL[:BLOCK[:PALM_STRIDE]]` (seconds); the first is the reference.
+        /// Settings: `video[:STRIDE[:BACKTRACK]]`, `window:PREROLL[:BLOCK[:STRIDE[:BACKTRACK]]]`,
+        /// `auto:...` (seconds; STRIDE the palm stride in frames); the first is the reference.
         #[arg(long, value_delimiter = ',', default_value = "video,window:0,window:1,window:2,window:3")]
         settings: Vec<String>,
         /// A HaMeR ONNX export: hamer mode (else world-landmarks).
@@ -225,6 +226,13 @@ enum BenchCmd {
         /// mode on the same frames, one core (`docs/bench/mediapipe_video.py`).
         #[arg(long)]
         mediapipe: Option<PathBuf>,
+        /// Alternating rounds of the MediaPipe comparison (median and spread are reported).
+        #[arg(long, default_value_t = 3)]
+        rounds: usize,
+        /// Run the settings this many times, alternating (CPU per clip: median and spread; at
+        /// `--threads 1` each build is pinned to one core).
+        #[arg(long, default_value_t = 1)]
+        cpu_rounds: usize,
     },
 }
 
@@ -245,7 +253,10 @@ fn print_summary(o: &BuildOutcome) {
         "  videos: {}  frames: {}  frames with a hand: {}  hands: {} (right {}, left {})",
         c.videos, c.frames, c.frames_with_hands, c.hands, c.right_hands, c.left_hands
     );
-    println!("  detector: {} frames tracked, {} palm runs, {} landmark runs", o.detect.frames, o.detect.palm_runs, o.detect.landmark_runs);
+    println!(
+        "  detector: {} frames tracked, {} palm runs, {} landmark runs ({} hands tracked back)",
+        o.detect.frames, o.detect.palm_runs, o.detect.landmark_runs, o.detect.backtracked
+    );
     println!("  shards: {} written, {} unchanged", o.shards_written, o.shards_unchanged);
     for w in &o.warnings {
         println!("  warning: {w}");
@@ -510,7 +521,7 @@ fn bench(what: BenchCmd) -> Result<()> {
             let source = egohafl::bench::bench_input(&source)?;
             egohafl::bench::plan::plan(&egohafl::bench::plan::PlanBenchOptions { rows, videos, work, source })?
         }
-        BenchCmd::Long { minutes, sparse, settings, model, work, source, threads, mediapipe } => {
+        BenchCmd::Long { minutes, sparse, settings, model, work, source, threads, mediapipe, rounds, cpu_rounds } => {
             let settings = settings.iter().map(|s| egohafl::bench::long::Setting::parse(s)).collect::<Result<Vec<_>, _>>()?;
             let source = egohafl::bench::bench_input(&source)?;
             egohafl::bench::long::long(&egohafl::bench::long::LongOptions {
@@ -522,6 +533,8 @@ fn bench(what: BenchCmd) -> Result<()> {
                 settings,
                 source,
                 mediapipe,
+                rounds,
+                cpu_rounds,
             })?
         }
     }

@@ -1,21 +1,25 @@
 //! track: the detect stage. Cuts a video into tracking units (per the scope), runs the hand tracker
 //! over each unit's frames and records every tracked frame's hands: the unit's [`Track`].
 //!
-//! Contract: a [`TrackUnit`] in, a [`Track`] out. For the `video` and `window` scopes a unit's track
-//! depends only on the video, the detector and its settings, never on the caption rows: rows choose
-//! which units run and which of their frames are picked ([`Track::pick`]), so new rows on a tracked
-//! video run no detector. Units are independent of each other (each starts with an empty tracker), so
-//! they run side by side, on one video as on many, with the same result. While a unit is decoded,
-//! `on_pick` sees each picked frame with its hands (the reconstruct stage cuts its crops there, so no
-//! frame is kept). A track serialises exactly (the stage cache stores it).
+//! Contract: a [`TrackUnit`] in, a [`Track`] out. For the `video` and `window` scopes (and `auto`, which
+//! picks one of them per video) a unit's track depends only on the video, the detector and its
+//! settings, never on the caption rows: rows choose which units run and which of their frames are
+//! picked ([`Track::pick`]), so new rows on a tracked video run no detector. Units are independent of
+//! each other (each starts with an empty tracker), so they run side by side, on one video as on many,
+//! with the same result. Within a unit, a hand the palm detector acquires is tracked backwards over
+//! the unit's latest frames (`backtrack_seconds`, held in memory for that). `on_pick` sees each picked
+//! frame with its final hands, once, in frame order: when it leaves that hold (the reconstruct stage
+//! cuts its crops there, so no frame is kept longer). A track serialises exactly (the stage cache
+//! stores it).
 
-use crate::config::{DetectConfig, TrackScope};
+use crate::config::{DetectConfig, TrackScope, AUTO_VIDEO_SHARE};
 use crate::decode::{sample, DecodeError, Decoder, Event, Frame, Segment};
-use crate::detect::{DetectCounts, Hand, HandDetector, Tracker};
+use crate::detect::{next_roi, same_hand, DetectCounts, Hand, HandDetector, Tracker};
 use crate::plan::{ClipPlan, VideoPlan};
 use crate::runtime::ModelError;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
+use std::collections::VecDeque;
 use std::time::Instant;
 
 #[derive(Debug, thiserror::Error)]
@@ -53,7 +57,9 @@ impl TrackUnit {
     pub fn identity(&self, d: &DetectConfig) -> String {
         match self.scope {
             TrackScope::Video => "whole video".into(),
-            TrackScope::Window => format!("block {} of {} s, pre-roll {} s", self.index, d.block_seconds, d.preroll_seconds),
+            TrackScope::Window | TrackScope::Auto => {
+                format!("block {} of {} s, pre-roll {} s", self.index, d.block_seconds, d.preroll_seconds)
+            }
             TrackScope::Clip | TrackScope::Sampled => {
                 let bytes: Vec<u8> = self.targets.iter().flat_map(|t| t.to_bits().to_le_bytes()).collect();
                 format!("{} window {}..{} timestamps {}", self.scope.name(), self.start, self.end, hex::encode(Sha256::digest(&bytes)))
@@ -127,15 +133,44 @@ pub fn planned_times(vp: &VideoPlan) -> Vec<f64> {
     t
 }
 
+/// The seconds of video the `window` units of `times` track (pre-rolls included, overlaps once).
+fn window_span(times: &[f64], d: &DetectConfig) -> f64 {
+    let mut covered = 0.0;
+    let mut reach = f64::NEG_INFINITY;
+    for u in window_units(times, d) {
+        let from = u.start.max(reach);
+        covered += (u.end - from).max(0.0);
+        reach = reach.max(u.end);
+    }
+    covered
+}
+
+/// The scope a video is tracked with: the configured one, with `auto` decided for this video (`video`
+/// when its blocks would cover at least [`AUTO_VIDEO_SHARE`] of its duration).
+pub fn video_scope(vp: &VideoPlan, d: &DetectConfig) -> TrackScope {
+    scope_for(&planned_times(vp), vp.info.duration, d)
+}
+
+/// [`video_scope`] for a video of `duration` seconds with these sorted planned times.
+pub fn scope_for(times: &[f64], duration: f64, d: &DetectConfig) -> TrackScope {
+    match d.scope {
+        TrackScope::Auto if duration.is_finite() && duration > 0.0 && window_span(times, d) >= AUTO_VIDEO_SHARE * duration => {
+            TrackScope::Video
+        }
+        TrackScope::Auto => TrackScope::Window,
+        s => s,
+    }
+}
+
 /// The tracking units of a video for the configured scope, in time order.
 pub fn units(vp: &VideoPlan, d: &DetectConfig) -> Vec<TrackUnit> {
     let times = planned_times(vp);
-    let unit =
-        |index, start: f64, keep_from, end, targets| TrackUnit { index, start: start.max(0.0), keep_from, end, targets, scope: d.scope };
-    match d.scope {
+    let scope = video_scope(vp, d);
+    let unit = |index, start: f64, keep_from, end, targets| TrackUnit { index, start: start.max(0.0), keep_from, end, targets, scope };
+    match scope {
         TrackScope::Video if times.is_empty() => Vec::new(),
         TrackScope::Video => vec![unit(0, 0.0, 0.0, f64::INFINITY, times)],
-        TrackScope::Window => window_units(&times, d),
+        TrackScope::Window | TrackScope::Auto => window_units(&times, d),
         TrackScope::Clip | TrackScope::Sampled => {
             let mut order: Vec<&ClipPlan> = vp.clips.iter().collect();
             order.sort_by(|a, b| a.window_start.total_cmp(&b.window_start).then(a.uid.cmp(&b.uid)));
@@ -189,6 +224,20 @@ pub enum Hands<'a> {
     Replay(&'a Track),
 }
 
+/// Where a held frame's hands live: in the recorded track, or (pre-roll frames) with the frame.
+enum Slot {
+    Kept(usize),
+    Preroll(Vec<Hand>),
+}
+
+/// A tracked frame kept for backward tracking: until it leaves the hold, a hand acquired later may
+/// still be added to it, so a picked frame is handed to `on_pick` only when it leaves.
+struct Held {
+    frame: Frame,
+    slot: Slot,
+    picked: bool,
+}
+
 /// One pass over a unit's frames: the tracker's state and what it has recorded.
 struct Pass<'u, 'h, 'c> {
     unit: &'u TrackUnit,
@@ -196,6 +245,9 @@ struct Pass<'u, 'h, 'c> {
     hands: Hands<'h>,
     tracker: Tracker,
     frames: Vec<TrackFrame>,
+    /// The latest tracked frames, oldest first, at most `hold_frames`.
+    held: VecDeque<Held>,
+    hold_frames: usize,
     failure: Option<ModelError>,
     detect_seconds: f64,
     /// Frames tracked before the unit's kept range (its pre-roll).
@@ -207,19 +259,89 @@ struct Pass<'u, 'h, 'c> {
 }
 
 impl Pass<'_, '_, '_> {
-    /// Tracks one frame; records it unless it lies in the pre-roll.
+    fn hands_of<'a>(frames: &'a mut [TrackFrame], slot: &'a mut Slot) -> &'a mut Vec<Hand> {
+        match slot {
+            Slot::Kept(i) => &mut frames[*i].hands,
+            Slot::Preroll(h) => h,
+        }
+    }
+
+    /// The oldest held frame leaves the hold: its hands are final, so a pick of it is handed on now.
+    fn release_oldest(&mut self) {
+        let Some(mut h) = self.held.pop_front() else { return };
+        if h.picked {
+            let hands = Self::hands_of(&mut self.frames, &mut h.slot);
+            (self.on_pick)(&h.frame, hands);
+        }
+    }
+
+    /// Every held frame leaves (the unit ends, or the current frame holds `max_hands` hands, so no
+    /// hand found later can be tracked back past it).
+    fn release_all(&mut self) {
+        while !self.held.is_empty() {
+            self.release_oldest();
+        }
+    }
+
+    /// Tracks the hand newly acquired on the current frame backwards over the held frames, newest
+    /// first, adding it to each until the landmark model loses it, it meets a hand already there, or a
+    /// frame holds `max_hands` hands.
+    fn backtrack(det: &mut HandDetector, held: &mut VecDeque<Held>, frames: &mut [TrackFrame], acquired: &Hand) -> Result<(), ModelError> {
+        let mut roi = next_roi(acquired);
+        for h in held.iter_mut().rev() {
+            let hands = Self::hands_of(frames, &mut h.slot);
+            if hands.len() >= det.max_hands() {
+                break;
+            }
+            let Some(hand) = det.hand_in(&h.frame.image, &roi)? else { break };
+            let next = next_roi(&hand);
+            let there: Vec<_> = hands.iter().map(next_roi).collect();
+            if same_hand(&next, &there) {
+                break;
+            }
+            hands.push(hand);
+            det.counts.backtracked += 1;
+            roi = next;
+        }
+        Ok(())
+    }
+
+    /// Tracks one frame; records it unless it lies in the pre-roll; tracks hands acquired on it back
+    /// over the held frames; holds it.
     fn detect(&mut self, f: &Frame) {
         let Hands::Detect(det) = &mut self.hands else { return };
         let t = Instant::now();
-        match det.track(&f.image, &mut self.tracker) {
-            Ok(mut h) if f.time >= self.unit.keep_from - 1.0 / self.fps || self.unit.scope == TrackScope::Sampled => {
-                h.shrink_to_fit();
-                self.frames.push(TrackFrame { index: f.index, time: f.time, hands: h });
+        let kept = f.time >= self.unit.keep_from - 1.0 / self.fps || self.unit.scope == TrackScope::Sampled;
+        let tracked = det.track(&f.image, &mut self.tracker).and_then(|tracked| {
+            for &i in &tracked.acquired {
+                Self::backtrack(det, &mut self.held, &mut self.frames, &tracked.hands[i])?;
             }
-            Ok(_) => self.preroll_frames += 1,
-            Err(e) => self.failure = Some(e),
-        }
+            Ok((tracked.hands.len() >= det.max_hands(), tracked.hands))
+        });
         self.detect_seconds += t.elapsed().as_secs_f64();
+        let (full, mut hands) = match tracked {
+            Ok(v) => v,
+            Err(e) => {
+                self.failure = Some(e);
+                return;
+            }
+        };
+        hands.shrink_to_fit();
+        let slot = if kept {
+            self.frames.push(TrackFrame { index: f.index, time: f.time, hands });
+            Slot::Kept(self.frames.len() - 1)
+        } else {
+            self.preroll_frames += 1;
+            Slot::Preroll(hands)
+        };
+        if self.hold_frames > 0 {
+            self.held.push_back(Held { frame: f.clone(), slot, picked: false });
+            if full {
+                self.release_all();
+            } else if self.held.len() > self.hold_frames {
+                self.release_oldest();
+            }
+        }
     }
 
     fn visit(&mut self, ev: Event) {
@@ -228,7 +350,10 @@ impl Pass<'_, '_, '_> {
         }
         let sampled = self.unit.scope == TrackScope::Sampled;
         match ev {
-            Event::SegmentStart(_) => self.tracker.reset(),
+            Event::SegmentStart(_) => {
+                self.release_all();
+                self.tracker.reset()
+            }
             Event::Frame(f) if !sampled => self.detect(f),
             Event::Frame(_) => {}
             Event::Pick { frame, ids } => {
@@ -244,10 +369,16 @@ impl Pass<'_, '_, '_> {
                     Hands::Detect(_) => &self.frames,
                 };
                 // Only a frame the track's own rule picks (the same frame, decided the same way).
-                let chosen = ids.iter().filter_map(|&i| pick_in(source, self.fps, self.unit.targets[i])).find(|f| f.index == frame.index);
-                if let Some(tf) = chosen {
-                    (self.on_pick)(frame, &tf.hands);
+                let Some(tf) = ids.iter().filter_map(|&i| pick_in(source, self.fps, self.unit.targets[i])).find(|f| f.index == frame.index)
+                else {
+                    return;
+                };
+                // A held frame may still gain hands: it is handed on when it leaves the hold.
+                if let Some(h) = self.held.iter_mut().find(|h| h.frame.index == frame.index) {
+                    h.picked = true;
+                    return;
                 }
+                (self.on_pick)(frame, &tf.hands);
             }
         }
     }
@@ -274,9 +405,9 @@ pub fn run_unit(
         (Hands::Replay(_), Some(&a), Some(&b)) => Segment { start: (a - 0.5).max(unit.start), end: b, ..unit.segment() },
         _ => unit.segment(),
     };
-    let before = match &hands {
-        Hands::Detect(det) => det.counts,
-        Hands::Replay(_) => DetectCounts::default(),
+    let (before, hold_frames) = match &hands {
+        Hands::Detect(det) => (det.counts, if unit.scope == TrackScope::Sampled { 0 } else { det.backtrack_frames(fps) }),
+        Hands::Replay(_) => (DetectCounts::default(), 0),
     };
     let mut pass = Pass {
         unit,
@@ -284,6 +415,8 @@ pub fn run_unit(
         hands,
         tracker: Tracker::default(),
         frames: Vec::new(),
+        held: VecDeque::new(),
+        hold_frames,
         failure: None,
         detect_seconds: 0.0,
         preroll_frames: 0,
@@ -296,6 +429,9 @@ pub fn run_unit(
         }
         pass.visit(ev)
     })?;
+    if pass.failure.is_none() {
+        pass.release_all();
+    }
     if let Some(e) = pass.failure {
         return Err(e.into());
     }
@@ -307,12 +443,7 @@ pub fn run_unit(
     };
     let mut frames = pass.frames;
     frames.sort_by(|a, b| a.time.total_cmp(&b.time));
-    let c = det.counts;
-    let counts = DetectCounts {
-        frames: c.frames - before.frames,
-        palm_runs: c.palm_runs - before.palm_runs,
-        landmark_runs: c.landmark_runs - before.landmark_runs,
-    };
+    let counts = det.counts.since(&before);
     let detect_seconds = pass.detect_seconds;
     let decode_seconds = (t0.elapsed().as_secs_f64() - detect_seconds).max(0.0);
     let preroll_frames = (unit.scope == TrackScope::Window && unit.start < unit.keep_from).then_some(pass.preroll_frames);
@@ -348,5 +479,19 @@ mod tests {
         // Another set of rows in the same blocks gives the same units, so the same tracks.
         let v = window_units(&[2.0, 12.0, 31.0], &d);
         assert_eq!(u.iter().map(|u| u.identity(&d)).collect::<Vec<_>>(), v.iter().map(|u| u.identity(&d)).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn auto_tracks_a_densely_captioned_video_as_one_unit() {
+        let d = DetectConfig { scope: TrackScope::Auto, block_seconds: 5.0, preroll_seconds: 1.0, ..Default::default() };
+        // Blocks 0, 1 and 3 of a 40-s video: 0-5, 4-10 (its pre-roll counted once), 14-20: 16 s.
+        assert_eq!(window_span(&[1.0, 9.0, 16.0], &d), 16.0);
+        assert_eq!(scope_for(&[1.0, 9.0, 16.0], 40.0, &d), TrackScope::Window);
+        // A clip every 3 s: every block, the whole video.
+        let dense: Vec<f64> = (0..13).map(|k| 3.0 * k as f64).collect();
+        assert_eq!(scope_for(&dense, 40.0, &d), TrackScope::Video);
+        assert_eq!(scope_for(&dense, f64::NAN, &d), TrackScope::Window, "no duration: blocks");
+        let w = DetectConfig { scope: TrackScope::Window, ..d };
+        assert_eq!(scope_for(&dense, 40.0, &w), TrackScope::Window, "an explicit scope is kept");
     }
 }

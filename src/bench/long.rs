@@ -6,7 +6,7 @@
 //! clips/s, CPU seconds per clip, frames tracked, detector ms per tracked frame, peak RSS and the hand
 //! frames found on the sampled frames.
 
-use super::{child_build, BenchError};
+use super::BenchError;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -16,25 +16,31 @@ pub struct Setting {
     pub detect: String,
 }
 
+/// How the settings are written, for messages and `--help`.
+pub const SETTING_SYNTAX: &str = "`video[:STRIDE[:BACKTRACK]]`, `window:PREROLL[:BLOCK[:STRIDE[:BACKTRACK]]]` or `auto:...` as window (seconds; STRIDE the palm stride in frames); omitted parts are the defaults";
+
 impl Setting {
-    /// `video`, or `window:PREROLL[:BLOCK]` (seconds), or `window:PREROLL:BLOCK:STRIDE`.
+    /// `video[:STRIDE[:BACKTRACK]]`, or `window`/`auto` with `:PREROLL[:BLOCK[:STRIDE[:BACKTRACK]]]`.
     pub fn parse(s: &str) -> Result<Setting, BenchError> {
-        let bad = || BenchError::Setup(format!("setting `{s}`: use `video` or `window:PREROLL[:BLOCK[:PALM_STRIDE]]`"));
+        use crate::config::{DEFAULT_BACKTRACK_SECONDS, DEFAULT_BLOCK_SECONDS, DEFAULT_PALM_STRIDE, DEFAULT_PREROLL_SECONDS};
+        let bad = || BenchError::Setup(format!("setting `{s}`: use {SETTING_SYNTAX}"));
         let parts: Vec<&str> = s.split(':').collect();
         let num = |i: usize, d: f64| parts.get(i).map_or(Ok(d), |v| v.parse::<f64>().map_err(|_| bad()));
-        match parts[0] {
-            "video" => Ok(Setting { name: s.into(), detect: "scope = \"video\"\n".into() }),
-            "window" => Ok(Setting {
-                name: s.into(),
-                detect: format!(
-                    "scope = \"window\"\npreroll_seconds = {}\nblock_seconds = {}\npalm_stride = {}\n",
-                    num(1, crate::config::DEFAULT_PREROLL_SECONDS)?,
-                    num(2, crate::config::DEFAULT_BLOCK_SECONDS)?,
-                    num(3, crate::config::DEFAULT_PALM_STRIDE as f64)? as usize
-                ),
-            }),
-            _ => Err(bad()),
-        }
+        let tracker = |stride: f64, back: f64| format!("palm_stride = {}\nbacktrack_seconds = {back:?}\n", stride as usize);
+        let detect = match parts[0] {
+            "video" if parts.len() <= 3 => {
+                format!("scope = \"video\"\n{}", tracker(num(1, DEFAULT_PALM_STRIDE as f64)?, num(2, DEFAULT_BACKTRACK_SECONDS)?))
+            }
+            "window" | "auto" if parts.len() <= 5 => format!(
+                "scope = \"{}\"\npreroll_seconds = {:?}\nblock_seconds = {:?}\n{}",
+                parts[0],
+                num(1, DEFAULT_PREROLL_SECONDS)?,
+                num(2, DEFAULT_BLOCK_SECONDS)?,
+                tracker(num(3, DEFAULT_PALM_STRIDE as f64)?, num(4, DEFAULT_BACKTRACK_SECONDS)?)
+            ),
+            _ => return Err(bad()),
+        };
+        Ok(Setting { name: s.into(), detect })
     }
 }
 
@@ -47,32 +53,16 @@ pub struct LongOptions {
     pub model: Option<PathBuf>,
     pub settings: Vec<Setting>,
     pub source: PathBuf,
-    /// A Python with mediapipe==0.10.21: adds MediaPipe's own video mode on the same frames.
+    /// A Python with mediapipe==0.10.21: adds MediaPipe's own video mode on the same job.
     pub mediapipe: Option<PathBuf>,
+    /// Alternating rounds of that comparison.
+    pub rounds: usize,
+    /// Alternating rounds of the settings themselves (CPU per clip: median and spread; pinned to one core
+    /// at one thread).
+    pub cpu_rounds: usize,
 }
 
-/// The comparison script, written next to the generated video when it runs.
-const MEDIAPIPE_SCRIPT: &str = include_str!("../../docs/bench/mediapipe_video.py");
-
-/// MediaPipe's own video mode over every frame of `video`, pinned to one core.
-fn mediapipe_video(python: &Path, video: &Path, work: &Path) -> Result<serde_json::Value, BenchError> {
-    let script = work.join("mediapipe_video.py");
-    std::fs::write(&script, MEDIAPIPE_SCRIPT).map_err(setup)?;
-    let o = Command::new("taskset")
-        .args(["-c", "0"])
-        .arg(python)
-        .arg(&script)
-        .arg(video)
-        .arg(crate::config::DEFAULT_SHORT_SIDE.to_string())
-        .output()
-        .map_err(|e| BenchError::Setup(format!("cannot run {} under taskset: {e}", python.display())))?;
-    if !o.status.success() {
-        return Err(BenchError::Setup(format!("MediaPipe's run failed: {}", String::from_utf8_lossy(&o.stderr).trim())));
-    }
-    serde_json::from_slice(&o.stdout).map_err(|e| BenchError::Setup(format!("MediaPipe's run printed no result: {e}")))
-}
-
-fn setup(e: impl std::fmt::Display) -> BenchError {
+pub(super) fn setup(e: impl std::fmt::Display) -> BenchError {
     BenchError::Setup(e.to_string())
 }
 
@@ -119,7 +109,7 @@ pub fn captions(minutes: f64, sparse: bool) -> String {
     s
 }
 
-fn write_config(o: &LongOptions, video: &Path, setting: &Setting, dir: &Path) -> Result<PathBuf, BenchError> {
+pub(super) fn write_config(o: &LongOptions, video: &Path, setting: &Setting, dir: &Path) -> Result<PathBuf, BenchError> {
     std::fs::create_dir_all(dir).map_err(setup)?;
     let name = video.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let root = std::fs::canonicalize(video.parent().unwrap_or(Path::new("."))).map_err(setup)?;
@@ -158,56 +148,74 @@ pub fn long(o: &LongOptions) -> Result<(), BenchError> {
         if o.model.is_some() { "hamer" } else { "world-landmarks" },
         o.threads
     );
-    println!("| setting | clips | wall s | clips/s | CPU s / clip | frames tracked | detect ms / tracked frame | peak RSS MiB | hand frames | vs video |");
-    println!("|---|---|---|---|---|---|---|---|---|---|");
-    let mut reference: Option<u64> = None;
-    let mut first: Option<(String, f64, u64)> = None;
-    for (i, s) in o.settings.iter().enumerate() {
-        let dir = o.work.join(format!("run-{kind}-{}-{i}", o.minutes));
-        let _ = std::fs::remove_dir_all(&dir);
-        let cfg = write_config(o, &video, s, &dir)?;
-        let r = child_build(&cfg, &dir.join("out"), o.threads)?;
-        let clips = summary_number(&r.summary, "clips:");
-        let tracked = summary_number(&r.summary, "detector:");
-        let hand_frames = summary_number(&r.summary, "frames with a hand:");
-        let detect_s = super::stage_seconds(&r.stages, crate::stage::StageName::Detect);
-        let base = *reference.get_or_insert(hand_frames);
-        println!(
-            "| {} | {clips} | {:.1} | {:.2} | {:.3} | {tracked} | {:.1} | {:.0} | {hand_frames} | {:.1} % |",
-            s.name,
-            r.wall,
-            clips as f64 / r.wall,
-            r.cpu / clips.max(1) as f64,
-            1000.0 * detect_s / tracked.max(1) as f64,
-            r.rss_kib as f64 / 1024.0,
-            100.0 * hand_frames as f64 / base.max(1) as f64
-        );
-        let _ = std::fs::remove_dir_all(dir.join("out"));
-        if i == 0 {
-            first = Some((r.summary.clone(), detect_s, tracked));
+    println!("| setting | clips | wall s | clips/s | CPU s / clip | frames tracked | palm runs | detect ms / tracked frame | peak RSS MiB | hand frames | vs video | hands | vs video |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let mut reference: Option<(u64, u64)> = None;
+    // With `--cpu-rounds N` every setting runs N times, settings alternating within each round.
+    let mut per_clip: Vec<Vec<f64>> = vec![Vec::new(); o.settings.len()];
+    let pin = (o.threads == 1 && o.cpu_rounds > 1).then(super::versus::pin_core);
+    for round in 0..o.cpu_rounds.max(1) {
+        for (i, s) in o.settings.iter().enumerate() {
+            let dir = o.work.join(format!("run-{kind}-{}-{i}", o.minutes));
+            let _ = std::fs::remove_dir_all(&dir);
+            let cfg = write_config(o, &video, s, &dir)?;
+            let r = super::child_build_on(&cfg, &dir.join("out"), o.threads, pin)?;
+            let clips = summary_number(&r.summary, "clips:");
+            per_clip[i].push(r.cpu / clips.max(1) as f64);
+            let _ = std::fs::remove_dir_all(dir.join("out"));
+            if round > 0 {
+                continue;
+            }
+            let tracked = summary_number(&r.summary, "detector:");
+            let palm_runs = summary_number(&r.summary, "frames tracked,");
+            let hand_frames = summary_number(&r.summary, "frames with a hand:");
+            let hands = summary_number(&r.summary, "hands:");
+            let detect_s = super::stage_seconds(&r.stages, crate::stage::StageName::Detect);
+            let (base_frames, base_hands) = *reference.get_or_insert((hand_frames, hands));
+            let pct = |a: u64, b: u64| 100.0 * a as f64 / b.max(1) as f64;
+            println!(
+                "| {} | {clips} | {:.1} | {:.2} | {:.3} | {tracked} | {palm_runs} | {:.1} | {:.0} | {hand_frames} | {:.1} % | {hands} | {:.1} % |",
+                s.name,
+                r.wall,
+                clips as f64 / r.wall,
+                r.cpu / clips.max(1) as f64,
+                1000.0 * detect_s / tracked.max(1) as f64,
+                r.rss_kib as f64 / 1024.0,
+                pct(hand_frames, base_frames),
+                pct(hands, base_hands)
+            );
         }
     }
-    if let (Some(py), Some((summary, detect_s, tracked))) = (&o.mediapipe, first) {
-        let landmark_runs = summary_number(&summary, "palm runs,");
-        println!("\n| tracker (every frame, one core) | frames | hands per frame | ms / frame |");
-        println!("|---|---|---|---|");
-        println!(
-            "| egohafl, `{}` | {tracked} | {:.2} | {:.1} |",
-            o.settings[0].name,
-            landmark_runs as f64 / tracked.max(1) as f64,
-            1000.0 * detect_s / tracked.max(1) as f64
-        );
-        match mediapipe_video(py, &video, &o.work) {
-            Ok(m) => println!(
-                "| MediaPipe 0.10.21 video mode | {} | {:.2} | {:.1} |",
-                m["frames"],
-                m["hands"].as_f64().unwrap_or(0.0) / m["frames"].as_f64().unwrap_or(1.0).max(1.0),
-                m["ms_per_frame"].as_f64().unwrap_or(0.0)
-            ),
-            Err(e) => println!("| MediaPipe 0.10.21 video mode | skipped: {e} | | |"),
-        }
+    if o.cpu_rounds > 1 {
+        cpu_rounds_table(o, &per_clip, pin);
+    }
+    if let Some(py) = &o.mediapipe {
+        super::versus::versus_mediapipe(o, &video, py)?;
     }
     Ok(())
+}
+
+/// CPU s per clip of each setting over the alternating rounds: median, spread, and the median of each
+/// round's ratio to the first setting.
+fn cpu_rounds_table(o: &LongOptions, per_clip: &[Vec<f64>], pin: Option<usize>) {
+    use super::versus::median_spread;
+    let pinned = pin.map_or(String::new(), |c| format!(", pinned to core {c}"));
+    println!("\nCPU s per clip over {} alternating rounds ({} thread(s){pinned}):\n", o.cpu_rounds, o.threads);
+    println!("| setting | CPU s / clip, each round | median (min-max) | ratio to `{}`, median of rounds (min-max) |", o.settings[0].name);
+    println!("|---|---|---|---|");
+    for (s, v) in o.settings.iter().zip(per_clip) {
+        let ratios: Vec<f64> = v.iter().zip(&per_clip[0]).map(|(a, b)| a / b).collect();
+        let ((m, lo, hi), (rm, rlo, rhi)) = (median_spread(v), median_spread(&ratios));
+        let each: Vec<String> = v.iter().map(|x| format!("{x:.3}")).collect();
+        println!(
+            "| {} | {} | {m:.3} ({lo:.3}-{hi:.3}) | 1/{:.2} (1/{:.2}-1/{:.2}) |",
+            s.name,
+            each.join(", "),
+            1.0 / rm,
+            1.0 / rlo,
+            1.0 / rhi
+        );
+    }
 }
 
 #[cfg(test)]
@@ -222,7 +230,12 @@ mod tests {
         let sparse = captions(10.0, true);
         let covered = 3.0 * rows(&sparse) as f64 / 600.0;
         assert!((0.05..0.07).contains(&covered), "{covered}");
-        assert!(Setting::parse("window:2:10").unwrap().detect.contains("preroll_seconds = 2"));
+        assert!(Setting::parse("window:2:10").unwrap().detect.contains("preroll_seconds = 2.0"));
+        let w = Setting::parse("window:1:5:4:2.5").unwrap().detect;
+        assert!(w.contains("block_seconds = 5.0") && w.contains("palm_stride = 4") && w.contains("backtrack_seconds = 2.5"), "{w}");
+        assert!(Setting::parse("video:3").unwrap().detect.contains("palm_stride = 3"));
+        assert!(Setting::parse("auto:0:5").unwrap().detect.contains("scope = \"auto\""));
         assert!(Setting::parse("nope").is_err());
+        assert!(Setting::parse("video:1:2:3").is_err());
     }
 }

@@ -18,6 +18,7 @@ use std::process::Command;
 
 pub mod long;
 pub mod plan;
+pub mod versus;
 use std::time::Instant;
 
 #[derive(Debug, thiserror::Error)]
@@ -355,7 +356,7 @@ pub struct ChildRun {
     pub summary: String,
 }
 
-fn children_cpu() -> f64 {
+pub fn children_cpu() -> f64 {
     // SAFETY: getrusage fills the struct it is given; RUSAGE_CHILDREN covers waited-for children.
     let mut u: libc::rusage = unsafe { std::mem::zeroed() };
     unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut u) };
@@ -365,9 +366,27 @@ fn children_cpu() -> f64 {
 
 /// Runs `egohafl build` as a child process into a fresh folder.
 pub fn child_build(config: &std::path::Path, out: &std::path::Path, threads: usize) -> Result<ChildRun, BenchError> {
+    child_build_on(config, out, threads, None)
+}
+
+/// [`child_build`], pinned to one core with `taskset` when `core` is given.
+pub fn child_build_on(
+    config: &std::path::Path,
+    out: &std::path::Path,
+    threads: usize,
+    core: Option<usize>,
+) -> Result<ChildRun, BenchError> {
     let exe = std::env::current_exe().map_err(|x| BenchError::Setup(x.to_string()))?;
+    let mut cmd = match core {
+        Some(c) => {
+            let mut t = Command::new("taskset");
+            t.args(["-c", &c.to_string()]).arg(exe);
+            t
+        }
+        None => Command::new(exe),
+    };
     let (t, cpu0) = (Instant::now(), children_cpu());
-    let o = Command::new(exe)
+    let o = cmd
         .args([
             "build",
             &config.display().to_string(),

@@ -2,6 +2,7 @@
 //! rejected, every default a named constant. Relative paths are resolved against the config file's folder.
 //! The parsed (unresolved) config is what provenance records, so it is the same on every machine.
 
+mod detect;
 mod inputs;
 mod output;
 
@@ -14,17 +15,6 @@ pub const DEFAULT_FRAMES_PER_CLIP: usize = 16;
 pub const DEFAULT_TEST_FRACTION: f64 = 5000.0 / 247000.0;
 pub const DEFAULT_SHORT_SIDE: u32 = 540;
 pub const DEFAULT_DECODER_THREADS: usize = 1;
-pub const DEFAULT_MAX_HANDS: usize = 2;
-pub const DEFAULT_MIN_DETECTION_SCORE: f32 = 0.5;
-pub const DEFAULT_MIN_PRESENCE: f32 = 0.5;
-pub const DEFAULT_BOX_RESCALE: f32 = 2.0;
-/// `window` scope: the fixed grid of tracking blocks (seconds) and how far before its block each one
-/// starts tracking (seconds; measured in docs/PERFORMANCE.md, "Tracking scope").
-pub const DEFAULT_BLOCK_SECONDS: f64 = 10.0;
-pub const DEFAULT_PREROLL_SECONDS: f64 = 3.0;
-/// While at least one hand but fewer than `max_hands` are tracked, the palm detector runs on every
-/// `palm_stride`-th frame (1: every frame, as MediaPipe does).
-pub const DEFAULT_PALM_STRIDE: usize = 1;
 /// Reconstruct batches waiting for the reconstructor, at most (the workers block beyond it).
 pub const DEFAULT_QUEUE_BATCHES: usize = 2;
 pub const DEFAULT_MAX_SHARD_BYTES: u64 = 512 << 20;
@@ -80,6 +70,7 @@ pub struct BuildConfig {
     pub output: OutputConfig,
 }
 
+pub use detect::*;
 pub use inputs::{ClipListsConfig, InputsConfig};
 pub use output::OutputConfig;
 
@@ -110,75 +101,6 @@ pub struct DecodeConfig {
 impl Default for DecodeConfig {
     fn default() -> Self {
         Self { short_side: DEFAULT_SHORT_SIDE, decoder_threads: DEFAULT_DECODER_THREADS }
-    }
-}
-
-/// How far the hand tracker carries a hand from frame to frame.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum TrackScope {
-    /// Through every decoded frame of the whole video, as MediaPipe's video mode does.
-    Video,
-    /// Through every frame of each fixed block (`block_seconds`) holding a planned frame, starting
-    /// `preroll_seconds` before the block (the default). Blocks are independent of each other and of
-    /// the clips: they run in parallel, and their tracks are cached by video, not by caption rows.
-    Window,
-    /// Through every frame of each clip's window, restarting at each clip.
-    Clip,
-    /// Through the sampled frames of each clip only.
-    Sampled,
-}
-
-impl TrackScope {
-    pub fn name(self) -> &'static str {
-        match self {
-            TrackScope::Video => "video",
-            TrackScope::Window => "window",
-            TrackScope::Clip => "clip",
-            TrackScope::Sampled => "sampled",
-        }
-    }
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct DetectConfig {
-    /// Folder holding `palm_detection_full.onnx` and `hand_landmark_full.onnx`; unset: the models
-    /// embedded in the binary (vendored from `models/mediapipe-hands`).
-    pub models_dir: Option<PathBuf>,
-    pub scope: TrackScope,
-    pub max_hands: usize,
-    #[serde(serialize_with = "f32_as_written")]
-    pub min_detection_score: f32,
-    #[serde(serialize_with = "f32_as_written")]
-    pub min_presence: f32,
-    /// HaMeR's crop rescale factor applied to the tight keypoint box.
-    #[serde(serialize_with = "f32_as_written")]
-    pub box_rescale: f32,
-    /// `window` scope: the length of the blocks of the fixed tracking grid (seconds).
-    pub block_seconds: f64,
-    /// `window` scope: tracking starts this long before each block (seconds), so that hands already
-    /// in view at the block's start are held when it starts.
-    pub preroll_seconds: f64,
-    /// While at least one hand but fewer than `max_hands` are tracked, look for more hands with the
-    /// palm detector on every `palm_stride`-th frame only (1: every frame). With no hand tracked it
-    /// runs on every frame.
-    pub palm_stride: usize,
-}
-
-impl Default for DetectConfig {
-    fn default() -> Self {
-        Self {
-            models_dir: None,
-            scope: TrackScope::Window,
-            max_hands: DEFAULT_MAX_HANDS,
-            min_detection_score: DEFAULT_MIN_DETECTION_SCORE,
-            min_presence: DEFAULT_MIN_PRESENCE,
-            box_rescale: DEFAULT_BOX_RESCALE,
-            block_seconds: DEFAULT_BLOCK_SECONDS,
-            preroll_seconds: DEFAULT_PREROLL_SECONDS,
-            palm_stride: DEFAULT_PALM_STRIDE,
-        }
     }
 }
 
@@ -367,7 +289,7 @@ fn as_written(v: f32) -> f64 {
     v.to_string().parse().unwrap_or(v as f64)
 }
 
-fn f32_as_written<S: serde::Serializer>(v: &f32, s: S) -> Result<S::Ok, S::Error> {
+pub(crate) fn f32_as_written<S: serde::Serializer>(v: &f32, s: S) -> Result<S::Ok, S::Error> {
     s.serialize_f64(as_written(*v))
 }
 
@@ -449,7 +371,7 @@ impl LoadedConfig {
         let p = &c.place;
         let w = &c.write;
         let d = &c.detect;
-        let float_ranges: [(&str, f64, f64, f64); 10] = [
+        let float_ranges: [(&str, f64, f64, f64); 11] = [
             ("[plan] clip_seconds", c.plan.clip_seconds, 0.1, 600.0),
             ("[plan] test_fraction", c.plan.test_fraction, 0.0, 1.0),
             ("[detect] min_detection_score", as_written(d.min_detection_score), 0.0, 1.0),
@@ -457,6 +379,7 @@ impl LoadedConfig {
             ("[detect] box_rescale", as_written(d.box_rescale), 0.1, 10.0),
             ("[detect] block_seconds", d.block_seconds, 1.0, 3600.0),
             ("[detect] preroll_seconds", d.preroll_seconds, 0.0, 600.0),
+            ("[detect] backtrack_seconds", d.backtrack_seconds, 0.0, 60.0),
             ("[place] min_depth", p.min_depth, 0.0, 100.0),
             ("[place] max_depth", p.max_depth, 0.0, 100.0),
             ("[place] fallback_hfov_deg", p.fallback_hfov_deg, 1.0, 179.0),
@@ -535,7 +458,7 @@ mod tests {
     fn defaults_fill_missing_sections() {
         let c = load_str("[inputs]\nvideos_dir = 'v'\ncaptions = 'c.csv'\n").unwrap();
         assert_eq!(c.config.plan.frames_per_clip, 16);
-        assert_eq!(c.config.detect.scope, TrackScope::Window);
+        assert_eq!(c.config.detect.scope, TrackScope::Auto);
         assert_eq!(c.config.decode.short_side, 540);
     }
 

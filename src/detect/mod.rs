@@ -1,17 +1,21 @@
 //! detect: hands on RGB frames with MediaPipe Hands in ONNX (palm detector + landmark model), tracked
 //! from frame to frame as MediaPipe's video mode does: each tracked hand's landmarks give the next
-//! frame's ROI, and the palm detector runs only while fewer than `max_hands` hands are tracked.
+//! frame's ROI, and the palm detector runs only while fewer than `max_hands` hands are tracked. Both
+//! models' inputs are cut as MediaPipe's CPU image-to-tensor cuts them ([`crate::image_ops::letterbox`],
+//! [`crate::image_ops::warp_u8`]).
 //!
 //! Contract: [`HandDetector::track`] takes one frame and a [`Tracker`] (the state carried between
-//! frames; [`Tracker::reset`] starts over) and returns the hands found, each with `is_right`, presence
-//! `score`, 21 keypoints in frame pixels, world landmarks, and the HaMeR-style square box. Model calls
-//! are counted so each tracking scope's cost can be reported.
+//! frames; [`Tracker::reset`] starts over) and returns the hands found ([`Tracked`]), each with
+//! `is_right`, presence `score`, 21 keypoints in frame pixels, world landmarks, and the HaMeR-style
+//! square box, and which of them the palm detector acquired on this frame (the caller may track those
+//! backwards with [`HandDetector::hand_in`]). Model calls are counted so each tracking scope's cost can
+//! be reported.
 
 pub mod landmark;
 pub mod palm;
 
 use crate::config::DetectConfig;
-use crate::image_ops::{letterbox, warp_affine, Border};
+use crate::image_ops::{letterbox, warp_u8, Border};
 use crate::runtime::{check_contract, output_f32, session_from_bytes, ModelError, TensorSpec};
 use image::RgbImage;
 use ort::session::Session;
@@ -22,6 +26,9 @@ pub const PALM_MODEL_FILE: &str = "palm_detection_full.onnx";
 pub const LANDMARK_MODEL_FILE: &str = "hand_landmark_full.onnx";
 static EMBEDDED_PALM: &[u8] = include_bytes!("../../models/mediapipe-hands/palm_detection_full.onnx");
 static EMBEDDED_LANDMARK: &[u8] = include_bytes!("../../models/mediapipe-hands/hand_landmark_full.onnx");
+/// The tracker's own version in the track key: a change to what it computes from the same models
+/// (v2: MediaPipe's letterbox and uint8 crops, palm stride on every frame, backward tracking).
+pub const TRACKER_VERSION: &str = "mediapipe-video-v2";
 /// Two ROIs whose boxes overlap more than this are the same hand.
 const SAME_HAND_IOU: f64 = 0.5;
 
@@ -121,24 +128,61 @@ pub struct DetectCounts {
     pub frames: u64,
     pub palm_runs: u64,
     pub landmark_runs: u64,
+    /// Hands found by tracking a newly acquired hand backwards over the frames before it.
+    #[serde(default)]
+    pub backtracked: u64,
+}
+
+impl DetectCounts {
+    /// The calls made since `before` (an earlier reading of the same counters).
+    pub fn since(&self, before: &DetectCounts) -> DetectCounts {
+        DetectCounts {
+            frames: self.frames - before.frames,
+            palm_runs: self.palm_runs - before.palm_runs,
+            landmark_runs: self.landmark_runs - before.landmark_runs,
+            backtracked: self.backtracked - before.backtracked,
+        }
+    }
+
+    pub fn add(&mut self, o: &DetectCounts) {
+        self.frames += o.frames;
+        self.palm_runs += o.palm_runs;
+        self.landmark_runs += o.landmark_runs;
+        self.backtracked += o.backtracked;
+    }
 }
 
 /// What the tracker carries from one frame to the next: the ROIs of the hands it holds.
 #[derive(Debug, Clone, Default)]
 pub struct Tracker {
     rois: Vec<Roi>,
-    /// Frames since the palm detector last ran.
-    since_palm: usize,
+    /// Frames since the palm detector last ran (`None`: it has not run since the last reset).
+    since_palm: Option<usize>,
 }
 
 impl Tracker {
     pub fn reset(&mut self) {
         self.rois.clear();
-        self.since_palm = 0;
+        self.since_palm = None;
     }
-    pub fn tracked(&self) -> usize {
-        self.rois.len()
-    }
+}
+
+/// One frame's tracking result: its hands, and which of them the palm detector acquired on this
+/// frame (indices into `hands`): the hands a caller may track backwards.
+#[derive(Debug, Clone, Default)]
+pub struct Tracked {
+    pub hands: Vec<Hand>,
+    pub acquired: Vec<usize>,
+}
+
+/// The next frame's ROI for a hand (MediaPipe's landmarks-to-ROI).
+pub fn next_roi(hand: &Hand) -> Roi {
+    landmark::landmarks_to_roi(&hand.keypoints)
+}
+
+/// Whether `roi` is a hand already held by one of `rois`.
+pub fn same_hand(roi: &Roi, rois: &[Roi]) -> bool {
+    rois.iter().any(|t| t.iou(roi) >= SAME_HAND_IOU)
 }
 
 /// One worker's palm and landmark sessions.
@@ -197,7 +241,7 @@ impl HandDetector {
         self.counts.landmark_runs += 1;
         let inv = landmark::crop_to_image(roi);
         let n = landmark::LANDMARK_INPUT;
-        let crop = warp_affine(frame, &inv, n, n, Border::Replicate, 1.0 / 255.0, true);
+        let crop = warp_u8(frame, &inv, n, n, Border::Replicate, 1.0 / 255.0);
         let t = TensorRef::from_array_view(([1usize, n, n, 3], crop.as_slice())).map_err(|e| Self::run_err(LANDMARK, e))?;
         let out = self.landmark.run(ort::inputs!["input_1" => t]).map_err(|e| Self::run_err(LANDMARK, e))?;
         let pts = output_f32(LANDMARK, &out, "Identity")?;
@@ -214,40 +258,67 @@ impl HandDetector {
         Ok((landmark::to_image(roi, pts), presence, handed, world))
     }
 
-    /// One frame of tracking.
-    pub fn track(&mut self, frame: &RgbImage, tracker: &mut Tracker) -> Result<Vec<Hand>, ModelError> {
+    /// The hand in `roi` on `frame`, if the landmark model finds one (presence at least
+    /// `min_presence`, finite landmarks).
+    pub fn hand_in(&mut self, frame: &RgbImage, roi: &Roi) -> Result<Option<Hand>, ModelError> {
+        let (kp, presence, handed, world) = self.landmarks(frame, roi)?;
+        if !(presence >= self.cfg.min_presence) || kp.iter().flatten().any(|v| !v.is_finite()) {
+            return Ok(None);
+        }
+        let (box_center, box_size) = box_from_keypoints(&kp, self.cfg.box_rescale);
+        Ok(Some(Hand { is_right: handed > 0.5, score: presence, handedness: handed, keypoints: kp, world, box_center, box_size }))
+    }
+
+    /// One frame of tracking. The palm detector runs on the first frame after a reset and then on every
+    /// `palm_stride`-th frame, while fewer than `max_hands` hands are held.
+    pub fn track(&mut self, frame: &RgbImage, tracker: &mut Tracker) -> Result<Tracked, ModelError> {
         self.counts.frames += 1;
         let max = self.cfg.max_hands;
         let mut rois = std::mem::take(&mut tracker.rois);
-        tracker.since_palm += 1;
-        if rois.len() < max && (rois.is_empty() || tracker.since_palm >= self.cfg.palm_stride) {
-            tracker.since_palm = 0;
+        let held = rois.len();
+        let since = tracker.since_palm.map_or(usize::MAX, |n| n + 1);
+        tracker.since_palm = Some(since);
+        if rois.len() < max && since >= self.cfg.palm_stride {
+            tracker.since_palm = Some(0);
             let (w, h) = (frame.width() as f64, frame.height() as f64);
             for p in self.palms(frame)? {
                 if rois.len() >= max {
                     break;
                 }
                 let r = palm::palm_to_roi(&p, w, h);
-                if rois.iter().all(|t| t.iou(&r) < SAME_HAND_IOU) {
+                if !same_hand(&r, &rois) {
                     rois.push(r);
                 }
             }
         }
-        let mut hands = Vec::new();
-        for roi in rois {
-            let (kp, presence, handed, world) = self.landmarks(frame, &roi)?;
-            if !(presence >= self.cfg.min_presence) || kp.iter().flatten().any(|v| !v.is_finite()) {
-                continue;
-            }
-            let next = landmark::landmarks_to_roi(&kp);
-            if tracker.rois.iter().any(|t| t.iou(&next) >= SAME_HAND_IOU) {
+        let mut out = Tracked::default();
+        for (i, roi) in rois.into_iter().enumerate() {
+            let Some(hand) = self.hand_in(frame, &roi)? else { continue };
+            let next = next_roi(&hand);
+            if same_hand(&next, &tracker.rois) {
                 continue; // two ROIs converged on one hand
             }
-            let (box_center, box_size) = box_from_keypoints(&kp, self.cfg.box_rescale);
             tracker.rois.push(next);
-            hands.push(Hand { is_right: handed > 0.5, score: presence, handedness: handed, keypoints: kp, world, box_center, box_size });
+            if i >= held {
+                out.acquired.push(out.hands.len());
+            }
+            out.hands.push(hand);
         }
-        Ok(hands)
+        Ok(out)
+    }
+
+    pub fn max_hands(&self) -> usize {
+        self.cfg.max_hands
+    }
+
+    /// How many of the latest frames a newly acquired hand is tracked back over, at `fps`.
+    pub fn backtrack_frames(&self, fps: f64) -> usize {
+        let n = self.cfg.backtrack_seconds * fps;
+        if n.is_finite() && n > 0.0 {
+            n.round() as usize
+        } else {
+            0
+        }
     }
 }
 

@@ -18,17 +18,19 @@ pub fn video_parts(cfg: &LoadedConfig, vp: &VideoPlan, models: &ModelFiles) -> s
         .with("format", CACHE_FORMAT.to_string())
         .with("video", video_identity(&vp.entry.path)?)
         .with("detector models", format!("{} {}", models.palm_sha256, models.landmark_sha256))
+        .with("tracker", crate::detect::TRACKER_VERSION)
         .with("annotation size", format!("short side {}", cfg.config.decode.short_side))
         .with(
             "detect settings",
             format!(
-                "scope {} max_hands {} min_detection {} min_presence {} box_rescale {} palm_stride {}",
-                d.scope.name(),
+                "scope {} max_hands {} min_detection {} min_presence {} box_rescale {} palm_stride {} backtrack_seconds {}",
+                crate::track::video_scope(vp, d).name(),
                 d.max_hands,
                 d.min_detection_score,
                 d.min_presence,
                 d.box_rescale,
-                d.palm_stride
+                d.palm_stride,
+                d.backtrack_seconds
             ),
         ))
 }

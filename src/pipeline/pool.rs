@@ -30,10 +30,7 @@ impl DetectorPool {
         let before = det.counts;
         let out = f(&mut det);
         {
-            let mut c = self.counts.lock().expect("counts lock");
-            c.frames += det.counts.frames - before.frames;
-            c.palm_runs += det.counts.palm_runs - before.palm_runs;
-            c.landmark_runs += det.counts.landmark_runs - before.landmark_runs;
+            self.counts.lock().expect("counts lock").add(&det.counts.since(&before));
         }
         self.free.lock().expect("detector pool lock").push(det);
         Ok(out)

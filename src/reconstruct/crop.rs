@@ -17,6 +17,7 @@
 //! wheel's default IPP path differs from it by 1 gray level on about 1 value in 4,000). Its float path
 //! (blurred frames) is unchanged.
 
+use crate::image_ops::{bilinear_weights as weights, cv_round, INTER_BITS, INTER_TAB_SIZE, REMAP_COEF_BITS};
 use image::RgbImage;
 
 pub const PATCH: usize = 256;
@@ -216,16 +217,8 @@ fn invert_affine(m: [f64; 6]) -> [f64; 6] {
     m
 }
 
-const INTER_BITS: i32 = 5;
-const INTER_TAB_SIZE: i32 = 1 << INTER_BITS;
 const AB_BITS: i32 = 10;
 const AB_SCALE: f64 = (1 << AB_BITS) as f64;
-const REMAP_COEF_BITS: i32 = 15;
-
-/// OpenCV's `saturate_cast<int>(double)`: round half to even, saturated.
-fn cv_round(v: f64) -> i32 {
-    v.round_ties_even().clamp(i32::MIN as f64, i32::MAX as f64) as i32
-}
 
 /// For every patch pixel, OpenCV's source coordinates: integer `(sx, sy)` and the 1/32 fractions
 /// `(fx, fy)`, from the inverse map `m` (`WarpAffineInvoker`'s fixed-point arithmetic).
@@ -244,22 +237,6 @@ fn source_grid(m: [f64; 6]) -> Vec<(i32, i32, i32, i32)> {
         }
     }
     out
-}
-
-/// OpenCV's bilinear weights for 1/32 fractions `(fx, fy)`: `[w00, w01, w10, w11]`, as floats and as
-/// 15-bit integers (which always sum to 2^15 here: products of multiples of 1/32 are exact).
-fn weights(fx: i32, fy: i32) -> ([f32; 4], [i32; 4]) {
-    let t = |v: i32| [1.0 - v as f32 / INTER_TAB_SIZE as f32, v as f32 / INTER_TAB_SIZE as f32];
-    let (ty, tx) = (t(fy), t(fx));
-    let f = [ty[0] * tx[0], ty[0] * tx[1], ty[1] * tx[0], ty[1] * tx[1]];
-    let mut i = f.map(|v| (v * (1 << REMAP_COEF_BITS) as f32).round_ties_even().min(i16::MAX as f32) as i32);
-    // A weight of exactly 2^15 does not fit OpenCV's short: it is stored as 2^15 - 1 and the missing
-    // unit goes to the largest of the other taps (the last one, all being zero).
-    let sum: i32 = i.iter().sum();
-    if sum != 1 << REMAP_COEF_BITS {
-        i[3] += (1 << REMAP_COEF_BITS) - sum;
-    }
-    (f, i)
 }
 
 /// OpenCV 5's source position for patch pixel `(x, y)` of the inverse map `m` (narrowed to f32): the

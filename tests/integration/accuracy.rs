@@ -74,3 +74,43 @@ fn no_hands_on_the_hand_free_videos() {
         }
     }
 }
+
+/// One step of the tracker against MediaPipe's own: from MediaPipe's landmarks on frame t-1 (its next
+/// ROI), egohafl's crop, model run and mapping back give MediaPipe's landmarks on frame t to within a
+/// tenth of a pixel. (The whole-clip error above is larger because tracking is chaotic: a 0.001-px
+/// change of one ROI moves later landmarks by about 1.4 px on this clip, docs/models.md; this step is
+/// what an implementation controls.)
+#[test]
+fn one_tracking_step_reproduces_mediapipe_to_a_tenth_of_a_pixel() {
+    use egohafl::config::DetectConfig;
+    use egohafl::decode::{Decoder, Flow};
+    use egohafl::detect::{landmark::landmarks_to_roi, HandDetector, ModelFiles};
+    if std::env::var_os("ORT_DYLIB_PATH").is_none() {
+        std::env::set_var("ORT_DYLIB_PATH", root().join(".cache/onnxruntime/libonnxruntime.so.1.31.1"));
+    }
+    let exp = expected();
+    let d = DetectConfig::default();
+    let mut det = HandDetector::new(&ModelFiles::load(&d, |p| p.to_path_buf()).unwrap(), &d).unwrap();
+    let mut dec = Decoder::open(&crate::common::video("WolfgangLanger_Pexels.mp4"), 540, 1).unwrap();
+    let mut errors = Vec::new();
+    dec.run(&mut |f| {
+        if let (Some((prev, _)), Some((now, _))) = (exp.get(&(f.index - 1)), exp.get(&f.index)) {
+            let mut pts = [[0f32; 3]; 21];
+            for (p, q) in pts.iter_mut().zip(prev) {
+                *p = [q[0] as f32, q[1] as f32, 0.0];
+            }
+            let (kp, _, _, _) = det.landmarks(&f.image, &landmarks_to_roi(&pts)).unwrap();
+            let e =
+                (0..21).map(|i| ((kp[i][0] as f64 - now[i][0]).powi(2) + (kp[i][1] as f64 - now[i][1]).powi(2)).sqrt()).sum::<f64>() / 21.0;
+            errors.push(e);
+        }
+        Flow::Continue
+    })
+    .unwrap();
+    let mean = errors.iter().sum::<f64>() / errors.len().max(1) as f64;
+    let worst = errors.iter().cloned().fold(0.0, f64::max);
+    eprintln!("{} steps: mean {mean:.3} px, worst {worst:.3} px", errors.len());
+    assert!(errors.len() >= 170, "{} steps", errors.len());
+    assert!(mean <= 0.1, "mean one-step landmark error {mean:.3} px");
+    assert!(worst <= 0.5, "worst one-step landmark error {worst:.3} px");
+}

@@ -78,7 +78,9 @@ fn a_video_changed_anywhere_is_a_new_video_and_verify_hashes_whole_files() {
     let s = f.status();
     assert!(s.contains("changed: video"), "{s}");
     f.build();
-    assert_eq!(f.counters("detect").0, 1, "the changed video tracked again");
+    // Pexels' two units (5-s blocks 0-5 and 5-10 s: the 30-s copy is sparsely captioned, so `auto` cuts
+    // it in blocks) are tracked again.
+    assert_eq!(f.counters("detect").0, 2, "the changed video tracked again");
     f.assert_equals_clean_build();
     // A few bytes between two sampled ranges: the sampled identity holds, `--verify` sees it.
     let last = len - (4 << 10);
@@ -91,7 +93,7 @@ fn a_video_changed_anywhere_is_a_new_video_and_verify_hashes_whole_files() {
     let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_egohafl"));
     let o = c.args(["build", f.config().to_str().unwrap(), "--output", f.out().to_str().unwrap(), "--quiet", "--verify"]).output().unwrap();
     assert!(o.status.success() && text(&o).contains("video pexels: its file is not the one"), "{}", text(&o));
-    assert_eq!(f.counters("detect").0, 1, "build --verify re-ran the changed video");
+    assert_eq!(f.counters("detect").0, 2, "build --verify re-ran the changed video's two units");
     f.assert_equals_clean_build();
     let o = egohafl(&["status", f.config().to_str().unwrap(), "--output", f.out().to_str().unwrap(), "--verify"]);
     assert!(text(&o).contains("verified: 0 video(s) changed unseen, 0 without"), "{}", text(&o));

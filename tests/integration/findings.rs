@@ -133,8 +133,8 @@ fn bench_defaults_resolve_from_the_project_root() {
 fn a_block_whose_pre_roll_lies_in_a_hole_is_reported() {
     let f = Fixture::new("");
     let src = crate::common::video("WolfgangLanger_Pexels.mp4");
-    // Timestamps jump by 15 s after 5 s: 6-9 s of the clip plays at 21-24 s; the block from 20 s has its
-    // pre-roll (17-20 s) in the hole.
+    // Timestamps jump by 15 s after 5 s: 6-9 s of the clip plays at 21-24 s; the (default 5-s) block from
+    // 20 s has its (default 1.5-s) pre-roll, 18.5-20 s, in the hole.
     crate::common::ffmpeg(&[
         "-i",
         src.to_str().unwrap(),
@@ -149,7 +149,7 @@ fn a_block_whose_pre_roll_lies_in_a_hole_is_reported() {
     ]);
     f.write("captions.csv", "video_id,start_second,end_second,text\npexels,21.0,24.0,C holds the hand.\ncarphone,0.5,3.5,C talks.\n");
     let t = f.build();
-    assert!(t.contains("video pexels: the tracking block from 20.0 s has no decoded frame in its pre-roll (17.0 .. 20.0 s"), "{t}");
+    assert!(t.contains("video pexels: the tracking block from 20.0 s has no decoded frame in its pre-roll (18.5 .. 20.0 s"), "{t}");
     assert!(!t.contains("video carphone: the tracking block"), "{t}");
     // Tracked across the hole (scope video), the hands are there and nothing is reported.
     let base = std::fs::read_to_string(f.config()).unwrap();

@@ -13,7 +13,8 @@ pub struct Fixture {
 /// The default inputs: the Pexels hand clip (3-6 s) and carphone (no hands).
 pub const CAPTIONS: &str =
     "video_id,start_second,end_second,text\npexels,3.0,6.0,C raises the hand.\ncarphone,0.5,3.5,C talks on the phone.\n";
-/// The default inputs' tracking blocks (10 s): pexels 3-6 s and carphone 0.5-3.5 s each lie in 0-10 s.
+/// The default inputs' tracking units: with the default `auto` scope a 3-s clip covers over half of
+/// pexels' (19.7 s) and carphone's (4 s) blocks, so each video is one `video` unit.
 pub const BLOCKS: u64 = 2;
 pub const INTRINSICS: &str = "video_uid,start_frame,end_frame,fx,fy,cx,cy\npexels,0,471,770,770,480,270\n";
 

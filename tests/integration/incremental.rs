@@ -11,15 +11,15 @@ fn new_caption_rows_on_a_tracked_video_run_no_detector_and_reconstruct_only_thei
     let f = Fixture::new("");
     f.build();
     assert_eq!(f.counters("reconstruct"), (PEXELS_HANDS, 0));
-    // A new row 6-9 s lies in pexels' tracked block 0-10 s: new frames, the same track.
+    // A new row 6-9 s lies in pexels' tracked unit (the whole video): new frames, the same track.
     f.write("captions.csv", &format!("{CAPTIONS}pexels,6.0,9.0,C holds the hand to the face.\n"));
     let s = f.status();
     assert!(s.contains("detect: 2 video(s) fresh, 0 would re-run"), "{s}");
     assert!(s.contains("32 hand(s) to reconstruct together (16 new), no detector"), "{s}");
     f.build();
     assert_eq!(f.counters("detect"), (0, BLOCKS), "no detector run");
-    // The block's hands are reconstructed together (the new row's 16 and the old row's 16), in the
-    // batches a clean build forms; carphone's block has no hand and is not touched.
+    // The unit's hands are reconstructed together (the new row's 16 and the old row's 16), in the
+    // batches a clean build forms; carphone's unit has no hand and is not touched.
     assert_eq!(f.counters("reconstruct"), (16 + PEXELS_HANDS, 0), "only the changed block's hands are reconstructed");
     assert!(f.status().contains("reconstruct: 2 video(s) fresh, 0 would re-run"));
     f.assert_equals_clean_build();
@@ -95,8 +95,8 @@ fn a_new_video_annotates_only_that_video_and_rewrites_one_shard() {
     f.write("manifest.csv", "video_uid,path\npexels,pexels.mp4\ncarphone,carphone.mp4\nbikes,bikes.mp4\n");
     f.write("captions.csv", &format!("{CAPTIONS}{more}bikes,0.0,3.0,x\nbikes,3.5,6.5,y\nbikes,6.8,9.8,z\n"));
     f.build();
-    // Blocks of 10 s: pexels' two (0-20 s) and carphone's one cached; bikes' one (0-10 s) tracked.
-    assert_eq!(f.counters("detect"), (1, 3), "only the new video is detected");
+    // One unit per video (`auto`: each densely captioned): pexels' and carphone's cached, bikes' tracked.
+    assert_eq!(f.counters("detect"), (1, 2), "only the new video is detected");
     let after = Fixture::shards(&f.out());
     let (written, unchanged) = f.counters("write");
     assert_eq!((written, unchanged as usize + 1), (1, after.len()), "one shard written (bikes'), the others untouched");

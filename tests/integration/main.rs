@@ -22,4 +22,5 @@ mod readers;
 mod reconstruct;
 mod releases;
 mod slurm;
+mod tracking;
 mod trust;

@@ -54,7 +54,7 @@ fn card_has_configs_counts_and_provenance() {
     assert!(card.contains("configs:\n- config_name: default\n  data_files:\n  - split: train\n    path: data/train-*\n  - split: test\n    path: data/test-*\n"), "{card}");
     assert!(card.contains(&format!("| hands | {} |", summary_number(&s.summary, "hands:"))));
     // The sha256 of the vendored models, as in their NOTICE.
-    assert!(card.contains("b749cf9238bb5b56139506194252b559bb7c762cf5edb3720b5ecae77be41130"));
+    assert!(card.contains("b67019ebef4b66ed9680e67c64cd5dfca9ed00e7a5207563252452dc3d0a1fda"));
     assert!(card.contains("ca655a424addff4a6dbd152d3e0b009237502af7d818ba61797e8661dd678725"));
     // No HaMeR export configured: the no-MANO mode, stated in the card.
     assert!(card.contains("Mode: `world-landmarks`"), "{card}");

@@ -1,0 +1,65 @@
+//! The tracker on the real Pexels clip, in-process: a hand the palm detector finds late (it runs on
+//! every 10th frame here) is tracked back over the held frames, so it keeps the frames a detector
+//! running on every frame gives it; picked frames reach `on_pick` once each, in frame order, with their
+//! final hands (those added by backward tracking included).
+
+use crate::common::{root, video};
+use egohafl::config::{DetectConfig, TrackScope};
+use egohafl::detect::{HandDetector, ModelFiles};
+use egohafl::track::{run_unit, Hands, Track, TrackUnit};
+
+/// The clip's first 5 s: the hand comes into view at frame 58 (2.42 s at 23.976 fps).
+const END: f64 = 5.0;
+
+fn track(d: &DetectConfig, targets: Vec<f64>) -> (Track, Vec<(i64, usize)>) {
+    if std::env::var_os("ORT_DYLIB_PATH").is_none() {
+        std::env::set_var("ORT_DYLIB_PATH", root().join(".cache/onnxruntime/libonnxruntime.so.1.31.1"));
+    }
+    let models = ModelFiles::load(d, |p| p.to_path_buf()).unwrap();
+    let mut det = HandDetector::new(&models, d).unwrap();
+    let unit = TrackUnit { index: 0, start: 0.0, keep_from: 0.0, end: END, targets, scope: TrackScope::Video };
+    let mut picks = Vec::new();
+    let t = run_unit(
+        &video("WolfgangLanger_Pexels.mp4"),
+        &unit,
+        (540, 1),
+        Hands::Detect(&mut det),
+        &mut |f, h| picks.push((f.index, h.len())),
+        &|| {},
+    )
+    .unwrap();
+    (t, picks)
+}
+
+fn with_hand(t: &Track) -> Vec<i64> {
+    t.frames.iter().filter(|f| !f.hands.is_empty()).map(|f| f.index).collect()
+}
+
+#[test]
+fn a_hand_found_late_is_tracked_back_and_picks_see_its_final_hands() {
+    let fps = 24000.0 / 1001.0;
+    let every = DetectConfig { scope: TrackScope::Video, backtrack_seconds: 0.0, ..Default::default() };
+    let (reference, _) = track(&every, vec![1.0]);
+    let seen = with_hand(&reference);
+    assert_eq!(seen.first(), Some(&58), "the palm detector on every frame finds the hand at frame 58");
+    assert_eq!(reference.counts.palm_runs, reference.counts.frames, "no hand held: the palm detector runs on every frame");
+
+    let sparse = DetectConfig { palm_stride: 10, ..every.clone() };
+    let (late, _) = track(&sparse, vec![1.0]);
+    assert_eq!(with_hand(&late).first(), Some(&60), "on every 10th frame it finds the hand at frame 60 and frames 58-59 are lost");
+    assert_eq!(late.counts.backtracked, 0);
+
+    // Frames 57..=61 and a late one are picked: 58 and 59 get their hand only after frame 60.
+    let targets: Vec<f64> = [57, 58, 59, 60, 61, 100].iter().map(|&i| i as f64 / fps).collect();
+    let back = DetectConfig { backtrack_seconds: 1.0, ..sparse };
+    let (t, picks) = track(&back, targets);
+    assert_eq!(with_hand(&t), seen, "tracked back, the hand has every frame the every-frame detector gives it");
+    assert_eq!(t.counts.backtracked, 2, "frames 59 and 58; frame 57 has no hand");
+    assert!(
+        t.counts.palm_runs * 5 <= reference.counts.palm_runs,
+        "{} palm runs against {}",
+        t.counts.palm_runs,
+        reference.counts.palm_runs
+    );
+    assert_eq!(picks, vec![(57, 0), (58, 1), (59, 1), (60, 1), (61, 1), (100, 1)], "each pick once, in order, with its final hands");
+}

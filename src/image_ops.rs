@@ -230,8 +230,9 @@ mod tests {
         let (buf, pad) = letterbox(&src, 16, 1.0 / 255.0);
         assert_eq!(buf.len(), 16 * 16 * 3);
         assert_eq!(pad, [0.0, 0.25, 0.0, 0.25]);
-        assert_eq!(buf[2], 0.0); // top-left is padding
-                                 // Tensor row 4 samples frame row 0 (the square's top is 16 rows above the frame): blue is 7.
+        // The top-left is padding; tensor row 4 samples frame row 0 (the square's top is 16 rows above
+        // the frame): blue is 7.
+        assert_eq!(buf[2], 0.0);
         assert_eq!(buf[(4 * 16) * 3 + 2], 7.0 * (1.0 / 255.0));
         // Tensor column 1 samples frame column 4 (corner to corner, 4 px per tensor px): red 40.
         assert_eq!(buf[(8 * 16 + 1) * 3], 40.0 * (1.0 / 255.0));

@@ -165,7 +165,7 @@ pub fn scope_for(times: &[f64], duration: f64, d: &DetectConfig) -> TrackScope {
 /// The tracking units of a video for the configured scope, in time order.
 pub fn units(vp: &VideoPlan, d: &DetectConfig) -> Vec<TrackUnit> {
     let times = planned_times(vp);
-    let scope = video_scope(vp, d);
+    let scope = scope_for(&times, vp.info.duration, d);
     let unit = |index, start: f64, keep_from, end, targets| TrackUnit { index, start: start.max(0.0), keep_from, end, targets, scope };
     match scope {
         TrackScope::Video if times.is_empty() => Vec::new(),

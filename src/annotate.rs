@@ -15,6 +15,10 @@ use std::collections::BTreeMap;
 /// Reconstructions of one unit's hands by `(frame_index, hand)`.
 pub type UnitRecon = BTreeMap<(i64, usize), Reconstruction>;
 
+impl crate::stage::Cached for UnitRecon {
+    const STAGE: crate::stage::StageName = crate::stage::StageName::Reconstruct;
+}
+
 /// Hands on one picked frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FrameAnnotation {

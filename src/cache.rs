@@ -16,7 +16,7 @@
 //! something would re-run. A lock file (an OS advisory lock, released by the kernel when the process
 //! dies) keeps two builds off one work directory.
 
-use crate::stage::StageName;
+use crate::stage::{Cached, StageName};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
@@ -104,7 +104,7 @@ pub fn video_identity(path: &Path) -> std::io::Result<String> {
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct IndexEntry {
     pub video_id: String,
-    pub stages: BTreeMap<String, KeyParts>,
+    pub stages: BTreeMap<StageName, KeyParts>,
     /// The whole file's sha256 when it was last tracked, with the identity it had then.
     #[serde(default)]
     pub content: Option<ContentRecord>,
@@ -155,8 +155,8 @@ pub fn decode_entry<T: serde::de::DeserializeOwned>(key: &str, bytes: &[u8]) -> 
     postcard::from_bytes(payload).map_err(|e| format!("does not decode: {e}"))
 }
 
-/// The stages whose results the work directory caches (`cache/{stage}/`).
-pub const CACHED_STAGES: [StageName; 2] = [StageName::Detect, StageName::Reconstruct];
+/// The folder of the stage cache in a work directory: one folder per [`StageName::CACHED`] stage in it.
+pub const CACHE_DIR: &str = "cache";
 
 /// An open, locked work directory.
 pub struct WorkDir {
@@ -178,7 +178,7 @@ impl WorkDir {
     /// Opens with a named lock: annotate shards of one work directory each take their own
     /// (`locks/annotate-I-of-N`), so they run side by side; a build or write takes `lock`.
     pub fn open_with_lock(root: &Path, lock_name: &str) -> Result<Self, CacheError> {
-        let stages = CACHED_STAGES.map(|s| Path::new("cache").join(s.as_str()));
+        let stages = StageName::CACHED.map(|s| Path::new(CACHE_DIR).join(s.as_str()));
         for p in stages.iter().map(PathBuf::as_path).chain(["index", "shards", "locks", "annotate"].map(Path::new)) {
             let p = root.join(p);
             std::fs::create_dir_all(&p).map_err(io(&p))?;
@@ -213,11 +213,11 @@ impl WorkDir {
 
     /// Whether a build ever used this work directory.
     pub fn exists(&self) -> bool {
-        self.root.join("cache").is_dir()
+        self.root.join(CACHE_DIR).is_dir()
     }
 
-    fn entry(&self, stage: &str, key: &str) -> PathBuf {
-        self.root.join("cache").join(stage).join(format!("{key}.bin"))
+    fn entry(&self, stage: StageName, key: &str) -> PathBuf {
+        self.root.join(CACHE_DIR).join(stage.as_str()).join(format!("{key}.bin"))
     }
 
     fn index_path(&self, video_id: &str) -> PathBuf {
@@ -225,7 +225,7 @@ impl WorkDir {
     }
 
     /// Loads and verifies an entry.
-    fn load_entry<T: serde::de::DeserializeOwned>(&self, stage: &str, key: &str) -> Loaded<T> {
+    fn load_entry<T: serde::de::DeserializeOwned>(&self, stage: StageName, key: &str) -> Loaded<T> {
         let p = self.entry(stage, key);
         match std::fs::read(&p) {
             Ok(bytes) => match decode_entry(key, &bytes) {
@@ -237,20 +237,20 @@ impl WorkDir {
         }
     }
 
-    fn store_entry<T: Serialize>(&self, stage: &str, key: &str, value: &T) -> Result<(), CacheError> {
+    fn store_entry<T: Serialize>(&self, stage: StageName, key: &str, value: &T) -> Result<(), CacheError> {
         let p = self.entry(stage, key);
-        crate::atomic::write_file(&p, &encode_entry(key, value)).map_err(io(&p))
+        crate::util::atomic::write_file(&p, &encode_entry(key, value)).map_err(io(&p))
     }
 
     /// A stage's entry, loaded and verified: what "fresh" means for the build, `write` and `status` alike.
-    pub fn load<T: serde::de::DeserializeOwned>(&self, stage: StageName, key: &str) -> Loaded<T> {
-        self.load_entry(stage.as_str(), key)
+    pub fn load<T: Cached>(&self, key: &str) -> Loaded<T> {
+        self.load_entry(T::STAGE, key)
     }
 
     /// Stores a stage's entry (atomically) and notes its key's parts in the video's index.
-    pub fn store<T: Serialize>(&self, stage: StageName, key: &str, parts: &KeyParts, video_id: &str, value: &T) -> Result<(), CacheError> {
-        self.store_entry(stage.as_str(), key, value)?;
-        self.note(video_id, stage.as_str(), parts)
+    pub fn store<T: Cached>(&self, key: &str, parts: &KeyParts, video_id: &str, value: &T) -> Result<(), CacheError> {
+        self.store_entry(T::STAGE, key, value)?;
+        self.note(video_id, T::STAGE, parts)
     }
 
     pub fn index(&self, video_id: &str) -> IndexEntry {
@@ -267,7 +267,7 @@ impl WorkDir {
 
     /// Removes a stage's entry (`build --verify`, for a video whose file changed unseen). Returns whether one was there.
     pub fn forget(&self, stage: StageName, key: &str) -> Result<bool, CacheError> {
-        let p = self.entry(stage.as_str(), key);
+        let p = self.entry(stage, key);
         match std::fs::remove_file(&p) {
             Ok(()) => Ok(true),
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(false),
@@ -275,9 +275,9 @@ impl WorkDir {
         }
     }
 
-    fn note(&self, video_id: &str, stage: &str, parts: &KeyParts) -> Result<(), CacheError> {
+    fn note(&self, video_id: &str, stage: StageName, parts: &KeyParts) -> Result<(), CacheError> {
         self.update_index(video_id, |e| {
-            e.stages.insert(stage.to_owned(), parts.clone());
+            e.stages.insert(stage, parts.clone());
         })
     }
 
@@ -286,15 +286,15 @@ impl WorkDir {
         let mut e = self.index(video_id);
         change(&mut e);
         let p = self.index_path(video_id);
-        crate::atomic::write_file(&p, &serde_json::to_vec_pretty(&e).expect("index serialises")).map_err(io(&p))
+        crate::util::atomic::write_file(&p, &serde_json::to_vec_pretty(&e).expect("index serialises")).map_err(io(&p))
     }
 
     /// Removes cache entries whose key is not in `keep`, and temporary files left by killed builds
     /// (with `dry_run`, removes nothing). Returns `(entries removed, bytes freed)`.
     pub fn gc(&self, keep: &std::collections::BTreeSet<String>, dry_run: bool) -> Result<(u64, u64), CacheError> {
         let (mut n, mut bytes) = (0, 0);
-        for stage in CACHED_STAGES {
-            let dir = self.root.join("cache").join(stage.as_str());
+        for stage in StageName::CACHED {
+            let dir = self.root.join(CACHE_DIR).join(stage.as_str());
             for e in std::fs::read_dir(&dir).map_err(io(&dir))?.flatten() {
                 let name = e.file_name().to_string_lossy().into_owned();
                 let key = name.split('.').next().unwrap_or_default();
@@ -319,7 +319,7 @@ impl WorkDir {
         std::fs::create_dir_all(&dir).map_err(io(&dir))?;
         let p = dir.join(format!("{id}.json"));
         let v = serde_json::json!({ "config": config, "keys": keys });
-        crate::atomic::write_file(&p, &serde_json::to_vec(&v).expect("json")).map_err(io(&p))
+        crate::util::atomic::write_file(&p, &serde_json::to_vec(&v).expect("json")).map_err(io(&p))
     }
 
     /// The keys other configs' last runs referred to (every record whose id does not start with `mine`),

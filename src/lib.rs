@@ -3,37 +3,45 @@
 //! Data flows one way through small stages, each a function of typed inputs to typed outputs with its
 //! own counters (see `docs/design.md`):
 //!
-//! `inputs` (manifest, captions, intrinsics) -> [`plan`] (clips, timestamps, split, K) ->
-//! [`decode`] (FFmpeg frames at the annotation size) -> [`detect`] (MediaPipe Hands, tracked) ->
-//! [`dataset`] (Parquet shards + dataset card). [`pipeline`] is the local executor that runs them.
+//! [`inputs`] (manifest, captions, intrinsics) -> [`plan`] (clips, timestamps, split, K) ->
+//! [`decode`] (FFmpeg frames at the annotation size) -> [`detect`] / [`track`] (MediaPipe Hands,
+//! tracked per unit) -> [`reconstruct`] (HaMeR crops and batches) -> [`annotate`] (a video's hands on
+//! its planned frames) -> [`place`] / [`assemble`] (`camera_t` under each clip's K, the filters, rows)
+//! -> [`dataset`] (Parquet shards + dataset card). [`pipeline`] is the local executor that runs them;
+//! [`stage`] names them and holds the contract the cache and counters follow.
 //!
 //! Only `main.rs` uses `anyhow`; every boundary here has its own `thiserror` enum.
 
-pub mod annotate;
-pub mod assemble;
-pub mod atomic;
-pub mod bench;
-pub mod cache;
-pub mod compare;
+// The stage contract, the config that builds the stages, and what they report.
 pub mod config;
-pub mod dataset;
+pub mod report;
+pub mod stage;
+
+// The stages, in pipeline order.
+pub mod inputs;
+pub mod plan;
 pub mod decode;
 pub mod detect;
-pub mod export;
-pub mod failpoint;
-pub mod image_ops;
-pub mod inputs;
-pub mod pickle;
-pub mod pipeline;
-pub mod place;
-pub mod plan;
-pub mod preview;
-pub mod publish;
-pub mod reconstruct;
-pub mod report;
-pub mod runtime;
-pub mod stage;
 pub mod track;
+pub mod reconstruct;
+pub mod annotate;
+pub mod place;
+pub mod assemble;
+pub mod dataset;
+
+// Running them: the executor, its stage cache, the ONNX Runtime they infer with, and the benchmarks.
+pub mod pipeline;
+pub mod cache;
+pub mod runtime;
+pub mod bench;
+
+// Working with a built dataset: publishing, exporting, drawing and comparing.
+pub mod publish;
+pub mod export;
+pub mod preview;
+pub mod compare;
+
+pub mod util;
 
 /// The code version recorded in every output's provenance.
 pub const CODE_VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -467,7 +467,7 @@ fn print_status(config: &std::path::Path, output: Option<PathBuf>, all: bool, ve
     if !rep.built {
         println!("no build has used {} yet: every stage would run", cfg.work_dir(&out).display());
     }
-    for stage in [egohafl::stage::StageName::Detect, egohafl::stage::StageName::Reconstruct] {
+    for stage in egohafl::stage::StageName::CACHED {
         let (f, s) = (rep.fresh(stage), rep.stale(stage));
         if f + s > 0 {
             println!("{stage}: {f} video(s) fresh, {s} would re-run");

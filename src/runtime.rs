@@ -9,7 +9,7 @@ use crate::config::ExecutionProvider;
 use ort::session::Session;
 use ort::value::TensorElementType;
 use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 
 pub const ORT_LIBRARY_VERSION: &str = "1.31.1";
 
@@ -25,19 +25,19 @@ const MAX_LOCATION_BYTES: usize = 4096;
 /// without external data keeps the plain sha256 of its file.
 pub fn model_identity(path: &Path) -> Result<String, ModelError> {
     use sha2::{Digest, Sha256};
-    let load = |p: &Path, e: std::io::Error| ModelError::Load { model: p.display().to_string(), message: e.to_string() };
-    let (sha, names) = hash_and_scan(path).map_err(|e| load(path, e))?;
+    let (sha, names) = hash_and_scan(path).map_err(|e| ModelError::load(path.display(), e))?;
     if names.is_empty() {
         return Ok(sha);
     }
-    let dir = crate::atomic::parent_dir(path);
+    let dir = crate::util::atomic::parent_dir(path);
     let mut id = Sha256::new();
     id.update(format!("onnx:{sha}\n"));
     for name in names {
         let p = dir.join(&name);
-        let (s, _) = hash_and_scan(&p).map_err(|e| ModelError::Load {
+        let (s, _) = hash_and_scan(&p).map_err(|e| ModelError::ExternalData {
             model: path.display().to_string(),
-            message: format!("its external data file {} ({e}): keep it beside the model, as the export wrote it", p.display()),
+            file: p.clone(),
+            source: Arc::new(e),
         })?;
         id.update(format!("{name}:{s}\n"));
     }
@@ -82,16 +82,44 @@ fn hash_and_scan(path: &Path) -> std::io::Result<(String, std::collections::BTre
     Ok((hex::encode(h.finalize()), names))
 }
 
+/// The error a lower layer (ONNX Runtime, the file system, the MANO reader) gave, kept whole. Shared
+/// because a `ModelError` is cloned out of the process's one environment.
+pub type Cause = Arc<dyn std::error::Error + Send + Sync>;
+
 #[derive(Debug, Clone, thiserror::Error)]
 pub enum ModelError {
     #[error("ONNX Runtime library not found: {message}. Run `bash .ci/setup.sh` (it places libonnxruntime.so.{ORT_LIBRARY_VERSION} in .cache/onnxruntime/) or set ORT_DYLIB_PATH to that file")]
     Library { message: String },
+    #[error("cannot start the ONNX Runtime library {path}: {source}")]
+    Init { path: PathBuf, source: Cause },
+    #[error("cannot load model {model}: {source}")]
+    Load { model: String, source: Cause },
+    /// A model egohafl refuses before ONNX Runtime sees it (no such file, say).
     #[error("cannot load model {model}: {message}")]
-    Load { model: String, message: String },
+    Refused { model: String, message: String },
+    #[error("cannot load model {model}: its external data file {file} ({source}): keep it beside the model, as the export wrote it")]
+    ExternalData { model: String, file: PathBuf, source: Cause },
+    #[error("cannot load model {model}: the CUDA execution provider is not available ({source}); use an ONNX Runtime GPU build (ORT_DYLIB_PATH) or execution_provider = \"cpu\"")]
+    Cuda { model: String, source: Cause },
     #[error("model {model} does not match the contract: tensor `{tensor}` {message}")]
     Contract { model: String, tensor: String, message: String },
+    #[error("model {model} failed to run: {source}")]
+    Run { model: String, source: Cause },
+    /// A run whose outputs are not what the contract promised (too few values, a missing output).
     #[error("model {model} failed to run: {message}")]
-    Run { model: String, message: String },
+    Output { model: String, message: String },
+}
+
+impl ModelError {
+    /// Loading `model` failed in a lower layer.
+    pub fn load(model: impl std::fmt::Display, source: impl std::error::Error + Send + Sync + 'static) -> Self {
+        ModelError::Load { model: model.to_string(), source: Arc::new(source) }
+    }
+
+    /// Running `model` failed in ONNX Runtime.
+    pub fn run(model: impl std::fmt::Display, source: impl std::error::Error + Send + Sync + 'static) -> Self {
+        ModelError::Run { model: model.to_string(), source: Arc::new(source) }
+    }
 }
 
 static ENV: OnceLock<Result<ort::environment::Environment, ModelError>> = OnceLock::new();
@@ -120,48 +148,51 @@ fn library_path() -> Result<PathBuf, ModelError> {
 pub fn environment() -> Result<&'static ort::environment::Environment, ModelError> {
     ENV.get_or_init(|| {
         let path = library_path()?;
-        let builder = ort::init_from(&path).map_err(|e| ModelError::Library { message: format!("{}: {e}", path.display()) })?;
-        builder.with_name("egohafl").build().map_err(|e| ModelError::Library { message: e.to_string() })
+        let init = |source: Cause| ModelError::Init { path: path.clone(), source };
+        ort::init_from(&path).map_err(|e| init(Arc::new(e)))?.with_name("egohafl").build().map_err(|e| init(Arc::new(e)))
     })
     .as_ref()
     .map_err(Clone::clone)
+}
+
+/// Turns an ONNX Runtime error of any recover type (a builder's errors carry the builder) into a
+/// [`ModelError::Load`] of `model`.
+fn load_err<E: Into<ort::Error>>(model: &str) -> impl Fn(E) -> ModelError + '_ {
+    move |e| ModelError::load(model, e.into())
 }
 
 /// Session options shared by every model: one intra-op thread (parallelism comes from running
 /// videos side by side, and keeps results independent of the thread count), full graph optimisation.
 fn builder(model: &str, intra_threads: usize, ep: ExecutionProvider) -> Result<ort::session::builder::SessionBuilder, ModelError> {
     let env = environment()?;
-    let err = |e: String| ModelError::Load { model: model.to_owned(), message: e };
     let b = Session::builder(env)
-        .map_err(|e| err(e.to_string()))?
+        .map_err(load_err(model))?
         .with_intra_threads(intra_threads.max(1))
-        .map_err(|e| err(e.to_string()))?
+        .map_err(load_err(model))?
         .with_inter_threads(1)
-        .map_err(|e| err(e.to_string()))?
+        .map_err(load_err(model))?
         // Idle pool threads sleep instead of spinning: the reconstructor's pool shares the cores with
         // the annotate workers, whose time a spinning pool would take.
         .with_intra_op_spinning(false)
-        .map_err(|e| err(e.to_string()))?;
+        .map_err(load_err(model))?;
     match ep {
         ExecutionProvider::Cpu => Ok(b),
         ExecutionProvider::Cuda => b
             .with_execution_providers([ort::ep::CUDA::default().build().error_on_failure()])
-            .map_err(|e| err(format!("the CUDA execution provider is not available ({e}); use an ONNX Runtime GPU build (ORT_DYLIB_PATH) or execution_provider = \"cpu\""))),
+            .map_err(|e| ModelError::Cuda { model: model.to_owned(), source: Arc::new(ort::Error::<()>::from(e)) }),
     }
 }
 
 pub fn session_from_bytes(model: &str, bytes: &[u8], intra_threads: usize) -> Result<Session, ModelError> {
-    builder(model, intra_threads, ExecutionProvider::Cpu)?
-        .commit_from_memory(bytes)
-        .map_err(|e| ModelError::Load { model: model.to_owned(), message: e.to_string() })
+    builder(model, intra_threads, ExecutionProvider::Cpu)?.commit_from_memory(bytes).map_err(|e| ModelError::load(model, e))
 }
 
 pub fn session_from_file(path: &Path, intra_threads: usize, ep: ExecutionProvider) -> Result<Session, ModelError> {
     let model = path.display().to_string();
     if !path.is_file() {
-        return Err(ModelError::Load { model, message: "no such file".into() });
+        return Err(ModelError::Refused { model, message: "no such file".into() });
     }
-    builder(&model, intra_threads, ep)?.commit_from_file(path).map_err(|e| ModelError::Load { model, message: e.to_string() })
+    builder(&model, intra_threads, ep)?.commit_from_file(path).map_err(|e| ModelError::load(model, e))
 }
 
 /// One tensor of a model contract. `shape` uses -1 for "any size" (dynamic batch, say).
@@ -210,8 +241,8 @@ pub fn check_contract(model: &str, session: &Session, inputs: &[TensorSpec], out
 
 /// Reads a float32 output by name as a flat slice.
 pub fn output_f32<'a>(model: &str, outputs: &'a ort::session::SessionOutputs<'_>, name: &str) -> Result<&'a [f32], ModelError> {
-    let v = outputs.get(name).ok_or_else(|| ModelError::Run { model: model.to_owned(), message: format!("no output `{name}`") })?;
-    v.try_extract_tensor::<f32>().map(|(_, d)| d).map_err(|e| ModelError::Run { model: model.to_owned(), message: e.to_string() })
+    let v = outputs.get(name).ok_or_else(|| ModelError::Output { model: model.to_owned(), message: format!("no output `{name}`") })?;
+    v.try_extract_tensor::<f32>().map(|(_, d)| d).map_err(|e| ModelError::run(model, e))
 }
 
 #[cfg(test)]

@@ -1,8 +1,10 @@
-//! The stage contract: every stage of the pipeline by name, and the unit each stage's counters count.
+//! The stage contract: every stage of the pipeline by name, the unit each stage's counters count, which
+//! stages the work directory caches, and [`Cached`], the type of a cached stage's entries.
 //!
 //! A stage is one module with one small contract (docs/design.md has the table); the executor
 //! ([`crate::pipeline`]) runs them in [`StageName::ALL`] order and keeps one [`crate::report::StageCounters`]
-//! per stage. Adding a stage means one variant here and one module.
+//! per stage. The cache folders (`cache/{name}/`), `gc`, `status` and the summary table all come from
+//! here. Adding a stage means one variant here and one module.
 
 use serde::{Deserialize, Serialize};
 
@@ -33,7 +35,16 @@ pub enum Unit {
     Shards,
 }
 
+/// The contract of a cached stage's entry type: which stage's cache (`cache/{STAGE}/`) holds it. The
+/// work directory's `load` and `store` are typed by it, so an entry is always read as what its stage wrote.
+pub trait Cached: Serialize + serde::de::DeserializeOwned {
+    const STAGE: StageName;
+}
+
 impl StageName {
+    /// The stages whose results the work directory caches, in pipeline order.
+    pub const CACHED: [StageName; 2] = [StageName::Detect, StageName::Reconstruct];
+
     pub const ALL: [StageName; 7] = [
         StageName::Inputs,
         StageName::Plan,
@@ -98,5 +109,15 @@ mod tests {
         }
         assert!(StageName::ALL.windows(2).all(|w| w[0] < w[1]));
         assert_eq!(StageName::Reconstruct.unit().as_str(), "crops");
+    }
+
+    #[test]
+    fn each_cached_stage_has_one_entry_type() {
+        assert_eq!([crate::track::Track::STAGE, crate::annotate::UnitRecon::STAGE], StageName::CACHED);
+        assert!(StageName::CACHED.iter().all(|s| StageName::ALL.contains(s)));
+        // Index files name stages as they print.
+        let m: std::collections::BTreeMap<StageName, u8> = [(StageName::Detect, 1)].into();
+        assert_eq!(serde_json::to_string(&m).unwrap(), r#"{"detect":1}"#);
+        assert_eq!(serde_json::from_str::<std::collections::BTreeMap<StageName, u8>>(r#"{"detect":1}"#).unwrap(), m);
     }
 }

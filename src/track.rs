@@ -30,6 +30,10 @@ pub enum TrackError {
     Model(#[from] ModelError),
 }
 
+impl crate::stage::Cached for Track {
+    const STAGE: crate::stage::StageName = crate::stage::StageName::Detect;
+}
+
 /// One stretch of a video tracked in one pass with a fresh tracker.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrackUnit {

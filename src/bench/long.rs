@@ -62,14 +62,10 @@ pub struct LongOptions {
     pub cpu_rounds: usize,
 }
 
-pub(super) fn setup(e: impl std::fmt::Display) -> BenchError {
-    BenchError::Setup(e.to_string())
-}
-
 /// Makes (once) the two-handed video: one minute encoded from the Pexels clip, longer ones that minute
 /// looped by stream copy (no re-encode, so an hour-long input takes seconds).
 pub fn make_video(source: &Path, minutes: f64, dir: &Path) -> Result<PathBuf, BenchError> {
-    std::fs::create_dir_all(dir).map_err(setup)?;
+    std::fs::create_dir_all(dir)?;
     let out = dir.join(format!("two-handed-{minutes}min.mp4"));
     if out.is_file() {
         return Ok(out);
@@ -84,11 +80,11 @@ pub fn make_video(source: &Path, minutes: f64, dir: &Path) -> Result<PathBuf, Be
     } else {
         cmd.arg(make_video(source, 1.0, dir)?).args(["-t", &format!("{}", minutes * 60.0), "-c", "copy"]);
     }
-    let o = cmd.arg(&tmp).output().map_err(|e| BenchError::Ffmpeg(e.to_string()))?;
+    let o = cmd.arg(&tmp).output().map_err(BenchError::FfmpegSpawn)?;
     if !o.status.success() {
         return Err(BenchError::Ffmpeg(String::from_utf8_lossy(&o.stderr).trim().to_owned()));
     }
-    std::fs::rename(&tmp, &out).map_err(setup)?;
+    std::fs::rename(&tmp, &out)?;
     Ok(out)
 }
 
@@ -110,13 +106,13 @@ pub fn captions(minutes: f64, sparse: bool) -> String {
 }
 
 pub(super) fn write_config(o: &LongOptions, video: &Path, setting: &Setting, dir: &Path) -> Result<PathBuf, BenchError> {
-    std::fs::create_dir_all(dir).map_err(setup)?;
+    std::fs::create_dir_all(dir)?;
     let name = video.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let root = std::fs::canonicalize(video.parent().unwrap_or(Path::new("."))).map_err(setup)?;
-    std::fs::write(dir.join("manifest.csv"), format!("video_uid,path\nlong,{name}\n")).map_err(setup)?;
-    std::fs::write(dir.join("captions.csv"), captions(o.minutes, o.sparse)).map_err(setup)?;
+    let root = std::fs::canonicalize(video.parent().unwrap_or(Path::new(".")))?;
+    std::fs::write(dir.join("manifest.csv"), format!("video_uid,path\nlong,{name}\n"))?;
+    std::fs::write(dir.join("captions.csv"), captions(o.minutes, o.sparse))?;
     let reconstruct = match &o.model {
-        Some(m) => format!("[reconstruct]\nmodel = \"{}\"\n", std::fs::canonicalize(m).map_err(setup)?.display()),
+        Some(m) => format!("[reconstruct]\nmodel = \"{}\"\n", std::fs::canonicalize(m)?.display()),
         None => String::new(),
     };
     let cfg = format!(
@@ -125,17 +121,13 @@ pub(super) fn write_config(o: &LongOptions, video: &Path, setting: &Setting, dir
         setting.detect
     );
     let p = dir.join("build.toml");
-    std::fs::write(&p, cfg).map_err(setup)?;
+    std::fs::write(&p, cfg)?;
     Ok(p)
 }
 
-fn summary_number(summary: &str, after: &str) -> u64 {
-    summary
-        .split(after)
-        .nth(1)
-        .and_then(|r| r.split_whitespace().next())
-        .and_then(|n| n.trim_matches(|c: char| !c.is_ascii_digit()).parse().ok())
-        .unwrap_or(0)
+/// A count of a child build's `last_run.json` (0 where absent).
+fn run_count(run: &serde_json::Value, group: &str, name: &str) -> u64 {
+    run[group][name].as_u64().unwrap_or(0)
 }
 
 pub fn long(o: &LongOptions) -> Result<(), BenchError> {
@@ -160,16 +152,16 @@ pub fn long(o: &LongOptions) -> Result<(), BenchError> {
             let _ = std::fs::remove_dir_all(&dir);
             let cfg = write_config(o, &video, s, &dir)?;
             let r = super::child_build_on(&cfg, &dir.join("out"), o.threads, pin)?;
-            let clips = summary_number(&r.summary, "clips:");
+            let clips: u64 = r.run["counts"]["clips"].as_object().map_or(0, |m| m.values().filter_map(|v| v.as_u64()).sum());
             per_clip[i].push(r.cpu / clips.max(1) as f64);
             let _ = std::fs::remove_dir_all(dir.join("out"));
             if round > 0 {
                 continue;
             }
-            let tracked = summary_number(&r.summary, "detector:");
-            let palm_runs = summary_number(&r.summary, "frames tracked,");
-            let hand_frames = summary_number(&r.summary, "frames with a hand:");
-            let hands = summary_number(&r.summary, "hands:");
+            let tracked = run_count(&r.run, "detector", "frames");
+            let palm_runs = run_count(&r.run, "detector", "palm_runs");
+            let hand_frames = run_count(&r.run, "counts", "frames_with_hands");
+            let hands = run_count(&r.run, "counts", "hands");
             let detect_s = super::stage_seconds(&r.stages, crate::stage::StageName::Detect);
             let (base_frames, base_hands) = *reference.get_or_insert((hand_frames, hands));
             let pct = |a: u64, b: u64| 100.0 * a as f64 / b.max(1) as f64;

@@ -33,8 +33,26 @@ pub enum BenchError {
     Model(#[from] crate::runtime::ModelError),
     #[error("the ffmpeg CLI failed ({0}); install it (apt-get install ffmpeg) to compare against it")]
     Ffmpeg(String),
+    #[error("the ffmpeg CLI cannot be started ({0}); install it (apt-get install ffmpeg) to compare against it")]
+    FfmpegSpawn(#[source] std::io::Error),
     #[error("benchmark set-up: {0}")]
     Setup(String),
+    #[error("benchmark set-up: {0}")]
+    Io(#[from] std::io::Error),
+    #[error("benchmark set-up: cannot read {path}: {source}")]
+    Read { path: PathBuf, source: std::io::Error },
+    #[error("benchmark set-up: {0}")]
+    Csv(#[from] csv::Error),
+    #[error("benchmark set-up: {0}")]
+    Toml(#[from] toml::ser::Error),
+    #[error("benchmark set-up: {0}")]
+    Json(#[from] serde_json::Error),
+    #[error(transparent)]
+    Input(#[from] crate::inputs::InputError),
+    #[error(transparent)]
+    Dataset(#[from] crate::dataset::read::ReadError),
+    #[error("benchmark set-up: {what}: {source}")]
+    Context { what: String, source: Box<dyn std::error::Error + Send + Sync> },
 }
 
 /// A bench input given by a default path relative to the project (the sample video under `.cache/`):
@@ -83,7 +101,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 fn time_ffmpeg(args: &[String]) -> Result<f64, BenchError> {
     let t = Instant::now();
-    let out = Command::new("ffmpeg").args(args).output().map_err(|e| BenchError::Ffmpeg(e.to_string()))?;
+    let out = Command::new("ffmpeg").args(args).output().map_err(BenchError::FfmpegSpawn)?;
     if !out.status.success() {
         return Err(BenchError::Ffmpeg(String::from_utf8_lossy(&out.stderr).trim().to_owned()));
     }
@@ -214,7 +232,7 @@ pub fn infer(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
 /// A full build of `cfg` into a fresh folder, then a no-op rebuild and an intrinsics-only rebuild (every
 /// K of a flat-CSV intrinsics file scaled by 1.01), each as a fraction of the full build's wall time.
 pub fn incremental(cfg: &LoadedConfig, threads: usize) -> Result<(), BenchError> {
-    let tmp = tempfile::tempdir().map_err(|e| BenchError::Setup(e.to_string()))?;
+    let tmp = tempfile::tempdir()?;
     let out = tmp.path().join("dataset");
     let opts =
         crate::pipeline::BuildOptions { run: crate::pipeline::Run::Full, output: out.clone(), threads, progress: false, failpoint: None };
@@ -232,7 +250,7 @@ pub fn incremental(cfg: &LoadedConfig, threads: usize) -> Result<(), BenchError>
         );
         return Ok(());
     };
-    let text = std::fs::read_to_string(&k).map_err(|e| BenchError::Setup(e.to_string()))?;
+    let text = std::fs::read_to_string(&k)?;
     let scaled: String = text
         .lines()
         .map(|l| {
@@ -246,7 +264,7 @@ pub fn incremental(cfg: &LoadedConfig, threads: usize) -> Result<(), BenchError>
         })
         .collect();
     let k2 = tmp.path().join("intrinsics.csv");
-    std::fs::write(&k2, scaled).map_err(|e| BenchError::Setup(e.to_string()))?;
+    std::fs::write(&k2, scaled)?;
     let mut cfg2 = cfg.clone();
     cfg2.config.inputs.intrinsics = Some(k2);
     let intr = time(&cfg2)?;
@@ -254,6 +272,51 @@ pub fn incremental(cfg: &LoadedConfig, threads: usize) -> Result<(), BenchError>
     println!("|---|---|---|---|---|");
     println!("| {full:.2} | {noop:.3} | {:.2} % | {intr:.3} | {:.2} % |", 100.0 * noop / full, 100.0 * intr / full);
     Ok(())
+}
+
+/// Copies a CSV with every row repeated `k` times, `_c{n}` appended to column `col` of copy `n`.
+fn replicate_csv(src: &std::path::Path, dst: &std::path::Path, col: &str, comment: bool, k: usize) -> Result<(), BenchError> {
+    let e = |m: String| BenchError::Setup(m);
+    let mut r = csv::ReaderBuilder::new().flexible(true).comment(comment.then_some(b'#')).from_path(src)?;
+    let h = r.headers()?.clone();
+    let c = h.iter().position(|x| x == col).ok_or_else(|| e(format!("{} has no {col}", src.display())))?;
+    let mut w = csv::Writer::from_path(dst)?;
+    w.write_record(&h)?;
+    let recs: Vec<csv::StringRecord> = r.records().collect::<Result<_, _>>()?;
+    for n in 0..k {
+        for rec in &recs {
+            let f: Vec<String> = rec.iter().enumerate().map(|(j, v)| if j == c { format!("{v}_c{n}") } else { v.to_owned() }).collect();
+            w.write_record(&f)?;
+        }
+    }
+    Ok(w.flush()?)
+}
+
+/// Gives every video of the replicated `dir/manifest.csv` a file of its own in `dir/videos` (the stage
+/// cache is content-addressed: identical files would share results): the source video with a few bytes
+/// appended, which demuxers ignore. Rewrites the manifest to point at them; returns the folder.
+fn replicate_videos(dir: &std::path::Path, root: &std::path::Path) -> Result<std::path::PathBuf, BenchError> {
+    let e = |m: String| BenchError::Setup(m);
+    let videos = dir.join("videos");
+    std::fs::create_dir_all(&videos)?;
+    let mut r = csv::Reader::from_path(dir.join("manifest.csv"))?;
+    let h = r.headers()?.clone();
+    let (ui, pi) = (h.iter().position(|x| x == "video_uid").unwrap_or(0), h.iter().position(|x| x == "path").unwrap_or(1));
+    let recs: Vec<csv::StringRecord> = r.records().collect::<Result<_, _>>()?;
+    let mut w = csv::Writer::from_path(dir.join("manifest.csv"))?;
+    w.write_record(&h)?;
+    for rec in &recs {
+        let uid = rec.get(ui).unwrap_or_default();
+        let src = crate::inputs::manifest::confine(root, rec.get(pi).unwrap_or_default()).map_err(e)?;
+        let mut bytes = std::fs::read(&src).map_err(|source| BenchError::Read { path: src.clone(), source })?;
+        bytes.extend_from_slice(format!("egohafl-copy-{uid}").as_bytes());
+        let name = format!("{uid}.mp4");
+        std::fs::write(videos.join(&name), bytes)?;
+        let f: Vec<&str> = rec.iter().enumerate().map(|(j, v)| if j == pi { name.as_str() } else { v }).collect();
+        w.write_record(&f)?;
+    }
+    w.flush()?;
+    Ok(videos)
 }
 
 /// Writes a copy of a manifest-based config with every video listed `k` times (uids `_c0`..), with its
@@ -265,49 +328,11 @@ pub fn replicate_config(cfg: &LoadedConfig, k: usize, dir: &std::path::Path) -> 
     let manifest =
         i.manifest.as_ref().map(|m| cfg.resolve(m)).ok_or_else(|| e("bench scale needs a config with [inputs] manifest".into()))?;
     let root = i.data_root.as_ref().map(|r| cfg.resolve(r)).unwrap_or_else(|| manifest.parent().unwrap().to_path_buf());
-    let copy_csv = |src: &std::path::Path, dst: &std::path::Path, col: &str, comment: bool| -> Result<(), BenchError> {
-        let mut r =
-            csv::ReaderBuilder::new().flexible(true).comment(comment.then_some(b'#')).from_path(src).map_err(|x| e(x.to_string()))?;
-        let h = r.headers().map_err(|x| e(x.to_string()))?.clone();
-        let c = h.iter().position(|x| x == col).ok_or_else(|| e(format!("{} has no {col}", src.display())))?;
-        let mut w = csv::Writer::from_path(dst).map_err(|x| e(x.to_string()))?;
-        w.write_record(&h).map_err(|x| e(x.to_string()))?;
-        let recs: Vec<csv::StringRecord> = r.records().collect::<Result<_, _>>().map_err(|x| e(x.to_string()))?;
-        for n in 0..k {
-            for rec in &recs {
-                let f: Vec<String> = rec.iter().enumerate().map(|(j, v)| if j == c { format!("{v}_c{n}") } else { v.to_owned() }).collect();
-                w.write_record(&f).map_err(|x| e(x.to_string()))?;
-            }
-        }
-        w.flush().map_err(|x| e(x.to_string()))
-    };
-    copy_csv(&manifest, &dir.join("manifest.csv"), "video_uid", false)?;
-    // Each copy is its own file (the stage cache is content-addressed: identical files would share
-    // results): the video with a few bytes appended, which demuxers ignore.
-    let videos = dir.join("videos");
-    std::fs::create_dir_all(&videos).map_err(|x| e(x.to_string()))?;
-    {
-        let mut r = csv::Reader::from_path(dir.join("manifest.csv")).map_err(|x| e(x.to_string()))?;
-        let h = r.headers().map_err(|x| e(x.to_string()))?.clone();
-        let (ui, pi) = (h.iter().position(|x| x == "video_uid").unwrap_or(0), h.iter().position(|x| x == "path").unwrap_or(1));
-        let recs: Vec<csv::StringRecord> = r.records().collect::<Result<_, _>>().map_err(|x| e(x.to_string()))?;
-        let mut w = csv::Writer::from_path(dir.join("manifest.csv")).map_err(|x| e(x.to_string()))?;
-        w.write_record(&h).map_err(|x| e(x.to_string()))?;
-        for rec in &recs {
-            let uid = rec.get(ui).unwrap_or_default();
-            let src = crate::inputs::manifest::confine(&root, rec.get(pi).unwrap_or_default()).map_err(e)?;
-            let mut bytes = std::fs::read(&src).map_err(|x| e(format!("{}: {x}", src.display())))?;
-            bytes.extend_from_slice(format!("egohafl-copy-{uid}").as_bytes());
-            let name = format!("{uid}.mp4");
-            std::fs::write(videos.join(&name), bytes).map_err(|x| e(x.to_string()))?;
-            let f: Vec<&str> = rec.iter().enumerate().map(|(j, v)| if j == pi { name.as_str() } else { v }).collect();
-            w.write_record(&f).map_err(|x| e(x.to_string()))?;
-        }
-        w.flush().map_err(|x| e(x.to_string()))?;
-    }
+    replicate_csv(&manifest, &dir.join("manifest.csv"), "video_uid", false, k)?;
+    let videos = replicate_videos(dir, &root)?;
     let captions =
         i.captions.as_ref().ok_or_else(|| e("bench scale replicates `[inputs] captions`; this config has clip lists instead".into()))?;
-    copy_csv(&cfg.resolve(captions), &dir.join("captions.csv"), "video_id", false)?;
+    replicate_csv(&cfg.resolve(captions), &dir.join("captions.csv"), "video_id", false, k)?;
     let mut c = cfg.config.clone();
     c.inputs.manifest = Some(dir.join("manifest.csv"));
     c.inputs.data_root = Some(abs(videos));
@@ -316,16 +341,16 @@ pub fn replicate_config(cfg: &LoadedConfig, k: usize, dir: &std::path::Path) -> 
     if let Some(k0) = &i.intrinsics {
         let k0 = cfg.resolve(k0);
         if k0.is_file() {
-            copy_csv(&k0, &dir.join("intrinsics.csv"), "video_uid", true)?;
+            replicate_csv(&k0, &dir.join("intrinsics.csv"), "video_uid", true, k)?;
             c.inputs.intrinsics = Some(dir.join("intrinsics.csv"));
         } else {
             c.inputs.intrinsics = Some(abs(k0));
         }
     }
     if let Some(t) = &i.test_list {
-        let ids = crate::inputs::read_test_list(&cfg.resolve(t)).map_err(|x| e(x.to_string()))?;
+        let ids = crate::inputs::read_test_list(&cfg.resolve(t))?;
         let text: String = (0..k).flat_map(|n| ids.iter().map(move |v| format!("{v}_c{n}\n"))).collect();
-        std::fs::write(dir.join("test.txt"), text).map_err(|x| e(x.to_string()))?;
+        std::fs::write(dir.join("test.txt"), text)?;
         c.inputs.test_list = Some(dir.join("test.txt"));
     }
     if let Some(d) = &c.detect.models_dir {
@@ -339,7 +364,7 @@ pub fn replicate_config(cfg: &LoadedConfig, k: usize, dir: &std::path::Path) -> 
     }
     c.output.work_dir = None;
     let p = dir.join("build.toml");
-    std::fs::write(&p, toml::to_string(&c).map_err(|x| e(x.to_string()))?).map_err(|x| e(x.to_string()))?;
+    std::fs::write(&p, toml::to_string(&c)?)?;
     Ok(p)
 }
 
@@ -352,6 +377,8 @@ pub struct ChildRun {
     pub cpu: f64,
     /// `last_build.json`: the stage counters.
     pub stages: serde_json::Value,
+    /// The build's `last_run.json`: its counts and the detector's model calls.
+    pub run: serde_json::Value,
     /// The build's printed summary.
     pub summary: String,
 }
@@ -376,7 +403,7 @@ pub fn child_build_on(
     threads: usize,
     core: Option<usize>,
 ) -> Result<ChildRun, BenchError> {
-    let exe = std::env::current_exe().map_err(|x| BenchError::Setup(x.to_string()))?;
+    let exe = std::env::current_exe()?;
     let mut cmd = match core {
         Some(c) => {
             let mut t = Command::new("taskset");
@@ -396,8 +423,7 @@ pub fn child_build_on(
             "--threads",
             &threads.to_string(),
         ])
-        .output()
-        .map_err(|x| BenchError::Setup(x.to_string()))?;
+        .output()?;
     let (wall, cpu) = (t.elapsed().as_secs_f64(), children_cpu() - cpu0);
     let summary = String::from_utf8_lossy(&o.stdout).into_owned();
     if !o.status.success() {
@@ -406,8 +432,9 @@ pub fn child_build_on(
     let read = |f: &str| -> serde_json::Value {
         std::fs::read(out.join(".egohafl").join(f)).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_default()
     };
-    let rss_kib = read("last_run.json")["peak_rss_kib"].as_u64().unwrap_or(0);
-    Ok(ChildRun { wall, rss_kib, cpu, stages: read("last_build.json"), summary })
+    let run = read("last_run.json");
+    let rss_kib = run["peak_rss_kib"].as_u64().unwrap_or(0);
+    Ok(ChildRun { wall, rss_kib, cpu, stages: read("last_build.json"), run, summary })
 }
 
 fn clips_line(summary: &str) -> String {
@@ -426,7 +453,7 @@ fn stage_seconds(stages: &serde_json::Value, stage: StageName) -> f64 {
 /// decode alone plus inference alone (1 thread), peak RSS at 1x and 4x the config's videos, and 1 vs 2
 /// threads on the 4x set.
 pub fn scale(cfg: &LoadedConfig) -> Result<(), BenchError> {
-    let tmp = tempfile::tempdir().map_err(|x| BenchError::Setup(x.to_string()))?;
+    let tmp = tempfile::tempdir()?;
     let one = replicate_config(cfg, 1, &mkdir(tmp.path().join("x1"))?)?;
     let four = replicate_config(cfg, 4, &mkdir(tmp.path().join("x4"))?)?;
     // Decode alone, one thread, the same segments as the pipeline's.
@@ -463,7 +490,7 @@ pub fn scale(cfg: &LoadedConfig) -> Result<(), BenchError> {
 }
 
 fn mkdir(p: std::path::PathBuf) -> Result<std::path::PathBuf, BenchError> {
-    std::fs::create_dir_all(&p).map_err(|x| BenchError::Setup(x.to_string()))?;
+    std::fs::create_dir_all(&p)?;
     Ok(p)
 }
 

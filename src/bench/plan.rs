@@ -89,9 +89,9 @@ fn link_videos(source: &Path, dir: &Path, videos: usize) -> Result<(), BenchErro
 
 /// Runs `egohafl plan CONFIG`; returns (wall seconds, peak RSS KiB of the largest child so far, stdout).
 fn run_plan(config: &Path) -> Result<(f64, u64, String), BenchError> {
-    let exe = std::env::current_exe().map_err(|x| BenchError::Setup(x.to_string()))?;
+    let exe = std::env::current_exe()?;
     let t = Instant::now();
-    let o = std::process::Command::new(exe).arg("plan").arg(config).output().map_err(|x| BenchError::Setup(x.to_string()))?;
+    let o = std::process::Command::new(exe).arg("plan").arg(config).output()?;
     let wall = t.elapsed().as_secs_f64();
     let out = String::from_utf8_lossy(&o.stdout).into_owned();
     if !o.status.success() {

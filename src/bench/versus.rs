@@ -5,7 +5,7 @@
 //! reported as median and spread. Accuracy on the sampled frames: the hands each returns, and the share
 //! of MediaPipe's hands that egohafl matches (mean landmark distance under [`MATCH_PX`]).
 
-use super::long::{setup, write_config, LongOptions, Setting};
+use super::long::{write_config, LongOptions, Setting};
 use super::{child_build_on, children_cpu, BenchError};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -50,7 +50,7 @@ pub fn match_hands(reference: &FrameHands, ours: &FrameHands) -> (usize, usize, 
 
 fn ours(out: &Path) -> Result<FrameHands, BenchError> {
     let mut m = FrameHands::new();
-    for clip in crate::dataset::read::read_dataset(out).map_err(|e| BenchError::Setup(e.to_string()))? {
+    for clip in crate::dataset::read::read_dataset(out)? {
         for f in clip.frames {
             let hands = f.hands.iter().map(|h| h.keypoints_2d.chunks(2).map(|p| [p[0] as f64, p[1] as f64]).collect()).collect();
             m.insert(f.frame_index, hands);
@@ -62,9 +62,9 @@ fn ours(out: &Path) -> Result<FrameHands, BenchError> {
 /// One pinned MediaPipe run: its process CPU seconds and its hands on `frames`.
 fn mediapipe_run(python: &Path, video: &Path, work: &Path, frames: &[i64]) -> Result<(f64, FrameHands, serde_json::Value), BenchError> {
     let script = work.join("mediapipe_video.py");
-    std::fs::write(&script, MEDIAPIPE_SCRIPT).map_err(setup)?;
+    std::fs::write(&script, MEDIAPIPE_SCRIPT)?;
     let list = work.join("sampled_frames.json");
-    std::fs::write(&list, serde_json::to_vec(frames).map_err(setup)?).map_err(setup)?;
+    std::fs::write(&list, serde_json::to_vec(frames)?)?;
     let cpu0 = children_cpu();
     let o = Command::new("taskset")
         .args(["-c", &pin_core().to_string()])
@@ -74,13 +74,13 @@ fn mediapipe_run(python: &Path, video: &Path, work: &Path, frames: &[i64]) -> Re
         .arg(crate::config::DEFAULT_SHORT_SIDE.to_string())
         .arg(&list)
         .output()
-        .map_err(|e| BenchError::Setup(format!("cannot run {} under taskset: {e}", python.display())))?;
+        .map_err(|e| BenchError::Context { what: format!("cannot run {} under taskset", python.display()), source: Box::new(e) })?;
     let cpu = children_cpu() - cpu0;
     if !o.status.success() {
         return Err(BenchError::Setup(format!("MediaPipe's run failed: {}", String::from_utf8_lossy(&o.stderr).trim())));
     }
-    let v: serde_json::Value =
-        serde_json::from_slice(&o.stdout).map_err(|e| BenchError::Setup(format!("MediaPipe's run printed no result: {e}")))?;
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout)
+        .map_err(|e| BenchError::Context { what: "MediaPipe's run printed no result".into(), source: Box::new(e) })?;
     let mut hands = FrameHands::new();
     for (k, hs) in v["landmarks"].as_object().into_iter().flatten() {
         let parse = |h: &serde_json::Value| -> Vec<[f64; 2]> {

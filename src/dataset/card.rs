@@ -255,35 +255,14 @@ fn front_matter(input: &CardInput, schema: &Schema) -> String {
     serde_norway::to_string(&map(pairs)).expect("the card's metadata serialises to YAML")
 }
 
-pub fn render(input: &CardInput, schema: &Schema) -> String {
-    let mut y = String::new();
-    y.push_str("---\n");
-    y.push_str(&front_matter(input, schema));
-    y.push_str("---\n\n");
-
-    let c = input.counts;
-    let p = input.provenance;
-    let _ = writeln!(y, "# {}\n", input.name);
-    let a = input.about;
-    let source = if a.ego4d { "from Ego4D" } else { "from the videos named in the provenance below" };
-    let default = format!(
-        "Egocentric 3-second clips {source}, each with one fine-grained caption and per-frame hand annotations on 16 \
-evenly spread frames, in the layout of EgoHaFL (*SFHand: Learning Embodied Manipulation by Streaming Egocentric 3D \
-Hand Forecasting*, CVPR 2026). Built with egohafl from the videos, captions and intrinsics named in the provenance \
-below. One row per clip; the columns are described below and in egohafl's `docs/format.md`."
-    );
-    let _ = writeln!(y, "{}\n\n{}\n", a.description.as_deref().map(str::trim).unwrap_or(&default), a.terms());
-    let _ = writeln!(y, "**Mode: `{}`.** {}\n", p.mode, match p.mode.as_str() {
-        "detect-only" => "Hands come from the 2D detector only: `camera_t`, `mano_params` and `keypoints_3d` are null.",
-        "world-landmarks" => "No MANO: `keypoints_3d` are MediaPipe's world landmarks (metres), rotated into camera axes by a rotation + translation fit (PnP) on the 2D keypoints under each clip's K, and `camera_t` is the fitted translation; `mano_params` are null.",
-        _ => "Hands carry HaMeR's MANO parameters, 3D joints and metric `camera_t` computed with each clip's K.",
-    });
+/// The card's counts: clips per split, frames and hands, and the reasons anything was rejected or dropped.
+fn counts_section(y: &mut String, c: &Counts, mode: &str) {
     y.push_str("## Counts\n\n| | value |\n|---|---|\n");
     for (split, n) in &c.clips {
         let _ = writeln!(y, "| clips ({split}) | {n} |");
     }
     let _ = writeln!(y, "| videos | {} |\n| annotated frames | {} |\n| frames with a hand | {} |\n| hands | {} |\n| right hands | {} |\n| left hands | {} |", c.videos, c.frames, c.frames_with_hands, c.hands, c.right_hands, c.left_hands);
-    if p.mode != "detect-only" {
+    if mode != "detect-only" {
         let _ = writeln!(y, "| hands with 3D | {} |", c.hands_placed);
     }
     if let Some(e) = &c.reprojection {
@@ -311,6 +290,32 @@ below. One row per clip; the columns are described below and in egohafl's `docs/
             let _ = writeln!(y, "| `{r}` | {n} |");
         }
     }
+}
+
+pub fn render(input: &CardInput, schema: &Schema) -> String {
+    let mut y = String::new();
+    y.push_str("---\n");
+    y.push_str(&front_matter(input, schema));
+    y.push_str("---\n\n");
+
+    let c = input.counts;
+    let p = input.provenance;
+    let _ = writeln!(y, "# {}\n", input.name);
+    let a = input.about;
+    let source = if a.ego4d { "from Ego4D" } else { "from the videos named in the provenance below" };
+    let default = format!(
+        "Egocentric 3-second clips {source}, each with one fine-grained caption and per-frame hand annotations on 16 \
+evenly spread frames, in the layout of EgoHaFL (*SFHand: Learning Embodied Manipulation by Streaming Egocentric 3D \
+Hand Forecasting*, CVPR 2026). Built with egohafl from the videos, captions and intrinsics named in the provenance \
+below. One row per clip; the columns are described below and in egohafl's `docs/format.md`."
+    );
+    let _ = writeln!(y, "{}\n\n{}\n", a.description.as_deref().map(str::trim).unwrap_or(&default), a.terms());
+    let _ = writeln!(y, "**Mode: `{}`.** {}\n", p.mode, match p.mode.as_str() {
+        "detect-only" => "Hands come from the 2D detector only: `camera_t`, `mano_params` and `keypoints_3d` are null.",
+        "world-landmarks" => "No MANO: `keypoints_3d` are MediaPipe's world landmarks (metres), rotated into camera axes by a rotation + translation fit (PnP) on the 2D keypoints under each clip's K, and `camera_t` is the fitted translation; `mano_params` are null.",
+        _ => "Hands carry HaMeR's MANO parameters, 3D joints and metric `camera_t` computed with each clip's K.",
+    });
+    counts_section(&mut y, c, p.mode.as_str());
     y.push_str(COLUMNS);
     y.push_str("\n## Provenance\n\n");
     let _ = writeln!(y, "- egohafl {}\n- hand detector: {} (track scope `{}`)", p.code_version, p.detector, p.track_scope);

@@ -13,10 +13,16 @@ use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]
-#[error("cannot read dataset shard {path}: {message}")]
-pub struct ReadError {
-    pub path: PathBuf,
-    pub message: String,
+pub enum ReadError {
+    #[error("cannot read dataset shard {path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("cannot read dataset shard {path}: {source}")]
+    Parquet { path: PathBuf, source: parquet::errors::ParquetError },
+    #[error("cannot read dataset shard {path}: {source}")]
+    Arrow { path: PathBuf, source: arrow::error::ArrowError },
+    /// The shard reads, but breaks egohafl's schema.
+    #[error("cannot read dataset shard {path}: {message}")]
+    Invalid { path: PathBuf, message: String },
 }
 
 #[derive(Debug, Clone)]
@@ -240,15 +246,16 @@ fn split_of(path: &Path) -> String {
 
 /// Reads one shard, handing each clip to `sink` as it is read.
 fn read_shard(path: &Path, sink: &mut dyn FnMut(ReadClip)) -> Result<(), ReadError> {
-    let bad = |m: String| ReadError { path: path.to_path_buf(), message: m };
+    let bad = |m: String| ReadError::Invalid { path: path.to_path_buf(), message: m };
+    let parquet = |source| ReadError::Parquet { path: path.to_path_buf(), source };
     let split = split_of(path);
-    let f = std::fs::File::open(path).map_err(|e| bad(e.to_string()))?;
-    let builder = ParquetRecordBatchReaderBuilder::try_new(f).map_err(|e| bad(e.to_string()))?;
+    let f = std::fs::File::open(path).map_err(|source| ReadError::Io { path: path.to_path_buf(), source })?;
+    let builder = ParquetRecordBatchReaderBuilder::try_new(f).map_err(parquet)?;
     // Only shards with egohafl's schema are read (the column accesses below rely on it).
     crate::dataset::schema::check_schema(builder.schema()).map_err(bad)?;
     let mut row = 0;
-    for batch in builder.build().map_err(|e| bad(e.to_string()))? {
-        let b = batch.map_err(|e| bad(e.to_string()))?;
+    for batch in builder.build().map_err(parquet)? {
+        let b = batch.map_err(|source| ReadError::Arrow { path: path.to_path_buf(), source })?;
         let cols = Columns::new(&b).map_err(bad)?;
         for i in 0..b.num_rows() {
             let clip = cols.clip(i, &split).map_err(|m| {
@@ -266,7 +273,7 @@ fn read_shard(path: &Path, sink: &mut dyn FnMut(ReadClip)) -> Result<(), ReadErr
 fn shard_paths(dir: &Path) -> Result<Vec<PathBuf>, ReadError> {
     let data = dir.join("data");
     let mut paths: Vec<PathBuf> = std::fs::read_dir(&data)
-        .map_err(|e| ReadError { path: data.clone(), message: e.to_string() })?
+        .map_err(|source| ReadError::Io { path: data.clone(), source })?
         .flatten()
         .map(|e| e.path())
         .filter(|p| p.extension().is_some_and(|e| e == "parquet") && !p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.')))

@@ -75,7 +75,7 @@ impl ShardWriter {
     pub fn try_new(data_dir: &Path, name: &str, props: &WriterProperties) -> Result<Self, WriteError> {
         std::fs::create_dir_all(data_dir).map_err(|source| WriteError::Io { path: data_dir.to_path_buf(), source })?;
         let target = data_dir.join(name);
-        let temp = crate::atomic::temp_path(&target);
+        let temp = crate::util::atomic::temp_path(&target);
         let file = std::fs::File::create(&temp).map_err(|source| WriteError::Io { path: temp.clone(), source })?;
         let mut w = Self { target, temp, name: name.to_owned(), writer: None, rows: 0, renamed: false };
         w.writer = Some(
@@ -101,7 +101,7 @@ impl ShardWriter {
         file.sync_all().map_err(|source| WriteError::Io { path: self.temp.clone(), source })?;
         drop(file);
         let bytes = std::fs::read(&self.temp).map_err(|source| WriteError::Io { path: self.temp.clone(), source })?;
-        crate::atomic::rename(&self.temp, &self.target).map_err(|source| WriteError::Io { path: self.target.clone(), source })?;
+        crate::util::atomic::rename(&self.temp, &self.target).map_err(|source| WriteError::Io { path: self.target.clone(), source })?;
         self.renamed = true;
         Ok(ShardInfo {
             path: format!("data/{}", self.name),

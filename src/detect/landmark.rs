@@ -5,7 +5,7 @@
 
 use super::palm::normalize_angle;
 use super::Roi;
-use crate::image_ops::{apply, invert, Affine};
+use crate::util::image_ops::{apply, invert, Affine};
 
 pub const LANDMARK_INPUT: usize = 224;
 /// Landmarks used for the tracking ROI: wrist, thumb CMC/MCP, and the MCP/PIP of each finger.

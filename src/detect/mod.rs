@@ -1,8 +1,8 @@
 //! detect: hands on RGB frames with MediaPipe Hands in ONNX (palm detector + landmark model), tracked
 //! from frame to frame as MediaPipe's video mode does: each tracked hand's landmarks give the next
 //! frame's ROI, and the palm detector runs only while fewer than `max_hands` hands are tracked. Both
-//! models' inputs are cut as MediaPipe's CPU image-to-tensor cuts them ([`crate::image_ops::letterbox`],
-//! [`crate::image_ops::warp_u8`]).
+//! models' inputs are cut as MediaPipe's CPU image-to-tensor cuts them ([`crate::util::image_ops::letterbox`],
+//! [`crate::util::image_ops::warp_u8`]).
 //!
 //! Contract: [`HandDetector::track`] takes one frame and a [`Tracker`] (the state carried between
 //! frames; [`Tracker::reset`] starts over) and returns the hands found ([`Tracked`]), each with
@@ -15,8 +15,8 @@ pub mod landmark;
 pub mod palm;
 
 use crate::config::DetectConfig;
-use crate::image_ops::{letterbox, warp_u8, Border};
 use crate::runtime::{check_contract, output_f32, session_from_bytes, ModelError, TensorSpec};
+use crate::util::image_ops::{letterbox, warp_u8, Border};
 use image::RgbImage;
 use ort::session::Session;
 use ort::value::TensorRef;
@@ -105,7 +105,7 @@ impl ModelFiles {
                 let dir = resolve(dir);
                 let read = |f: &str| {
                     let p = dir.join(f);
-                    std::fs::read(&p).map_err(|e| ModelError::Load { model: p.display().to_string(), message: e.to_string() })
+                    std::fs::read(&p).map_err(|e| ModelError::load(p.display(), e))
                 };
                 // Named by the folder's last component only: the origin is published in the card.
                 let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
@@ -221,16 +221,12 @@ impl HandDetector {
         Ok(Self { palm, landmark, anchors: palm::anchors(), cfg: cfg.clone(), counts: DetectCounts::default() })
     }
 
-    fn run_err(model: &str, e: impl std::fmt::Display) -> ModelError {
-        ModelError::Run { model: model.to_owned(), message: e.to_string() }
-    }
-
     /// Palm detections on a frame, best first.
     pub fn palms(&mut self, frame: &RgbImage) -> Result<Vec<palm::Palm>, ModelError> {
         self.counts.palm_runs += 1;
         let (input, pad) = letterbox(frame, palm::PALM_INPUT, 1.0 / 255.0);
-        let t = TensorRef::from_array_view(([1usize, 192, 192, 3], input.as_slice())).map_err(|e| Self::run_err(PALM, e))?;
-        let out = self.palm.run(ort::inputs!["input_1" => t]).map_err(|e| Self::run_err(PALM, e))?;
+        let t = TensorRef::from_array_view(([1usize, 192, 192, 3], input.as_slice())).map_err(|e| ModelError::run(PALM, e))?;
+        let out = self.palm.run(ort::inputs!["input_1" => t]).map_err(|e| ModelError::run(PALM, e))?;
         let raw = output_f32(PALM, &out, "Identity")?;
         let logits = output_f32(PALM, &out, "Identity_1")?;
         Ok(palm::decode(&self.anchors, raw, logits, self.cfg.min_detection_score, pad))
@@ -242,14 +238,14 @@ impl HandDetector {
         let inv = landmark::crop_to_image(roi);
         let n = landmark::LANDMARK_INPUT;
         let crop = warp_u8(frame, &inv, n, n, Border::Replicate, 1.0 / 255.0);
-        let t = TensorRef::from_array_view(([1usize, n, n, 3], crop.as_slice())).map_err(|e| Self::run_err(LANDMARK, e))?;
-        let out = self.landmark.run(ort::inputs!["input_1" => t]).map_err(|e| Self::run_err(LANDMARK, e))?;
+        let t = TensorRef::from_array_view(([1usize, n, n, 3], crop.as_slice())).map_err(|e| ModelError::run(LANDMARK, e))?;
+        let out = self.landmark.run(ort::inputs!["input_1" => t]).map_err(|e| ModelError::run(LANDMARK, e))?;
         let pts = output_f32(LANDMARK, &out, "Identity")?;
         let presence = output_f32(LANDMARK, &out, "Identity_1")?.first().copied().unwrap_or(0.0);
         let handed = output_f32(LANDMARK, &out, "Identity_2")?.first().copied().unwrap_or(0.0);
         let w = output_f32(LANDMARK, &out, "Identity_3")?;
         if pts.len() < 63 || w.len() < 63 {
-            return Err(Self::run_err(LANDMARK, "landmark outputs are shorter than 63 values"));
+            return Err(ModelError::Output { model: LANDMARK.to_owned(), message: "landmark outputs are shorter than 63 values".into() });
         }
         let mut world = [[0f32; 3]; 21];
         for (i, p) in world.iter_mut().enumerate() {

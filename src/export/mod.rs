@@ -3,7 +3,7 @@
 //! the annotated window as SFHand samples it (see [`sfhand_window`]), the caption as SFHand reads it,
 //! `fx..cy` in pixels of `vid_w x vid_h`) and an
 //! LMDB (`EgoHaFL_lmdb/`) keyed by `uid` whose value is a pickle (protocol 2, written in Rust by
-//! [`crate::pickle`]) of a list of 16 dicts, one per annotated frame: `{}` without a hand, else numpy
+//! [`crate::util::pickle`]) of a list of 16 dicts, one per annotated frame: `{}` without a hand, else numpy
 //! arrays `camera_t (N,3)`, `is_right (N,)`, `mano_params {global_orient (N,1,3,3), hand_pose (N,15,3,3),
 //! betas (N,10)}`, `keypoints_3d (N,21,3)`, `box_center (N,2)`, `box_size (N,)`, `vertices (N,778,3)`:
 //! every key SFHand's loader reads, always. A dataset whose export SFHand could not read (no MANO
@@ -19,9 +19,9 @@
 pub mod videos;
 
 use crate::dataset::read::{read_dataset, ReadClip, ReadHand};
-use crate::pickle::{dumps, Py};
 use crate::reconstruct::mano::Mano;
 use crate::reconstruct::mirror_rotation;
+use crate::util::pickle::{dumps, Py};
 use std::path::{Path, PathBuf};
 
 /// The file every egohafl export holds, so that a later export may replace the folder.
@@ -43,8 +43,8 @@ pub enum ExportError {
     NotSfhand { dataset: PathBuf, why: String },
     #[error(transparent)]
     Read(#[from] crate::dataset::read::ReadError),
-    #[error("cannot write {path}: {message}")]
-    Write { path: PathBuf, message: String },
+    #[error("cannot write {path}: {source}")]
+    Write { path: PathBuf, source: Box<dyn std::error::Error + Send + Sync> },
     #[error(transparent)]
     Mano(#[from] crate::reconstruct::mano::ManoError),
     #[error(
@@ -61,8 +61,8 @@ pub enum ExportError {
     Video { video: String, source: videos::VideoExportError },
 }
 
-fn werr(path: &Path, e: impl std::fmt::Display) -> ExportError {
-    ExportError::Write { path: path.to_path_buf(), message: e.to_string() }
+fn werr(path: &Path, e: impl std::error::Error + Send + Sync + 'static) -> ExportError {
+    ExportError::Write { path: path.to_path_buf(), source: Box::new(e) }
 }
 
 #[derive(Debug, Default)]
@@ -211,11 +211,11 @@ fn sibling(out: &Path, tag: &str, pid: u32) -> PathBuf {
 fn abandoned(out: &Path) -> Vec<(PathBuf, &'static str)> {
     let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let mut found = Vec::new();
-    for e in std::fs::read_dir(crate::atomic::parent_dir(out)).into_iter().flatten().flatten() {
+    for e in std::fs::read_dir(crate::util::atomic::parent_dir(out)).into_iter().flatten().flatten() {
         let n = e.file_name().to_string_lossy().into_owned();
         for tag in ["tmp", "old"] {
-            if crate::atomic::left_by(&n, &format!(".{name}.{tag}-"))
-                .is_some_and(|pid| pid == std::process::id() || crate::atomic::process_gone(pid))
+            if crate::util::atomic::left_by(&n, &format!(".{name}.{tag}-"))
+                .is_some_and(|pid| pid == std::process::id() || crate::util::atomic::process_gone(pid))
             {
                 found.push((e.path(), tag));
             }
@@ -294,16 +294,16 @@ fn exchange(a: &Path, b: &Path) -> std::io::Result<()> {
 /// moment `out` is one whole export), else rename aside, rename in, remove (see the module doc).
 fn swap_into_place(tmp: &Path, out: &Path) -> Result<(), ExportError> {
     if !out.exists() {
-        return crate::atomic::rename(tmp, out).map_err(|e| werr(out, e));
+        return crate::util::atomic::rename(tmp, out).map_err(|e| werr(out, e));
     }
     if exchange(tmp, out).is_ok() {
-        crate::failpoint::hit("export-swap");
+        crate::util::failpoint::hit(crate::util::failpoint::Point::ExportSwap);
         return std::fs::remove_dir_all(tmp).map_err(|e| werr(tmp, e));
     }
     let old = sibling(out, "old", std::process::id());
-    crate::atomic::rename(out, &old).map_err(|e| werr(out, e))?;
-    crate::failpoint::hit("export-swap");
-    crate::atomic::rename(tmp, out).map_err(|e| werr(out, e))?;
+    crate::util::atomic::rename(out, &old).map_err(|e| werr(out, e))?;
+    crate::util::failpoint::hit(crate::util::failpoint::Point::ExportSwap);
+    crate::util::atomic::rename(tmp, out).map_err(|e| werr(out, e))?;
     std::fs::remove_dir_all(&old).map_err(|e| werr(&old, e))
 }
 
@@ -378,7 +378,7 @@ fn write_lists(tmp: &Path, clips: &[ReadClip]) -> Result<(), ExportError> {
             ));
         }
         let p = tmp.join(format!("EgoHaFL_{split}.csv"));
-        crate::atomic::write_file(&p, s.as_bytes()).map_err(|e| werr(&p, e))?;
+        crate::util::atomic::write_file(&p, s.as_bytes()).map_err(|e| werr(&p, e))?;
     }
     Ok(())
 }
@@ -399,7 +399,7 @@ pub fn export_sfhand(
     }
     let mano = mano_model.map(Mano::load).transpose()?;
     refuse_datasets(dataset, out)?;
-    let parent = crate::atomic::parent_dir(out);
+    let parent = crate::util::atomic::parent_dir(out);
     std::fs::create_dir_all(parent).map_err(|e| werr(parent, e))?;
     prepare_target(out, force)?;
     let tmp = sibling(out, "tmp", std::process::id());
@@ -441,7 +441,7 @@ pub fn export_sfhand(
         }
     }
     let marker = tmp.join(EXPORT_MARKER);
-    crate::atomic::write_file(&marker, b"written by egohafl export; a later export may replace this folder\n")
+    crate::util::atomic::write_file(&marker, b"written by egohafl export; a later export may replace this folder\n")
         .map_err(|e| werr(&marker, e))?;
     if let Err(e) = swap_into_place(&tmp, out) {
         // Nothing half-done is left behind: the finished export in its temporary folder goes too.

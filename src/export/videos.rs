@@ -130,7 +130,7 @@ pub fn export_video(src: &Path, dest: &Path) -> Result<VideoExport, VideoExportE
     let mut dec = Decoder::open(src, SFHAND_SHORT_SIDE, 2)?;
     let from = dec.out_size();
     let size = ((from.0 & !1).max(2), (from.1 & !1).max(2));
-    let tmp = crate::atomic::temp_path(dest);
+    let tmp = crate::util::atomic::temp_path(dest);
     let mut enc = Encoder::new(&tmp, size, from)?;
     let step = 1.0 / SFHAND_FPS as f64;
     let (source_fps, mut frames_in) = (dec.fps(), 0u64);
@@ -176,6 +176,6 @@ pub fn export_video(src: &Path, dest: &Path) -> Result<VideoExport, VideoExportE
         }
     }
     let frames_out = enc.finish()?;
-    crate::atomic::sync_and_rename(&tmp, dest).map_err(|source| VideoExportError::Io { path: dest.to_path_buf(), source })?;
+    crate::util::atomic::sync_and_rename(&tmp, dest).map_err(|source| VideoExportError::Io { path: dest.to_path_buf(), source })?;
     Ok(VideoExport { frames_in, frames_out, source_fps })
 }

@@ -165,7 +165,11 @@ fn read_parquet_file(
     use parquet::arrow::ProjectionMask;
     let invalid = |message: String| InputError::Invalid { path: path.to_path_buf(), message };
     let file = std::fs::File::open(path).map_err(|source| InputError::Io { path: path.to_path_buf(), source })?;
-    let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| invalid(format!("is not a readable Parquet file: {e}")))?;
+    let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(|source| InputError::Parquet {
+        path: path.to_path_buf(),
+        what: "is not a readable Parquet file",
+        source,
+    })?;
     let schema = builder.schema().clone();
     let present: Vec<&str> = LIST_COLUMNS.iter().copied().filter(|c| schema.index_of(c).is_ok()).collect();
     if let Some(missing) = LIST_COLUMNS[..5].iter().find(|c| !present.contains(c)) {
@@ -177,20 +181,25 @@ fn read_parquet_file(
         )));
     }
     let mask = ProjectionMask::columns(builder.parquet_schema(), present.iter().copied());
-    let reader = builder.with_projection(mask).build().map_err(|e| invalid(e.to_string()))?;
+    let reader = builder.with_projection(mask).build().map_err(|source| InputError::Parquet {
+        path: path.to_path_buf(),
+        what: "cannot be read",
+        source,
+    })?;
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let source: Arc<str> = Arc::from(format!("{name} row "));
     let mut at = 0usize;
     for batch in reader {
-        let batch = batch.map_err(|e| invalid(format!("cannot be read: {e}")))?;
+        let arrow_err = |what: String| move |source: arrow::error::ArrowError| InputError::Arrow { path: path.to_path_buf(), what, source };
+        let batch = batch.map_err(arrow_err("cannot be read".into()))?;
         let text = |c: &str| -> Result<Option<arrow::array::StringArray>, InputError> {
             let Some(a) = batch.column_by_name(c) else { return Ok(None) };
-            let a = arrow::compute::cast(a, &DataType::Utf8).map_err(|e| invalid(format!("column `{c}`: {e}")))?;
+            let a = arrow::compute::cast(a, &DataType::Utf8).map_err(arrow_err(format!("column `{c}`")))?;
             Ok(Some(a.as_string::<i32>().clone()))
         };
         let num = |c: &str| -> Result<Option<arrow::array::Float64Array>, InputError> {
             let Some(a) = batch.column_by_name(c) else { return Ok(None) };
-            let a = arrow::compute::cast(a, &DataType::Float64).map_err(|e| invalid(format!("column `{c}` is not numeric: {e}")))?;
+            let a = arrow::compute::cast(a, &DataType::Float64).map_err(arrow_err(format!("column `{c}` is not numeric")))?;
             Ok(Some(a.as_primitive::<Float64Type>().clone()))
         };
         let (uid, vid, cap) = (text("uid")?.unwrap(), text("video_id")?.unwrap(), text("caption")?.unwrap());

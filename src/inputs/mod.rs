@@ -30,6 +30,10 @@ pub enum InputError {
     MissingColumn { path: PathBuf, column: &'static str, found: String },
     #[error("{path}: {message}")]
     Invalid { path: PathBuf, message: String },
+    #[error("{path} {what}: {source}")]
+    Parquet { path: PathBuf, what: &'static str, source: parquet::errors::ParquetError },
+    #[error("{path} {what}: {source}")]
+    Arrow { path: PathBuf, what: String, source: arrow::error::ArrowError },
 }
 
 /// Finds a column by name (trimmed, case-sensitive) in a CSV header.

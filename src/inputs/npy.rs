@@ -93,17 +93,30 @@ fn dict_value<'a>(header: &'a str, key: &str) -> Option<&'a str> {
     None
 }
 
+/// Why an `.npz` could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum NpzError {
+    #[error("not an .npz (zip) file: {0}")]
+    NotZip(#[source] zip::result::ZipError),
+    #[error("member {index} of the .npz: {source}")]
+    Member { index: usize, source: zip::result::ZipError },
+    #[error("{name}: {source}")]
+    Read { name: String, source: std::io::Error },
+    #[error("{name}: {message}")]
+    Array { name: String, message: String },
+}
+
 /// Reads every array of an `.npz` (a zip of `.npy` files, stored or deflated), by name without `.npy`.
-pub fn read_npz(bytes: &[u8]) -> Result<std::collections::BTreeMap<String, NpyArray>, String> {
+pub fn read_npz(bytes: &[u8]) -> Result<std::collections::BTreeMap<String, NpyArray>, NpzError> {
     use std::io::Read;
-    let mut zip = zip::ZipArchive::new(std::io::Cursor::new(bytes)).map_err(|e| format!("not an .npz (zip) file: {e}"))?;
+    let mut zip = zip::ZipArchive::new(std::io::Cursor::new(bytes)).map_err(NpzError::NotZip)?;
     let mut out = std::collections::BTreeMap::new();
     for i in 0..zip.len() {
-        let mut f = zip.by_index(i).map_err(|e| e.to_string())?;
+        let mut f = zip.by_index(i).map_err(|source| NpzError::Member { index: i, source })?;
         let name = f.name().trim_end_matches(".npy").to_owned();
         let mut buf = Vec::new();
-        f.read_to_end(&mut buf).map_err(|e| e.to_string())?;
-        let a = parse_npy(&buf).map_err(|m| format!("{name}: {m}"))?;
+        f.read_to_end(&mut buf).map_err(|source| NpzError::Read { name: name.clone(), source })?;
+        let a = parse_npy(&buf).map_err(|message| NpzError::Array { name: name.clone(), message })?;
         out.insert(name, a);
     }
     Ok(out)

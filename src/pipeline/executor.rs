@@ -16,10 +16,12 @@ use crate::config::LoadedConfig;
 use crate::dataset::card::Counts;
 use crate::dataset::schema::ClipRow;
 use crate::detect::ModelFiles;
+use crate::inputs::InputError;
 use crate::plan::{Split, VideoPlan};
 use crate::reconstruct::Reconstructor;
 use crate::report::{Problem, Reason, StageCounters};
 use crate::stage::StageName;
+use crate::util::failpoint::Point;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 
@@ -33,7 +35,7 @@ pub struct Annotate<'a> {
     pub cache_only: bool,
     pub rec_id: Option<&'a ReconId>,
     pub progress: &'a indicatif::ProgressBar,
-    /// The fault tests' failpoint spec ([`crate::failpoint`]).
+    /// The fault tests' failpoint spec ([`crate::util::failpoint`]).
     pub failpoint: Option<&'a str>,
     /// Problems recorded by annotate shards, by subject (used by `write` for their videos).
     pub shard_problems: BTreeMap<String, Problem>,
@@ -69,11 +71,12 @@ impl Annotate<'_> {
             ..Default::default()
         };
         for chunk in videos.chunks(self.cfg.config.reconstruct.chunk_videos) {
-            self.failpoint("decode");
-            let keys: Vec<Result<Vec<UnitKeys>, String>> = chunk
+            self.failpoint(Point::Decode);
+            let keys: Vec<Result<Vec<UnitKeys>, InputError>> = chunk
                 .iter()
                 .map(|vp| {
-                    unit_keys(self.cfg, vp, self.files, self.rec_id).map_err(|e| format!("cannot read {}: {e}", vp.entry.path.display()))
+                    unit_keys(self.cfg, vp, self.files, self.rec_id)
+                        .map_err(|source| InputError::Io { path: vp.entry.path.clone(), source })
                 })
                 .collect();
             let jobs: Vec<(usize, &UnitKeys)> = keys
@@ -94,7 +97,7 @@ impl Annotate<'_> {
                     Ok(ks) => outcomes.by_ref().take(ks.len()).collect(),
                     Err(_) => Vec::new(),
                 };
-                let k = k.map_err(|m| BuildError::Video(m, Reason::UnreadableVideo));
+                let k = k.map_err(|e| BuildError::Video { reason: Reason::UnreadableVideo, source: Box::new(e) });
                 self.finish_video(vp, k, mine, &mut fresh, assembler, &mut out)?;
             }
         }
@@ -117,7 +120,7 @@ impl Annotate<'_> {
             let has_rec = rec.is_some();
             let handle = rec.map(|r| {
                 s.spawn(move || {
-                    self.failpoint("inference");
+                    self.failpoint(Point::Inference);
                     reconstruct_batches(r, rx)
                 })
             });
@@ -141,9 +144,9 @@ impl Annotate<'_> {
         })
     }
 
-    fn failpoint(&self, name: &str) {
+    fn failpoint(&self, at: Point) {
         if let Some(fp) = self.failpoint {
-            crate::failpoint::act(fp, name);
+            crate::util::failpoint::act(fp, at);
         }
     }
 
@@ -165,8 +168,9 @@ impl Annotate<'_> {
         });
         let (keys, mut done) = match keys {
             Ok(v) => v,
-            Err(BuildError::Video(message, reason)) => {
-                self.video_failed(vp, message, reason, out);
+            Err(BuildError::Video { reason, source }) => {
+                // The report is where the cause becomes text: failures.jsonl and the summary.
+                self.video_failed(vp, source.to_string(), reason, out);
                 return Ok(());
             }
             Err(e) => return Err(e),
@@ -234,7 +238,7 @@ impl Annotate<'_> {
                     *have = new.unwrap_or_default();
                 }
                 if u.decoded || !u.recon_loaded {
-                    self.work.store(StageName::Reconstruct, key, parts, &vp.entry.uid, &*have)?;
+                    self.work.store(key, parts, &vp.entry.uid, &*have)?;
                 }
             }
             if u.tracked {

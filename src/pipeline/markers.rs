@@ -103,6 +103,6 @@ pub fn verify(
 /// Writes a shard's marker (the last thing the shard does).
 pub fn write(work: &WorkDir, marker: &AnnotateMarker) -> Result<(), BuildError> {
     let p = work.file(&format!("annotate/{}-of-{}.json", marker.shard, marker.of));
-    crate::atomic::write_file(&p, &serde_json::to_vec_pretty(marker).expect("marker serialises"))
+    crate::util::atomic::write_file(&p, &serde_json::to_vec_pretty(marker).expect("marker serialises"))
         .map_err(|source| BuildError::Write(WriteError::Io { path: p, source }))
 }

@@ -40,6 +40,7 @@ use crate::reconstruct::Reconstructor;
 use crate::report::{Problem, Reason, StageCounters};
 use crate::runtime::ModelError;
 use crate::stage::StageName;
+use crate::util::failpoint::Point;
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -55,9 +56,9 @@ pub enum BuildError {
     Model(#[from] ModelError),
     #[error(transparent)]
     Write(#[from] WriteError),
-    /// One video could not be annotated (reported and skipped by the executor).
-    #[error("{0}")]
-    Video(String, Reason),
+    /// One video could not be annotated (reported and skipped by the executor), with the cause.
+    #[error("{source}")]
+    Video { reason: Reason, source: Box<dyn std::error::Error + Send + Sync> },
     #[error(transparent)]
     Cache(#[from] CacheError),
     #[error("annotate shards {missing:?} of {of} have not completed (no annotate/I-of-{of}.json in the work directory); run or resubmit them first")]
@@ -68,8 +69,10 @@ pub enum BuildError {
     ShardsStale { stale: Vec<usize>, of: usize },
     #[error("--shard {shard} is not below --of {of}")]
     BadShard { shard: usize, of: usize },
-    #[error("cannot start {threads} worker threads: {message}")]
-    Threads { threads: usize, message: String },
+    #[error("cannot start {threads} worker threads: --threads must be in 1 ..= {}", crate::config::MAX_THREADS)]
+    ThreadCount { threads: usize },
+    #[error("cannot start {threads} worker threads: {source}")]
+    Threads { threads: usize, source: rayon::ThreadPoolBuildError },
 }
 
 /// What a run does: everything, one annotate shard of a cluster job, or the final write.
@@ -164,10 +167,10 @@ pub fn peak_rss_kib() -> u64 {
         .unwrap_or(0)
 }
 
-/// A failpoint for the fault tests (see [`crate::failpoint`]), from the options rather than the environment.
-pub fn failpoint(opts: &BuildOptions, name: &str) {
+/// A failpoint for the fault tests (see [`crate::util::failpoint`]), from the options rather than the environment.
+pub fn failpoint(opts: &BuildOptions, at: Point) {
     if let Some(fp) = opts.failpoint.as_deref() {
-        crate::failpoint::act(fp, name);
+        crate::util::failpoint::act(fp, at);
     }
 }
 
@@ -199,9 +202,9 @@ fn unwritten(
 
 fn thread_pool(threads: usize) -> Result<rayon::ThreadPool, BuildError> {
     if !(1..=crate::config::MAX_THREADS).contains(&threads) {
-        return Err(BuildError::Threads { threads, message: format!("--threads must be in 1 ..= {}", crate::config::MAX_THREADS) });
+        return Err(BuildError::ThreadCount { threads });
     }
-    rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| BuildError::Threads { threads, message: e.to_string() })
+    rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|source| BuildError::Threads { threads, source })
 }
 
 fn open_work(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<WorkDir, BuildError> {
@@ -210,7 +213,7 @@ fn open_work(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<WorkDir, BuildEr
         Run::Annotate { shard, of } if shard >= of => return Err(BuildError::BadShard { shard, of }),
         Run::Annotate { shard, of } => WorkDir::open_with_lock(&root, &format!("locks/annotate-{shard}-of-{of}"))?,
         // Nothing to write from: refused before the work directory is created.
-        Run::Write { of } if !root.join("cache").is_dir() => return Err(BuildError::NoMarkers { of }),
+        Run::Write { of } if !root.join(crate::cache::CACHE_DIR).is_dir() => return Err(BuildError::NoMarkers { of }),
         _ => WorkDir::open(&root)?,
     })
 }
@@ -375,7 +378,7 @@ fn finish(
         warnings.extend(depth_window_warning(cfg, assembler));
         stages.push((StageName::Place, s_place));
     }
-    failpoint(opts, "write");
+    failpoint(opts, Point::Write);
     let t = Instant::now();
     write::count_rows(&mut counts, &rows);
     for p in &problems {
@@ -429,13 +432,17 @@ fn finish(
     Ok(outcome)
 }
 
-/// `last_run.json` (wall time, peak RSS) and `last_build.json` (the stage counters) in the work directory.
+/// `last_run.json` (wall time, peak RSS, the dataset's counts as the card gives them, the detector's
+/// model calls) and
+/// `last_build.json` (the stage counters) in the work directory: what scripts and tests read, rather
+/// than the printed summary.
 fn record_run(work: &WorkDir, outcome: &BuildOutcome) -> Result<(), BuildError> {
-    let run = serde_json::json!({ "wall_seconds": outcome.seconds, "peak_rss_kib": peak_rss_kib() });
+    let run = serde_json::json!({ "wall_seconds": outcome.seconds, "peak_rss_kib": peak_rss_kib(), "counts": outcome.counts, "detector": outcome.detect });
     let p = work.file("last_run.json");
-    crate::atomic::write_file(&p, &serde_json::to_vec_pretty(&run).expect("json")).map_err(|source| WriteError::Io { path: p, source })?;
+    crate::util::atomic::write_file(&p, &serde_json::to_vec_pretty(&run).expect("json"))
+        .map_err(|source| WriteError::Io { path: p, source })?;
     let p = work.file("last_build.json");
-    crate::atomic::write_file(&p, &serde_json::to_vec_pretty(&outcome.stages).expect("counters serialise"))
+    crate::util::atomic::write_file(&p, &serde_json::to_vec_pretty(&outcome.stages).expect("counters serialise"))
         .map_err(|source| WriteError::Io { path: p, source })?;
     Ok(())
 }

@@ -34,7 +34,7 @@ pub fn load(work: &WorkDir) -> Option<ClipCounts> {
 }
 
 pub fn store(work: &WorkDir, c: &ClipCounts) -> std::io::Result<()> {
-    crate::atomic::write_file(&work.file(FILE), &serde_json::to_vec_pretty(c).expect("counts serialise"))
+    crate::util::atomic::write_file(&work.file(FILE), &serde_json::to_vec_pretty(c).expect("counts serialise"))
 }
 
 /// The warnings for `now` against `prev`: one per split that lost clips, naming the videos that did.

@@ -52,16 +52,14 @@ impl StatusReport {
 
 fn file_sha(cfg: &LoadedConfig, p: &Path) -> Result<String, BuildError> {
     let p = cfg.resolve(p);
-    std::fs::read(&p)
-        .map(|b| sha256_hex(&b))
-        .map_err(|e| BuildError::Model(crate::runtime::ModelError::Load { model: p.display().to_string(), message: e.to_string() }))
+    std::fs::read(&p).map(|b| sha256_hex(&b)).map_err(|e| BuildError::Model(crate::runtime::ModelError::load(p.display(), e)))
 }
 
 /// Why an entry that did not load would be computed again, from the parts last stored for the video
 /// (its other units' keys differ only in the unit).
 fn why_missing(index: &IndexEntry, stage: StageName, parts: &KeyParts) -> String {
     let mine = ["unit", "track"];
-    match index.stages.get(stage.as_str()) {
+    match index.stages.get(&stage) {
         None => "never ran".into(),
         Some(old) => match parts.without(&mine).changed_from(&old.without(&mine)) {
             c if c.is_empty() => "not tracked yet (new caption rows reach a new block), or its cache entry is gone".into(),
@@ -146,7 +144,7 @@ pub fn status_of(cfg: &LoadedConfig, output: &Path, verify: bool) -> Result<Stat
             };
             let Some((key, parts)) = &u.recon else { continue };
             rep.keys.insert(key.clone());
-            match (work.load::<UnitRecon>(StageName::Reconstruct, key), &track) {
+            match (work.load::<UnitRecon>(key), &track) {
                 (Loaded::Corrupt(why), _) => rec.push(why),
                 (Loaded::Missing, _) => rec.push(why_missing(&index, StageName::Reconstruct, parts)),
                 (Loaded::Fresh(_), None) => rec.push("its track re-runs, and its hands are reconstructed with it".into()),

@@ -17,7 +17,6 @@ use crate::decode::Frame;
 use crate::detect::Hand;
 use crate::plan::VideoPlan;
 use crate::report::Reason;
-use crate::stage::StageName;
 use crate::track::{run_unit, Hands, Track, TrackError};
 use std::collections::BTreeSet;
 use std::sync::mpsc::SyncSender;
@@ -55,7 +54,7 @@ pub struct UnitOutcome {
 /// A unit's cached track, refused when its frame size is not the annotation size of the video as probed
 /// now (an entry of another video, or of this one before it changed).
 pub fn load_track(work: &WorkDir, key: &str, vp: &VideoPlan, short_side: u32) -> Loaded<Track> {
-    match work.load::<Track>(StageName::Detect, key) {
+    match work.load::<Track>(key) {
         Loaded::Fresh(t) => {
             let want = crate::decode::annotation_size(vp.info.width, vp.info.height, short_side);
             if (t.width, t.height) == want {
@@ -90,25 +89,24 @@ pub fn needed_hands(track: &Track, targets: &[f64]) -> BTreeSet<(i64, usize)> {
 impl From<TrackError> for BuildError {
     fn from(e: TrackError) -> Self {
         match e {
-            TrackError::Decode(d) => BuildError::Video(d.to_string(), Reason::UnreadableVideo),
-            TrackError::Model(m) => BuildError::Video(m.to_string(), Reason::ModelError),
+            TrackError::Decode(d) => BuildError::Video { reason: Reason::UnreadableVideo, source: Box::new(d) },
+            TrackError::Model(m) => BuildError::Video { reason: Reason::ModelError, source: Box::new(m) },
         }
     }
 }
 
 fn missing_from_cache(what: &[String]) -> BuildError {
     let what = if what.is_empty() { "no cache entry".to_owned() } else { what.join("; ") };
-    BuildError::Video(
-        format!("this video's annotate results are missing from the work directory ({what}): re-run the annotate shard that holds it (or a full build)"),
-        Reason::UnreadableVideo,
-    )
+    BuildError::Video {
+        reason: Reason::UnreadableVideo,
+        source: format!("this video's annotate results are missing from the work directory ({what}): re-run the annotate shard that holds it (or a full build)").into(),
+    }
 }
 
 pub fn run_job(ctx: &UnitCtx, job: usize, vp: &VideoPlan, k: &UnitKeys) -> Result<UnitOutcome, BuildError> {
     let mut corrupt = Vec::new();
     let cached = fresh_or_note(load_track(ctx.work, &k.track_key, vp, ctx.cfg.config.decode.short_side), &mut corrupt);
-    let loaded: Option<Option<UnitRecon>> =
-        k.recon.as_ref().map(|(key, _)| fresh_or_note(ctx.work.load(StageName::Reconstruct, key), &mut corrupt));
+    let loaded: Option<Option<UnitRecon>> = k.recon.as_ref().map(|(key, _)| fresh_or_note(ctx.work.load::<UnitRecon>(key), &mut corrupt));
     let recon_loaded = loaded.as_ref().is_some_and(Option::is_some);
     let recon: Option<UnitRecon> = loaded.map(Option::unwrap_or_default);
     let have = recon.as_ref();
@@ -138,7 +136,7 @@ pub fn run_job(ctx: &UnitCtx, job: usize, vp: &VideoPlan, k: &UnitKeys) -> Resul
         Some(t) => (t, false, false),
         None => {
             let t = ctx.pool.with(|det| run_unit(&vp.entry.path, &k.unit, io, Hands::Detect(det), &mut cut, ctx.tick))??;
-            ctx.work.store(StageName::Detect, &k.track_key, &k.track_parts, &vp.entry.uid, &t)?;
+            ctx.work.store(&k.track_key, &k.track_parts, &vp.entry.uid, &t)?;
             (t, true, true)
         }
     };

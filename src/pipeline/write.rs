@@ -88,7 +88,7 @@ pub struct DatasetWrite<'a> {
     pub problems: &'a [Problem],
     pub videos: &'a [VideoPlan],
     /// Called between shard renames (the fault tests kill the build there).
-    pub failpoint: &'a dyn Fn(&str),
+    pub failpoint: &'a dyn Fn(crate::util::failpoint::Point),
 }
 
 /// The output folder made ready to write: checked as egohafl's, its marker written, abandoned temporary
@@ -99,16 +99,16 @@ fn prepare_folder(w: &DatasetWrite) -> Result<PathBuf, WriteError> {
     std::fs::create_dir_all(w.out_dir).map_err(io(w.out_dir))?;
     let marker = w.out_dir.join(DATASET_MARKER);
     if !marker.is_file() {
-        crate::atomic::write_file(
+        crate::util::atomic::write_file(
             &marker,
             b"written by egohafl build: README.md, data/, failures.jsonl, sources.json here are egohafl's\n",
         )
         .map_err(io(&marker))?;
     }
-    crate::atomic::remove_abandoned_temps(w.out_dir, &["README.md", "failures.jsonl", "sources.json"]).map_err(io(w.out_dir))?;
+    crate::util::atomic::remove_abandoned_temps(w.out_dir, &["README.md", "failures.jsonl", "sources.json"]).map_err(io(w.out_dir))?;
     for d in ["shards", "index"] {
         let dir = w.work.file(d);
-        crate::atomic::remove_abandoned_temps_in(&dir).map_err(io(&dir))?;
+        crate::util::atomic::remove_abandoned_temps_in(&dir).map_err(io(&dir))?;
     }
     let card_path = w.out_dir.join("README.md");
     if card_path.exists() {
@@ -161,10 +161,10 @@ pub fn write_dataset(w: &DatasetWrite, mut rows: BTreeMap<Split, Vec<ClipRow>>) 
                     out.unchanged_paths.insert(info.path.clone());
                     info
                 } else {
-                    (w.failpoint)("rename");
+                    (w.failpoint)(crate::util::failpoint::Point::Rename);
                     let info = write_shard(&data_dir, &name, b, &props)?;
                     let rec = ShardRecord { content_key, info: info.clone() };
-                    crate::atomic::write_file(&record_path, &serde_json::to_vec_pretty(&rec).expect("record serialises"))
+                    crate::util::atomic::write_file(&record_path, &serde_json::to_vec_pretty(&rec).expect("record serialises"))
                         .map_err(io(&record_path))?;
                     out.written += 1;
                     info
@@ -187,7 +187,7 @@ pub fn write_dataset(w: &DatasetWrite, mut rows: BTreeMap<Split, Vec<ClipRow>>) 
     );
     write_failures(w.out_dir, w.problems)?;
     write_sources(w.out_dir, w.videos)?;
-    crate::atomic::write_file(&card_path, text.as_bytes()).map_err(io(&card_path))?;
+    crate::util::atomic::write_file(&card_path, text.as_bytes()).map_err(io(&card_path))?;
     // After the card: the next build compares with what this one wrote.
     super::shrink::store(w.work, &clips).map_err(io(&w.work.file("clips.json")))?;
     Ok(out)
@@ -216,7 +216,7 @@ fn write_sources(out_dir: &Path, videos: &[VideoPlan]) -> Result<(), WriteError>
         .map(|v| (v.entry.uid.as_str(), std::fs::canonicalize(&v.entry.path).unwrap_or_else(|_| v.entry.path.clone())))
         .collect();
     let text = serde_json::to_string_pretty(&map).expect("paths serialise");
-    crate::atomic::write_file(&path, text.as_bytes()).map_err(|source| WriteError::Io { path, source })
+    crate::util::atomic::write_file(&path, text.as_bytes()).map_err(|source| WriteError::Io { path, source })
 }
 
 /// `failures.jsonl`: one JSON object a line per problem (stage, reason, subject, message, clips).
@@ -227,5 +227,5 @@ fn write_failures(out_dir: &Path, problems: &[Problem]) -> Result<(), WriteError
         s.push_str(&serde_json::to_string(p).expect("problem serialises"));
         s.push('\n');
     }
-    crate::atomic::write_file(&path, s.as_bytes()).map_err(|source| WriteError::Io { path, source })
+    crate::util::atomic::write_file(&path, s.as_bytes()).map_err(|source| WriteError::Io { path, source })
 }

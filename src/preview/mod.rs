@@ -10,7 +10,7 @@ mod plot;
 mod text;
 
 use crate::decode::{sample, Decoder, Event, Segment};
-use crate::image_ops::{draw_line, draw_rect, fill_square};
+use crate::util::image_ops::{draw_line, draw_rect, fill_square};
 use image::{Rgb, RgbImage};
 use std::path::{Path, PathBuf};
 
@@ -51,8 +51,8 @@ const COLUMNS: u32 = 4;
 
 #[derive(Debug, thiserror::Error)]
 pub enum PreviewError {
-    #[error("cannot read dataset {path}: {message}")]
-    Dataset { path: PathBuf, message: String },
+    #[error(transparent)]
+    Dataset(#[from] crate::dataset::read::ReadError),
     #[error("clip `{uid}` is not in the dataset at {path}")]
     NoSuchClip { uid: String, path: PathBuf },
     #[error("no video for `{video}`: pass --video, or build the dataset again so that sources.json names it")]
@@ -61,8 +61,8 @@ pub enum PreviewError {
     WrongVideo { video: PathBuf, uid: String, video_id: String, why: String },
     #[error(transparent)]
     Decode(#[from] crate::decode::DecodeError),
-    #[error("cannot write {path}: {message}")]
-    Write { path: PathBuf, message: String },
+    #[error("cannot write {path}: {source}")]
+    Write { path: PathBuf, source: Box<dyn std::error::Error + Send + Sync> },
 }
 
 /// A hand as read back for drawing.
@@ -101,7 +101,7 @@ impl ClipView {
 
 /// Finds a clip's row in the dataset's shards.
 pub fn read_clip(dataset: &Path, uid: &str) -> Result<ClipView, PreviewError> {
-    let clips = crate::dataset::read::read_dataset(dataset).map_err(|e| PreviewError::Dataset { path: e.path, message: e.message })?;
+    let clips = crate::dataset::read::read_dataset(dataset)?;
     let c = clips
         .into_iter()
         .find(|c| c.uid == uid)
@@ -288,6 +288,6 @@ pub fn preview(dataset: &Path, uid: &str, video: Option<&Path>, output: &Path) -
     let mut png = Vec::new();
     sheet
         .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-        .map_err(|e| PreviewError::Write { path: output.to_path_buf(), message: e.to_string() })?;
-    crate::atomic::write_file(output, &png).map_err(|e| PreviewError::Write { path: output.to_path_buf(), message: e.to_string() })
+        .map_err(|e| PreviewError::Write { path: output.to_path_buf(), source: Box::new(e) })?;
+    crate::util::atomic::write_file(output, &png).map_err(|e| PreviewError::Write { path: output.to_path_buf(), source: Box::new(e) })
 }

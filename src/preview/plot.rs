@@ -5,7 +5,7 @@
 
 use super::text;
 use super::{ClipView, LEFT, RIGHT};
-use crate::image_ops::{draw_line, draw_rect, fill_square};
+use crate::util::image_ops::{draw_line, draw_rect, fill_square};
 use image::{Rgb, RgbImage};
 
 pub const PANEL_WIDTH: u32 = 360;

@@ -34,7 +34,7 @@ pub fn store(dataset: &Path, endpoint: &str, p: &Published) -> Result<(), std::i
     if let Some(d) = at.parent() {
         std::fs::create_dir_all(d)?;
     }
-    crate::atomic::write_file(&at, &serde_json::to_vec_pretty(p).expect("record serialises"))
+    crate::util::atomic::write_file(&at, &serde_json::to_vec_pretty(p).expect("record serialises"))
 }
 
 pub fn of(repo: &str, revision: &str, files: &[LocalFile], rows: &BTreeMap<String, u64>) -> Published {

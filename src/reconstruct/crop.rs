@@ -17,7 +17,7 @@
 //! wheel's default IPP path differs from it by 1 gray level on about 1 value in 4,000). Its float path
 //! (blurred frames) is unchanged.
 
-use crate::image_ops::{bilinear_weights as weights, cv_round, INTER_BITS, INTER_TAB_SIZE, REMAP_COEF_BITS};
+use crate::util::image_ops::{bilinear_weights as weights, cv_round, INTER_BITS, INTER_TAB_SIZE, REMAP_COEF_BITS};
 use image::RgbImage;
 
 pub const PATCH: usize = 256;

@@ -22,8 +22,10 @@ pub const MANO_TO_OPENPOSE: [usize; 21] = [0, 13, 14, 15, 16, 1, 2, 3, 17, 4, 5,
 
 #[derive(Debug, thiserror::Error)]
 pub enum ManoError {
-    #[error("cannot read MANO model {path}: {message}")]
-    Read { path: String, message: String },
+    #[error("cannot read MANO model {path}: {source}")]
+    Read { path: String, source: std::io::Error },
+    #[error("cannot read MANO model {path}: {source}")]
+    Npz { path: String, source: crate::inputs::npy::NpzError },
     #[error("MANO model {path}: array `{array}` {message} (see docs/models.md for the conversion)")]
     Array { path: String, array: &'static str, message: String },
 }
@@ -52,9 +54,9 @@ pub struct ManoOutput {
 impl Mano {
     pub fn load(path: &Path) -> Result<Self, ManoError> {
         let p = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|e| ManoError::Read { path: p.clone(), message: e.to_string() })?;
+        let bytes = std::fs::read(path).map_err(|source| ManoError::Read { path: p.clone(), source })?;
         let sha256 = crate::detect::sha256_hex(&bytes);
-        let arrays = read_npz(&bytes).map_err(|m| ManoError::Read { path: p.clone(), message: m })?;
+        let arrays = read_npz(&bytes).map_err(|source| ManoError::Npz { path: p.clone(), source })?;
         let get = |name: &'static str, shape: &[usize]| -> Result<Vec<f64>, ManoError> {
             let a = arrays.get(name).ok_or_else(|| ManoError::Array { path: p.clone(), array: name, message: "is missing".into() })?;
             if a.shape != shape {
@@ -97,6 +99,25 @@ impl Mano {
 
     /// [`Mano::forward`] in double precision: `rots` holds 16 row-major 3x3 matrices of 9 values.
     pub fn forward_f64(&self, betas: &[f64], rots: &[Vec<f64>]) -> ManoOutput {
+        let r: Vec<Matrix3<f64>> = (0..NUM_JOINTS)
+            .map(|j| rots.get(j).filter(|m| m.len() == 9).map_or_else(Matrix3::identity, |m| Matrix3::from_row_slice(m)))
+            .collect();
+        let v_shaped = self.shaped(betas);
+        let joints = self.rest_joints(&v_shaped);
+        let v_posed = self.posed(v_shaped, &r);
+        let (posed, rel) = self.chain(&joints, &r);
+        let vertices = self.skin(&v_posed, &rel);
+        let mut all: Vec<[f64; 3]> = posed.iter().map(|p| [p.x, p.y, p.z]).collect();
+        all.extend(TIP_VERTICES.iter().map(|&i| vertices[i]));
+        let mut joints21 = [[0.0; 3]; 21];
+        for (o, &i) in joints21.iter_mut().zip(MANO_TO_OPENPOSE.iter()) {
+            *o = all[i];
+        }
+        ManoOutput { vertices, joints16: all[..NUM_JOINTS].to_vec(), joints21 }
+    }
+
+    /// The template with the shape blend shapes of `betas` added (flat x, y, z per vertex).
+    fn shaped(&self, betas: &[f64]) -> Vec<f64> {
         let nb = betas.len().min(NUM_BETAS);
         let mut v_shaped = self.v_template.clone();
         for v in 0..NUM_VERTS {
@@ -105,6 +126,11 @@ impl Mano {
                 v_shaped[v * 3 + c] += (0..nb).map(|k| self.shapedirs[base + k] * betas[k]).sum::<f64>();
             }
         }
+        v_shaped
+    }
+
+    /// The 16 joints of the shaped hand at rest, from the joint regressor.
+    fn rest_joints(&self, v_shaped: &[f64]) -> Vec<Vector3<f64>> {
         let mut joints = vec![Vector3::zeros(); NUM_JOINTS];
         for (j, jt) in joints.iter_mut().enumerate() {
             for v in 0..NUM_VERTS {
@@ -114,9 +140,11 @@ impl Mano {
                 }
             }
         }
-        let r: Vec<Matrix3<f64>> = (0..NUM_JOINTS)
-            .map(|j| rots.get(j).filter(|m| m.len() == 9).map_or_else(Matrix3::identity, |m| Matrix3::from_row_slice(m)))
-            .collect();
+        joints
+    }
+
+    /// The shaped vertices with the pose blend shapes of the 15 hand rotations added.
+    fn posed(&self, mut v: Vec<f64>, r: &[Matrix3<f64>]) -> Vec<f64> {
         let mut feat = [0.0; (NUM_JOINTS - 1) * 9];
         for j in 1..NUM_JOINTS {
             let d = r[j] - Matrix3::identity();
@@ -127,12 +155,16 @@ impl Mano {
             }
         }
         let np = feat.len();
-        let mut v_posed = v_shaped;
-        for (i, vp) in v_posed.iter_mut().enumerate() {
+        for (i, vp) in v.iter_mut().enumerate() {
             let row = &self.posedirs[i * np..(i + 1) * np];
             *vp += row.iter().zip(feat.iter()).map(|(a, b)| a * b).sum::<f64>();
         }
-        // Rigid chain.
+        v
+    }
+
+    /// The rigid kinematic chain: each joint's posed position, and the transform that takes a rest-pose
+    /// point near that joint to its posed place.
+    fn chain(&self, joints: &[Vector3<f64>], r: &[Matrix3<f64>]) -> (Vec<Vector3<f64>>, Vec<Matrix4<f64>>) {
         let mut chain: Vec<Matrix4<f64>> = Vec::with_capacity(NUM_JOINTS);
         for j in 0..NUM_JOINTS {
             let rel = match self.parents[j] {
@@ -147,10 +179,10 @@ impl Mano {
                 None => t,
             });
         }
-        let posed: Vec<Vector3<f64>> = chain.iter().map(|t| t.fixed_view::<3, 1>(0, 3).into_owned()).collect();
-        let rel: Vec<Matrix4<f64>> = chain
+        let posed = chain.iter().map(|t| t.fixed_view::<3, 1>(0, 3).into_owned()).collect();
+        let rel = chain
             .iter()
-            .zip(&joints)
+            .zip(joints)
             .map(|(t, j)| {
                 let mut a = *t;
                 let shift = t.fixed_view::<3, 3>(0, 0) * j;
@@ -159,6 +191,11 @@ impl Mano {
                 a
             })
             .collect();
+        (posed, rel)
+    }
+
+    /// Linear blend skinning of the posed vertices by the chain's transforms.
+    fn skin(&self, v_posed: &[f64], rel: &[Matrix4<f64>]) -> Vec<[f64; 3]> {
         let mut vertices = Vec::with_capacity(NUM_VERTS);
         for v in 0..NUM_VERTS {
             let mut t = Matrix4::zeros();
@@ -172,13 +209,7 @@ impl Mano {
             let q = t.fixed_view::<3, 3>(0, 0) * p + t.fixed_view::<3, 1>(0, 3);
             vertices.push([q.x, q.y, q.z]);
         }
-        let mut all: Vec<[f64; 3]> = posed.iter().map(|p| [p.x, p.y, p.z]).collect();
-        all.extend(TIP_VERTICES.iter().map(|&i| vertices[i]));
-        let mut joints21 = [[0.0; 3]; 21];
-        for (o, &i) in joints21.iter_mut().zip(MANO_TO_OPENPOSE.iter()) {
-            *o = all[i];
-        }
-        ManoOutput { vertices, joints16: all[..NUM_JOINTS].to_vec(), joints21 }
+        vertices
     }
 }
 

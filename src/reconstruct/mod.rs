@@ -103,7 +103,7 @@ impl Reconstructor {
             check_contract(&name, &session, &[], &[TensorSpec { name: KEYPOINTS_3D, shape: &[-1, 21, 3] }])?;
         }
         let mano = match mano_model {
-            Some(p) => Some(mano::Mano::load(p).map_err(|e| ModelError::Load { model: p.display().to_string(), message: e.to_string() })?),
+            Some(p) => Some(mano::Mano::load(p).map_err(|e| ModelError::load(p.display(), e))?),
             None => None,
         };
         let fixed = fixed_batch(&session, INPUT);
@@ -130,9 +130,8 @@ impl Reconstructor {
     /// ONNX Runtime alone: one `Session::run` on an already packed `rows x 3 x 256 x 256` input (for
     /// `egohafl bench infer`).
     pub fn run_packed(&mut self, input: &[f32], rows: usize) -> Result<(), ModelError> {
-        let err = |e: &dyn std::fmt::Display| ModelError::Run { model: self.name.clone(), message: e.to_string() };
-        let t = TensorRef::from_array_view(([rows, 3, crop::PATCH, crop::PATCH], input)).map_err(|e| err(&e))?;
-        let out = self.session.run(ort::inputs![INPUT => t]).map_err(|e| err(&e))?;
+        let t = TensorRef::from_array_view(([rows, 3, crop::PATCH, crop::PATCH], input)).map_err(|e| ModelError::run(&self.name, e))?;
+        let out = self.session.run(ort::inputs![INPUT => t]).map_err(|e| ModelError::run(&self.name, e))?;
         drop(out);
         Ok(())
     }
@@ -153,16 +152,18 @@ impl Reconstructor {
         for (i, c) in crops.iter().enumerate() {
             input[i * plane..(i + 1) * plane].copy_from_slice(c);
         }
-        let err = |e: &dyn std::fmt::Display| ModelError::Run { model: self.name.clone(), message: e.to_string() };
         let t0 = std::time::Instant::now();
-        let t = TensorRef::from_array_view(([rows, 3, crop::PATCH, crop::PATCH], input.as_slice())).map_err(|e| err(&e))?;
         let name = self.name.clone();
-        let out =
-            self.session.run(ort::inputs![INPUT => t]).map_err(|e| ModelError::Run { model: name.clone(), message: e.to_string() })?;
+        let t =
+            TensorRef::from_array_view(([rows, 3, crop::PATCH, crop::PATCH], input.as_slice())).map_err(|e| ModelError::run(&name, e))?;
+        let out = self.session.run(ort::inputs![INPUT => t]).map_err(|e| ModelError::run(&name, e))?;
         let take = |k: &str, per: usize| -> Result<Vec<f32>, ModelError> {
             let v = output_f32(&name, &out, k)?;
             if v.len() < n * per {
-                return Err(ModelError::Run { model: name.clone(), message: format!("output `{k}` has {} values for {n} crops", v.len()) });
+                return Err(ModelError::Output {
+                    model: name.clone(),
+                    message: format!("output `{k}` has {} values for {n} crops", v.len()),
+                });
             }
             Ok(v[..n * per].to_vec())
         };

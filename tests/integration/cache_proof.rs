@@ -31,8 +31,7 @@ fn overwrite_keeping_mtime(p: &Path, at: usize, len: usize) {
 
 #[test]
 fn swapped_cache_entries_are_refused_and_recomputed() {
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     let det = entries(&f, "detect");
     assert_eq!(det.len(), 2, "one track per video: {det:?}");
     swap(&det[0], &det[1]);
@@ -63,8 +62,10 @@ fn a_video_changed_anywhere_is_a_new_video_and_verify_hashes_whole_files() {
         "30",
         "-c:v",
         "libx264",
+        "-preset",
+        "ultrafast",
         "-crf",
-        "4",
+        "12",
         "-g",
         "30",
         "-an",
@@ -101,10 +102,9 @@ fn a_video_changed_anywhere_is_a_new_video_and_verify_hashes_whole_files() {
 
 #[test]
 fn gc_dry_run_removes_nothing() {
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     let base = std::fs::read_to_string(f.config()).unwrap();
-    f.write("build.toml", &base.replace("[place]", "[detect]\nmin_presence = 0.6\n[place]"));
+    f.write("build.toml", &base.replace("[detect]\n", "[detect]\nmin_presence = 0.6\n"));
     f.build();
     let before = entries(&f, "detect").len() + entries(&f, "reconstruct").len();
     let (cfg, out) = (f.config(), f.out());

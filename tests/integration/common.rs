@@ -35,7 +35,6 @@ pub fn build(config: &Path, out: &Path, threads: usize) -> String {
 pub struct SampleBuild {
     _dir: tempfile::TempDir,
     pub out: PathBuf,
-    pub summary: String,
 }
 
 /// The bundled sample, built once per test process with 2 threads.
@@ -45,15 +44,28 @@ pub fn sample() -> &'static SampleBuild {
         video("WolfgangLanger_Pexels.mp4");
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("sample");
-        let summary = build(&root().join("manifests/sample.toml"), &out, 2);
-        SampleBuild { _dir: dir, out, summary }
+        build(&root().join("manifests/sample.toml"), &out, 2);
+        SampleBuild { _dir: dir, out }
     })
 }
 
-/// A number printed after `label` in a summary (`hands: 38` -> 38).
-pub fn summary_number(summary: &str, label: &str) -> u64 {
-    let at = summary.find(label).unwrap_or_else(|| panic!("`{label}` not in summary:\n{summary}"));
-    summary[at + label.len()..].trim_start().chars().take_while(|c| c.is_ascii_digit()).collect::<String>().parse().unwrap()
+/// The bundled sample in HaMeR mode (`manifests/sample-hamer.toml`, the test export), built once per
+/// test process with 2 threads.
+pub fn sample_hamer() -> &'static SampleBuild {
+    static S: OnceLock<SampleBuild> = OnceLock::new();
+    S.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("sample-hamer");
+        build(&root().join("manifests/sample-hamer.toml"), &out, 2);
+        SampleBuild { _dir: dir, out }
+    })
+}
+
+/// The last build's counts (`.egohafl/last_run.json`: the card's numbers, as the build found them).
+pub fn last_counts(out: &Path) -> serde_json::Value {
+    let p = out.join(".egohafl/last_run.json");
+    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))).unwrap();
+    j["counts"].clone()
 }
 
 pub fn python(args: &[&str]) -> String {

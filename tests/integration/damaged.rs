@@ -8,8 +8,7 @@ use crate::fixture::Fixture;
 
 #[test]
 fn damaged_shards_give_clear_errors_never_a_panic() {
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     python(&[root().join("tests/mano_reference.py").to_str().unwrap(), f.dir.path().to_str().unwrap(), "1"]);
     let mano = f.path("mano.npz");
     let variants = f.path("variants");

@@ -6,8 +6,7 @@ use crate::common::{egohafl, python, root, text};
 #[test]
 fn the_sfhand_export_loads_like_sfhand_and_matches_the_parquet() {
     let dir = tempfile::tempdir().unwrap();
-    let ds = dir.path().join("ds");
-    crate::common::build(&root().join("manifests/sample-hamer.toml"), &ds, 2);
+    let ds = &crate::common::sample_hamer().out;
     python(&[root().join("tests/mano_reference.py").to_str().unwrap(), dir.path().to_str().unwrap(), "1"]);
     let out = dir.path().join("sfhand");
     let o = egohafl(&[
@@ -62,8 +61,7 @@ fn exports_sfhand_cannot_read_are_refused_with_what_to_add() {
     assert!(!o.status.success() && t.contains("reads `mano_params` and `vertices`") && t.contains("hamer mode"), "{t}");
     assert!(!out.exists(), "nothing written");
     // HaMeR mode without a MANO file: no vertices, so the export asks for --mano.
-    let f = crate::fixture::Fixture::new("");
-    f.build();
+    let f = crate::fixture::Fixture::built("");
     let o = egohafl(&["export", f.out().to_str().unwrap(), out.to_str().unwrap()]);
     let t = text(&o);
     assert!(!o.status.success() && t.contains("--mano"), "{t}");

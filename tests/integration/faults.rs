@@ -80,8 +80,7 @@ fn sigkill_during_inference_resumes_to_the_same_bytes() {
 #[test]
 fn sigkill_during_the_shard_rename_resumes_to_the_same_bytes() {
     // Kill while rewriting over an existing dataset: the old shards stay whole.
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     f.write("k.csv", &crate::fixture::INTRINSICS.replace("770,770", "600,600"));
     let (child, _m) = start_paused(&f, "rename");
     kill(child);
@@ -102,7 +101,9 @@ fn an_abort_at_the_rename_point_resumes_too() {
 
 #[test]
 fn a_second_build_on_the_same_work_directory_is_refused_until_the_first_is_gone() {
-    let f = Fixture::new("");
+    // A built fixture: every build passes the decode point, cached or not, so this one waits there
+    // holding the lock, and the last build is a cached one.
+    let f = Fixture::built("");
     let (child, marker) = start_paused(&f, "decode");
     let o = f.build_into(&f.out(), &[]);
     let t = text(&o);
@@ -146,8 +147,7 @@ fn a_model_replaced_mid_build_does_not_mix_models() {
 
 #[test]
 fn a_full_disk_while_writing_a_shard_fails_clearly_and_loses_nothing() {
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     let good = Fixture::shards(&f.out());
     f.write("k.csv", &crate::fixture::INTRINSICS.replace("770,770", "650,650"));
     // A file-size limit stands in for a full disk: writes past half the shard's size fail with EFBIG.
@@ -179,8 +179,7 @@ fn a_full_disk_while_writing_a_shard_fails_clearly_and_loses_nothing() {
 
 #[test]
 fn a_corrupt_cache_entry_is_recomputed() {
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     for e in std::fs::read_dir(f.out().join(".egohafl/cache/detect")).unwrap().flatten() {
         std::fs::write(e.path(), b"{\"truncated").unwrap();
     }
@@ -191,8 +190,7 @@ fn a_corrupt_cache_entry_is_recomputed() {
 
 #[test]
 fn gc_removes_only_unreferenced_entries() {
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     f.write("captions.csv", "video_id,start_second,end_second,text\npexels,3.0,6.0,C raises the hand.\n");
     let o = crate::common::egohafl(&["gc", f.config().to_str().unwrap(), "--output", f.out().to_str().unwrap()]);
     assert!(text(&o).contains("removed 2 cache entries"), "carphone's detect and reconstruct: {}", text(&o));
@@ -200,122 +198,108 @@ fn gc_removes_only_unreferenced_entries() {
     assert_eq!(f.counters("detect"), (0, 1), "pexels' block still cached");
 }
 
-/// Input faults: each gives a counted skip and a message naming it, and the rest completes.
-fn input_fault(setup: impl FnOnce(&Fixture), reason: &str, subject: &str) {
+/// One bad input: the file it adds under `videos/` (if any), its manifest row, its caption row and
+/// intrinsics row (if any), and the reason and subject it must be reported under.
+struct Bad {
+    file: Option<(&'static str, Vec<u8>)>,
+    manifest: Option<&'static str>,
+    caption: Option<&'static str>,
+    intrinsics: Option<&'static str>,
+    reason: &'static str,
+    /// The subject; `{manifest}` / `{caption}` / `{k}` stand for `manifest.csv:LINE` / `captions.csv:LINE` /
+    /// `k.csv:LINE` of its row.
+    subject: &'static str,
+}
+
+/// Every input fault, in one build: each is reported with its reason and named in the summary, and
+/// the good clips (pexels 3-6 s, carphone 0.5-3.5 s) are still written.
+#[test]
+fn input_faults_are_each_named_counted_and_skipped_in_one_build() {
+    let pexels = std::fs::read(video("WolfgangLanger_Pexels.mp4")).unwrap();
+    let bikes = std::fs::read(video("bikes.mp4")).unwrap();
+    let bad = |file, manifest, caption, intrinsics, reason, subject| Bad { file, manifest, caption, intrinsics, reason, subject };
+    let faults = [
+        // Pexels keeps its index first: a tenth of it still opens, and the clip at 12 s has no frames.
+        bad(
+            Some(("cut.mp4", pexels[..pexels.len() / 10].to_vec())),
+            Some("cut,cut.mp4"),
+            Some("cut,12.0,15.0,x"),
+            None,
+            "frames_missing",
+            "clip cut_12.0",
+        ),
+        // bikes keeps its index last: half of it does not open.
+        bad(
+            Some(("headless.mp4", bikes[..bikes.len() / 2].to_vec())),
+            Some("headless,headless.mp4"),
+            Some("headless,0.0,3.0,x"),
+            None,
+            "unreadable_video",
+            "video headless",
+        ),
+        bad(Some(("zero.mp4", Vec::new())), Some("zero,zero.mp4"), Some("zero,0.0,3.0,x"), None, "unreadable_video", "video zero"),
+        bad(
+            Some(("notes.mp4", b"meeting notes, not a video".to_vec())),
+            Some("notes,notes.mp4"),
+            Some("notes,0.0,3.0,x"),
+            None,
+            "unreadable_video",
+            "video notes",
+        ),
+        bad(None, Some("gone,gone.mp4"), Some("gone,0.0,3.0,x"), None, "missing_video", "video gone"),
+        bad(None, None, Some("pexels,three,6.0,x"), None, "bad_caption_row", "{caption}"),
+        bad(None, None, Some("pexels,3.0,6.0,again"), None, "duplicate_uid", "{caption}"),
+        bad(None, None, Some("pexels,-2.0,1.0,x"), None, "bad_caption_row", "{caption}"),
+        bad(None, None, Some("carphone,2.0,5.0,x"), None, "past_video_end", "clip carphone_2.0"),
+        bad(None, None, Some("nobody,0,3,x"), None, "unknown_video", "{caption}"),
+        bad(None, None, None, Some("carphone,0,100,abc,1,1,1"), "bad_intrinsics", "{k}"),
+        // Manifest paths that leave the data root, relative or absolute (the file exists: outside.mp4).
+        bad(None, Some("up,../outside.mp4"), Some("up,0,3,x"), None, "bad_manifest_row", "{manifest}"),
+        bad(None, Some("abs,ABSOLUTE"), Some("abs,0,3,x"), None, "bad_manifest_row", "{manifest}"),
+    ];
     let f = Fixture::new("");
-    setup(&f);
-    let t = f.build();
-    has_failure(&f, reason, subject);
-    assert!(t.contains(subject), "the summary names {subject}:\n{t}");
-    assert!(f.out().join("README.md").exists());
-}
-
-fn add_video(f: &Fixture, id: &str, file: &str) {
-    let m = std::fs::read_to_string(f.path("manifest.csv")).unwrap();
-    f.write("manifest.csv", &format!("{m}{id},{file}\n"));
-    let c = std::fs::read_to_string(f.path("captions.csv")).unwrap();
-    f.write("captions.csv", &format!("{c}{id},0.0,3.0,x\n"));
-}
-
-#[test]
-fn fault_truncated_video_that_still_opens() {
-    input_fault(
-        |f| {
-            let b = std::fs::read(video("WolfgangLanger_Pexels.mp4")).unwrap();
-            std::fs::write(f.path("videos/cut.mp4"), &b[..b.len() / 10]).unwrap();
-            let m = std::fs::read_to_string(f.path("manifest.csv")).unwrap();
-            f.write("manifest.csv", &format!("{m}cut,cut.mp4\n"));
-            let c = std::fs::read_to_string(f.path("captions.csv")).unwrap();
-            f.write("captions.csv", &format!("{c}cut,12.0,15.0,x\n"));
-        },
-        "frames_missing",
-        "clip cut_12.0",
-    );
-}
-
-#[test]
-fn fault_truncated_video_without_its_index() {
-    input_fault(
-        |f| {
-            let b = std::fs::read(video("bikes.mp4")).unwrap();
-            std::fs::write(f.path("videos/cut.mp4"), &b[..b.len() / 2]).unwrap();
-            add_video(f, "cut", "cut.mp4");
-        },
-        "unreadable_video",
-        "video cut",
-    );
-}
-
-#[test]
-fn fault_zero_byte_video() {
-    input_fault(
-        |f| {
-            std::fs::write(f.path("videos/zero.mp4"), b"").unwrap();
-            add_video(f, "zero", "zero.mp4");
-        },
-        "unreadable_video",
-        "video zero",
-    );
-}
-
-#[test]
-fn fault_non_video_file() {
-    input_fault(
-        |f| {
-            std::fs::write(f.path("videos/notes.mp4"), b"meeting notes, not a video").unwrap();
-            add_video(f, "notes", "notes.mp4");
-        },
-        "unreadable_video",
-        "video notes",
-    );
-}
-
-#[test]
-fn fault_unreadable_video() {
+    std::fs::copy(video("bikes.mp4"), f.path("outside.mp4")).unwrap();
     // A directory where a file should be cannot be read, even by root.
-    input_fault(
-        |f| {
-            std::fs::create_dir_all(f.path("videos/dir.mp4")).unwrap();
-            add_video(f, "dir", "dir.mp4");
-        },
-        "unreadable_video",
-        "video dir",
+    std::fs::create_dir_all(f.path("videos/dir.mp4")).unwrap();
+    let (mut manifest, mut captions, mut k) = (
+        std::fs::read_to_string(f.path("manifest.csv")).unwrap() + "dir,dir.mp4\n",
+        format!("{CAPTIONS}dir,0.0,3.0,x\n"),
+        crate::fixture::INTRINSICS.to_owned(),
     );
-}
-
-#[test]
-fn fault_missing_video() {
-    input_fault(|f| add_video(f, "gone", "gone.mp4"), "missing_video", "video gone");
-}
-
-#[test]
-fn fault_malformed_caption_row() {
-    input_fault(|f| f.write("captions.csv", &format!("{CAPTIONS}pexels,three,6.0,x\n")), "bad_caption_row", "captions.csv:4");
-}
-
-#[test]
-fn fault_duplicate_caption_row() {
-    input_fault(|f| f.write("captions.csv", &format!("{CAPTIONS}pexels,3.0,6.0,again\n")), "duplicate_uid", "captions.csv:4");
-}
-
-#[test]
-fn fault_out_of_range_caption_row() {
-    input_fault(|f| f.write("captions.csv", &format!("{CAPTIONS}pexels,-2.0,1.0,x\n")), "bad_caption_row", "captions.csv:4");
-}
-
-#[test]
-fn fault_caption_past_the_end_of_the_video() {
-    input_fault(|f| f.write("captions.csv", &format!("{CAPTIONS}carphone,2.0,5.0,x\n")), "past_video_end", "clip carphone_2.0");
-}
-
-#[test]
-fn fault_caption_for_an_unknown_video() {
-    input_fault(|f| f.write("captions.csv", &format!("{CAPTIONS}nobody,0,3,x\n")), "unknown_video", "captions.csv:4");
-}
-
-#[test]
-fn fault_malformed_intrinsics() {
-    input_fault(|f| f.write("k.csv", &format!("{}carphone,0,100,abc,1,1,1\n", crate::fixture::INTRINSICS)), "bad_intrinsics", "k.csv:3");
+    let mut expected = vec![("unreadable_video", "video dir".to_owned())];
+    for b in &faults {
+        if let Some((name, bytes)) = &b.file {
+            std::fs::write(f.path(&format!("videos/{name}")), bytes).unwrap();
+        }
+        for (row, text) in [(b.manifest, &mut manifest), (b.caption, &mut captions), (b.intrinsics, &mut k)] {
+            if let Some(row) = row {
+                text.push_str(&row.replace("ABSOLUTE", f.path("outside.mp4").to_str().unwrap()));
+                text.push('\n');
+            }
+        }
+        let subject = b
+            .subject
+            .replace("{manifest}", &format!("manifest.csv:{}", manifest.lines().count()))
+            .replace("{caption}", &format!("captions.csv:{}", captions.lines().count()))
+            .replace("{k}", &format!("k.csv:{}", k.lines().count()));
+        expected.push((b.reason, subject));
+        if b.reason == "bad_manifest_row" {
+            // The refused video's caption row names a video the list does not have.
+            expected.push(("unknown_video", format!("captions.csv:{}", captions.lines().count())));
+        }
+    }
+    f.write("manifest.csv", &manifest);
+    f.write("captions.csv", &captions);
+    f.write("k.csv", &k);
+    let t = f.build();
+    for (reason, subject) in &expected {
+        has_failure(&f, reason, subject);
+        assert!(t.contains(subject.as_str()), "the summary names {subject}:\n{t}");
+    }
+    assert_eq!(failures(&f).lines().count(), expected.len(), "one report per fault:\n{}", failures(&f));
+    assert!(failures(&f).contains("leaves the data root") && failures(&f).contains("absolute"), "{}", failures(&f));
+    let card = std::fs::read_to_string(f.out().join("README.md")).unwrap();
+    assert!(card.contains("| clips (train) | 2 |"), "the good clips are written:\n{card}");
 }
 
 #[test]
@@ -325,21 +309,6 @@ fn fault_missing_intrinsics_fall_back_and_say_so() {
     f.build();
     let out = python(&["-c", &format!("import pyarrow.parquet as pq, glob; print(sorted({{r['intrinsics_source'] for r in pq.read_table(glob.glob('{}/data/*.parquet')).to_pylist()}}))", f.out().display())]);
     assert_eq!(out.trim(), "['fallback:hfov90']");
-}
-
-#[test]
-fn fault_manifest_paths_leaving_the_data_root_are_refused() {
-    let f = Fixture::new("");
-    std::fs::copy(video("bikes.mp4"), f.path("outside.mp4")).unwrap();
-    f.write(
-        "manifest.csv",
-        &format!("video_uid,path\npexels,pexels.mp4\ncarphone,carphone.mp4\nup,../outside.mp4\nabs,{}\n", f.path("outside.mp4").display()),
-    );
-    f.write("captions.csv", &format!("{CAPTIONS}up,0,3,x\nabs,0,3,x\n"));
-    f.build();
-    has_failure(&f, "bad_manifest_row", "manifest.csv:4");
-    has_failure(&f, "bad_manifest_row", "manifest.csv:5");
-    assert!(failures(&f).contains("leaves the data root") && failures(&f).contains("absolute"));
 }
 
 #[test]

@@ -14,7 +14,7 @@ fn entries(f: &Fixture) -> usize {
 fn gc_with_one_config_keeps_the_entries_of_another_on_the_same_work_directory() {
     let f = Fixture::new("");
     let base = std::fs::read_to_string(f.config()).unwrap();
-    f.write("other.toml", &base.replace("[place]", "[detect]\nmin_presence = 0.6\n[place]"));
+    f.write("other.toml", &base.replace("[detect]\n", "[detect]\nmin_presence = 0.6\n"));
     f.build();
     let o = egohafl(&["build", f.path("other.toml").to_str().unwrap(), "--output", f.out().to_str().unwrap(), "--quiet"]);
     assert!(o.status.success(), "{}", text(&o));
@@ -30,8 +30,7 @@ fn gc_with_one_config_keeps_the_entries_of_another_on_the_same_work_directory() 
 
 #[test]
 fn abandoned_records_of_killed_writes_are_removed_and_a_refused_write_creates_nothing() {
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     // What a write killed between writing and renaming a shard record leaves (pid 999999 is gone).
     let left = f.out().join(".egohafl/shards/.train-00000-of-00001.parquet.json.tmp-999999.0");
     std::fs::write(&left, "{").unwrap();
@@ -71,8 +70,7 @@ fn a_depth_window_no_hand_can_pass_is_said() {
 /// `preview --video` refuses a video that cannot be the row's (another size, too short), naming both.
 #[test]
 fn preview_checks_the_video_against_the_row() {
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     let png = f.path("p.png");
     let carphone = f.path("videos/carphone.mp4");
     let o =
@@ -153,18 +151,17 @@ fn a_block_whose_pre_roll_lies_in_a_hole_is_reported() {
     assert!(!t.contains("video carphone: the tracking block"), "{t}");
     // Tracked across the hole (scope video), the hands are there and nothing is reported.
     let base = std::fs::read_to_string(f.config()).unwrap();
-    f.write("build.toml", &base.replace("[place]", "[detect]\nscope = \"video\"\n[place]"));
+    f.write("build.toml", &base.replace("[detect]\n", "[detect]\nscope = \"video\"\n"));
     let t = f.build();
     assert!(!t.contains("has no decoded frame in its pre-roll"), "{t}");
-    assert!(crate::common::summary_number(&t, "frames with a hand:") > 0, "{t}");
+    assert!(crate::common::last_counts(&f.out())["frames_with_hands"].as_u64().unwrap() > 0, "{t}");
 }
 
 /// gc with nothing to remove takes no lock and writes nothing, so it works where the work directory
 /// cannot be written (here its lock file cannot be opened for writing: it is a folder).
 #[test]
 fn gc_with_nothing_to_remove_writes_nothing() {
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     let lock = f.out().join(".egohafl/lock");
     std::fs::remove_file(&lock).unwrap();
     std::fs::create_dir(&lock).unwrap();
@@ -178,8 +175,7 @@ fn gc_with_nothing_to_remove_writes_nothing() {
 /// and the build then reused the hands).
 #[test]
 fn status_and_the_build_agree_on_a_lost_track() {
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     let det = f.out().join(".egohafl/cache/detect");
     let mut tracks: Vec<_> = std::fs::read_dir(&det).unwrap().map(|e| e.unwrap().path()).collect();
     tracks.sort();

@@ -1,10 +1,18 @@
 //! A small editable build for the incremental and fault tests: copies of sample videos, a manifest,
 //! captions, intrinsics and a config in a temp folder, with helpers to build, read the stage counters
 //! and compare the output with a clean build of the same inputs.
+//!
+//! Clean builds are memoised per test process, so the suite pays for each distinct one once:
+//! [`Fixture::built`] copies a finished build of the default inputs (file times kept, so its cache is
+//! as fresh as the original's), and [`Fixture::assert_equals_clean_build`] builds each distinct set of
+//! input files once (keyed by every file's relative path and bytes).
 
 use crate::common::{egohafl, root, text, video};
+use sha2::Digest;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Output;
+use std::sync::{Arc, Mutex, OnceLock};
 
 pub struct Fixture {
     pub dir: tempfile::TempDir,
@@ -17,9 +25,17 @@ pub const CAPTIONS: &str =
 /// pexels' (19.7 s) and carphone's (4 s) blocks, so each video is one `video` unit.
 pub const BLOCKS: u64 = 2;
 pub const INTRINSICS: &str = "video_uid,start_frame,end_frame,fx,fy,cx,cy\npexels,0,471,770,770,480,270\n";
+/// The fixture's detector section: its videos show at most one hand, so it tracks one, and the palm
+/// detector does not run while that hand is tracked (about 30 % of a fixture build's CPU). Its dataset
+/// is the default detector's (`max_hands = 2`), byte for byte:
+/// `incremental::the_fixture_s_one_hand_detector_gives_the_default_detector_s_dataset`. A test whose
+/// `extra` has a `[detect]` section of its own gets that one instead. The default settings are built by
+/// the sample's tests (`manifests/sample.toml`).
+pub const DETECT: &str = "[detect]\nmax_hands = 1\n";
 
 impl Fixture {
-    /// `extra` is appended to the config (sections of its own).
+    /// `extra` is appended to the config (sections of its own; the config ends in `[place]`, so its
+    /// first lines may be `[place]` keys). Settings for `[detect]` go in after its header line.
     pub fn new(extra: &str) -> Self {
         let f = Fixture { dir: tempfile::tempdir().unwrap() };
         let v = f.path("videos");
@@ -33,9 +49,29 @@ impl Fixture {
         f.write(
             "build.toml",
             &format!(
-                "[inputs]\nmanifest = \"manifest.csv\"\ndata_root = \"videos\"\ncaptions = \"captions.csv\"\nintrinsics = \"k.csv\"\n[plan]\ntest_fraction = 0.0\n[reconstruct]\nmodel = \"hamer.onnx\"\n[place]\nrefine = false\n{extra}\n"
+                "[inputs]\nmanifest = \"manifest.csv\"\ndata_root = \"videos\"\ncaptions = \"captions.csv\"\nintrinsics = \"k.csv\"\n[plan]\ntest_fraction = 0.0\n[reconstruct]\nmodel = \"hamer.onnx\"\n{}[place]\nrefine = false\n{extra}\n",
+                if extra.contains("[detect]") { "" } else { DETECT }
             ),
         );
+        f
+    }
+
+    /// Like [`Fixture::new`] followed by [`Fixture::build`]: a copy of the one build of these inputs
+    /// made per test process. The copy's work directory is what the first build left, less the record
+    /// of the config that made it (`configs/`: ids are of the config's path, and this copy has its own).
+    pub fn built(extra: &str) -> Self {
+        static TEMPLATES: Mutex<BTreeMap<String, Arc<OnceLock<Fixture>>>> = Mutex::new(BTreeMap::new());
+        let cell = TEMPLATES.lock().unwrap().entry(extra.to_owned()).or_default().clone();
+        let template = cell.get_or_init(|| {
+            let f = Fixture::new(extra);
+            f.build();
+            f
+        });
+        let f = Fixture { dir: tempfile::tempdir().unwrap() };
+        let src = format!("{}/.", template.dir.path().display());
+        let o = std::process::Command::new("cp").args(["-a", &src]).arg(f.dir.path()).output().unwrap();
+        assert!(o.status.success(), "cp -a: {}", text(&o));
+        std::fs::remove_dir_all(f.out().join(".egohafl/configs")).unwrap();
         f
     }
 
@@ -91,20 +127,51 @@ impl Fixture {
         v
     }
 
-    /// Asserts the output equals, byte for byte, a clean build of the same inputs into a fresh folder.
+    /// Asserts the output equals, byte for byte, a clean build of the same inputs into a fresh folder
+    /// (its shards and card; built once per distinct set of inputs, see the module doc).
     pub fn assert_equals_clean_build(&self) {
-        let clean = self.path(&format!("clean-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&clean);
-        let o = self.build_into(&clean, &[]);
-        assert!(o.status.success(), "clean build failed:\n{}", text(&o));
-        let (a, b) = (Self::shards(&self.out()), Self::shards(&clean));
+        static CLEAN: Mutex<BTreeMap<String, Arc<OnceLock<CleanBuild>>>> = Mutex::new(BTreeMap::new());
+        let cell = CLEAN.lock().unwrap().entry(self.inputs_digest()).or_default().clone();
+        let clean = cell.get_or_init(|| {
+            let dir = self.path(&format!("clean-{}", std::process::id()));
+            let _ = std::fs::remove_dir_all(&dir);
+            let o = self.build_into(&dir, &[]);
+            assert!(o.status.success(), "clean build failed:\n{}", text(&o));
+            let built = CleanBuild { shards: Self::shards(&dir), card: std::fs::read(dir.join("README.md")).unwrap() };
+            std::fs::remove_dir_all(&dir).unwrap();
+            built
+        });
+        let (a, b) = (Self::shards(&self.out()), &clean.shards);
         assert_eq!(a.iter().map(|s| &s.0).collect::<Vec<_>>(), b.iter().map(|s| &s.0).collect::<Vec<_>>(), "shard names differ");
-        for (x, y) in a.iter().zip(&b) {
+        for (x, y) in a.iter().zip(b) {
             assert!(x.1 == y.1, "{} differs from a clean build", x.0);
         }
         // (compared whole above; messages stay short)
-        assert_eq!(std::fs::read(self.out().join("README.md")).unwrap(), std::fs::read(clean.join("README.md")).unwrap(), "card differs");
-        std::fs::remove_dir_all(&clean).unwrap();
+        assert_eq!(std::fs::read(self.out().join("README.md")).unwrap(), clean.card, "card differs");
+    }
+
+    /// Every input file's path (relative to the fixture) and sha256, outside the output folders.
+    fn inputs_digest(&self) -> String {
+        fn walk(root: &Path, dir: &Path, h: &mut sha2::Sha256) {
+            let mut entries: Vec<_> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).collect();
+            entries.sort();
+            for p in entries {
+                let rel = p.strip_prefix(root).unwrap().to_string_lossy().into_owned();
+                if dir == root && (rel == "out" || rel.starts_with("clean-") || rel.starts_with("paused-")) {
+                    continue;
+                }
+                h.update(rel.as_bytes());
+                if p.is_dir() {
+                    h.update(b"/\n");
+                    walk(root, &p, h);
+                } else {
+                    h.update(sha2::Sha256::digest(std::fs::read(&p).unwrap_or_default()));
+                }
+            }
+        }
+        let mut h = sha2::Sha256::new();
+        walk(self.dir.path(), self.dir.path(), &mut h);
+        hex::encode(h.finalize())
     }
 
     pub fn status(&self) -> String {
@@ -112,4 +179,10 @@ impl Fixture {
         assert!(o.status.success(), "{}", text(&o));
         text(&o)
     }
+}
+
+/// A clean build's shards (by file name) and card.
+struct CleanBuild {
+    shards: Vec<(String, Vec<u8>)>,
+    card: Vec<u8>,
 }

@@ -8,8 +8,7 @@ const PEXELS_HANDS: u64 = 16;
 
 #[test]
 fn new_caption_rows_on_a_tracked_video_run_no_detector_and_reconstruct_only_their_blocks() {
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     assert_eq!(f.counters("reconstruct"), (PEXELS_HANDS, 0));
     // A new row 6-9 s lies in pexels' tracked unit (the whole video): new frames, the same track.
     f.write("captions.csv", &format!("{CAPTIONS}pexels,6.0,9.0,C holds the hand to the face.\n"));
@@ -27,8 +26,7 @@ fn new_caption_rows_on_a_tracked_video_run_no_detector_and_reconstruct_only_thei
 
 #[test]
 fn a_no_op_rebuild_runs_no_model_and_rewrites_nothing() {
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     assert_eq!(f.counters("detect"), (BLOCKS, 0));
     let before = Fixture::shards(&f.out());
     f.build();
@@ -42,8 +40,7 @@ fn a_no_op_rebuild_runs_no_model_and_rewrites_nothing() {
 
 #[test]
 fn changed_intrinsics_run_no_model() {
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     f.write("k.csv", &INTRINSICS.replace("770,770", "700,690"));
     let s = f.status();
     assert!(s.contains("detect: 2 video(s) fresh"), "{s}");
@@ -56,8 +53,7 @@ fn changed_intrinsics_run_no_model() {
 
 #[test]
 fn changed_caption_text_runs_no_model() {
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     f.write("captions.csv", &CAPTIONS.replace("C raises the hand.", "\"['C raises the right hand.', 'C touches the face.']\""));
     f.build();
     assert_eq!(f.counters("detect"), (0, BLOCKS));
@@ -67,8 +63,7 @@ fn changed_caption_text_runs_no_model() {
 
 #[test]
 fn a_new_reconstructor_reruns_no_detector() {
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     // Another HaMeR export: the one without joints, plus a MANO file.
     std::fs::copy(crate::common::root().join("tests/models/hamer_tiny.onnx"), f.path("hamer.onnx")).unwrap();
     let s = f.status();
@@ -121,4 +116,26 @@ fn a_moved_caption_row_gives_the_clean_build() {
         assert_eq!((f.counters("reconstruct"), f.counters("detect").0), ((32, 0), 0), "{start}");
         f.assert_equals_clean_build();
     }
+}
+
+/// The fixture tracks one hand (`fixture::DETECT`); on its videos that gives the default detector's
+/// dataset (every column and value; only the config recorded in the file metadata differs), so the
+/// tests built on it hold for the default too.
+#[test]
+fn the_fixture_s_one_hand_detector_gives_the_default_detector_s_dataset() {
+    let one = Fixture::built("");
+    let default = Fixture::new("[detect]\nmax_hands = 2\n");
+    default.build();
+    assert_eq!((default.counters("detect"), one.counters("detect")), ((BLOCKS, 0), (BLOCKS, 0)), "both tracked every unit");
+    let (a, b) = (Fixture::shards(&default.out()), Fixture::shards(&one.out()));
+    assert_eq!(a.iter().map(|s| &s.0).collect::<Vec<_>>(), b.iter().map(|s| &s.0).collect::<Vec<_>>());
+    let same = crate::common::python(&[
+        "-c",
+        &format!(
+            "import pyarrow.parquet as pq, glob\nt = [pq.read_table(sorted(glob.glob(d + '/data/*.parquet'))) for d in ('{}', '{}')]\nprint(t[0].num_rows, t[0].equals(t[1]))",
+            default.out().display(),
+            one.out().display()
+        ),
+    ]);
+    assert_eq!(same.trim(), "2 True", "the default detector's dataset differs from the fixture's");
 }

@@ -44,7 +44,9 @@ fn a_clip_without_intrinsics_keeps_every_detected_hand_at_defaults() {
     for (name, section) in [("world", "[reconstruct]\nmode = \"world-landmarks\"\n"), ("hamer", "[reconstruct]\nmodel = \"hamer.onnx\"\n")]
     {
         f.write("build.toml", &base.replace("[reconstruct]\nmodel = \"hamer.onnx\"\n", section));
-        let out = f.path(&format!("out-{name}"));
+        // Into the same folder: the detector's results come from the cache (the tracks do not depend
+        // on the reconstruct mode), and each mode's dataset replaces the last.
+        let out = f.out();
         let o = f.build_into(&out, &[]);
         assert!(o.status.success(), "{}", text(&o));
         let s = summary(&out);
@@ -53,6 +55,7 @@ fn a_clip_without_intrinsics_keeps_every_detected_hand_at_defaults() {
         if name == "world" {
             assert_eq!(s["with_3d"].as_u64().unwrap(), detected, "world landmarks place every hand under the fallback K: {s}");
         }
+        assert_eq!(f.counters("detect").0, 0, "{name}: the tracks are the detect-only build's");
     }
 }
 

@@ -21,8 +21,7 @@ fn build_refuses_a_folder_with_a_users_readme_or_data() {
         assert!(!f.out().join(".egohafl").exists(), "{own}: refused before any work");
     }
     // A folder egohafl wrote is rebuilt as usual.
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     assert!(f.out().join(".egohafl-dataset").is_file());
     f.build();
 }
@@ -87,8 +86,7 @@ fn bare_file_names_work_for_preview_and_export() {
     };
     run(&["preview", s.out.to_str().unwrap(), "WolfgangLanger_Pexels_3.0", "-o", "clip.png"]);
     assert!(dir.path().join("clip.png").is_file());
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     let mano = crate::probes::mano_npz(f.dir.path());
     let ds = f.out();
     run(&["export", ds.to_str().unwrap(), "out", "--mano", mano.to_str().unwrap()]);
@@ -114,8 +112,7 @@ fn card_and_load(out: &Path) -> String {
 #[test]
 fn awkward_names_round_trip_through_the_card() {
     let name = "EgoHaFL: sample #2 \"quoted\" 'single' — ünïcödé [x] {y} & *z*";
-    let f = Fixture::new(&format!("[output]\nname = {}\n", serde_json::to_string(name).unwrap()));
-    f.build();
+    let f = Fixture::built(&format!("[output]\nname = {}\n", serde_json::to_string(name).unwrap()));
     let got: serde_json::Value = serde_json::from_str(&card_and_load(&f.out())).unwrap();
     assert_eq!(got[0], name);
     assert_eq!(got[1], "unknown", "not Ego4D's videos, no licence configured: {got}");
@@ -169,8 +166,7 @@ fn messages_say_each_thing_once() {
     let t = text(&egohafl(&["build", c.to_str().unwrap()]));
     assert_eq!(t.matches("unknown field `scop`").count(), 1, "{t}");
     // A no-op rebuild says its shards are unchanged, not written.
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     let t = f.build();
     assert!(t.contains("shards: 0 written, 1 unchanged") && !t.contains("  wrote "), "{t}");
     assert!(t.contains("unchanged data/train-"), "{t}");

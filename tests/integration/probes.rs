@@ -81,8 +81,7 @@ fn probe_1_no_distant_frames_at_a_missing_keyframe_or_a_hole() {
 /// exactly as it was.
 #[test]
 fn probe_2_a_build_that_produces_nothing_keeps_the_previous_output() {
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     let before = Fixture::shards(&f.out());
     let card = std::fs::read(f.out().join("README.md")).unwrap();
     std::fs::rename(f.path("videos"), f.path("unmounted")).unwrap();
@@ -98,8 +97,7 @@ fn probe_2_a_build_that_produces_nothing_keeps_the_previous_output() {
 /// reports and recomputes it, and the output equals a clean build.
 #[test]
 fn probe_4_an_altered_cache_entry_is_reported_and_recomputed() {
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     for stage in ["detect", "reconstruct"] {
         for e in std::fs::read_dir(f.out().join(format!(".egohafl/cache/{stage}"))).unwrap().flatten() {
             let mut b = std::fs::read(e.path()).unwrap();
@@ -122,8 +120,7 @@ fn probe_4_an_altered_cache_entry_is_reported_and_recomputed() {
 /// 5. A shard altered on disk with its size unchanged is not "unchanged": it is rewritten.
 #[test]
 fn probe_5_a_shard_altered_in_place_is_rewritten() {
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     let shard = crate::common::shard_files(&f.out())[0].clone();
     let mut b = std::fs::read(&shard).unwrap();
     let mid = b.len() / 2;
@@ -292,8 +289,7 @@ fn export_loads(out: &Path) -> String {
 /// a uid LMDB cannot store is refused by name.
 #[test]
 fn probe_10_exports_are_swapped_whole_and_never_replace_a_users_folder() {
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     let out = f.path("export");
     let o = export(&f.out(), &out, &[], &[]);
     assert!(o.status.success(), "{}", text(&o));

@@ -253,8 +253,7 @@ fn an_empty_dataset_is_not_published() {
 /// would lose those rows) unless told with `--allow-shrink`.
 #[test]
 fn a_shrunk_dataset_is_named_at_build_and_refused_at_upload() {
-    let f = crate::fixture::Fixture::new("");
-    f.build();
+    let f = crate::fixture::Fixture::built("");
     let hub = Hub::start("xet", "0");
     let home = tempfile::tempdir().unwrap();
     let o = upload_cmd(&hub, &f.out(), "lab/shrink", home.path()).output().unwrap();

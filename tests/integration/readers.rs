@@ -1,18 +1,18 @@
 //! Every shard reads back in pyarrow, polars, duckdb and `datasets.load_dataset` (offline, through the
 //! card's configs), and every reader's row and hand counts equal the build summary's.
 
-use crate::common::{python, root, sample, summary_number};
+use crate::common::{last_counts, python, root, sample};
 
 #[test]
 fn four_readers_agree_with_the_summary() {
     let s = sample();
     let j: serde_json::Value =
         serde_json::from_str(&python(&[root().join("tests/readers.py").to_str().unwrap(), s.out.to_str().unwrap()])).unwrap();
-    let rows = summary_number(&s.summary, "clips:");
-    let hands = summary_number(&s.summary, "hands:");
-    let train = summary_number(&s.summary, "train");
-    let test = summary_number(&s.summary, "test");
-    assert!(rows > 0 && hands > 0, "{}", s.summary);
+    let c = last_counts(&s.out);
+    let n = |v: &serde_json::Value| v.as_u64().unwrap_or_else(|| panic!("not a count: {c}"));
+    let (train, test, hands) = (n(&c["clips"]["train"]), n(&c["clips"]["test"]), n(&c["hands"]));
+    let rows = train + test;
+    assert!(rows > 0 && hands > 0 && test > 0, "{c}");
     assert_eq!(j["shards"], 2);
     for reader in ["pyarrow", "polars", "duckdb", "datasets"] {
         let r = &j[reader];
@@ -52,7 +52,7 @@ fn card_has_configs_counts_and_provenance() {
     let card = std::fs::read_to_string(s.out.join("README.md")).unwrap();
     assert!(card.starts_with("---\n"));
     assert!(card.contains("configs:\n- config_name: default\n  data_files:\n  - split: train\n    path: data/train-*\n  - split: test\n    path: data/test-*\n"), "{card}");
-    assert!(card.contains(&format!("| hands | {} |", summary_number(&s.summary, "hands:"))));
+    assert!(card.contains(&format!("| hands | {} |", last_counts(&s.out)["hands"])));
     // The sha256 of the vendored models, as in their NOTICE.
     assert!(card.contains("b67019ebef4b66ed9680e67c64cd5dfca9ed00e7a5207563252452dc3d0a1fda"));
     assert!(card.contains("ca655a424addff4a6dbd152d3e0b009237502af7d818ba61797e8661dd678725"));

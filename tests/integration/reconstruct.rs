@@ -184,10 +184,9 @@ fn nan_outputs_are_rejected_counted_and_never_written() {
 
 #[test]
 fn the_hamer_sample_fills_every_column_with_orthonormal_rotations() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("hamer");
-    let summary = crate::common::build(&root().join("manifests/sample-hamer.toml"), &out, 2);
-    assert!(summary.contains("reconstruct"), "{summary}");
+    let out = &crate::common::sample_hamer().out;
+    let stages = std::fs::read_to_string(out.join(".egohafl/last_build.json")).unwrap();
+    assert!(stages.contains("\"reconstruct\""), "the reconstruct stage ran: {stages}");
     let check = python(&["-c", &format!(
         "import pyarrow.parquet as pq, glob, numpy as np, json\n\
          rows = pq.read_table(glob.glob('{}/data/*.parquet')).to_pylist()\n\

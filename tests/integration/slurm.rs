@@ -72,7 +72,12 @@ fn a_slurm_array_with_a_killed_task_resubmitted_equals_a_local_build() {
             "CI=true but {missing:?} are not installed: .ci/setup.sh --test installs slurm-wlm and munge"
         );
         // The only allowed skip: slurm-wlm could not be installed on this machine (.ci/setup.sh --test installs it).
-        eprintln!("SKIPPED a_slurm_array_with_a_killed_task_resubmitted_equals_a_local_build: {missing:?} not installed (apt-get install slurm-wlm munge)");
+        // Written to the process's stderr itself, past the test harness's capture: a skip is loud.
+        use std::io::Write;
+        let _ = writeln!(
+            std::io::stderr(),
+            "\n*** SKIPPED slurm::a_slurm_array_with_a_killed_task_resubmitted_equals_a_local_build: {missing:?} not installed (apt-get install slurm-wlm munge) ***\n"
+        );
         return;
     }
     let c = Cluster { dir: tempfile::tempdir().unwrap() };
@@ -100,10 +105,9 @@ fn a_slurm_array_with_a_killed_task_resubmitted_equals_a_local_build() {
     let wid2 = sbatch(&c, "write.sbatch", &[&format!("--dependency=afterok:{jid2}")], &out);
     c.wait_gone(&wid2, Duration::from_secs(180));
     assert!(out.join("README.md").is_file(), "write did not complete; logs in {}", c.dir.path().display());
-    // Equal to a local build, byte for byte.
-    let local = c.dir.path().join("local");
-    crate::common::build(&root().join("manifests/sample.toml"), &local, 2);
-    let (a, b) = (crate::fixture::Fixture::shards(&out), crate::fixture::Fixture::shards(&local));
+    // Equal to a local build (the suite's one 2-thread build of the sample), byte for byte.
+    let local = &crate::common::sample().out;
+    let (a, b) = (crate::fixture::Fixture::shards(&out), crate::fixture::Fixture::shards(local));
     assert_eq!(a.len(), b.len());
     for (x, y) in a.iter().zip(&b) {
         assert!(x == y, "{} differs from the local build", x.0);

@@ -108,8 +108,7 @@ fn tree(dir: &std::path::Path) -> Vec<(String, Vec<u8>)> {
 /// export alike.
 #[test]
 fn exports_never_replace_a_dataset_and_read_every_codec() {
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     python(&[crate::common::root().join("tests/mano_reference.py").to_str().unwrap(), f.dir.path().to_str().unwrap(), "1"]);
     let mano = f.path("mano.npz");
     let before = tree(&f.out());
@@ -165,8 +164,7 @@ fn usage_errors_and_bad_repo_ids_are_told_apart() {
 /// exact window stays in `clip_start`/`clip_end` (float64).
 #[test]
 fn a_build_concatenates_with_the_release() {
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     let o = python(&["-c", &format!(
         "import datasets, pyarrow as pa\n\
          datasets.disable_progress_bars()\n\
@@ -236,8 +234,7 @@ fn the_card_names_the_configured_licence_and_ego4d_only_for_ego4d() {
 /// again (no detector) and the card's config says which kernel made the crops.
 #[test]
 fn the_crop_kernel_is_a_new_reconstruction_and_is_recorded() {
-    let f = Fixture::new("");
-    f.build();
+    let f = Fixture::built("");
     let base = std::fs::read_to_string(f.config()).unwrap();
     f.write("build.toml", &base.replace("[reconstruct]\n", "[reconstruct]\ncrop = \"opencv5\"\n"));
     let s = f.status();

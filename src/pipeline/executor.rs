@@ -268,9 +268,31 @@ impl Annotate<'_> {
     fn video_failed(&mut self, vp: &VideoPlan, message: String, reason: Reason, out: &mut Annotated) {
         let n = vp.clips.len() as u64;
         let subject = format!("video {}", vp.entry.uid);
-        let p = self.shard_problems.remove(&subject).unwrap_or(Problem { stage: StageName::Decode, reason, subject, message, clips: n });
+        let stage = failed_stage(reason);
+        let p = self.shard_problems.remove(&subject).unwrap_or(Problem { stage, reason, subject, message, clips: n });
         out.decode.drop(p.reason, n);
         out.video_problems.push(p.clone());
         out.problems.push(p);
+    }
+}
+
+/// The stage a video's failure is filed under: the detector's model errors under detect, everything
+/// the decoder meets (or a video missing from the cache) under decode. Either way the video's clips are
+/// counted as dropped by decode, the stage that counts clips through tracking.
+fn failed_stage(reason: Reason) -> StageName {
+    match reason {
+        Reason::ModelError => StageName::Detect,
+        _ => StageName::Decode,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_detector_model_error_is_filed_under_detect() {
+        assert_eq!(failed_stage(Reason::ModelError), StageName::Detect);
+        assert_eq!(failed_stage(Reason::UnreadableVideo), StageName::Decode);
     }
 }

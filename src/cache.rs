@@ -137,22 +137,37 @@ pub fn encode_entry<T: Serialize>(key: &str, value: &T) -> Vec<u8> {
     out
 }
 
+/// Why an entry's bytes do not load as the entry of a key.
+#[derive(Debug, thiserror::Error)]
+pub enum EntryError {
+    #[error("not an egohafl cache entry of this version")]
+    NotAnEntry,
+    #[error("truncated")]
+    Truncated,
+    #[error("checksum mismatch (the entry was altered or damaged)")]
+    Checksum,
+    #[error("holds the entry of key {stored}, not its own (moved or swapped)")]
+    Swapped { stored: String },
+    #[error("does not decode: {0}")]
+    Decode(#[source] postcard::Error),
+}
+
 /// Decodes and verifies an entry's bytes as the entry of `key`; `Err` says why it does not load (an
 /// entry of another key, moved or swapped into this one's place, is refused).
-pub fn decode_entry<T: serde::de::DeserializeOwned>(key: &str, bytes: &[u8]) -> Result<T, String> {
-    let rest = bytes.strip_prefix(ENTRY_MAGIC).ok_or("not an egohafl cache entry of this version")?;
+pub fn decode_entry<T: serde::de::DeserializeOwned>(key: &str, bytes: &[u8]) -> Result<T, EntryError> {
+    let rest = bytes.strip_prefix(ENTRY_MAGIC).ok_or(EntryError::NotAnEntry)?;
     if rest.len() < KEY_LEN + 32 {
-        return Err("truncated".into());
+        return Err(EntryError::Truncated);
     }
     let (stored, rest) = rest.split_at(KEY_LEN);
     let (sum, payload) = rest.split_at(32);
     if Sha256::new().chain_update(stored).chain_update(payload).finalize().as_slice() != sum {
-        return Err("checksum mismatch (the entry was altered or damaged)".into());
+        return Err(EntryError::Checksum);
     }
     if stored != key.as_bytes() {
-        return Err(format!("holds the entry of key {}, not its own (moved or swapped)", String::from_utf8_lossy(stored)));
+        return Err(EntryError::Swapped { stored: String::from_utf8_lossy(stored).into_owned() });
     }
-    postcard::from_bytes(payload).map_err(|e| format!("does not decode: {e}"))
+    postcard::from_bytes(payload).map_err(EntryError::Decode)
 }
 
 /// The folder of the stage cache in a work directory: one folder per [`StageName::CACHED`] stage in it.
@@ -378,12 +393,12 @@ mod tests {
         assert_eq!(back.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), v.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
         let mut altered = bytes.clone();
         *altered.last_mut().unwrap() ^= 1;
-        assert!(decode_entry::<Vec<f32>>(&key, &altered).unwrap_err().contains("checksum"));
+        assert!(decode_entry::<Vec<f32>>(&key, &altered).unwrap_err().to_string().contains("checksum"));
         assert!(decode_entry::<Vec<f32>>(&key, &bytes[..bytes.len() - 3]).is_err());
-        assert!(decode_entry::<Vec<f32>>(&key, b"[1.0, 2.0]").unwrap_err().contains("not an egohafl cache entry"));
+        assert!(decode_entry::<Vec<f32>>(&key, b"[1.0, 2.0]").unwrap_err().to_string().contains("not an egohafl cache entry"));
         // Another key's entry in this one's place is refused.
         let other = KeyParts::default().with("video", "v2").key();
-        assert!(decode_entry::<Vec<f32>>(&other, &bytes).unwrap_err().contains("moved or swapped"));
+        assert!(decode_entry::<Vec<f32>>(&other, &bytes).unwrap_err().to_string().contains("moved or swapped"));
     }
 
     #[test]

@@ -173,11 +173,15 @@ struct Columns {
 }
 
 impl Columns {
-    fn new(b: &RecordBatch) -> Result<Columns, String> {
-        let col = |n: &str| b.column_by_name(n).ok_or_else(|| format!("no column `{n}`"));
+    /// The columns of one batch of the shard at `path` (its schema already checked).
+    fn new(b: &RecordBatch, path: &Path) -> Result<Columns, ReadError> {
+        let col = |n: &str| {
+            b.column_by_name(n).ok_or_else(|| ReadError::Invalid { path: path.to_path_buf(), message: format!("no column `{n}`") })
+        };
         let s = |n: &str| col(n).map(|c| c.as_string::<i32>().clone());
-        let d = |n: &str| -> Result<Float64Array, String> {
-            let c = arrow::compute::cast(col(n)?, &DataType::Float64).map_err(|e| format!("column `{n}`: {e}"))?;
+        let d = |n: &str| -> Result<Float64Array, ReadError> {
+            let c = arrow::compute::cast(col(n)?, &DataType::Float64)
+                .map_err(|source| ReadError::Arrow { path: path.to_path_buf(), source })?;
             Ok(c.as_primitive::<Float64Type>().clone())
         };
         let f = |n: &str| col(n).map(|c| c.as_primitive::<Float32Type>().clone());
@@ -256,7 +260,7 @@ fn read_shard(path: &Path, sink: &mut dyn FnMut(ReadClip)) -> Result<(), ReadErr
     let mut row = 0;
     for batch in builder.build().map_err(parquet)? {
         let b = batch.map_err(|source| ReadError::Arrow { path: path.to_path_buf(), source })?;
-        let cols = Columns::new(&b).map_err(bad)?;
+        let cols = Columns::new(&b, path)?;
         for i in 0..b.num_rows() {
             let clip = cols.clip(i, &split).map_err(|m| {
                 let uid = cols.uid.is_valid(i).then(|| format!(" (uid `{}`)", cols.uid.value(i))).unwrap_or_default();

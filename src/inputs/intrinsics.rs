@@ -178,7 +178,12 @@ fn read_poses_tree(dir: &Path) -> Result<(IntrinsicsIndex, Vec<Problem>), InputE
             .ok()
             .and_then(|t| t.trim().parse::<f64>().ok())
             .filter(|c| c.is_finite());
-        match read_npy(&file).and_then(|a| Intrinsics::from_k(&a.data)) {
+        // The problem report is where the cause becomes text.
+        let k = match read_npy(&file) {
+            Ok(a) => Intrinsics::from_k(&a.data),
+            Err(e) => Err(e.to_string()),
+        };
+        match k {
             Ok(k) => index.push(video, EgoVidClip { name: name.into(), start_frame: s, end_frame: e, k, fps: None, cost }),
             Err(m) => problems.push(bad(subject, format!("{m}; re-export this K as a 3x3 float array"))),
         }

@@ -11,9 +11,18 @@ pub struct NpyArray {
     pub data: Vec<f64>,
 }
 
-pub fn read_npy(path: &Path) -> Result<NpyArray, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
-    parse_npy(&bytes)
+/// Why an `.npy` file could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum NpyError {
+    #[error("cannot read: {0}")]
+    Read(#[source] std::io::Error),
+    #[error("{0}")]
+    Format(String),
+}
+
+pub fn read_npy(path: &Path) -> Result<NpyArray, NpyError> {
+    let bytes = std::fs::read(path).map_err(NpyError::Read)?;
+    parse_npy(&bytes).map_err(NpyError::Format)
 }
 
 pub fn parse_npy(b: &[u8]) -> Result<NpyArray, String> {

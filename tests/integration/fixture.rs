@@ -27,8 +27,8 @@ pub const BLOCKS: u64 = 2;
 pub const INTRINSICS: &str = "video_uid,start_frame,end_frame,fx,fy,cx,cy\npexels,0,471,770,770,480,270\n";
 /// The fixture's detector section: its videos show at most one hand, so it tracks one, and the palm
 /// detector does not run while that hand is tracked (about 30 % of a fixture build's CPU). Its dataset
-/// is the default detector's (`max_hands = 2`), byte for byte:
-/// `incremental::the_fixture_s_one_hand_detector_gives_the_default_detector_s_dataset`. A test whose
+/// holds the default detector's (`max_hands = 2`) rows and values exactly (only the config recorded in
+/// the files differs): `incremental::the_fixture_s_one_hand_detector_gives_the_default_detector_s_dataset`. A test whose
 /// `extra` has a `[detect]` section of its own gets that one instead. The default settings are built by
 /// the sample's tests (`manifests/sample.toml`).
 pub const DETECT: &str = "[detect]\nmax_hands = 1\n";

@@ -1,5 +1,5 @@
-//! The video list: Ego4D's `manifest.csv` (`video_uid, path` at least; `canonical_fps`,
-//! `canonical_display_width/height`, `duration_sec` used when present) or a plain folder of
+//! The video list: Ego4D's `manifest.csv` (`video_uid, path` at least; `canonical_fps` and
+//! `duration_sec` used when present; the frame size is always the probed one) or a plain folder of
 //! `{video_uid}.mp4`. Manifest paths are relative to the data root and may not leave it. A path that is
 //! a remote address (`s3://...`, as in the manifest the Ego4D CLI writes beside its downloads) names no
 //! local file: the video is `{video_uid}.mp4` in the data root, where the CLI saved it.
@@ -15,14 +15,12 @@ pub struct VideoEntry {
     pub uid: String,
     pub path: PathBuf,
     pub fps: Option<f64>,
-    pub width: Option<u32>,
-    pub height: Option<u32>,
     pub duration: Option<f64>,
 }
 
 impl VideoEntry {
     fn bare(uid: String, path: PathBuf) -> Self {
-        Self { uid, path, fps: None, width: None, height: None, duration: None }
+        Self { uid, path, fps: None, duration: None }
     }
 }
 
@@ -88,8 +86,6 @@ pub fn read_manifest(path: &Path, data_root: &Path) -> Result<VideoList, InputEr
     let uid_col = require_column(path, &headers, "video_uid")?;
     let path_col = require_column(path, &headers, "path")?;
     let fps_col = column(&headers, "canonical_fps");
-    let w_col = column(&headers, "canonical_display_width");
-    let h_col = column(&headers, "canonical_display_height");
     let dur_col = column(&headers, "duration_sec");
     let mut videos = BTreeMap::new();
     let mut problems = Vec::new();
@@ -126,14 +122,7 @@ pub fn read_manifest(path: &Path, data_root: &Path) -> Result<VideoList, InputEr
             }
         };
         let num = |c: Option<usize>| c.and_then(|i| rec.get(i)).and_then(|s| s.parse::<f64>().ok()).filter(|v| v.is_finite() && *v > 0.0);
-        let entry = VideoEntry {
-            uid: uid.to_owned(),
-            path: full,
-            fps: num(fps_col),
-            width: num(w_col).map(|v| v as u32),
-            height: num(h_col).map(|v| v as u32),
-            duration: num(dur_col),
-        };
+        let entry = VideoEntry { uid: uid.to_owned(), path: full, fps: num(fps_col), duration: num(dur_col) };
         if videos.insert(uid.to_owned(), entry).is_some() {
             problems.push(bad(format!("video_uid `{uid}` listed again; the later row is used")));
         }

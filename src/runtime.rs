@@ -90,7 +90,7 @@ pub type Cause = Arc<dyn std::error::Error + Send + Sync>;
 pub enum ModelError {
     #[error("ONNX Runtime library not found: {message}. Run `bash .ci/setup.sh` (it places libonnxruntime.so.{ORT_LIBRARY_VERSION} in .cache/onnxruntime/) or set ORT_DYLIB_PATH to that file")]
     Library { message: String },
-    #[error("cannot start the ONNX Runtime library {path}: {source}")]
+    #[error("cannot start the ONNX Runtime library {path}: {source}. Run `bash .ci/setup.sh` (it places libonnxruntime.so.{ORT_LIBRARY_VERSION} in .cache/onnxruntime/) or set ORT_DYLIB_PATH to that file")]
     Init { path: PathBuf, source: Cause },
     #[error("cannot load model {model}: {source}")]
     Load { model: String, source: Cause },

@@ -37,28 +37,26 @@ pub struct SampleBuild {
     pub out: PathBuf,
 }
 
+/// `manifests/{name}.toml` built into a temp folder with 2 threads (the sample videos are checked first).
+fn build_manifest(name: &str) -> SampleBuild {
+    video("WolfgangLanger_Pexels.mp4");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join(name);
+    build(&root().join(format!("manifests/{name}.toml")), &out, 2);
+    SampleBuild { _dir: dir, out }
+}
+
 /// The bundled sample, built once per test process with 2 threads.
 pub fn sample() -> &'static SampleBuild {
     static S: OnceLock<SampleBuild> = OnceLock::new();
-    S.get_or_init(|| {
-        video("WolfgangLanger_Pexels.mp4");
-        let dir = tempfile::tempdir().unwrap();
-        let out = dir.path().join("sample");
-        build(&root().join("manifests/sample.toml"), &out, 2);
-        SampleBuild { _dir: dir, out }
-    })
+    S.get_or_init(|| build_manifest("sample"))
 }
 
 /// The bundled sample in HaMeR mode (`manifests/sample-hamer.toml`, the test export), built once per
 /// test process with 2 threads.
 pub fn sample_hamer() -> &'static SampleBuild {
     static S: OnceLock<SampleBuild> = OnceLock::new();
-    S.get_or_init(|| {
-        let dir = tempfile::tempdir().unwrap();
-        let out = dir.path().join("sample-hamer");
-        build(&root().join("manifests/sample-hamer.toml"), &out, 2);
-        SampleBuild { _dir: dir, out }
-    })
+    S.get_or_init(|| build_manifest("sample-hamer"))
 }
 
 /// The last build's counts (`.egohafl/last_run.json`: the card's numbers, as the build found them).

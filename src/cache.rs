@@ -172,6 +172,14 @@ pub fn decode_entry<T: serde::de::DeserializeOwned>(key: &str, bytes: &[u8]) -> 
 
 /// The folder of the stage cache in a work directory: one folder per [`StageName::CACHED`] stage in it.
 pub const CACHE_DIR: &str = "cache";
+/// Per video, the stage keys its cache entries were computed under (`index/{video hash}.json`).
+pub const INDEX_DIR: &str = "index";
+/// Per shard written, its rows' content key (`shards/{name}.json`), so an unchanged shard is kept.
+pub const SHARDS_DIR: &str = "shards";
+/// The annotate shards' own locks (`locks/annotate-I-of-N`).
+pub const LOCKS_DIR: &str = "locks";
+/// The annotate shards' completion markers (`annotate/I-of-N.json`).
+pub const MARKERS_DIR: &str = "annotate";
 
 /// An open, locked work directory.
 pub struct WorkDir {
@@ -194,7 +202,7 @@ impl WorkDir {
     /// (`locks/annotate-I-of-N`), so they run side by side; a build or write takes `lock`.
     pub fn open_with_lock(root: &Path, lock_name: &str) -> Result<Self, CacheError> {
         let stages = StageName::CACHED.map(|s| Path::new(CACHE_DIR).join(s.as_str()));
-        for p in stages.iter().map(PathBuf::as_path).chain(["index", "shards", "locks", "annotate"].map(Path::new)) {
+        for p in stages.iter().map(PathBuf::as_path).chain([INDEX_DIR, SHARDS_DIR, LOCKS_DIR, MARKERS_DIR].map(Path::new)) {
             let p = root.join(p);
             std::fs::create_dir_all(&p).map_err(io(&p))?;
         }
@@ -236,7 +244,7 @@ impl WorkDir {
     }
 
     fn index_path(&self, video_id: &str) -> PathBuf {
-        self.root.join("index").join(format!("{}.json", &hex::encode(Sha256::digest(video_id.as_bytes()))[..32]))
+        self.root.join(INDEX_DIR).join(format!("{}.json", &hex::encode(Sha256::digest(video_id.as_bytes()))[..32]))
     }
 
     /// Loads and verifies an entry.

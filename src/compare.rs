@@ -10,7 +10,8 @@
 //! in the folder itself, the split from each file's name) is compared clip by clip only, and the report
 //! says its hands were not compared. Nothing is written.
 
-use crate::dataset::read::{read_dataset, ReadClip, ReadError, ReadHand};
+use crate::dataset::read::{read_dataset, ReadClip, ReadError};
+use crate::dataset::schema::{ClipRow, HandRow};
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
@@ -125,8 +126,7 @@ fn read_release(dir: &Path) -> Option<Vec<ReadClip>> {
                 Some((k, w, h)) => (Some([k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32]), w as i32, h as i32),
                 None => (None, 0, 0),
             };
-            out.push(ReadClip {
-                split: split.clone(),
+            let row = ClipRow {
                 uid: r.uid.to_string(),
                 video_id: r.video_id.to_string(),
                 start_second: r.start_second,
@@ -138,22 +138,26 @@ fn read_release(dir: &Path) -> Option<Vec<ReadClip>> {
                 k,
                 vid_w: w,
                 vid_h: h,
+                // Not compared: a release clip list says only the K.
+                intrinsics_source: "release".into(),
+                intrinsics_cost: None,
                 frames: Vec::new(),
-            });
+            };
+            out.push(ReadClip { split: split.clone(), row });
         }
     }
     Some(out)
 }
 
 pub fn compare(a: &[ReadClip], b: &[ReadClip]) -> Comparison {
-    let by_uid: HashMap<&str, &ReadClip> = b.iter().map(|c| (c.uid.as_str(), c)).collect();
-    let in_a: std::collections::HashSet<&str> = a.iter().map(|c| c.uid.as_str()).collect();
+    let by_uid: HashMap<&str, &ReadClip> = b.iter().map(|c| (c.row.uid.as_str(), c)).collect();
+    let in_a: std::collections::HashSet<&str> = a.iter().map(|c| c.row.uid.as_str()).collect();
     let mut r = Comparison { clips_a: a.len(), clips_b: b.len(), hands_compared: true, ..Default::default() };
     for ca in a {
-        let Some(cb) = by_uid.get(ca.uid.as_str()) else {
+        let Some(cb) = by_uid.get(ca.row.uid.as_str()) else {
             r.only_a += 1;
             if r.only_a_uids.len() < LISTED_UIDS {
-                r.only_a_uids.push(ca.uid.clone());
+                r.only_a_uids.push(ca.row.uid.clone());
             }
             continue;
         };
@@ -162,15 +166,15 @@ pub fn compare(a: &[ReadClip], b: &[ReadClip]) -> Comparison {
             r.clips_meta_differ += 1;
         }
         let before = hand_differences(&r);
-        compare_hands(ca, cb, &mut r);
+        compare_hands(&ca.row, &cb.row, &mut r);
         if hand_differences(&r) != before {
             r.clips_hands_differ += 1;
         }
     }
-    for cb in b.iter().filter(|c| !in_a.contains(c.uid.as_str())) {
+    for cb in b.iter().filter(|c| !in_a.contains(c.row.uid.as_str())) {
         r.only_b += 1;
         if r.only_b_uids.len() < LISTED_UIDS {
-            r.only_b_uids.push(cb.uid.clone());
+            r.only_b_uids.push(cb.row.uid.clone());
         }
     }
     r
@@ -184,13 +188,14 @@ fn hand_differences(r: &Comparison) -> u64 {
 type Meta<'a> = (&'a str, &'a str, [u64; 4], &'a [String], Option<[u32; 4]>, i32, i32);
 
 fn meta(c: &ReadClip) -> Meta<'_> {
+    let (split, c) = (&c.split, &c.row);
     let t = [c.start_second, c.end_second, c.clip_start, c.clip_end].map(f64::to_bits);
-    (&c.split, &c.video_id, t, &c.sentences, c.k.map(|k| k.map(f32::to_bits)), c.vid_w, c.vid_h)
+    (split, &c.video_id, t, &c.sentences, c.k.map(|k| k.map(f32::to_bits)), c.vid_w, c.vid_h)
 }
 
-fn compare_hands(ca: &ReadClip, cb: &ReadClip, r: &mut Comparison) {
+fn compare_hands(ca: &ClipRow, cb: &ClipRow, r: &mut Comparison) {
     for (t, fa) in ca.frames.iter().enumerate() {
-        let hb: &[ReadHand] = cb.frames.get(t).map_or(&[], |f| &f.hands);
+        let hb: &[HandRow] = cb.frames.get(t).map_or(&[], |f| &f.hands);
         r.hands_a += fa.hands.len() as u64;
         r.hands_b += hb.len() as u64;
         let mut used = vec![false; hb.len()];
@@ -208,7 +213,7 @@ fn compare_hands(ca: &ReadClip, cb: &ReadClip, r: &mut Comparison) {
             r.hands_matched += 1;
             field(r, "box_center", &ha.box_center, &hbj.box_center);
             field(r, "box_size", &[ha.box_size], &[hbj.box_size]);
-            field(r, "keypoints_2d", &ha.keypoints_2d, &hbj.keypoints_2d);
+            field(r, "keypoints_2d", ha.keypoints_2d.as_flattened(), hbj.keypoints_2d.as_flattened());
             match (ha.camera_t.is_some(), hbj.camera_t.is_some()) {
                 (true, false) => r.hands_3d_only_a += 1,
                 (false, true) => r.hands_3d_only_b += 1,
@@ -234,7 +239,7 @@ fn compare_hands(ca: &ReadClip, cb: &ReadClip, r: &mut Comparison) {
     }
 }
 
-fn dist(a: &ReadHand, b: &ReadHand) -> f64 {
+fn dist(a: &HandRow, b: &HandRow) -> f64 {
     let (dx, dy) = ((a.box_center[0] - b.box_center[0]) as f64, (a.box_center[1] - b.box_center[1]) as f64);
     dx * dx + dy * dy
 }
@@ -274,23 +279,26 @@ pub fn render(c: &Comparison) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dataset::read::ReadFrame;
+    use crate::dataset::schema::FrameRow;
 
-    fn hand(right: bool, x: f32, t: Option<f32>) -> ReadHand {
-        ReadHand {
+    fn hand(right: bool, x: f32, t: Option<f32>) -> HandRow {
+        HandRow {
             is_right: right,
+            score: 0.9,
+            handedness: 0.9,
             box_center: [x, 10.0],
             box_size: 50.0,
             camera_t: t.map(|z| [0.0, 0.0, z]),
             mano: None,
             keypoints_3d: None,
-            keypoints_2d: vec![x; 42],
+            keypoints_2d: [[x; 2]; 21],
+            reprojection_error: None,
+            rejection: None,
         }
     }
 
-    fn clip(uid: &str, hands: Vec<ReadHand>) -> ReadClip {
-        ReadClip {
-            split: "train".into(),
+    fn clip(uid: &str, hands: Vec<HandRow>) -> ReadClip {
+        let row = ClipRow {
             uid: uid.into(),
             video_id: "v".into(),
             start_second: 0.0,
@@ -302,8 +310,11 @@ mod tests {
             k: None,
             vid_w: 960,
             vid_h: 540,
-            frames: vec![ReadFrame { frame_index: 0, timestamp: 0.1, hands }],
-        }
+            intrinsics_source: "none".into(),
+            intrinsics_cost: None,
+            frames: vec![FrameRow { frame_index: 0, timestamp: 0.1, hands }],
+        };
+        ReadClip { split: "train".into(), row }
     }
 
     #[test]

@@ -165,6 +165,22 @@ pub struct Frame {
     pub image: image::RgbImage,
 }
 
+/// What a run's decoding did, over every video it decoded: frames decoded (pre-roll included) and
+/// packets the decoder refused and skipped. Reported in the summary and `last_run.json`, not in the
+/// card: a rebuild served from the cache decodes nothing.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct DecodeCounts {
+    pub frames: u64,
+    pub corrupt_packets: u64,
+}
+
+impl DecodeCounts {
+    pub fn add(&mut self, other: DecodeCounts) {
+        self.frames += other.frames;
+        self.corrupt_packets += other.corrupt_packets;
+    }
+}
+
 /// Decodes one video.
 pub struct Decoder {
     path: PathBuf,

@@ -5,10 +5,10 @@
 //!
 //! [`inputs`] (manifest, captions, intrinsics) -> [`plan`] (clips, timestamps, split, K) ->
 //! [`decode`] (FFmpeg frames at the annotation size) -> [`detect`] / [`track`] (MediaPipe Hands,
-//! tracked per unit) -> [`reconstruct`] (HaMeR crops and batches) -> [`annotate`] (a video's hands on
-//! its planned frames) -> [`place`] / [`assemble`] (`camera_t` under each clip's K, the filters, rows)
-//! -> [`dataset`] (Parquet shards + dataset card). [`pipeline`] is the local executor that runs them;
-//! [`stage`] names them and holds the contract the cache and counters follow.
+//! tracked per unit) -> [`reconstruct`] (HaMeR crops, their batches and the model) -> [`place`] (a
+//! video's picked frames, `camera_t` under each clip's K, the filters, rows) -> [`dataset`] (Parquet
+//! shards + dataset card). [`pipeline`] is the local executor that runs them; [`stage`] names them and
+//! holds the contract the cache and counters follow ([`report::StageReport`]: every run's counters).
 //!
 //! Only `main.rs` uses `anyhow`; every boundary here has its own `thiserror` enum.
 
@@ -24,9 +24,7 @@ pub mod decode;
 pub mod detect;
 pub mod track;
 pub mod reconstruct;
-pub mod annotate;
 pub mod place;
-pub mod assemble;
 pub mod dataset;
 
 // Running them: the executor, its stage cache, the ONNX Runtime they infer with, and the benchmarks.

@@ -243,7 +243,7 @@ fn default_threads() -> usize {
 fn print_summary(o: &BuildOutcome) {
     println!("egohafl build: {}", o.output.display());
     println!("  {:<11} {:>8} {:>8} {:>8} {:>9}", "stage", "kept", "cached", "dropped", "seconds");
-    for (name, s) in &o.stages {
+    for (name, s) in o.stages.iter() {
         println!("  {:<11} {:>8} {:>8} {:>8} {:>9.2}", name, s.kept, s.cached, s.dropped_total(), s.seconds);
     }
     let c = &o.counts;
@@ -257,6 +257,7 @@ fn print_summary(o: &BuildOutcome) {
         "  detector: {} frames tracked, {} palm runs, {} landmark runs ({} hands tracked back)",
         o.detect.frames, o.detect.palm_runs, o.detect.landmark_runs, o.detect.backtracked
     );
+    println!("  decoder: {} frames decoded, {} corrupt packets skipped", o.decoder.frames, o.decoder.corrupt_packets);
     println!("  shards: {} written, {} unchanged", o.shards_written, o.shards_unchanged);
     for w in &o.warnings {
         println!("  warning: {w}");
@@ -402,7 +403,7 @@ fn annotate(
     let progress = std::io::stderr().is_terminal();
     let o = build(&cfg, &BuildOptions { run: Run::Annotate { shard, of }, output, threads, progress, failpoint })
         .with_context(|| format!("annotate shard {shard} of {of} of {}", config.display()))?;
-    for (name, s) in &o.stages {
+    for (name, s) in o.stages.iter() {
         println!("  {:<11} ran {:>6}  cached {:>6}  dropped {:>6}  ({})", name, s.kept, s.cached, s.dropped_total(), s.unit.as_str());
     }
     for p in &o.problems {

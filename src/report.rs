@@ -93,6 +93,28 @@ impl StageCounters {
     }
 }
 
+/// Every stage's counters of one run, keyed (so ordered and serialised) by [`StageName`]: the summary
+/// table and `last_build.json` (`{"inputs": {...}, "plan": {...}, ...}`) both come from it, in
+/// [`StageName::ALL`] order. A stage that did not run (place in `off` mode) has no entry.
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+#[serde(transparent)]
+pub struct StageReport(BTreeMap<StageName, StageCounters>);
+
+impl StageReport {
+    /// Records a stage's counters (replacing any earlier ones).
+    pub fn insert(&mut self, stage: StageName, counters: StageCounters) {
+        debug_assert_eq!(counters.unit, stage.unit(), "{stage} counts in its own unit");
+        self.0.insert(stage, counters);
+    }
+    pub fn get(&self, stage: StageName) -> Option<&StageCounters> {
+        self.0.get(&stage)
+    }
+    /// The stages that ran, in pipeline order.
+    pub fn iter(&self) -> impl Iterator<Item = (StageName, &StageCounters)> {
+        StageName::ALL.into_iter().filter_map(|s| self.0.get(&s).map(|c| (s, c)))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -108,5 +130,20 @@ mod tests {
         assert_eq!(a.kept, 5);
         assert_eq!(a.dropped[&Reason::PastVideoEnd], 3);
         assert_eq!(a.dropped_total(), 4);
+    }
+
+    #[test]
+    fn the_report_runs_in_pipeline_order_and_serialises_by_name() {
+        let mut r = StageReport::default();
+        for s in StageName::ALL.into_iter().rev() {
+            r.insert(s, StageCounters { kept: s as u64, ..StageCounters::of(s) });
+        }
+        let order: Vec<StageName> = r.iter().map(|(s, _)| s).collect();
+        assert_eq!(order, StageName::ALL);
+        let j = serde_json::to_value(&r).unwrap();
+        assert_eq!(j["reconstruct"]["kept"], StageName::Reconstruct as u64);
+        assert_eq!(j["reconstruct"]["unit"], "crops");
+        let keys: Vec<&String> = j.as_object().unwrap().keys().collect();
+        assert_eq!(keys.len(), StageName::ALL.len());
     }
 }

@@ -113,7 +113,7 @@ mod tests {
 
     #[test]
     fn each_cached_stage_has_one_entry_type() {
-        assert_eq!([crate::track::Track::STAGE, crate::annotate::UnitRecon::STAGE], StageName::CACHED);
+        assert_eq!([crate::track::Track::STAGE, crate::reconstruct::batch::UnitRecon::STAGE], StageName::CACHED);
         assert!(StageName::CACHED.iter().all(|s| StageName::ALL.contains(s)));
         // Index files name stages as they print.
         let m: std::collections::BTreeMap<StageName, u8> = [(StageName::Detect, 1)].into();

@@ -69,7 +69,8 @@ def main():
         variants.append({"name": name, "dir": d, "uid": uid, "mention": mention})
 
     # A null at every position (top-level column, frame field, hand field, MANO field, array element).
-    legal_top = {"intrinsics_cost", "intrinsics_source"}
+    # Legal nulls are the writer's nullable fields (dataset/schema.rs); the reader refuses the rest.
+    legal_top = {"intrinsics_cost"}
     for f in table.schema:
         r2 = copy.deepcopy(rows)
         if f.name in ("fx", "fy", "cx", "cy"):
@@ -92,7 +93,7 @@ def main():
     r2 = copy.deepcopy(rows)
     r2[0]["sentences"] = [None]
     emit("null-sentence", r2, "`sentences` holds a null")
-    legal_hand = {"camera_t", "mano_params", "keypoints_3d", "reprojection_error", "rejection", "score", "handedness"}
+    legal_hand = {"camera_t", "mano_params", "keypoints_3d", "reprojection_error", "rejection"}
     for name in first_hand(rows).keys():
         r2 = copy.deepcopy(rows)
         first_hand(r2)[name] = None

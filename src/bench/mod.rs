@@ -442,11 +442,7 @@ fn clips_line(summary: &str) -> String {
 }
 
 fn stage_seconds(stages: &serde_json::Value, stage: StageName) -> f64 {
-    stages
-        .as_array()
-        .and_then(|a| a.iter().find(|s| s[0] == stage.as_str()))
-        .map(|s| s[1]["seconds"].as_f64().unwrap_or(0.0))
-        .unwrap_or(0.0)
+    stages[stage.as_str()]["seconds"].as_f64().unwrap_or(0.0)
 }
 
 /// One machine's scaling figures, each a ratio measured in this one run: the whole pipeline against
@@ -507,7 +503,7 @@ pub fn detect(cfg: &LoadedConfig, scopes: &[TrackScope]) -> Result<(), BenchErro
         for vp in &plan.videos {
             let tracks = pool.with(|det| track_video(cfg, &d, vp, det, &mut |_, _| {}))??;
             let parts: Vec<_> = tracks.iter().map(|(u, t)| (u, t, None)).collect();
-            let a = crate::annotate::VideoAnnotation::gather(&vp.entry.uid, &parts);
+            let a = crate::place::picks::VideoPicks::gather(&vp.entry.uid, &parts);
             for (_, t) in &tracks {
                 secs += t.detect_seconds;
                 tracked += t.counts.frames;

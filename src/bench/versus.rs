@@ -51,8 +51,8 @@ pub fn match_hands(reference: &FrameHands, ours: &FrameHands) -> (usize, usize, 
 fn ours(out: &Path) -> Result<FrameHands, BenchError> {
     let mut m = FrameHands::new();
     for clip in crate::dataset::read::read_dataset(out)? {
-        for f in clip.frames {
-            let hands = f.hands.iter().map(|h| h.keypoints_2d.chunks(2).map(|p| [p[0] as f64, p[1] as f64]).collect()).collect();
+        for f in clip.row.frames {
+            let hands = f.hands.iter().map(|h| h.keypoints_2d.iter().map(|p| [p[0] as f64, p[1] as f64]).collect()).collect();
             m.insert(f.frame_index, hands);
         }
     }

@@ -27,7 +27,7 @@ pub struct Counts {
     pub hands_rejected: BTreeMap<String, u64>,
     /// Hands with 3D placed in the camera frame.
     pub hands_placed: u64,
-    pub reprojection: Option<crate::assemble::ReprojectionStats>,
+    pub reprojection: Option<crate::place::ReprojectionStats>,
 }
 
 /// Where the data came from.

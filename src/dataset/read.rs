@@ -1,10 +1,15 @@
-//! Reading a built dataset back (for export, preview and compare): every row of every shard, with the
-//! fields downstream formats need, through arrow-rs. Shards without egohafl's schema are refused, and so
-//! is a row whose data breaks it where the Parquet schema cannot say so (a null where egohafl always
-//! writes a value, a null inside a fixed-size array, half a K): the error names the shard, the row, its
-//! uid and the field, so a shard edited or rewritten by another tool gives a clear error, never a panic.
-//! `start_second`/`end_second` are read as float32 (the release's type) or float64 (shards written before the release types).
+//! Reading a built dataset back (for export, preview, compare and the tests): every row of every shard,
+//! decoded through arrow-rs into the writer's own row types ([`ClipRow`], [`FrameRow`], [`HandRow`] of
+//! [`crate::dataset::schema`]), so there is one definition of a row and `read(write(rows)) == rows`
+//! (a unit test checks it field by field). Shards without egohafl's schema are refused, and so is a row
+//! whose data breaks it where the Parquet schema cannot say so (a null where egohafl always writes a
+//! value, a null inside a fixed-size array, half a K, a `rejection` egohafl never writes): the error
+//! names the shard, the row, its uid and the field, so a shard edited or rewritten by another tool gives
+//! a clear error, never a panic. `start_second`/`end_second` are read as float32 (the release's type) or
+//! float64 (shards written before the release types).
 
+use crate::dataset::schema::{ClipRow, FrameRow, HandRow};
+use crate::place::Rejection;
 use arrow::array::{
     Array, ArrayRef, AsArray, FixedSizeListArray, Float32Array, Float64Array, Int32Array, ListArray, RecordBatch, StringArray, StructArray,
 };
@@ -25,44 +30,11 @@ pub enum ReadError {
     Invalid { path: PathBuf, message: String },
 }
 
-#[derive(Debug, Clone)]
-pub struct ReadHand {
-    pub is_right: bool,
-    pub box_center: [f32; 2],
-    pub box_size: f32,
-    pub camera_t: Option<[f32; 3]>,
-    /// `(global_orient 9, hand_pose 135, betas 10)`.
-    pub mano: Option<(Vec<f32>, Vec<f32>, Vec<f32>)>,
-    pub keypoints_3d: Option<Vec<f32>>,
-    /// 21 x (x, y) in annotation-frame pixels.
-    pub keypoints_2d: Vec<f32>,
-}
-
-/// One annotated frame.
-#[derive(Debug, Clone)]
-pub struct ReadFrame {
-    pub frame_index: i64,
-    pub timestamp: f64,
-    pub hands: Vec<ReadHand>,
-}
-
-#[derive(Debug, Clone)]
+/// One row read back: the clip as the writer wrote it, and the split its shard's name gives.
+#[derive(Debug, Clone, PartialEq)]
 pub struct ReadClip {
     pub split: String,
-    pub uid: String,
-    pub video_id: String,
-    pub start_second: f64,
-    pub end_second: f64,
-    /// The annotated window.
-    pub clip_start: f64,
-    pub clip_end: f64,
-    pub caption: String,
-    pub sentences: Vec<String>,
-    /// `fx, fy, cx, cy` in pixels of the annotation frame.
-    pub k: Option<[f32; 4]>,
-    pub vid_w: i32,
-    pub vid_h: i32,
-    pub frames: Vec<ReadFrame>,
+    pub row: ClipRow,
 }
 
 /// What is wrong with one row, as the message's tail ("`box_center` of hand 1 on frame 3 is null").
@@ -95,50 +67,111 @@ fn required(a: &FixedSizeListArray, i: usize, what: &dyn Fn() -> String) -> Resu
     floats(a, i, what)?.ok_or_else(|| format!("{} is null", what()))
 }
 
-/// The hands of frame `frame` of a row.
-fn hands(h: &StructArray, frame: usize) -> Result<Vec<ReadHand>, Bad> {
-    let right = child(h, "is_right")?.as_boolean();
-    let center = child(h, "box_center")?.as_fixed_size_list();
-    let size = child(h, "box_size")?.as_primitive::<Float32Type>();
-    let cam = child(h, "camera_t")?.as_fixed_size_list();
-    let k3 = child(h, "keypoints_3d")?.as_fixed_size_list();
-    let k2 = child(h, "keypoints_2d")?.as_fixed_size_list();
-    let mano = child(h, "mano_params")?.as_struct();
-    let (go, hp, be) = (
-        child(mano, "global_orient")?.as_fixed_size_list(),
-        child(mano, "hand_pose")?.as_fixed_size_list(),
-        child(mano, "betas")?.as_fixed_size_list(),
-    );
-    (0..h.len())
-        .map(|j| {
-            let at = |f: &'static str| move || format!("`{f}` of hand {j} on frame {frame}");
-            present(h, j, &|| format!("hand {j} on frame {frame}"))?;
-            present(right, j, &at("is_right"))?;
-            present(size, j, &at("box_size"))?;
-            let c = required(center, j, &at("box_center"))?;
-            let mano = match mano.is_valid(j) {
-                false => None,
-                true => Some((
+/// A nullable float32 at `i`.
+fn opt_f32(a: &Float32Array, i: usize) -> Option<f32> {
+    a.is_valid(i).then(|| a.value(i))
+}
+
+/// The fixed-size array `v` as `N` values (the schema check fixed its length).
+fn array<const N: usize>(v: &[f32]) -> [f32; N] {
+    std::array::from_fn(|i| v[i])
+}
+
+/// The columns of a hands struct array.
+struct HandColumns<'a> {
+    right: &'a arrow::array::BooleanArray,
+    score: &'a Float32Array,
+    handedness: &'a Float32Array,
+    center: &'a FixedSizeListArray,
+    size: &'a Float32Array,
+    k2: &'a FixedSizeListArray,
+    cam: &'a FixedSizeListArray,
+    mano: &'a StructArray,
+    mano_parts: [&'a FixedSizeListArray; 3],
+    k3: &'a FixedSizeListArray,
+    reprojection: &'a Float32Array,
+    rejection: &'a StringArray,
+}
+
+impl<'a> HandColumns<'a> {
+    fn new(h: &'a StructArray) -> Result<Self, Bad> {
+        let mano = child(h, "mano_params")?.as_struct();
+        Ok(Self {
+            right: child(h, "is_right")?.as_boolean(),
+            score: child(h, "score")?.as_primitive::<Float32Type>(),
+            handedness: child(h, "handedness")?.as_primitive::<Float32Type>(),
+            center: child(h, "box_center")?.as_fixed_size_list(),
+            size: child(h, "box_size")?.as_primitive::<Float32Type>(),
+            k2: child(h, "keypoints_2d")?.as_fixed_size_list(),
+            cam: child(h, "camera_t")?.as_fixed_size_list(),
+            mano,
+            mano_parts: [
+                child(mano, "global_orient")?.as_fixed_size_list(),
+                child(mano, "hand_pose")?.as_fixed_size_list(),
+                child(mano, "betas")?.as_fixed_size_list(),
+            ],
+            k3: child(h, "keypoints_3d")?.as_fixed_size_list(),
+            reprojection: child(h, "reprojection_error")?.as_primitive::<Float32Type>(),
+            rejection: child(h, "rejection")?.as_string::<i32>(),
+        })
+    }
+
+    /// Hand `j` (on frame `frame`, for the messages).
+    fn hand(&self, j: usize, frame: usize) -> Result<HandRow, Bad> {
+        let at = |f: &'static str| move || format!("`{f}` of hand {j} on frame {frame}");
+        for (a, n) in
+            [(self.right as &dyn Array, "is_right"), (self.score, "score"), (self.handedness, "handedness"), (self.size, "box_size")]
+        {
+            present(a, j, &at(n))?;
+        }
+        let mano = match self.mano.is_valid(j) {
+            false => None,
+            true => {
+                let [go, hp, be] = self.mano_parts;
+                Some((
                     required(go, j, &at("mano_params.global_orient"))?,
                     required(hp, j, &at("mano_params.hand_pose"))?,
                     required(be, j, &at("mano_params.betas"))?,
-                )),
-            };
-            Ok(ReadHand {
-                is_right: right.value(j),
-                box_center: [c[0], c[1]],
-                box_size: size.value(j),
-                camera_t: floats(cam, j, &at("camera_t"))?.map(|v| [v[0], v[1], v[2]]),
-                mano,
-                keypoints_3d: floats(k3, j, &at("keypoints_3d"))?,
-                keypoints_2d: required(k2, j, &at("keypoints_2d"))?,
-            })
+                ))
+            }
+        };
+        let rejection = match self.rejection.is_valid(j) {
+            false => None,
+            true => {
+                let r = self.rejection.value(j);
+                Some(Rejection::parse(r).ok_or_else(|| format!("{} is `{r}`, not a reason egohafl writes", at("rejection")()))?)
+            }
+        };
+        let k2 = required(self.k2, j, &at("keypoints_2d"))?;
+        Ok(HandRow {
+            is_right: self.right.value(j),
+            score: self.score.value(j),
+            handedness: self.handedness.value(j),
+            box_center: array(&required(self.center, j, &at("box_center"))?),
+            box_size: self.size.value(j),
+            keypoints_2d: std::array::from_fn(|p| [k2[2 * p], k2[2 * p + 1]]),
+            camera_t: floats(self.cam, j, &at("camera_t"))?.map(|v| array(&v)),
+            mano,
+            keypoints_3d: floats(self.k3, j, &at("keypoints_3d"))?,
+            reprojection_error: opt_f32(self.reprojection, j),
+            rejection,
+        })
+    }
+}
+
+/// The hands of frame `frame` of a row.
+fn hands(h: &StructArray, frame: usize) -> Result<Vec<HandRow>, Bad> {
+    let cols = HandColumns::new(h)?;
+    (0..h.len())
+        .map(|j| {
+            present(h, j, &|| format!("hand {j} on frame {frame}"))?;
+            cols.hand(j, frame)
         })
         .collect()
 }
 
 /// The annotated frames of one row.
-fn frames(ann: &ListArray, i: usize) -> Result<Vec<ReadFrame>, Bad> {
+fn frames(ann: &ListArray, i: usize) -> Result<Vec<FrameRow>, Bad> {
     let fr = ann.value(i);
     let fr = fr.as_struct();
     let hl = child(fr, "hands")?.as_list::<i32>();
@@ -154,7 +187,7 @@ fn frames(ann: &ListArray, i: usize) -> Result<Vec<ReadFrame>, Bad> {
             if !ts.value(j).is_finite() {
                 return Err(format!("`timestamp` of frame {j} is {}", ts.value(j)));
             }
-            Ok(ReadFrame { frame_index: fi.value(j), timestamp: ts.value(j), hands: hands(hl.value(j).as_struct(), j)? })
+            Ok(FrameRow { frame_index: fi.value(j), timestamp: ts.value(j), hands: hands(hl.value(j).as_struct(), j)? })
         })
         .collect()
 }
@@ -164,10 +197,12 @@ struct Columns {
     uid: StringArray,
     video_id: StringArray,
     caption: StringArray,
+    intrinsics_source: StringArray,
     /// `start_second, end_second, clip_start, clip_end`, as float64.
     times: [Float64Array; 4],
     sentences: ListArray,
     k: [Float32Array; 4],
+    intrinsics_cost: Float32Array,
     size: [Int32Array; 2],
     annotation: ListArray,
 }
@@ -190,17 +225,21 @@ impl Columns {
             uid: s("uid")?,
             video_id: s("video_id")?,
             caption: s("caption")?,
+            intrinsics_source: s("intrinsics_source")?,
             times: [d("start_second")?, d("end_second")?, d("clip_start")?, d("clip_end")?],
             sentences: col("sentences")?.as_list::<i32>().clone(),
             k: [f("fx")?, f("fy")?, f("cx")?, f("cy")?],
+            intrinsics_cost: f("intrinsics_cost")?,
             size: [i("vid_w")?, i("vid_h")?],
             annotation: col("annotation")?.as_list::<i32>().clone(),
         })
     }
 
-    fn clip(&self, i: usize, split: &str) -> Result<ReadClip, Bad> {
+    fn row(&self, i: usize) -> Result<ClipRow, Bad> {
         let named = |n: &'static str| move || format!("`{n}`");
-        for (a, n) in [(&self.uid as &dyn Array, "uid"), (&self.video_id, "video_id"), (&self.caption, "caption")] {
+        let strings =
+            [(&self.uid, "uid"), (&self.video_id, "video_id"), (&self.caption, "caption"), (&self.intrinsics_source, "intrinsics_source")];
+        for (a, n) in strings {
             present(a, i, &named(n))?;
         }
         for (a, n) in self.times.iter().zip(["start_second", "end_second", "clip_start", "clip_end"]) {
@@ -224,8 +263,7 @@ impl Columns {
         if let Some(x) = t.iter().find(|x| !x.is_finite()) {
             return Err(format!("a time of the clip (`start_second`, `end_second`, `clip_start`, `clip_end`) is {x}"));
         }
-        Ok(ReadClip {
-            split: split.to_owned(),
+        Ok(ClipRow {
             uid: self.uid.value(i).to_owned(),
             video_id: self.video_id.value(i).to_owned(),
             start_second: t[0],
@@ -237,6 +275,8 @@ impl Columns {
             k,
             vid_w: self.size[0].value(i),
             vid_h: self.size[1].value(i),
+            intrinsics_source: self.intrinsics_source.value(i).to_owned(),
+            intrinsics_cost: opt_f32(&self.intrinsics_cost, i),
             frames: frames(&self.annotation, i)?,
         })
     }
@@ -262,11 +302,11 @@ fn read_shard(path: &Path, sink: &mut dyn FnMut(ReadClip)) -> Result<(), ReadErr
         let b = batch.map_err(|source| ReadError::Arrow { path: path.to_path_buf(), source })?;
         let cols = Columns::new(&b, path)?;
         for i in 0..b.num_rows() {
-            let clip = cols.clip(i, &split).map_err(|m| {
+            let clip = cols.row(i).map_err(|m| {
                 let uid = cols.uid.is_valid(i).then(|| format!(" (uid `{}`)", cols.uid.value(i))).unwrap_or_default();
                 bad(format!("row {row}{uid}: {m}; this row breaks egohafl's schema (was the shard edited?): build it again"))
             })?;
-            sink(clip);
+            sink(ReadClip { split: split.clone(), row: clip });
             row += 1;
         }
     }
@@ -303,4 +343,96 @@ pub fn check_dataset(dir: &Path) -> Result<std::collections::BTreeMap<String, u6
         read_shard(&path, &mut |c| *rows.entry(c.split).or_insert(0) += 1)?;
     }
     Ok(rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dataset::schema::tests::sample_row;
+    use crate::dataset::shard::{write_shard, writer_properties};
+
+    /// Rows that use every field of the schema, null and not: a hand with HaMeR's 3D, one with its 3D
+    /// rejected, a clip without K; times that float32 holds exactly (the release's type).
+    fn rows() -> Vec<ClipRow> {
+        let mut a = sample_row("a", 2);
+        a.intrinsics_source = "egovid".into();
+        a.intrinsics_cost = Some(0.25);
+        let h = &mut a.frames[3].hands[0];
+        h.is_right = false;
+        h.camera_t = Some([0.1, -0.2, 0.45]);
+        h.mano = Some(((0..9).map(|i| i as f32).collect(), (0..135).map(|i| i as f32 / 7.0).collect(), vec![0.5; 10]));
+        h.keypoints_3d = Some((0..63).map(|i| i as f32 * 1e-3).collect());
+        h.reprojection_error = Some(1.5);
+        h.keypoints_2d[20] = [3.0, 4.0];
+        a.frames[3].hands[1].rejection = Some(Rejection::DepthWindow);
+        let mut b = sample_row("b", 0);
+        b.k = None;
+        b.start_second = 12.5;
+        b.end_second = 15.25;
+        b.sentences = vec!["one".into()];
+        vec![a, b]
+    }
+
+    fn write(dir: &Path, rows: &[ClipRow]) {
+        let data = dir.join("data");
+        std::fs::create_dir_all(&data).unwrap();
+        let props = writer_properties(&Default::default(), Vec::new()).unwrap();
+        write_shard(&data, "train-00000-of-00001.parquet", &rows.iter().collect::<Vec<_>>(), &props).unwrap();
+    }
+
+    fn scratch(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("egohafl-read-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        d
+    }
+
+    #[test]
+    fn the_reader_gives_back_every_field_the_writer_wrote() {
+        let dir = scratch("roundtrip");
+        let want = rows();
+        write(&dir, &want);
+        let got = read_dataset(&dir).unwrap();
+        assert_eq!(got.iter().map(|c| c.split.as_str()).collect::<Vec<_>>(), ["train", "train"]);
+        let got: Vec<ClipRow> = got.into_iter().map(|c| c.row).collect();
+        assert_eq!(got, want);
+        assert_eq!(check_dataset(&dir).unwrap(), [("train".to_owned(), 2)].into());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    fn with_child(s: &StructArray, name: &str, new: ArrayRef) -> StructArray {
+        let (fields, mut cols, nulls) = s.clone().into_parts();
+        cols[fields.iter().position(|f| f.name() == name).unwrap()] = new;
+        StructArray::new(fields, cols, nulls)
+    }
+
+    fn with_values(l: &ListArray, values: StructArray) -> ArrayRef {
+        let (field, offsets, _, nulls) = l.clone().into_parts();
+        std::sync::Arc::new(ListArray::new(field, offsets, std::sync::Arc::new(values), nulls))
+    }
+
+    #[test]
+    fn a_rejection_egohafl_never_writes_is_refused_by_name() {
+        // egohafl's schema and rows, with one `rejection` renamed: a value the writer never writes.
+        let b = crate::dataset::schema::to_batch(&rows()).unwrap();
+        let ann = b.column_by_name("annotation").unwrap().as_list::<i32>();
+        let frames = ann.values().as_struct();
+        let hands = frames.column_by_name("hands").unwrap().as_list::<i32>();
+        let hs = hands.values().as_struct();
+        let renamed: StringArray =
+            hs.column_by_name("rejection").unwrap().as_string::<i32>().iter().map(|r| r.map(|r| r.replace("window", "wind0w"))).collect();
+        let hs = with_child(hs, "rejection", std::sync::Arc::new(renamed));
+        let frames = with_child(frames, "hands", with_values(hands, hs));
+        let mut cols = b.columns().to_vec();
+        cols[b.schema().index_of("annotation").unwrap()] = with_values(ann, frames);
+        let b = RecordBatch::try_new(b.schema(), cols).unwrap();
+        let dir = scratch("rejection");
+        std::fs::create_dir_all(dir.join("data")).unwrap();
+        let f = std::fs::File::create(dir.join("data/train-00000-of-00001.parquet")).unwrap();
+        let mut w = parquet::arrow::ArrowWriter::try_new(f, b.schema(), None).unwrap();
+        w.write(&b).unwrap();
+        w.close().unwrap();
+        let e = read_dataset(&dir).unwrap_err().to_string();
+        assert!(e.contains("row 0 (uid `a`)") && e.contains("`rejection` of hand 1 on frame 3 is `depth_wind0w`"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

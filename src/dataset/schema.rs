@@ -27,7 +27,7 @@ pub struct HandRow {
     pub reprojection_error: Option<f32>,
     /// Why this hand's 3D fields are null although 3D was asked for (`depth_window`, `non_finite`, ...);
     /// `None` when its 3D holds or no 3D was asked for. Its 2D fields are always kept.
-    pub rejection: Option<&'static str>,
+    pub rejection: Option<crate::place::Rejection>,
 }
 
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -223,7 +223,7 @@ fn hands_array(hands: &[&HandRow]) -> Result<StructArray, arrow::error::ArrowErr
             Arc::new(mano),
             fsl(63, k3, Some(k3_ok)),
             Arc::new(Float32Array::from(hands.iter().map(|h| h.reprojection_error).collect::<Vec<_>>())),
-            Arc::new(StringArray::from(hands.iter().map(|h| h.rejection).collect::<Vec<_>>())),
+            Arc::new(StringArray::from(hands.iter().map(|h| h.rejection.map(crate::place::Rejection::as_str)).collect::<Vec<_>>())),
         ],
         None,
     )

@@ -18,7 +18,8 @@
 
 pub mod videos;
 
-use crate::dataset::read::{read_dataset, ReadClip, ReadHand};
+use crate::dataset::read::{read_dataset, ReadClip};
+use crate::dataset::schema::{ClipRow, HandRow};
 use crate::reconstruct::mano::Mano;
 use crate::reconstruct::mirror_rotation;
 use crate::util::pickle::{dumps, Py};
@@ -77,7 +78,7 @@ pub struct ExportReport {
 
 /// Each exported video's source file (from the dataset's `sources.json`), in video order.
 fn sources(dataset: &Path, clips: &[ReadClip]) -> Result<Vec<(String, PathBuf)>, ExportError> {
-    let vids: std::collections::BTreeSet<&str> = clips.iter().map(|c| c.video_id.as_str()).collect();
+    let vids: std::collections::BTreeSet<&str> = clips.iter().map(|c| c.row.video_id.as_str()).collect();
     let map = crate::preview::recorded_videos(dataset);
     vids.into_iter()
         .map(|v| {
@@ -120,7 +121,7 @@ fn fps_warnings(dataset: &Path, clips: &[ReadClip]) -> Vec<String> {
 
 /// Vertices of a stored (un-mirrored) hand with the right-hand MANO model: left hands are mirrored back
 /// into the frame the network saw, posed, and mirrored again, as HaMeR does.
-fn vertices(mano: &Mano, h: &ReadHand) -> Option<Vec<f32>> {
+fn vertices(mano: &Mano, h: &HandRow) -> Option<Vec<f32>> {
     let (go, hp, betas) = h.mano.as_ref()?;
     let mut rots = [[0f32; 9]; 16];
     rots[0].copy_from_slice(&go[..9]);
@@ -137,20 +138,20 @@ fn vertices(mano: &Mano, h: &ReadHand) -> Option<Vec<f32>> {
 }
 
 /// The per-frame dicts of one clip.
-pub fn clip_value(c: &ReadClip, mano: Option<&Mano>, report: &mut ExportReport) -> Py {
+pub fn clip_value(c: &ClipRow, mano: Option<&Mano>, report: &mut ExportReport) -> Py {
     let frames = c
         .frames
         .iter()
         .map(|frame| {
             let hands = &frame.hands;
-            let placed: Vec<&ReadHand> = hands.iter().filter(|h| h.camera_t.is_some() && h.keypoints_3d.is_some()).collect();
+            let placed: Vec<&HandRow> = hands.iter().filter(|h| h.camera_t.is_some() && h.keypoints_3d.is_some()).collect();
             report.hands_without_3d += (hands.len() - placed.len()) as u64;
             report.hands += placed.len() as u64;
             if placed.is_empty() {
                 return Py::Dict(vec![]);
             }
             let n = placed.len();
-            let cat = |f: &dyn Fn(&ReadHand) -> Vec<f32>| placed.iter().flat_map(|h| f(h)).collect::<Vec<f32>>();
+            let cat = |f: &dyn Fn(&HandRow) -> Vec<f32>| placed.iter().flat_map(|h| f(h)).collect::<Vec<f32>>();
             let mut d = vec![
                 ("camera_t".to_owned(), Py::F32(vec![n, 3], cat(&|h| h.camera_t.unwrap().to_vec()))),
                 ("is_right".to_owned(), Py::Bool(vec![n], placed.iter().map(|h| h.is_right).collect())),
@@ -340,7 +341,7 @@ pub fn sfhand_caption(sentences: &[String], caption: &str) -> String {
 /// Refuses, before anything is written, a dataset whose export SFHand's loader could not read.
 fn check_sfhand(dataset: &Path, clips: &[ReadClip], mano: bool) -> Result<(), ExportError> {
     let placed =
-        || clips.iter().flat_map(|c| &c.frames).flat_map(|f| &f.hands).filter(|h| h.camera_t.is_some() && h.keypoints_3d.is_some());
+        || clips.iter().flat_map(|c| &c.row.frames).flat_map(|f| &f.hands).filter(|h| h.camera_t.is_some() && h.keypoints_3d.is_some());
     let not = |why: String| Err(ExportError::NotSfhand { dataset: dataset.to_path_buf(), why });
     if placed().next().is_none() {
         return not("no hand has 3D (a detect-only dataset, or every 3D rejected): build it with `[reconstruct] model` (HaMeR)".into());
@@ -360,7 +361,7 @@ fn check_sfhand(dataset: &Path, clips: &[ReadClip], mano: bool) -> Result<(), Ex
 fn write_lists(tmp: &Path, clips: &[ReadClip]) -> Result<(), ExportError> {
     for split in ["train", "test"] {
         let mut s = String::from("uid,video_id,start_second,end_second,caption,fx,fy,cx,cy,vid_w,vid_h\n");
-        for c in clips.iter().filter(|c| c.split == split) {
+        for c in clips.iter().filter(|c| c.split == split).map(|c| &c.row) {
             let (start, end) = sfhand_window(c.clip_start, c.clip_end);
             s.push_str(&format!(
                 "{},{},{},{},{},{},{},{},{},{},{}\n",
@@ -393,7 +394,7 @@ pub fn export_sfhand(
     let clips = read_dataset(dataset)?;
     check_sfhand(dataset, &clips, mano_model.is_some())?;
     let srcs = if with_videos { sources(dataset, &clips)? } else { Vec::new() };
-    if let Some(c) = clips.iter().find(|c| c.uid.len() > LMDB_MAX_KEY) {
+    if let Some(c) = clips.iter().map(|c| &c.row).find(|c| c.uid.len() > LMDB_MAX_KEY) {
         let cut = (0..=64).rev().find(|&i| c.uid.is_char_boundary(i)).unwrap_or(0);
         return Err(ExportError::UidTooLong { uid: c.uid[..cut].to_owned(), len: c.uid.len() });
     }
@@ -416,7 +417,7 @@ pub fn export_sfhand(
         .iter()
         .map(|c| {
             report.clips += 1;
-            (c.uid.as_bytes().to_vec(), dumps(&clip_value(c, mano.as_ref(), &mut report)))
+            (c.row.uid.as_bytes().to_vec(), dumps(&clip_value(&c.row, mano.as_ref(), &mut report)))
         })
         .collect();
     let total: usize = values.iter().map(|(k, v)| k.len() + v.len() + 64).sum();

@@ -5,19 +5,19 @@
 //! its rows assembled. Results are gathered in plan order and every batch is cut within one unit, so
 //! nothing depends on the thread count or on timing.
 
-use super::crops::{reconstruct_batches, CropBatch};
 use super::keys::{unit_keys, ReconId, UnitKeys};
 use super::unit::{run_job, UnitCtx, UnitOutcome};
 use super::{BuildError, DetectorPool};
-use crate::annotate::{UnitRecon, VideoAnnotation};
-use crate::assemble::Assembler;
 use crate::cache::WorkDir;
 use crate::config::LoadedConfig;
 use crate::dataset::card::Counts;
 use crate::dataset::schema::ClipRow;
 use crate::detect::ModelFiles;
 use crate::inputs::InputError;
+use crate::place::picks::VideoPicks;
+use crate::place::Placer;
 use crate::plan::{Split, VideoPlan};
+use crate::reconstruct::batch::{reconstruct_batches, CropBatch, UnitRecon};
 use crate::reconstruct::Reconstructor;
 use crate::report::{Problem, Reason, StageCounters};
 use crate::stage::StageName;
@@ -53,17 +53,16 @@ pub struct Annotated {
     pub decode: StageCounters,
     pub detect: StageCounters,
     pub reconstruct: StageCounters,
+    /// The place stage's counters (`None` when the mode places nothing).
+    pub place: Option<StageCounters>,
+    pub decoder: crate::decode::DecodeCounts,
     /// The cache keys this run's videos refer to (the work directory's record of this config, for gc).
     pub keys: std::collections::BTreeSet<String>,
 }
 
 impl Annotate<'_> {
-    pub fn run(
-        mut self,
-        videos: &[&VideoPlan],
-        assembler: &mut Assembler,
-        mut rec: Option<&mut Reconstructor>,
-    ) -> Result<Annotated, BuildError> {
+    pub fn run(mut self, videos: &[&VideoPlan], mut rec: Option<&mut Reconstructor>) -> Result<Annotated, BuildError> {
+        let mut placer = Placer::new(self.cfg.config.reconstruct.effective_mode(), &self.cfg.config.place);
         let mut out = Annotated {
             decode: StageCounters::of(StageName::Decode),
             detect: StageCounters::of(StageName::Detect),
@@ -98,9 +97,13 @@ impl Annotate<'_> {
                     Err(_) => Vec::new(),
                 };
                 let k = k.map_err(|e| BuildError::Video { reason: Reason::UnreadableVideo, source: Box::new(e) });
-                self.finish_video(vp, k, mine, &mut fresh, assembler, &mut out)?;
+                self.finish_video(vp, k, mine, &mut fresh, &mut placer, &mut out)?;
             }
         }
+        // The place stage's results travel on with the rows: its counters, the card's hand counts, a warning.
+        out.place = placer.counters();
+        placer.count_into(&mut out.counts);
+        out.warnings.extend(placer.warning());
         Ok(out)
     }
 
@@ -156,7 +159,7 @@ impl Annotate<'_> {
         keys: Result<Vec<UnitKeys>, BuildError>,
         units: Vec<(usize, Result<UnitOutcome, BuildError>)>,
         fresh: &mut BTreeMap<usize, UnitRecon>,
-        assembler: &mut Assembler,
+        placer: &mut Placer,
         out: &mut Annotated,
     ) -> Result<(), BuildError> {
         let keys = keys.and_then(|k| {
@@ -181,16 +184,16 @@ impl Annotate<'_> {
         }
         let decoded = done.iter().any(|(_, u)| u.decoded);
         let gathered: Vec<_> = keys.iter().zip(&done).map(|(k, (_, u))| (&k.unit, &u.track, u.recon.as_ref())).collect();
-        let ann = VideoAnnotation::gather(&vp.entry.uid, &gathered);
+        let picks = VideoPicks::gather(&vp.entry.uid, &gathered);
         out.counts.videos += 1;
         for c in &vp.clips {
-            match ann.clip_frames(c) {
+            match picks.clip_frames(c) {
                 Ok(frames) => {
                     out.decode.kept += 1;
                     if !decoded {
                         out.decode.cached += 1;
                     }
-                    out.rows.entry(c.split).or_default().push(assembler.clip_row(c, &ann, &frames));
+                    out.rows.entry(c.split).or_default().push(placer.clip_row(c, &picks, &frames));
                 }
                 Err((planned, found)) => {
                     out.decode.drop(Reason::FramesMissing, 1);
@@ -224,6 +227,13 @@ impl Annotate<'_> {
             out.keys.insert(k.track_key.clone());
             out.keys.extend(k.recon.as_ref().map(|r| r.0.clone()));
         }
+        let corrupt: u64 = done.iter().map(|(_, u)| u.decode.corrupt_packets).sum();
+        if corrupt > 0 {
+            out.warnings.push(format!(
+                "video {}: the decoder skipped {corrupt} corrupt packet(s); frames they held are missing, and a clip that needs one is dropped as frames_missing",
+                vp.entry.uid
+            ));
+        }
         for ((j, u), k) in done.iter_mut().zip(keys) {
             out.warnings.extend(u.corrupt.iter().map(|c| format!("video {}: {c}; recomputed", vp.entry.uid)));
             if u.track.preroll_frames == Some(0) {
@@ -248,6 +258,7 @@ impl Annotate<'_> {
             }
             out.detect.seconds += u.track.detect_seconds;
             out.decode.seconds += u.track.decode_seconds;
+            out.decoder.add(u.decode);
             out.reconstruct.kept += u.crops_sent;
             out.reconstruct.cached += u.recon_cached;
         }

@@ -19,7 +19,6 @@ use std::collections::{BTreeMap, BTreeSet};
 pub struct AnnotateMarker {
     pub shard: usize,
     pub of: usize,
-    pub videos: Vec<String>,
     /// The fingerprint of the plan the shard was run for ([`fingerprint`]).
     pub plan: String,
     pub problems: Vec<Problem>,
@@ -56,7 +55,7 @@ pub fn fingerprint(cfg: &LoadedConfig, videos: &[&VideoPlan], files: &ModelFiles
 }
 
 fn read_markers(work: &WorkDir) -> Vec<AnnotateMarker> {
-    let dir = work.file("annotate");
+    let dir = work.file(crate::cache::MARKERS_DIR);
     let mut v: Vec<AnnotateMarker> = std::fs::read_dir(dir)
         .into_iter()
         .flatten()
@@ -102,7 +101,7 @@ pub fn verify(
 
 /// Writes a shard's marker (the last thing the shard does).
 pub fn write(work: &WorkDir, marker: &AnnotateMarker) -> Result<(), BuildError> {
-    let p = work.file(&format!("annotate/{}-of-{}.json", marker.shard, marker.of));
+    let p = work.file(&format!("{}/{}-of-{}.json", crate::cache::MARKERS_DIR, marker.shard, marker.of));
     crate::util::atomic::write_file(&p, &serde_json::to_vec_pretty(marker).expect("marker serialises"))
         .map_err(|source| BuildError::Write(WriteError::Io { path: p, source }))
 }

@@ -10,7 +10,6 @@
 //! order, batches are cut within a unit and rows are sorted by uid, so the shards are byte-identical
 //! whatever the thread count and whatever was cached.
 
-mod crops;
 mod executor;
 pub mod keys;
 mod markers;
@@ -28,7 +27,6 @@ pub use prepare::{plan_build, provenance, read_inputs, ReadInputs};
 pub use status::{forget_changed, gc, status, status_of, GcReport, StageStatus, StatusReport};
 pub use write::{WriteOutcome, DATASET_MARKER};
 
-use crate::assemble::Assembler;
 use crate::cache::{CacheError, WorkDir};
 use crate::config::{ConfigError, LoadedConfig, ReconstructMode};
 use crate::dataset::card::Counts;
@@ -37,7 +35,7 @@ use crate::detect::{DetectCounts, ModelFiles};
 use crate::inputs::InputError;
 use crate::plan::{self, Plan, PlanInputs, VideoPlan};
 use crate::reconstruct::Reconstructor;
-use crate::report::{Problem, Reason, StageCounters};
+use crate::report::{Problem, Reason, StageCounters, StageReport};
 use crate::runtime::ModelError;
 use crate::stage::StageName;
 use crate::util::failpoint::Point;
@@ -106,8 +104,10 @@ pub struct BuildOutcome {
     pub counts: Counts,
     pub problems: Vec<Problem>,
     /// Per-stage counters in pipeline order.
-    pub stages: Vec<(StageName, StageCounters)>,
+    pub stages: StageReport,
     pub detect: DetectCounts,
+    /// What this run's decoding did (frames, corrupt packets skipped).
+    pub decoder: crate::decode::DecodeCounts,
     pub seconds: f64,
     pub shards_written: u64,
     pub shards_unchanged: u64,
@@ -179,7 +179,7 @@ fn unwritten(
     opts: &BuildOptions,
     counts: Counts,
     problems: Vec<Problem>,
-    stages: Vec<(StageName, StageCounters)>,
+    stages: StageReport,
     detect: DetectCounts,
     t0: Instant,
     warnings: Vec<String>,
@@ -191,6 +191,7 @@ fn unwritten(
         problems,
         stages,
         detect,
+        decoder: Default::default(),
         seconds: t0.elapsed().as_secs_f64(),
         shards_written: 0,
         shards_unchanged: 0,
@@ -211,7 +212,7 @@ fn open_work(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<WorkDir, BuildEr
     let root = cfg.work_dir(&opts.output);
     Ok(match opts.run {
         Run::Annotate { shard, of } if shard >= of => return Err(BuildError::BadShard { shard, of }),
-        Run::Annotate { shard, of } => WorkDir::open_with_lock(&root, &format!("locks/annotate-{shard}-of-{of}"))?,
+        Run::Annotate { shard, of } => WorkDir::open_with_lock(&root, &format!("{}/annotate-{shard}-of-{of}", crate::cache::LOCKS_DIR))?,
         // Nothing to write from: refused before the work directory is created.
         Run::Write { of } if !root.join(crate::cache::CACHE_DIR).is_dir() => return Err(BuildError::NoMarkers { of }),
         _ => WorkDir::open(&root)?,
@@ -219,11 +220,7 @@ fn open_work(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<WorkDir, BuildEr
 }
 
 /// The inputs and plan stages: problems met so far and their counters.
-fn read_and_plan(
-    cfg: &LoadedConfig,
-    workers: &rayon::ThreadPool,
-    stages: &mut Vec<(StageName, StageCounters)>,
-) -> Result<(Plan, Vec<Problem>), BuildError> {
+fn read_and_plan(cfg: &LoadedConfig, workers: &rayon::ThreadPool, stages: &mut StageReport) -> Result<(Plan, Vec<Problem>), BuildError> {
     let t = Instant::now();
     let mut inp = read_inputs(cfg)?;
     let mut problems = inp.problems.clone();
@@ -232,7 +229,7 @@ fn read_and_plan(
         s_in.drop(p.reason, p.clips);
     }
     s_in.seconds = t.elapsed().as_secs_f64();
-    stages.push((StageName::Inputs, s_in));
+    stages.insert(StageName::Inputs, s_in);
     let plan = workers.install(|| {
         plan::plan(
             &cfg.config.plan,
@@ -245,7 +242,7 @@ fn read_and_plan(
         )
     });
     problems.extend(plan.problems.iter().cloned());
-    stages.push((StageName::Plan, plan.counters.clone()));
+    stages.insert(StageName::Plan, plan.counters.clone());
     Ok((plan, problems))
 }
 
@@ -263,7 +260,7 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
         Run::Write { of } => Some(markers::completed(&work, of)?),
         _ => None,
     };
-    let mut stages = Vec::new();
+    let mut stages = StageReport::default();
     let (plan, mut problems) = read_and_plan(cfg, &workers, &mut stages)?;
     let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
     let pool = DetectorPool::new(files.clone(), &cfg.config.detect)?;
@@ -277,7 +274,6 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
         Some((of, m)) => markers::verify(m, of, cfg, &plan.videos, &files, rec_id.as_ref())?,
         None => BTreeMap::new(),
     };
-    let mut assembler = Assembler::new(cfg.config.reconstruct.effective_mode(), &cfg.config.place);
     let pb = frames_progress(cfg, &selected, opts.progress, "annotate");
     let a = executor::Annotate {
         cfg,
@@ -291,13 +287,13 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
         failpoint: opts.failpoint.as_deref(),
         shard_problems,
     }
-    .run(&selected, &mut assembler, rec.as_mut())?;
+    .run(&selected, rec.as_mut())?;
     pb.finish_and_clear();
     problems.extend(a.problems.iter().cloned());
-    stages.push((StageName::Decode, a.decode.clone()));
-    stages.push((StageName::Detect, a.detect.clone()));
+    stages.insert(StageName::Decode, a.decode.clone());
+    stages.insert(StageName::Detect, a.detect.clone());
     if rec.is_some() {
-        stages.push((StageName::Reconstruct, a.reconstruct.clone()));
+        stages.insert(StageName::Reconstruct, a.reconstruct.clone());
     }
     // This config's record of the keys it uses, for gc with another config on this work directory.
     let suffix = match opts.run {
@@ -308,19 +304,11 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
     if let Run::Annotate { shard, of } = opts.run {
         // The shard's completion marker, written last.
         let plan_fp = markers::fingerprint(cfg, &selected, &files, rec_id.as_ref());
-        let videos = selected.iter().map(|v| v.entry.uid.clone()).collect();
-        markers::write(&work, &AnnotateMarker { shard, of, videos, plan: plan_fp, problems: a.video_problems })?;
-        return Ok(unwritten(opts, a.counts, problems, stages, pool.counts(), t0, a.warnings));
+        markers::write(&work, &AnnotateMarker { shard, of, plan: plan_fp, problems: a.video_problems })?;
+        let decoder = a.decoder;
+        return Ok(BuildOutcome { decoder, ..unwritten(opts, a.counts, problems, stages, pool.counts(), t0, a.warnings) });
     }
-    finish(
-        cfg,
-        opts,
-        &Finish { work: &work, plan: &plan, files: &files, rec: rec.as_ref(), pool: &pool, t0 },
-        &assembler,
-        a,
-        problems,
-        stages,
-    )
+    finish(cfg, opts, &Finish { work: &work, plan: &plan, files: &files, rec: rec.as_ref(), pool: &pool, t0 }, a, problems, stages)
 }
 
 /// A config's id in the work directory's records: of its file's absolute path.
@@ -339,44 +327,18 @@ struct Finish<'a> {
     t0: Instant,
 }
 
-/// A warning when every hand's 3D was rejected by the depth window: no hand can pass it.
-fn depth_window_warning(cfg: &LoadedConfig, assembler: &Assembler) -> Option<String> {
-    let window = assembler.hands_rejected.get("depth_window").copied().unwrap_or(0);
-    let p = &cfg.config.place;
-    (assembler.hands_placed == 0 && window > 0).then(|| {
-        format!(
-            "every hand's 3D ({window} hands) lies outside [place] min_depth .. max_depth ({} .. {} m): no hand can pass that window; widen it (the defaults are {} .. {} m)",
-            p.min_depth,
-            p.max_depth,
-            crate::config::DEFAULT_MIN_DEPTH_M,
-            crate::config::DEFAULT_MAX_DEPTH_M
-        )
-    })
-}
-
 /// The place counters, the write stage and the run's records in the work directory.
 fn finish(
     cfg: &LoadedConfig,
     opts: &BuildOptions,
     f: &Finish,
-    assembler: &Assembler,
     done: executor::Annotated,
     problems: Vec<Problem>,
-    mut stages: Vec<(StageName, StageCounters)>,
+    mut stages: StageReport,
 ) -> Result<BuildOutcome, BuildError> {
-    let executor::Annotated { mut counts, rows, mut warnings, .. } = done;
-    counts.hands_dropped = assembler.hands_dropped.clone();
-    counts.hands_rejected = assembler.hands_rejected.clone();
-    counts.hands_placed = assembler.hands_placed;
-    counts.reprojection = assembler.reprojection_stats();
-    if cfg.config.reconstruct.effective_mode() != ReconstructMode::Off {
-        let mut s_place = StageCounters { kept: assembler.hands_placed, ..StageCounters::of(StageName::Place) };
-        let rejected: u64 = assembler.hands_rejected.values().sum();
-        if rejected > 0 {
-            s_place.drop(Reason::Hand3dRejected, rejected);
-        }
-        warnings.extend(depth_window_warning(cfg, assembler));
-        stages.push((StageName::Place, s_place));
+    let executor::Annotated { mut counts, rows, mut warnings, decoder, place, .. } = done;
+    if let Some(s) = place {
+        stages.insert(StageName::Place, s);
     }
     failpoint(opts, Point::Write);
     let t = Instant::now();
@@ -388,7 +350,7 @@ fn finish(
     if rows.values().all(Vec::is_empty) {
         // Nothing usable (every video missing, say an unmounted disk): the previous output stays whole.
         warnings.push(format!("no clip could be annotated: nothing was written, {} is left as it was", opts.output.display()));
-        return Ok(unwritten(opts, counts, problems, stages, f.pool.counts(), f.t0, warnings));
+        return Ok(BuildOutcome { decoder, ..unwritten(opts, counts, problems, stages, f.pool.counts(), f.t0, warnings) });
     }
     let prov = provenance(cfg, f.files, f.rec);
     let about = crate::dataset::card::About::new(&cfg.config.output, f.plan.videos.iter().map(|v| v.entry.uid.as_str()));
@@ -413,7 +375,7 @@ fn finish(
         seconds: t.elapsed().as_secs_f64(),
         ..StageCounters::of(StageName::Write)
     };
-    stages.push((StageName::Write, s_write));
+    stages.insert(StageName::Write, s_write);
     let outcome = BuildOutcome {
         output: opts.output.clone(),
         shards: out.shards,
@@ -421,6 +383,7 @@ fn finish(
         problems,
         stages,
         detect: f.pool.counts(),
+        decoder,
         seconds: f.t0.elapsed().as_secs_f64(),
         shards_written: out.written,
         shards_unchanged: out.unchanged,
@@ -433,11 +396,11 @@ fn finish(
 }
 
 /// `last_run.json` (wall time, peak RSS, the dataset's counts as the card gives them, the detector's
-/// model calls) and
+/// model calls, the frames decoded and corrupt packets skipped) and
 /// `last_build.json` (the stage counters) in the work directory: what scripts and tests read, rather
 /// than the printed summary.
 fn record_run(work: &WorkDir, outcome: &BuildOutcome) -> Result<(), BuildError> {
-    let run = serde_json::json!({ "wall_seconds": outcome.seconds, "peak_rss_kib": peak_rss_kib(), "counts": outcome.counts, "detector": outcome.detect });
+    let run = serde_json::json!({ "wall_seconds": outcome.seconds, "peak_rss_kib": peak_rss_kib(), "counts": outcome.counts, "detector": outcome.detect, "decoder": outcome.decoder });
     let p = work.file("last_run.json");
     crate::util::atomic::write_file(&p, &serde_json::to_vec_pretty(&run).expect("json"))
         .map_err(|source| WriteError::Io { path: p, source })?;

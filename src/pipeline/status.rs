@@ -9,10 +9,10 @@
 use super::keys::{self, ReconId};
 use super::unit::needed_hands;
 use super::{plan_build, BuildError};
-use crate::annotate::UnitRecon;
 use crate::cache::{IndexEntry, KeyParts, Loaded, WorkDir};
 use crate::config::{LoadedConfig, ReconstructMode};
 use crate::detect::{sha256_hex, ModelFiles};
+use crate::reconstruct::batch::UnitRecon;
 use crate::stage::StageName;
 use std::collections::BTreeSet;
 use std::path::Path;

@@ -1,21 +1,20 @@
 //! One tracking unit's work in a build: its track from the cache or from the tracker, and the crops of
 //! the hands on its picked frames (cut while the frame is decoded and sent to the reconstructor in
-//! batches, [`super::crops`]). A unit's hands are reconstructed together, in frame order, or not at all:
+//! batches, [`crate::reconstruct::batch`]). A unit's hands are reconstructed together, in frame order, or not at all:
 //! its reconstruct entry holds exactly the hands its picked frames need, computed in the batches a clean
 //! build forms, because ONNX Runtime's results for a crop can depend (by an ulp) on its place in its batch.
 //! So a unit whose needed hands change (a caption row added, moved or removed in its block) has all of
 //! them reconstructed again, and an incremental build equals a clean one byte for byte. A unit whose
 //! track is cached is then decoded again around its picked frames only, running no detector.
 
-use super::crops::{Batcher, CropBatch, CropItem};
 use super::keys::UnitKeys;
 use super::{BuildError, DetectorPool};
-use crate::annotate::UnitRecon;
 use crate::cache::{Loaded, WorkDir};
 use crate::config::LoadedConfig;
-use crate::decode::Frame;
+use crate::decode::{DecodeCounts, Frame};
 use crate::detect::Hand;
 use crate::plan::VideoPlan;
+use crate::reconstruct::batch::{Batcher, CropBatch, UnitRecon};
 use crate::report::Reason;
 use crate::track::{run_unit, Hands, Track, TrackError};
 use std::collections::BTreeSet;
@@ -39,6 +38,8 @@ pub struct UnitOutcome {
     /// The detector ran (no fresh track in the cache).
     pub tracked: bool,
     pub decoded: bool,
+    /// What this run's decoding of the unit did (zero when it was not decoded).
+    pub decode: DecodeCounts,
     /// The unit's cached reconstructions (HaMeR mode), to which the new ones are added.
     pub recon: Option<UnitRecon>,
     /// The reconstruct entry loaded (else it is stored, even empty, once the unit is done).
@@ -120,29 +121,39 @@ pub fn run_job(ctx: &UnitCtx, job: usize, vp: &VideoPlan, k: &UnitKeys) -> Resul
     let mut batcher = ctx.crops.filter(|_| have.is_some()).map(|tx| Batcher::new(job, ctx.cfg.config.reconstruct.batch_size, tx));
     let kernel = ctx.cfg.config.reconstruct.crop;
     let mut cut = |frame: &Frame, hands: &[Hand]| {
-        let Some(b) = batcher.as_mut() else { return };
-        for (j, h) in hands.iter().enumerate() {
-            let pixels = crate::reconstruct::crop::hamer_crop_with(&frame.image, h.box_center, h.box_size, h.is_right, kernel);
-            b.push(CropItem { frame_index: frame.index, hand: j, is_right: h.is_right, pixels });
+        if let Some(b) = batcher.as_mut() {
+            b.cut(frame, hands, kernel);
         }
     };
     let d = &ctx.cfg.config.decode;
     let io = (d.short_side, d.decoder_threads);
-    let (track, tracked, decoded) = match cached {
+    let counts = |t: &Track| Some(DecodeCounts { frames: t.decoded_frames, corrupt_packets: t.corrupt_packets });
+    let (track, tracked, decode) = match cached {
         Some(t) if lacking => {
-            run_unit(&vp.entry.path, &k.unit, io, Hands::Replay(&t), &mut cut, ctx.tick)?;
-            (t, false, true)
+            let replay = run_unit(&vp.entry.path, &k.unit, io, Hands::Replay(&t), &mut cut, ctx.tick)?;
+            (t, false, counts(&replay))
         }
-        Some(t) => (t, false, false),
+        Some(t) => (t, false, None),
         None => {
             let t = ctx.pool.with(|det| run_unit(&vp.entry.path, &k.unit, io, Hands::Detect(det), &mut cut, ctx.tick))??;
             ctx.work.store(&k.track_key, &k.track_parts, &vp.entry.uid, &t)?;
-            (t, true, true)
+            let c = counts(&t);
+            (t, true, c)
         }
     };
     let crops_sent = batcher.map(Batcher::finish).unwrap_or(0);
     let needed = if recon.is_some() { needed_hands(&track, &k.unit.targets).len() as u64 } else { 0 };
     let mut track = track;
     track.keep_picked(&k.unit.targets);
-    Ok(UnitOutcome { track, tracked, decoded, recon, recon_loaded, crops_sent, recon_cached: needed.saturating_sub(crops_sent), corrupt })
+    Ok(UnitOutcome {
+        track,
+        tracked,
+        decoded: decode.is_some(),
+        decode: decode.unwrap_or_default(),
+        recon,
+        recon_loaded,
+        crops_sent,
+        recon_cached: needed.saturating_sub(crops_sent),
+        corrupt,
+    })
 }

@@ -106,7 +106,7 @@ fn prepare_folder(w: &DatasetWrite) -> Result<PathBuf, WriteError> {
         .map_err(io(&marker))?;
     }
     crate::util::atomic::remove_abandoned_temps(w.out_dir, &["README.md", "failures.jsonl", "sources.json"]).map_err(io(w.out_dir))?;
-    for d in ["shards", "index"] {
+    for d in [crate::cache::SHARDS_DIR, crate::cache::INDEX_DIR] {
         let dir = w.work.file(d);
         crate::util::atomic::remove_abandoned_temps_in(&dir).map_err(io(&dir))?;
     }
@@ -145,7 +145,7 @@ pub fn write_dataset(w: &DatasetWrite, mut rows: BTreeMap<Split, Vec<ClipRow>>) 
                     h.update(serde_json::to_vec(r).expect("rows serialise"));
                 }
                 let content_key = hex::encode(h.finalize());
-                let record_path: PathBuf = w.work.file(&format!("shards/{name}.json"));
+                let record_path: PathBuf = w.work.file(&format!("{}/{name}.json", crate::cache::SHARDS_DIR));
                 let target = data_dir.join(&name);
                 let previous: Option<ShardRecord> = std::fs::read(&record_path).ok().and_then(|b| serde_json::from_slice(&b).ok());
                 // "Unchanged" means the same rows and settings, and the file on disk is the one written

@@ -104,6 +104,7 @@ pub fn read_clip(dataset: &Path, uid: &str) -> Result<ClipView, PreviewError> {
     let clips = crate::dataset::read::read_dataset(dataset)?;
     let c = clips
         .into_iter()
+        .map(|c| c.row)
         .find(|c| c.uid == uid)
         .ok_or_else(|| PreviewError::NoSuchClip { uid: uid.to_owned(), path: dataset.to_path_buf() })?;
     let frames = c
@@ -117,7 +118,7 @@ pub fn read_clip(dataset: &Path, uid: &str) -> Result<ClipView, PreviewError> {
                     is_right: h.is_right,
                     box_center: h.box_center,
                     box_size: h.box_size,
-                    keypoints: h.keypoints_2d.chunks_exact(2).map(|p| [p[0], p[1]]).collect(),
+                    keypoints: h.keypoints_2d.to_vec(),
                     camera_t: h.camera_t,
                     keypoints_3d: h.keypoints_3d.clone(),
                 })

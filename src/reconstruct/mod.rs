@@ -7,6 +7,7 @@
 //! Contract: crops in, one [`Reconstruction`] per crop out, in order. Non-finite outputs are kept and
 //! flagged here; the place stage drops and counts them, so they are never written.
 
+pub mod batch;
 pub mod crop;
 pub mod mano;
 

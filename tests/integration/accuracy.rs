@@ -40,12 +40,14 @@ fn pexels_recall_and_landmark_error_against_mediapipe() {
             let (right, err) = f
                 .hands
                 .iter()
-                .map(|(right, kp)| {
+                .map(|h| {
                     let e = (0..21)
-                        .map(|i| ((kp[2 * i] as f64 - pts[i][0]).powi(2) + (kp[2 * i + 1] as f64 - pts[i][1]).powi(2)).sqrt())
+                        .map(|i| {
+                            ((h.keypoints_2d[i][0] as f64 - pts[i][0]).powi(2) + (h.keypoints_2d[i][1] as f64 - pts[i][1]).powi(2)).sqrt()
+                        })
                         .sum::<f64>()
                         / 21.0;
-                    (*right, e)
+                    (h.is_right, e)
                 })
                 .min_by(|a, b| a.1.total_cmp(&b.1))
                 .unwrap();

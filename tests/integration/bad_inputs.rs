@@ -81,7 +81,7 @@ fn bad_inputs_are_named_counted_and_skipped() {
     let good = rows.iter().find(|r| r.uid == "good_0.0").unwrap();
     assert_eq!(good.intrinsics_source, "egovid:overlap:good_0_119");
     // 300 px at a 540-px short side, stored in pixels of the 176x144 frame.
-    assert!((good.fx.unwrap() - 300.0 * 144.0 / 540.0).abs() < 1e-3, "{:?}", good.fx);
+    assert!((good.k.unwrap()[0] - 300.0 * 144.0 / 540.0).abs() < 1e-3, "{:?}", good.k);
 
     let failures = std::fs::read_to_string(f.out.join("failures.jsonl")).unwrap();
     let lines: Vec<serde_json::Value> = failures.lines().map(|l| serde_json::from_str(l).unwrap()).collect();

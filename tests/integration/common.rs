@@ -73,72 +73,17 @@ pub fn python(args: &[&str]) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
-/// Every row of every shard of a dataset, as JSON-like values through arrow-rs.
+/// The shard files of a dataset, in name order.
 pub fn shard_files(out: &Path) -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(out.join("data")).unwrap().map(|e| e.unwrap().path()).collect();
     v.sort();
     v
 }
 
-pub struct Frame {
-    pub frame_index: i64,
-    pub timestamp: f64,
-    pub hands: Vec<(bool, Vec<f32>)>,
-}
-
-pub struct Row {
-    pub uid: String,
-    pub video_id: String,
-    pub clip_start: f64,
-    pub intrinsics_source: String,
-    pub fx: Option<f32>,
-    pub frames: Vec<Frame>,
-}
-
-pub fn read_rows(out: &Path) -> Vec<Row> {
-    use arrow::array::{Array, AsArray};
-    use arrow::datatypes::{Float32Type, Float64Type, Int64Type};
-    let mut rows = Vec::new();
-    for p in shard_files(out) {
-        let f = std::fs::File::open(&p).unwrap();
-        let r = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(f).unwrap().build().unwrap();
-        for b in r {
-            let b = b.unwrap();
-            let uid = b.column_by_name("uid").unwrap().as_string::<i32>().clone();
-            let vid = b.column_by_name("video_id").unwrap().as_string::<i32>().clone();
-            let cs = b.column_by_name("clip_start").unwrap().as_primitive::<Float64Type>().clone();
-            let src = b.column_by_name("intrinsics_source").unwrap().as_string::<i32>().clone();
-            let fx = b.column_by_name("fx").unwrap().as_primitive::<Float32Type>().clone();
-            let ann = b.column_by_name("annotation").unwrap().as_list::<i32>().clone();
-            for i in 0..b.num_rows() {
-                let fr = ann.value(i);
-                let fr = fr.as_struct();
-                let idx = fr.column_by_name("frame_index").unwrap().as_primitive::<Int64Type>();
-                let ts = fr.column_by_name("timestamp").unwrap().as_primitive::<Float64Type>();
-                let hands = fr.column_by_name("hands").unwrap().as_list::<i32>();
-                let frames = (0..fr.len())
-                    .map(|j| {
-                        let h = hands.value(j);
-                        let h = h.as_struct();
-                        let right = h.column_by_name("is_right").unwrap().as_boolean();
-                        let kp = h.column_by_name("keypoints_2d").unwrap().as_fixed_size_list();
-                        let hs =
-                            (0..h.len()).map(|k| (right.value(k), kp.value(k).as_primitive::<Float32Type>().values().to_vec())).collect();
-                        Frame { frame_index: idx.value(j), timestamp: ts.value(j), hands: hs }
-                    })
-                    .collect();
-                rows.push(Row {
-                    uid: uid.value(i).to_owned(),
-                    video_id: vid.value(i).to_owned(),
-                    clip_start: cs.value(i),
-                    intrinsics_source: src.value(i).to_owned(),
-                    fx: fx.is_valid(i).then(|| fx.value(i)),
-                    frames,
-                });
-            }
-        }
-    }
-    rows
+/// Every row of a dataset, read by egohafl's own reader (the one `upload` and `export` trust) into the
+/// writer's row type, so the tests check the schema the writer defines rather than restating it.
+pub fn read_rows(out: &Path) -> Vec<egohafl::dataset::ClipRow> {
+    egohafl::dataset::read::read_dataset(out).unwrap_or_else(|e| panic!("{}: {e}", out.display())).into_iter().map(|c| c.row).collect()
 }
 
 /// Runs the ffmpeg CLI (quiet, overwriting), asserting success.

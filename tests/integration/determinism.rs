@@ -42,12 +42,12 @@ fn intrinsics_come_from_the_overlapping_egovid_clip_or_none() {
     let a = by_uid("WolfgangLanger_Pexels_0.0");
     assert_eq!(a.intrinsics_source, "egovid:overlap:WolfgangLanger_Pexels_0_239");
     // K is stored in pixels of the annotation frame: 770 at a 540-px short side is 513.33 at 360.
-    assert!((a.fx.unwrap() - 770.0 * 360.0 / 540.0).abs() < 1e-3, "{:?}", a.fx);
+    assert!((a.k.unwrap()[0] - 770.0 * 360.0 / 540.0).abs() < 1e-3, "{:?}", a.k);
     // 9-12 s at 23.976 fps = frames 216-288: overlaps 240-471 more than 0-239.
     assert_eq!(by_uid("WolfgangLanger_Pexels_9.0").intrinsics_source, "egovid:overlap:WolfgangLanger_Pexels_240_471");
     let c = by_uid("carphone_pristine_0.5");
     // No K: placed with the egocentric fallback (90-degree horizontal field of view), and the row says so
     // and carries that K (176x144: fx = 88 px).
     assert_eq!(c.intrinsics_source, "fallback:hfov90");
-    assert_eq!(c.fx, Some(88.0));
+    assert_eq!(c.k.map(|k| k[0]), Some(88.0));
 }

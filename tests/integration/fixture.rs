@@ -112,8 +112,8 @@ impl Fixture {
     /// The last build's counters for a stage: `(kept, cached)`.
     pub fn counters(&self, stage: &str) -> (u64, u64) {
         let j: serde_json::Value = serde_json::from_slice(&std::fs::read(self.out().join(".egohafl/last_build.json")).unwrap()).unwrap();
-        let s = j.as_array().unwrap().iter().find(|e| e[0] == stage).unwrap_or_else(|| panic!("no stage {stage} in {j}"));
-        (s[1]["kept"].as_u64().unwrap(), s[1]["cached"].as_u64().unwrap())
+        let s = j.get(stage).unwrap_or_else(|| panic!("no stage {stage} in {j}"));
+        (s["kept"].as_u64().unwrap(), s["cached"].as_u64().unwrap())
     }
 
     /// Every shard's bytes, by file name.

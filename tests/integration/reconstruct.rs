@@ -185,8 +185,8 @@ fn nan_outputs_are_rejected_counted_and_never_written() {
 #[test]
 fn the_hamer_sample_fills_every_column_with_orthonormal_rotations() {
     let out = &crate::common::sample_hamer().out;
-    let stages = std::fs::read_to_string(out.join(".egohafl/last_build.json")).unwrap();
-    assert!(stages.contains("\"reconstruct\""), "the reconstruct stage ran: {stages}");
+    let stages: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join(".egohafl/last_build.json")).unwrap()).unwrap();
+    assert!(stages["reconstruct"]["kept"].as_u64().is_some_and(|n| n > 0), "the reconstruct stage ran crops: {stages}");
     let check = python(&["-c", &format!(
         "import pyarrow.parquet as pq, glob, numpy as np, json\n\
          rows = pq.read_table(glob.glob('{}/data/*.parquet')).to_pylist()\n\

@@ -1,27 +1,20 @@
-//! annotate: one video's annotation as the assemble stage reads it: for every planned timestamp, the
-//! picked frame with its hands (from the tracking unit holding the timestamp, [`crate::track`]) and,
-//! per hand, its reconstruction when there is one.
+//! picks: what the place stage reads of one video: for every planned timestamp, the picked frame with
+//! its hands (from the tracking unit holding the timestamp, [`crate::track`]) and, per hand, its
+//! reconstruction when there is one ([`crate::reconstruct::batch::UnitRecon`]).
 //!
 //! Contract: tracks and reconstructions in, one [`Pick`] per distinct planned timestamp the video has
-//! a frame for out; [`VideoAnnotation::clip_frames`] gives each clip its frames or says how many are
+//! a frame for out; [`VideoPicks::clip_frames`] gives each clip its frames or says how many are
 //! missing (the clip is then dropped as `frames_missing`). Pure: nothing here decodes or runs a model.
 
 use crate::detect::Hand;
 use crate::plan::ClipPlan;
+use crate::reconstruct::batch::UnitRecon;
 use crate::reconstruct::Reconstruction;
 use crate::track::{Track, TrackUnit};
-use std::collections::BTreeMap;
-
-/// Reconstructions of one unit's hands by `(frame_index, hand)`.
-pub type UnitRecon = BTreeMap<(i64, usize), Reconstruction>;
-
-impl crate::stage::Cached for UnitRecon {
-    const STAGE: crate::stage::StageName = crate::stage::StageName::Reconstruct;
-}
 
 /// Hands on one picked frame.
 #[derive(Debug, Clone, PartialEq)]
-pub struct FrameAnnotation {
+pub struct PickedFrame {
     pub frame_index: i64,
     /// The decoded frame's presentation time (seconds).
     pub timestamp: f64,
@@ -34,11 +27,11 @@ pub struct FrameAnnotation {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Pick {
     pub planned: f64,
-    pub frame: FrameAnnotation,
+    pub frame: PickedFrame,
 }
 
 #[derive(Debug, Clone)]
-pub struct VideoAnnotation {
+pub struct VideoPicks {
     pub video_id: String,
     /// The annotation frame size: the pixel frame of every box and keypoint.
     pub width: u32,
@@ -47,7 +40,7 @@ pub struct VideoAnnotation {
     pub picks: Vec<Pick>,
 }
 
-impl VideoAnnotation {
+impl VideoPicks {
     /// Gathers a video's picks from its units' tracks and reconstructions.
     pub fn gather(video_id: &str, units: &[(&TrackUnit, &Track, Option<&UnitRecon>)]) -> Self {
         let (width, height) = units.first().map_or((0, 0), |u| (u.1.width, u.1.height));
@@ -61,7 +54,7 @@ impl VideoAnnotation {
                 };
                 picks.push(Pick {
                     planned: t,
-                    frame: FrameAnnotation { frame_index: f.index, timestamp: f.time, hands: f.hands.clone(), recon },
+                    frame: PickedFrame { frame_index: f.index, timestamp: f.time, hands: f.hands.clone(), recon },
                 });
             }
         }
@@ -70,8 +63,8 @@ impl VideoAnnotation {
     }
 
     /// A clip's frames, in order; `Err((planned, found))` when the video lacks some.
-    pub fn clip_frames(&self, clip: &ClipPlan) -> Result<Vec<&FrameAnnotation>, (usize, usize)> {
-        let frames: Vec<&FrameAnnotation> = clip
+    pub fn clip_frames(&self, clip: &ClipPlan) -> Result<Vec<&PickedFrame>, (usize, usize)> {
+        let frames: Vec<&PickedFrame> = clip
             .timestamps()
             .iter()
             .filter_map(|t| self.picks.binary_search_by(|p| p.planned.total_cmp(t)).ok().map(|i| &self.picks[i].frame))
@@ -102,7 +95,7 @@ mod tests {
         let b = Track { fps: 10.0, width: 64, height: 48, frames: vec![frame(1, 0.9), frame(2, 0.8)], ..Default::default() };
         let (ua, ub) = (unit(0, vec![0.1]), unit(1, vec![0.11, 0.2]));
         let rb: UnitRecon = [((1, 0), Reconstruction::default())].into_iter().collect();
-        let v = VideoAnnotation::gather("v", &[(&ua, &a, None), (&ub, &b, Some(&rb))]);
+        let v = VideoPicks::gather("v", &[(&ua, &a, None), (&ub, &b, Some(&rb))]);
         let got: Vec<(f64, i64, f32, usize)> =
             v.picks.iter().map(|p| (p.planned, p.frame.frame_index, p.frame.hands[0].score, p.frame.recon.len())).collect();
         // Frame 1 lies in both units; each timestamp takes its own unit's hands.

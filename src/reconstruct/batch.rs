@@ -1,15 +1,25 @@
-//! The bounded crop flow from the annotate workers to the reconstructor. A worker cuts HaMeR crops
+//! batch: the reconstruct stage's crop flow, from the workers that decode a tracking unit to the one
+//! reconstructor, and its cached value ([`UnitRecon`], `cache/reconstruct/`). A worker cuts HaMeR crops
 //! while a frame is in hand and groups them, in frame order, into batches of `batch_size` within one
 //! tracking unit (the last batch of a unit may be short), so a batch's make-up depends only on the unit,
 //! never on the thread count. Full batches go through a channel of `queue_batches`; a worker with one
 //! more waits. What is held is therefore bounded by the configuration, not by the video:
 //! `batch_size x (queue_batches + 1 + workers)` crops of 0.79 MB, whatever the video's length.
 
-use crate::annotate::UnitRecon;
-use crate::reconstruct::Reconstructor;
+use super::crop::{hamer_crop_with, CropKernel};
+use super::{Reconstruction, Reconstructor};
+use crate::decode::Frame;
+use crate::detect::Hand;
 use crate::runtime::ModelError;
 use std::collections::BTreeMap;
 use std::sync::mpsc::{Receiver, SyncSender};
+
+/// Reconstructions of one unit's hands by `(frame_index, hand)`: the reconstruct stage's cache entry.
+pub type UnitRecon = BTreeMap<(i64, usize), Reconstruction>;
+
+impl crate::stage::Cached for UnitRecon {
+    const STAGE: crate::stage::StageName = crate::stage::StageName::Reconstruct;
+}
 
 /// One hand's crop, 3x256x256 CHW.
 pub struct CropItem {
@@ -38,6 +48,14 @@ pub struct Batcher<'a> {
 impl<'a> Batcher<'a> {
     pub fn new(job: usize, size: usize, tx: &'a SyncSender<CropBatch>) -> Self {
         Self { job, size: size.max(1), tx, buf: Vec::new(), sent: 0 }
+    }
+
+    /// Cuts the crop of every hand on a decoded frame (HaMeR's crop with `kernel`) and queues it.
+    pub fn cut(&mut self, frame: &Frame, hands: &[Hand], kernel: CropKernel) {
+        for (j, h) in hands.iter().enumerate() {
+            let pixels = hamer_crop_with(&frame.image, h.box_center, h.box_size, h.is_right, kernel);
+            self.push(CropItem { frame_index: frame.index, hand: j, is_right: h.is_right, pixels });
+        }
     }
 
     pub fn push(&mut self, item: CropItem) {

@@ -1,19 +1,30 @@
-//! assemble: annotated clips -> output rows. Runs the place stage on every hand (the clip's K scaled to
-//! the annotation frame, or the configured fallback K), applies the quality filters and counts what
-//! they did by reason.
+//! place: the place stage. Puts every picked hand in the camera frame ([`solve`]: `camera_t` under the
+//! clip's K scaled to the annotation frame, or the configured fallback K), applies the quality filters,
+//! builds the output rows and keeps the stage's counters (hands placed, rejected and dropped, by reason,
+//! and the reprojection error). [`picks`] joins a video's tracks and reconstructions into the frames
+//! its clips take, which is what this stage reads.
 //!
-//! Contract: nothing is lost. A hand whose 3D fails a filter (no reconstruction, non-finite output, no
-//! placement in front of the camera, outside the depth window) keeps every 2D field; its 3D fields are
-//! null and `rejection` names the filter. Only `max_hands_per_frame` removes hands (the least
-//! confident). Nothing non-finite is written.
+//! Contract: a video's picks and its clip plans in, one [`ClipRow`] per clip out. Nothing is lost: a
+//! hand whose 3D fails a filter (no reconstruction, non-finite output, no placement in front of the
+//! camera, outside the depth window) keeps every 2D field; its 3D fields are null and `rejection` names
+//! the filter. Only `max_hands_per_frame` removes hands (the least confident). Nothing non-finite is
+//! written. Pure and cheap: it re-runs on every build, so new intrinsics never need a model run.
 
-use crate::annotate::{FrameAnnotation, VideoAnnotation};
+pub mod picks;
+pub mod solve;
+
+pub use solve::{Camera, Placement, Rejection, HAMER_FOCAL, HAMER_PATCH, K_SHORT_SIDE};
+
 use crate::config::{PlaceConfig, ReconstructMode, WorldFit};
+use crate::dataset::card::Counts;
 use crate::dataset::schema::{ClipRow, FrameRow, HandRow};
 use crate::detect::Hand;
-use crate::place::{place_hamer, place_world, place_world_translation, Camera, Placement, Rejection};
 use crate::plan::ClipPlan;
 use crate::reconstruct::Reconstruction;
+use crate::report::{Reason, StageCounters};
+use crate::stage::StageName;
+use picks::{PickedFrame, VideoPicks};
+use solve::{place_hamer, place_world, place_world_translation};
 use std::collections::BTreeMap;
 
 /// Reprojection error distribution over the placed hands (px).
@@ -39,15 +50,17 @@ impl ReprojectionStats {
     }
 }
 
-pub struct Assembler<'a> {
-    pub mode: ReconstructMode,
-    pub place: &'a PlaceConfig,
+/// The place stage of one build: the mode and filters it applies, and what it counted.
+pub struct Placer<'a> {
+    mode: ReconstructMode,
+    place: &'a PlaceConfig,
     /// Hands removed (only `max_hands`), by reason.
-    pub hands_dropped: BTreeMap<String, u64>,
+    hands_dropped: BTreeMap<String, u64>,
     /// Hands kept with their 3D rejected, by reason.
-    pub hands_rejected: BTreeMap<String, u64>,
-    pub hands_placed: u64,
+    hands_rejected: BTreeMap<Rejection, u64>,
+    hands_placed: u64,
     reprojection: Vec<f64>,
+    seconds: f64,
 }
 
 fn f64s<const N: usize>(v: [f32; N]) -> [f64; N] {
@@ -79,13 +92,54 @@ fn finite32(v: &[f64]) -> bool {
     v.iter().all(|x| x.is_finite() && x.abs() < f32::MAX as f64)
 }
 
-impl<'a> Assembler<'a> {
+impl<'a> Placer<'a> {
     pub fn new(mode: ReconstructMode, place: &'a PlaceConfig) -> Self {
-        Self { mode, place, hands_dropped: BTreeMap::new(), hands_rejected: BTreeMap::new(), hands_placed: 0, reprojection: Vec::new() }
+        Self {
+            mode,
+            place,
+            hands_dropped: BTreeMap::new(),
+            hands_rejected: BTreeMap::new(),
+            hands_placed: 0,
+            reprojection: Vec::new(),
+            seconds: 0.0,
+        }
     }
 
-    pub fn reprojection_stats(&self) -> Option<ReprojectionStats> {
-        ReprojectionStats::of(&self.reprojection)
+    /// The stage's counters (`None` when the mode places nothing): hands placed, and hands whose 3D
+    /// was rejected (kept, with their 2D).
+    pub fn counters(&self) -> Option<StageCounters> {
+        if self.mode == ReconstructMode::Off {
+            return None;
+        }
+        let mut s = StageCounters { kept: self.hands_placed, seconds: self.seconds, ..StageCounters::of(StageName::Place) };
+        let rejected: u64 = self.hands_rejected.values().sum();
+        if rejected > 0 {
+            s.drop(Reason::Hand3dRejected, rejected);
+        }
+        Some(s)
+    }
+
+    /// The dataset card's hand counts: placed, rejected and dropped by reason, and the reprojection error.
+    pub fn count_into(&self, counts: &mut Counts) {
+        counts.hands_dropped = self.hands_dropped.clone();
+        counts.hands_rejected = self.hands_rejected.iter().map(|(r, n)| (r.as_str().to_owned(), *n)).collect();
+        counts.hands_placed = self.hands_placed;
+        counts.reprojection = ReprojectionStats::of(&self.reprojection);
+    }
+
+    /// A warning when every hand's 3D was rejected by the depth window: no hand can pass it.
+    pub fn warning(&self) -> Option<String> {
+        let window = self.hands_rejected.get(&Rejection::DepthWindow).copied().unwrap_or(0);
+        let p = self.place;
+        (self.hands_placed == 0 && window > 0).then(|| {
+            format!(
+                "every hand's 3D ({window} hands) lies outside [place] min_depth .. max_depth ({} .. {} m): no hand can pass that window; widen it (the defaults are {} .. {} m)",
+                p.min_depth,
+                p.max_depth,
+                crate::config::DEFAULT_MIN_DEPTH_M,
+                crate::config::DEFAULT_MAX_DEPTH_M
+            )
+        })
     }
 
     /// Places one hand: its 3D fields, or why they are rejected.
@@ -148,8 +202,8 @@ impl<'a> Assembler<'a> {
                 self.hands_placed += 1;
             }
             Err(reason) => {
-                row.rejection = Some(reason.as_str());
-                *self.hands_rejected.entry(reason.as_str().to_owned()).or_default() += 1;
+                row.rejection = Some(reason);
+                *self.hands_rejected.entry(reason).or_default() += 1;
             }
         }
         row
@@ -191,8 +245,10 @@ impl<'a> Assembler<'a> {
         keep
     }
 
-    pub fn clip_row(&mut self, c: &ClipPlan, ann: &VideoAnnotation, frames: &[&FrameAnnotation]) -> ClipRow {
-        let (cam, source, k) = self.camera(c, ann.width, ann.height);
+    /// One clip's row from its picked frames (timed into the stage's counters).
+    pub fn clip_row(&mut self, c: &ClipPlan, picks: &VideoPicks, frames: &[&PickedFrame]) -> ClipRow {
+        let t = std::time::Instant::now();
+        let (cam, source, k) = self.camera(c, picks.width, picks.height);
         let frames = frames
             .iter()
             .map(|f| {
@@ -202,7 +258,7 @@ impl<'a> Assembler<'a> {
                 FrameRow { frame_index: f.frame_index, timestamp: f.timestamp, hands }
             })
             .collect();
-        ClipRow {
+        let row = ClipRow {
             uid: c.uid.to_string(),
             video_id: c.video_id.to_string(),
             start_second: c.start_second,
@@ -212,12 +268,14 @@ impl<'a> Assembler<'a> {
             caption: c.sentences.join(" "),
             sentences: c.sentences.to_vec(),
             k,
-            vid_w: ann.width as i32,
-            vid_h: ann.height as i32,
+            vid_w: picks.width as i32,
+            vid_h: picks.height as i32,
             intrinsics_source: source,
             intrinsics_cost: c.k.as_ref().and_then(|k| k.cost).map(|x| x as f32),
             frames,
-        }
+        };
+        self.seconds += t.elapsed().as_secs_f64();
+        row
     }
 }
 
@@ -254,25 +312,28 @@ mod tests {
     #[test]
     fn a_rejected_3d_keeps_the_2d_and_says_why() {
         let place = PlaceConfig { max_depth: 0.1, ..Default::default() };
-        let mut a = Assembler::new(ReconstructMode::WorldLandmarks, &place);
+        let mut a = Placer::new(ReconstructMode::WorldLandmarks, &place);
         let cam = Camera::from_hfov(640, 360, 90.0);
         let h = hand_at(1.0);
         let row = a.hand(&h, None, &cam);
-        assert_eq!(row.rejection, Some("depth_window"));
+        assert_eq!(row.rejection, Some(Rejection::DepthWindow));
         assert!(row.camera_t.is_none() && row.keypoints_3d.is_none());
         assert_eq!(row.keypoints_2d[7], [h.keypoints[7][0], h.keypoints[7][1]]);
         let mut nan = h.clone();
         nan.world[3][1] = f32::NAN;
-        assert_eq!(a.hand(&nan, None, &cam).rejection, Some("non_finite"));
-        assert_eq!(a.hands_rejected.get("depth_window"), Some(&1));
-        assert_eq!(a.hands_rejected.get("non_finite"), Some(&1));
+        assert_eq!(a.hand(&nan, None, &cam).rejection, Some(Rejection::NonFinite));
+        assert_eq!(a.hands_rejected.get(&Rejection::DepthWindow), Some(&1));
+        assert_eq!(a.hands_rejected.get(&Rejection::NonFinite), Some(&1));
+        assert_eq!(a.counters().map(|c| (c.kept, c.dropped.values().sum::<u64>())), Some((0, 2)));
+        assert!(a.warning().is_some_and(|w| w.contains("1 hands")), "no hand placed, one outside the window");
         // With the default window the same hand is placed, in front of the camera.
         let place = PlaceConfig::default();
-        let mut a = Assembler::new(ReconstructMode::WorldLandmarks, &place);
+        let mut a = Placer::new(ReconstructMode::WorldLandmarks, &place);
         let row = a.hand(&h, None, &cam);
         assert_eq!(row.rejection, None);
         assert!(row.camera_t.unwrap()[2] > 0.0);
-        let mut hamer = Assembler::new(ReconstructMode::Hamer, &place);
-        assert_eq!(hamer.hand(&h, None, &cam).rejection, Some("not_reconstructed"));
+        assert!(a.warning().is_none());
+        let mut hamer = Placer::new(ReconstructMode::Hamer, &place);
+        assert_eq!(hamer.hand(&h, None, &cam).rejection, Some(Rejection::NotReconstructed));
     }
 }

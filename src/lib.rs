@@ -35,9 +35,6 @@ pub mod bench;
 
 // Working with a built dataset: publishing, exporting, drawing and comparing.
 pub mod publish;
-pub mod export;
-pub mod preview;
-pub mod compare;
 
 pub mod util;
 

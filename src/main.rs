@@ -339,10 +339,10 @@ fn run() -> Result<ExitCode> {
         Cmd::Gc { config, output, dry_run } => gc(&config, output, dry_run)?,
         Cmd::Upload { dataset, repo, revision, private, endpoint, allow_empty, allow_shrink } => {
             let endpoint = endpoint.or_else(|| std::env::var("HF_ENDPOINT").ok());
-            upload(egohafl::publish::UploadOptions { dataset, repo, revision, private, endpoint, allow_empty, allow_shrink })?
+            upload(egohafl::publish::hub::UploadOptions { dataset, repo, revision, private, endpoint, allow_empty, allow_shrink })?
         }
         Cmd::Export { format: ExportFormat::Sfhand, dataset, out, mano, force, videos } => {
-            let r = egohafl::export::export_sfhand(&dataset, &out, mano.as_deref(), force, videos)?;
+            let r = egohafl::publish::export::export_sfhand(&dataset, &out, mano.as_deref(), force, videos)?;
             for w in &r.warnings {
                 eprintln!("warning: {w}");
             }
@@ -350,7 +350,7 @@ fn run() -> Result<ExitCode> {
             println!("wrote {}: {} clips, {} hands ({} hands without 3D left out){v}", out.display(), r.clips, r.hands, r.hands_without_3d);
         }
         Cmd::Compare { a, b, json } => {
-            let c = egohafl::compare::compare_dirs(&a, &b)?;
+            let c = egohafl::publish::compare::compare_dirs(&a, &b)?;
             if json {
                 let mut v = serde_json::to_value(&c).expect("json");
                 for (name, f) in &c.fields {
@@ -359,12 +359,12 @@ fn run() -> Result<ExitCode> {
                 v["identical"] = serde_json::json!(c.identical());
                 println!("{}", serde_json::to_string_pretty(&v).expect("json"));
             } else {
-                print!("{}", egohafl::compare::render(&c));
+                print!("{}", egohafl::publish::compare::render(&c));
             }
             return Ok(if c.identical() { ExitCode::SUCCESS } else { ExitCode::from(3) });
         }
         Cmd::Preview { dataset, uid, output, video } => {
-            egohafl::preview::preview(&dataset, &uid, video.as_deref(), &output)?;
+            egohafl::publish::preview::preview(&dataset, &uid, video.as_deref(), &output)?;
             println!("wrote {}", output.display());
         }
         Cmd::Bench { what } => bench(what)?,
@@ -482,9 +482,9 @@ fn print_status(config: &std::path::Path, output: Option<PathBuf>, all: bool, ve
     Ok(())
 }
 
-fn upload(o: egohafl::publish::UploadOptions) -> Result<()> {
+fn upload(o: egohafl::publish::hub::UploadOptions) -> Result<()> {
     let repo = o.repo.clone();
-    let r = egohafl::publish::upload(&o)?;
+    let r = egohafl::publish::hub::upload(&o)?;
     for f in &r.uploaded {
         println!("  upload   {f}");
     }

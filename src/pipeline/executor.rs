@@ -2,8 +2,9 @@
 //! tracking unit of every video runs on the rayon workers (so spare threads work on the same long
 //! video), while one thread runs the reconstructor on the crop batches they send through a bounded
 //! channel. Once a chunk's units and batches are done, its new reconstructions are stored per unit and
-//! its rows assembled. Results are gathered in plan order and every batch is cut within one unit, so
-//! nothing depends on the thread count or on timing.
+//! the place stage ([`crate::place::Placer`], made here) turns each video's picks into its rows.
+//! Results are gathered in plan order and every batch is cut within one unit, so nothing depends on
+//! the thread count or on timing.
 
 use super::keys::{unit_keys, ReconId, UnitKeys};
 use super::unit::{run_job, UnitCtx, UnitOutcome};

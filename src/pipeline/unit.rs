@@ -1,8 +1,9 @@
 //! One tracking unit's work in a build: its track from the cache or from the tracker, and the crops of
 //! the hands on its picked frames (cut while the frame is decoded and sent to the reconstructor in
-//! batches, [`crate::reconstruct::batch`]). A unit's hands are reconstructed together, in frame order, or not at all:
-//! its reconstruct entry holds exactly the hands its picked frames need, computed in the batches a clean
-//! build forms, because ONNX Runtime's results for a crop can depend (by an ulp) on its place in its batch.
+//! batches, [`crate::reconstruct::batch`]). A unit's hands are reconstructed together, in frame order,
+//! or not at all: its reconstruct entry holds exactly the hands its picked frames need, computed in the
+//! batches a clean build forms, because ONNX Runtime's results for a crop can depend (by an ulp) on its
+//! place in its batch.
 //! So a unit whose needed hands change (a caption row added, moved or removed in its block) has all of
 //! them reconstructed again, and an incremental build equals a clean one byte for byte. A unit whose
 //! track is cached is then decoded again around its picked frames only, running no detector.

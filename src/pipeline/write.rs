@@ -28,9 +28,9 @@ const OWNED: [&str; 4] = ["README.md", "data", "failures.jsonl", "sources.json"]
 /// egohafl export folder (a later export there would replace the dataset). A dataset written before the
 /// marker existed is claimed by creating the marker file in it.
 pub fn check_output_folder(out_dir: &Path) -> Result<(), WriteError> {
-    let export = out_dir.join(crate::export::EXPORT_MARKER);
+    let export = out_dir.join(crate::publish::export::EXPORT_MARKER);
     if export.exists() {
-        return Err(WriteError::IsExport { path: out_dir.to_path_buf(), marker: crate::export::EXPORT_MARKER });
+        return Err(WriteError::IsExport { path: out_dir.to_path_buf(), marker: crate::publish::export::EXPORT_MARKER });
     }
     if out_dir.join(DATASET_MARKER).is_file() {
         return Ok(());

@@ -50,12 +50,15 @@ impl ReprojectionStats {
     }
 }
 
+/// The card's name for hands removed by `[place] max_hands_per_frame` (`hands_dropped`).
+pub const HANDS_OVER_CAP: &str = "max_hands";
+
 /// The place stage of one build: the mode and filters it applies, and what it counted.
 pub struct Placer<'a> {
     mode: ReconstructMode,
     place: &'a PlaceConfig,
-    /// Hands removed (only `max_hands`), by reason.
-    hands_dropped: BTreeMap<String, u64>,
+    /// Hands removed because a frame had more than `max_hands_per_frame` (the only reason a hand is removed).
+    hands_over_cap: u64,
     /// Hands kept with their 3D rejected, by reason.
     hands_rejected: BTreeMap<Rejection, u64>,
     hands_placed: u64,
@@ -94,15 +97,7 @@ fn finite32(v: &[f64]) -> bool {
 
 impl<'a> Placer<'a> {
     pub fn new(mode: ReconstructMode, place: &'a PlaceConfig) -> Self {
-        Self {
-            mode,
-            place,
-            hands_dropped: BTreeMap::new(),
-            hands_rejected: BTreeMap::new(),
-            hands_placed: 0,
-            reprojection: Vec::new(),
-            seconds: 0.0,
-        }
+        Self { mode, place, hands_over_cap: 0, hands_rejected: BTreeMap::new(), hands_placed: 0, reprojection: Vec::new(), seconds: 0.0 }
     }
 
     /// The stage's counters (`None` when the mode places nothing): hands placed, and hands whose 3D
@@ -121,7 +116,7 @@ impl<'a> Placer<'a> {
 
     /// The dataset card's hand counts: placed, rejected and dropped by reason, and the reprojection error.
     pub fn count_into(&self, counts: &mut Counts) {
-        counts.hands_dropped = self.hands_dropped.clone();
+        counts.hands_dropped = (self.hands_over_cap > 0).then(|| (HANDS_OVER_CAP.to_owned(), self.hands_over_cap)).into_iter().collect();
         counts.hands_rejected = self.hands_rejected.iter().map(|(r, n)| (r.as_str().to_owned(), *n)).collect();
         counts.hands_placed = self.hands_placed;
         counts.reprojection = ReprojectionStats::of(&self.reprojection);
@@ -241,7 +236,7 @@ impl<'a> Placer<'a> {
         order.sort_by(|&a, &b| hands[b].score.total_cmp(&hands[a].score).then(a.cmp(&b)));
         let mut keep: Vec<usize> = order.into_iter().take(max).collect();
         keep.sort_unstable();
-        *self.hands_dropped.entry("max_hands".to_owned()).or_default() += (hands.len() - keep.len()) as u64;
+        self.hands_over_cap += (hands.len() - keep.len()) as u64;
         keep
     }
 
@@ -307,6 +302,19 @@ mod tests {
             h.keypoints[i] = [300.0 + 12.0 * x, 200.0 + 12.0 * y, 0.0];
         }
         h
+    }
+
+    #[test]
+    fn hands_over_the_cap_are_the_least_confident_and_counted_for_the_card() {
+        let place = PlaceConfig { max_hands_per_frame: 2, ..Default::default() };
+        let mut a = Placer::new(ReconstructMode::Off, &place);
+        let hands: Vec<Hand> = [0.5, 0.9, 0.2, 0.7].iter().map(|&score| Hand { score, ..hand_at(1.0) }).collect();
+        assert_eq!(a.cap_hands(&hands), vec![1, 3], "the two most confident, in detected order");
+        assert_eq!(a.cap_hands(&hands[..2]), vec![0, 1]);
+        let mut counts = Counts::default();
+        a.count_into(&mut counts);
+        assert_eq!(counts.hands_dropped, [(HANDS_OVER_CAP.to_owned(), 2)].into());
+        assert!(a.counters().is_none(), "off mode places nothing");
     }
 
     #[test]

@@ -223,11 +223,15 @@ fn a_failing_listing_stops_the_commit_and_never_shows_the_token() {
     for route in ["tree", "paths-info"] {
         let flag = hub.store.join(format!("fail-{route}"));
         std::fs::write(&flag, "").unwrap();
+        let before = hub.log().lines().filter(|l| l.contains(&format!("/{route}/")) && l.contains("lab/listing")).count();
         let home = tempfile::tempdir().unwrap();
         let o = upload_cmd(&hub, &s.out, "lab/listing", home.path()).output().unwrap();
         let t = text(&o);
         assert!(!o.status.success(), "{route}: {t}");
-        assert!(t.contains("after 3 attempts, so nothing was committed"), "{route}: {t}");
+        assert!(t.contains("so nothing was committed"), "{route}: {t}");
+        // hf-hub's retries are the one retry layer: the route was asked once and retried HUB_RETRIES times.
+        let asked = hub.log().lines().filter(|l| l.contains(&format!("/{route}/")) && l.contains("lab/listing")).count() - before;
+        assert_eq!(asked, 1 + egohafl::publish::hub::HUB_RETRIES, "{route}: requests to the failing route");
         assert!(!t.contains(TOKEN) && !t.contains("SECRET"), "{route}: the token is redacted: {t}");
         assert_eq!(hub.tree()["commits"].as_array().unwrap().len(), commits, "{route}: no commit");
         std::fs::remove_file(&flag).unwrap();

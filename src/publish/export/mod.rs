@@ -79,7 +79,7 @@ pub struct ExportReport {
 /// Each exported video's source file (from the dataset's `sources.json`), in video order.
 fn sources(dataset: &Path, clips: &[ReadClip]) -> Result<Vec<(String, PathBuf)>, ExportError> {
     let vids: std::collections::BTreeSet<&str> = clips.iter().map(|c| c.row.video_id.as_str()).collect();
-    let map = crate::preview::recorded_videos(dataset);
+    let map = crate::publish::preview::recorded_videos(dataset);
     vids.into_iter()
         .map(|v| {
             let no = |why: &str| ExportError::NoSource { dataset: dataset.to_path_buf(), video: v.to_owned(), why: why.to_owned() };

@@ -1,0 +1,322 @@
+//! hub: a built dataset folder -> a Hugging Face dataset repository, with `hf-hub`. Creates the repo
+//! if missing, asks the Hub which files it already has (`paths-info`), and sends the shards and the card
+//! that differ in **one commit**, deleting shards the repo has under `data/` that the folder no longer
+//! has. An unchanged dataset sends nothing; an interrupted upload re-runs from the start and, since a
+//! commit is atomic on the Hub and Xet deduplicates content, duplicates nothing. Transient failures are
+//! retried by `hf-hub`.
+//!
+//! The token comes from `HF_TOKEN`, `HF_TOKEN_PATH` or `$HF_HOME/token` (the standard places); it is
+//! handed to the client and never printed, logged or written anywhere by egohafl.
+
+mod record;
+
+use hf_hub::repository::{CommitOperation, RepoTreeEntry, RepoTypeDataset};
+use hf_hub::HFClient;
+use sha2::{Digest, Sha256};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum PublishError {
+    #[error("{path} is not a complete dataset (no README.md card): build it first, or let the build finish")]
+    Incomplete { path: PathBuf },
+    #[error("cannot read {path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path} holds no rows (an empty or failed build); refusing to publish it, since the commit would delete the shards on the Hub: fix the build, or pass --allow-empty")]
+    Empty { path: PathBuf },
+    #[error("repo `{repo}` is not a Hub repo id: it must be `owner/name`, each of letters, digits, `-`, `_` and `.`, starting and ending with a letter or digit, without `--` or `..`, the name at most 96 characters")]
+    BadRepo { repo: String },
+    #[error("refusing to publish a shard egohafl cannot read back: {0}")]
+    Shard(#[from] crate::dataset::read::ReadError),
+    #[error("refusing to upload to {repo}: {why}; check that every video was built (the build warns of lost clips by video), or pass --allow-shrink to publish the smaller dataset")]
+    Shrink { repo: String, why: String },
+    #[error("no Hugging Face token: set HF_TOKEN, or log in so that $HF_HOME/token exists")]
+    NoToken,
+    #[error("the Hub ({endpoint}) refused or failed: {message}")]
+    Hub { endpoint: String, message: String },
+}
+
+#[derive(Debug, Clone)]
+pub struct UploadOptions {
+    pub dataset: PathBuf,
+    pub repo: String,
+    pub revision: Option<String>,
+    pub private: bool,
+    /// Default: `HF_ENDPOINT`, else the public Hub.
+    pub endpoint: Option<String>,
+    /// Publish a dataset with no rows (deleting the Hub's shards).
+    pub allow_empty: bool,
+    /// Publish a dataset with fewer rows in a split than the Hub has (or delete shards of unknown rows).
+    pub allow_shrink: bool,
+}
+
+/// One file to publish.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LocalFile {
+    pub path_in_repo: String,
+    pub local: PathBuf,
+    pub size: u64,
+    pub sha256: String,
+    /// Git's blob id (what the Hub reports for files stored in git rather than LFS/Xet).
+    pub git_oid: String,
+}
+
+#[derive(Debug, Default)]
+pub struct UploadReport {
+    pub uploaded: Vec<String>,
+    pub unchanged: Vec<String>,
+    pub deleted: Vec<String>,
+    pub commit: Option<String>,
+    /// Why the upload's record could not be kept (a read-only folder): the next upload cannot tell a
+    /// shrink by rows, only by deleted shards.
+    pub record_lost: Option<String>,
+}
+
+/// The files of a dataset folder that are published: the card and every shard (not the work
+/// directory, `failures.jsonl` or `sources.json`, which hold local paths).
+pub fn dataset_files(dir: &Path) -> Result<Vec<LocalFile>, PublishError> {
+    let card = dir.join("README.md");
+    if !card.is_file() {
+        return Err(PublishError::Incomplete { path: dir.to_path_buf() });
+    }
+    let mut paths = vec![("README.md".to_owned(), card)];
+    let data = dir.join("data");
+    let rd = std::fs::read_dir(&data).map_err(|source| PublishError::Io { path: data.clone(), source })?;
+    let mut shards: Vec<(String, PathBuf)> = rd
+        .flatten()
+        .map(|e| (e.file_name().to_string_lossy().into_owned(), e.path()))
+        .filter(|(n, _)| n.ends_with(".parquet") && !n.starts_with('.'))
+        .map(|(n, p)| (format!("data/{n}"), p))
+        .collect();
+    shards.sort();
+    paths.extend(shards);
+    paths
+        .into_iter()
+        .map(|(path_in_repo, local)| {
+            let bytes = std::fs::read(&local).map_err(|source| PublishError::Io { path: local.clone(), source })?;
+            let mut g = sha1::Sha1::new();
+            sha1::Digest::update(&mut g, format!("blob {}\0", bytes.len()).as_bytes());
+            sha1::Digest::update(&mut g, &bytes);
+            Ok(LocalFile {
+                path_in_repo,
+                local,
+                size: bytes.len() as u64,
+                sha256: hex::encode(Sha256::digest(&bytes)),
+                git_oid: hex::encode(sha1::Digest::finalize(g)),
+            })
+        })
+        .collect()
+}
+
+/// Whether the Hub already has this content at this path.
+fn same(remote: &RepoTreeEntry, f: &LocalFile) -> bool {
+    same_content(remote, f.size, &f.sha256, &f.git_oid)
+}
+
+/// Whether a Hub tree entry holds the file of this size, sha256 (LFS/Xet) or git blob oid.
+fn same_content(remote: &RepoTreeEntry, size: u64, sha256: &str, git_oid: &str) -> bool {
+    match remote {
+        RepoTreeEntry::File { oid, size: s, lfs, .. } => {
+            *s == size && (lfs.as_ref().and_then(|l| l.sha256.as_deref()) == Some(sha256) || oid == git_oid)
+        }
+        _ => false,
+    }
+}
+
+/// Whether a token is available in one of the standard places (the value is not kept).
+fn token_available() -> bool {
+    if std::env::var("HF_TOKEN").is_ok_and(|t| !t.trim().is_empty()) {
+        return true;
+    }
+    if let Ok(p) = std::env::var("HF_TOKEN_PATH") {
+        if std::fs::read_to_string(p).is_ok_and(|t| !t.trim().is_empty()) {
+            return true;
+        }
+    }
+    std::fs::read_to_string(hf_hub::hf_home().join("token")).is_ok_and(|t| !t.trim().is_empty())
+}
+
+/// How often `hf-hub` retries a request that failed transiently (a connection error, a timeout, 429 or
+/// 5xx), and the base of its exponential backoff (waits of about 2, 4, 8, ... times the base, jittered).
+/// It is the one retry layer: every Hub request goes through it, listings and uploads alike.
+pub const HUB_RETRIES: usize = 5;
+pub const HUB_RETRY_BASE_DELAY: std::time::Duration = std::time::Duration::from_millis(100);
+
+/// Whether the Hub said "not found", read from the error's kind and HTTP status, never its text.
+fn is_not_found(e: &hf_hub::HFError) -> bool {
+    use hf_hub::HFError as E;
+    match e {
+        E::RepoNotFound { .. } | E::RevisionNotFound { .. } | E::EntryNotFound { .. } => true,
+        E::Http { context } => context.status.as_u16() == 404,
+        _ => false,
+    }
+}
+
+/// Anything that looks like a Hugging Face token (`hf_...`) replaced, so no error message can leak one.
+pub fn redact(message: &str) -> String {
+    let mut out = String::with_capacity(message.len());
+    let mut rest = message;
+    while let Some(i) = rest.find("hf_") {
+        out.push_str(&rest[..i]);
+        let tail = &rest[i + 3..];
+        let n = tail.find(|c: char| !c.is_ascii_alphanumeric()).unwrap_or(tail.len());
+        out.push_str(if n >= 8 { "hf_***" } else { &rest[i..i + 3 + n] });
+        rest = &tail[n..];
+    }
+    out.push_str(rest);
+    if let Ok(t) = std::env::var("HF_TOKEN") {
+        if t.len() >= 8 {
+            return out.replace(&t, "***");
+        }
+    }
+    out
+}
+
+/// A listing the commit depends on failed (after `hf-hub`'s retries): the upload stops, naming it.
+fn listing_failed(what: &str, endpoint: &str, e: hf_hub::HFError) -> PublishError {
+    PublishError::Hub {
+        endpoint: endpoint.to_owned(),
+        message: format!(
+            "could not {what}, so nothing was committed (a transient error is retried {HUB_RETRIES} times): {}",
+            redact(&e.to_string())
+        ),
+    }
+}
+
+/// What the commit holds: the files the Hub does not have as they are here, and the deletion of the
+/// shards it has under `data/` that this dataset no longer produces. A listing that fails stops the
+/// upload: guessing "nothing there" would re-upload everything (paths-info) or keep stale shards beside
+/// the new ones (tree), doubling rows on the Hub.
+async fn plan_commit(
+    repo: &hf_hub::repository::HFRepository<RepoTypeDataset>,
+    files: &[LocalFile],
+    revision: Option<&String>,
+    endpoint: &str,
+) -> Result<(Vec<CommitOperation>, UploadReport, Vec<RepoTreeEntry>), PublishError> {
+    let wanted: Vec<String> = files.iter().map(|f| f.path_in_repo.clone()).collect();
+    let existing = repo
+        .get_paths_info()
+        .paths(wanted)
+        .maybe_revision(revision.cloned())
+        .send()
+        .await
+        .map_err(|e| listing_failed("ask the Hub which files it has (paths-info)", endpoint, e))?;
+    let mut report = UploadReport::default();
+    let mut ops = Vec::new();
+    for f in files {
+        let have = existing.iter().any(|e| matches!(e, RepoTreeEntry::File { path, .. } if *path == f.path_in_repo) && same(e, f));
+        if have {
+            report.unchanged.push(f.path_in_repo.clone());
+        } else {
+            ops.push(CommitOperation::add_file(f.path_in_repo.clone(), f.local.clone()));
+            report.uploaded.push(f.path_in_repo.clone());
+        }
+    }
+    let listed = {
+        use futures_util::StreamExt;
+        match repo.list_tree().maybe_revision(revision.cloned()).path_in_repo("data".to_owned()).recursive(true).send() {
+            Ok(stream) => stream.collect::<Vec<Result<RepoTreeEntry, hf_hub::HFError>>>().await.into_iter().collect::<Result<Vec<_>, _>>(),
+            Err(e) => Err(e),
+        }
+    };
+    let remote = match listed {
+        Ok(v) => v,
+        // A repo (or revision) with no data/ folder yet has nothing stale.
+        Err(e) if is_not_found(&e) => Vec::new(),
+        Err(e) => return Err(listing_failed("list the repo's data/ folder", endpoint, e)),
+    };
+    for e in &remote {
+        if let RepoTreeEntry::File { path, .. } = e {
+            if path.ends_with(".parquet") && !files.iter().any(|f| f.path_in_repo == *path) {
+                ops.push(CommitOperation::delete(path.clone()));
+                report.deleted.push(path.clone());
+            }
+        }
+    }
+    Ok((ops, report, remote))
+}
+
+/// The Hub's rule for a repo id `owner/name`, checked before anything is read or sent.
+fn repo_parts(repo: &str) -> Option<(&str, &str)> {
+    let part = |s: &str| {
+        let ok_char = |c: char| c.is_ascii_alphanumeric() || "-_.".contains(c);
+        let edge = |c: Option<char>| c.is_some_and(|c| c.is_ascii_alphanumeric());
+        !s.is_empty()
+            && s.len() <= 96
+            && s.chars().all(ok_char)
+            && edge(s.chars().next())
+            && edge(s.chars().last())
+            && !s.contains("--")
+            && !s.contains("..")
+    };
+    repo.split_once('/').filter(|(o, n)| part(o) && part(n))
+}
+
+pub fn upload(opts: &UploadOptions) -> Result<UploadReport, PublishError> {
+    let (owner, name) = repo_parts(&opts.repo).ok_or_else(|| PublishError::BadRepo { repo: opts.repo.clone() })?;
+    let files = dataset_files(&opts.dataset)?;
+    // Every row read back before anything is sent: a damaged shard is never published.
+    let rows = crate::dataset::read::check_dataset(&opts.dataset)?;
+    if rows.values().sum::<u64>() == 0 && !opts.allow_empty {
+        return Err(PublishError::Empty { path: opts.dataset.clone() });
+    }
+    if !token_available() {
+        return Err(PublishError::NoToken);
+    }
+    let mut b = HFClient::builder().retry_max_attempts(HUB_RETRIES).retry_base_delay(HUB_RETRY_BASE_DELAY);
+    if let Some(e) = &opts.endpoint {
+        b = b.endpoint(e.clone());
+    }
+    let client =
+        b.build().map_err(|e| PublishError::Hub { endpoint: opts.endpoint.clone().unwrap_or_default(), message: e.to_string() })?;
+    let endpoint = client.endpoint().to_owned();
+    let hub = |e: hf_hub::HFError| PublishError::Hub { endpoint: endpoint.clone(), message: redact(&e.to_string()) };
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(|source| PublishError::Io { path: PathBuf::from("tokio runtime"), source })?;
+    rt.block_on(async {
+        client
+            .create_repository()
+            .repo_id(&opts.repo)
+            .repo_type(RepoTypeDataset)
+            .private(opts.private)
+            .exist_ok(true)
+            .send()
+            .await
+            .map_err(hub)?;
+        let repo = client.dataset(owner, name);
+        let (ops, report, remote) = plan_commit(&repo, &files, opts.revision.as_ref(), &endpoint).await?;
+        let mut report = report;
+        let rev = opts.revision.clone().unwrap_or_else(|| "main".to_owned());
+        let last = record::load(&opts.dataset, &endpoint, &opts.repo, &rev);
+        if let Some(why) = record::shrink(last.as_ref(), &remote, &rows, &report.deleted).filter(|_| !opts.allow_shrink) {
+            return Err(PublishError::Shrink { repo: opts.repo.clone(), why });
+        }
+        let done = record::of(&opts.repo, &rev, &files, &rows);
+        if ops.is_empty() {
+            report.record_lost = record::store(&opts.dataset, &endpoint, &done).err().map(|e| e.to_string());
+            return Ok(report);
+        }
+        let msg = format!("egohafl: {} file(s) uploaded, {} deleted", report.uploaded.len(), report.deleted.len());
+        let info =
+            repo.create_commit().operations(ops).commit_message(msg).maybe_revision(opts.revision.clone()).send().await.map_err(hub)?;
+        report.commit = info.commit_url.or(info.commit_oid);
+        report.record_lost = record::store(&opts.dataset, &endpoint, &done).err().map(|e| e.to_string());
+        Ok(report)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn repo_ids_follow_the_hubs_rule() {
+        for ok in ["me/egohafl", "ut-vision/EgoHaFL", "a/b.c_d-e", "org9/x"] {
+            assert!(repo_parts(ok).is_some(), "{ok}");
+        }
+        for bad in ["me/bad name", "me", "/x", "me/", "me/a/b", "me/-x", "me/x.", "me/a--b", "me/a..b", "m\u{e9}/x"] {
+            assert!(repo_parts(bad).is_none(), "{bad}");
+        }
+    }
+}

@@ -9,7 +9,20 @@ fn one_and_two_threads_give_identical_shards() {
     let two = &sample().out;
     let dir = tempfile::tempdir().unwrap();
     let one = dir.path().join("one");
-    build(&root().join("manifests/sample.toml"), &one, 1);
+    let summary = build(&root().join("manifests/sample.toml"), &one, 1);
+    // The decoder's work is reported (summary and last_run.json) and, like the data, is the same at any thread count.
+    let decoder = |out: &std::path::Path| {
+        let j: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join(".egohafl/last_run.json")).unwrap()).unwrap();
+        (
+            j["decoder"]["frames"].as_u64().unwrap(),
+            j["decoder"]["corrupt_packets"].as_u64().unwrap(),
+            j["detector"]["frames"].as_u64().unwrap(),
+        )
+    };
+    let (frames, corrupt, tracked) = decoder(&one);
+    assert_eq!(decoder(two), (frames, corrupt, tracked), "1 and 2 threads decode the same frames");
+    assert!(frames >= tracked && tracked > 0 && corrupt == 0, "decoded {frames}, tracked {tracked}, corrupt {corrupt}");
+    assert!(summary.contains(&format!("decoder: {frames} frames decoded, 0 corrupt packets skipped")), "{summary}");
     let (a, b) = (shard_files(two), shard_files(&one));
     assert_eq!(a.len(), b.len());
     assert!(!a.is_empty());

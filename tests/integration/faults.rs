@@ -217,8 +217,23 @@ struct Bad {
 fn input_faults_are_each_named_counted_and_skipped_in_one_build() {
     let pexels = std::fs::read(video("WolfgangLanger_Pexels.mp4")).unwrap();
     let bikes = std::fs::read(video("bikes.mp4")).unwrap();
+    // Pexels with bytes flipped a third of the way in: it opens and decodes, but the decoder refuses
+    // the packets they fall in, and the clip at 6 s loses one of its planned frames.
+    let mut garbled = pexels.clone();
+    let third = garbled.len() / 3;
+    for off in (third..third + 60_000).step_by(3000) {
+        garbled[off..off + 200].iter_mut().for_each(|b| *b ^= 0x5A);
+    }
     let bad = |file, manifest, caption, intrinsics, reason, subject| Bad { file, manifest, caption, intrinsics, reason, subject };
     let faults = [
+        bad(
+            Some(("garbled.mp4", garbled)),
+            Some("garbled,garbled.mp4"),
+            Some("garbled,6.0,9.0,x"),
+            None,
+            "frames_missing",
+            "clip garbled_6.0",
+        ),
         // Pexels keeps its index first: a tenth of it still opens, and the clip at 12 s has no frames.
         bad(
             Some(("cut.mp4", pexels[..pexels.len() / 10].to_vec())),
@@ -300,6 +315,12 @@ fn input_faults_are_each_named_counted_and_skipped_in_one_build() {
     assert!(failures(&f).contains("leaves the data root") && failures(&f).contains("absolute"), "{}", failures(&f));
     let card = std::fs::read_to_string(f.out().join("README.md")).unwrap();
     assert!(card.contains("| clips (train) | 2 |"), "the good clips are written:\n{card}");
+    // The corrupt packets are counted (last_run.json, the summary) and named by video.
+    let run: serde_json::Value = serde_json::from_slice(&std::fs::read(f.out().join(".egohafl/last_run.json")).unwrap()).unwrap();
+    let corrupt = run["decoder"]["corrupt_packets"].as_u64().unwrap();
+    assert!(corrupt > 0, "{run}");
+    assert!(t.contains(&format!("{corrupt} corrupt packets skipped")), "{t}");
+    assert!(t.contains(&format!("video garbled: the decoder skipped {corrupt} corrupt packet(s)")), "{t}");
 }
 
 #[test]

@@ -69,6 +69,8 @@ fn preview_shows_left_hands_in_their_own_colours() {
         "hflip",
         "-c:v",
         "libx264",
+        "-preset",
+        "ultrafast",
         "-an",
         f.path("videos/mirror.mp4").to_str().unwrap(),
     ]);

@@ -322,22 +322,3 @@ fn input_faults_are_each_named_counted_and_skipped_in_one_build() {
     assert!(t.contains(&format!("{corrupt} corrupt packets skipped")), "{t}");
     assert!(t.contains(&format!("video garbled: the decoder skipped {corrupt} corrupt packet(s)")), "{t}");
 }
-
-#[test]
-fn fault_missing_intrinsics_fall_back_and_say_so() {
-    let f = Fixture::new("");
-    f.write("k.csv", "video_uid,start_frame,end_frame,fx,fy,cx,cy\n");
-    f.build();
-    let out = python(&["-c", &format!("import pyarrow.parquet as pq, glob; print(sorted({{r['intrinsics_source'] for r in pq.read_table(glob.glob('{}/data/*.parquet')).to_pylist()}}))", f.out().display())]);
-    assert_eq!(out.trim(), "['fallback:hfov90']");
-}
-
-#[test]
-fn fault_a_model_that_returns_nan() {
-    let f = Fixture::new("");
-    std::fs::copy(crate::common::root().join("tests/models/hamer_nan.onnx"), f.path("hamer.onnx")).unwrap();
-    let t = f.build();
-    assert!(t.contains("hands kept with their 3D rejected (2D kept): non_finite"), "{t}");
-    let n = python(&["-c", &format!("import pyarrow.parquet as pq, glob; print(sum(h['camera_t'] is not None for r in pq.read_table(glob.glob('{}/data/*.parquet')).to_pylist() for fr in r['annotation'] for h in fr['hands']))", f.out().display())]);
-    assert_eq!(n.trim(), "0", "no NaN 3D is written (the hands keep their 2D: see nothing_lost)");
-}

@@ -1,7 +1,7 @@
 //! The fault probe's smaller findings of issue 17, one test each (docs/operations.md keeps the table):
 //! gc with one config keeps another's entries on a shared work directory, abandoned temporary records
-//! of killed writes are removed, a refused `write` creates nothing, no shard has 0 rows, and a depth
-//! window no hand can pass is said.
+//! of killed writes are removed, a refused `write` creates nothing, and no shard has 0 rows (a depth window no
+//! hand can pass is said: `nothing_lost::the_depth_window_rejects_the_3d_and_keeps_the_hand`).
 
 use crate::common::{egohafl, text};
 use crate::fixture::Fixture;
@@ -12,10 +12,9 @@ fn entries(f: &Fixture) -> usize {
 
 #[test]
 fn gc_with_one_config_keeps_the_entries_of_another_on_the_same_work_directory() {
-    let f = Fixture::new("");
+    let f = Fixture::built("");
     let base = std::fs::read_to_string(f.config()).unwrap();
     f.write("other.toml", &base.replace("[detect]\n", "[detect]\nmin_presence = 0.6\n"));
-    f.build();
     let o = egohafl(&["build", f.path("other.toml").to_str().unwrap(), "--output", f.out().to_str().unwrap(), "--quiet"]);
     assert!(o.status.success(), "{}", text(&o));
     let both = entries(&f);
@@ -58,13 +57,6 @@ fn no_shard_has_zero_rows() {
     assert!(!rows.contains("[0") && !rows.contains(" 0"), "a 0-row shard: {rows}");
     let n: Vec<u64> = rows.trim().trim_matches(['[', ']']).split(", ").map(|x| x.parse().unwrap()).collect();
     assert_eq!(n.iter().sum::<u64>(), 3, "every clip in some shard: {rows}");
-}
-
-#[test]
-fn a_depth_window_no_hand_can_pass_is_said() {
-    let f = Fixture::new("min_depth = 50.0\nmax_depth = 60.0");
-    let t = f.build();
-    assert!(t.contains("no hand can pass that window"), "{t}");
 }
 
 /// `preview --video` refuses a video that cannot be the row's (another size, too short), naming both.
@@ -142,6 +134,8 @@ fn a_block_whose_pre_roll_lies_in_a_hole_is_reported() {
         "passthrough",
         "-c:v",
         "libx264",
+        "-preset",
+        "ultrafast",
         "-an",
         f.path("videos/pexels.mp4").to_str().unwrap(),
     ]);

@@ -1,5 +1,6 @@
 //! Issue #10, items 1-5: a hand whose 3D is rejected keeps its 2D with the reason, placement never puts
-//! a hand behind the camera, a clip without intrinsics is placed with the egocentric fallback K, and
+//! a hand behind the camera, a clip without intrinsics is placed with the egocentric fallback K (and its
+//! rows say so), a NaN model writes no non-finite value, a depth window no hand can pass is said, and
 //! the stage cache keeps exactly what a stage computed (NaN included), so a second build runs no model.
 
 use crate::common::{python, root, text};
@@ -70,6 +71,20 @@ fn a_nan_model_keeps_the_2d_and_a_second_build_runs_no_model() {
     assert!(hands >= 10, "{s}");
     assert_eq!(s["rejections"]["non_finite"].as_u64().unwrap(), hands, "{s}");
     assert_nothing_lost(&s, hands, &f.out());
+    // No NaN or infinity reaches the data: no hand has 3D, and every value written is finite.
+    assert_eq!(s["with_3d"], 0, "{s}");
+    let check = python(&[
+        "-c",
+        &format!(
+            "import pyarrow.parquet as pq, glob, math\n\
+             rows = pq.read_table(glob.glob('{}/data/*.parquet')).to_pylist()\n\
+             hands = [h for r in rows for f in r['annotation'] for h in f['hands']]\n\
+             vals = [v for h in hands for k in ('box_center', 'keypoints_2d', 'camera_t', 'keypoints_3d') for v in (h[k] or [])]\n\
+             print(len(rows), sum(1 for v in vals if not math.isfinite(v)), sorted({{h['rejection'] for h in hands}}))",
+            f.out().display()
+        ),
+    ]);
+    assert_eq!(check.trim(), "2 0 ['non_finite']", "rows, non-finite values written, reasons");
     let (ran, _) = f.counters("reconstruct");
     assert!(ran > 0);
     // The NaN outputs round-trip through the cache: nothing re-runs, and status agrees.
@@ -86,7 +101,9 @@ fn the_depth_window_rejects_the_3d_and_keeps_the_hand() {
     let f = Fixture::new("");
     let base = std::fs::read_to_string(f.config()).unwrap();
     f.write("build.toml", &base.replace("[place]\nrefine = false\n", "[place]\nmax_depth = 0.05\n"));
-    f.build();
+    let t = f.build();
+    // No hand can pass a 5-cm window, and the build says so.
+    assert!(t.contains("no hand can pass that window"), "{t}");
     let s = summary(&f.out());
     assert!(s["rejections"]["depth_window"].as_u64().unwrap() >= 10, "{s}");
     assert_nothing_lost(&s, s["hands"].as_u64().unwrap(), &f.out());

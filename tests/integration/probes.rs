@@ -54,6 +54,8 @@ fn probe_1_no_distant_frames_at_a_missing_keyframe_or_a_hole() {
         "passthrough",
         "-c:v",
         "libx264",
+        "-preset",
+        "ultrafast",
         "-g",
         "24",
         "-an",

@@ -157,32 +157,6 @@ fn broken_exports_are_refused_at_start_naming_the_tensor() {
 }
 
 #[test]
-fn nan_outputs_are_rejected_counted_and_never_written() {
-    let dir = tempfile::tempdir().unwrap();
-    let c = config_with_model(dir.path(), "hamer_nan.onnx", "");
-    let out = dir.path().join("out");
-    let o = egohafl(&["build", c.to_str().unwrap(), "--output", out.to_str().unwrap(), "--quiet"]);
-    let t = text(&o);
-    assert!(o.status.success(), "{t}");
-    assert!(t.contains("hands kept with their 3D rejected (2D kept): non_finite"), "{t}");
-    let card = std::fs::read_to_string(out.join("README.md")).unwrap();
-    let n: u64 = card.split("| `non_finite` | ").nth(1).and_then(|s| s.split(' ').next()).and_then(|s| s.parse().ok()).unwrap_or(0);
-    assert!(n > 20, "the NaN model's hands are counted in the card: {n}\n{card}");
-    let check = python(&[
-        "-c",
-        &format!(
-            "import pyarrow.parquet as pq, glob, math\n\
-         rows = pq.read_table(glob.glob('{}/data/*.parquet')).to_pylist()\n\
-         hands = [h for r in rows for f in r['annotation'] for h in f['hands']]\n\
-         bad = [v for h in hands for v in (h['camera_t'] or []) + (h['keypoints_3d'] or []) if not math.isfinite(v)]\n\
-         print(len(rows), len(hands) == {n}, len(bad), sorted({{h['rejection'] for h in hands}}))",
-            out.display()
-        ),
-    ]);
-    assert_eq!(check.trim(), "2 True 0 ['non_finite']", "rows, every hand kept, non-finite values, reasons");
-}
-
-#[test]
 fn the_hamer_sample_fills_every_column_with_orthonormal_rotations() {
     let out = &crate::common::sample_hamer().out;
     let stages: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join(".egohafl/last_build.json")).unwrap()).unwrap();

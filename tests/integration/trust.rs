@@ -62,7 +62,7 @@ fn removed_hands_are_not_counted_as_placed() {
     let src = crate::common::video("WolfgangLanger_Pexels.mp4");
     crate::common::ffmpeg(&[
         "-i", src.to_str().unwrap(), "-t", "7", "-filter_complex", "[0:v]scale=480:270,split=2[a][b];[b]hflip[m];[a]split=2[a1][a2];[m]split=2[m1][m2];[a1][m1]hstack[t];[m2][a2]hstack[u];[t][u]vstack,format=yuv420p",
-        "-c:v", "libx264", "-crf", "18", "-an", f.path("videos/pexels.mp4").to_str().unwrap(),
+        "-c:v", "libx264", "-preset", "ultrafast", "-crf", "18", "-an", f.path("videos/pexels.mp4").to_str().unwrap(),
     ]);
     let t = f.build();
     let parquet: u64 = python(&["-c", &format!(

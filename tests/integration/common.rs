@@ -59,6 +59,18 @@ pub fn sample_hamer() -> &'static SampleBuild {
     S.get_or_init(|| build_manifest("sample-hamer"))
 }
 
+/// The synthetic MANO model (`tests/mano_reference.py`, seeded, so always the same file), made once
+/// per test process (its torch import costs about 2 s a run); exports read it with `--mano`.
+pub fn mano_npz() -> PathBuf {
+    static M: OnceLock<tempfile::TempDir> = OnceLock::new();
+    let dir = M.get_or_init(|| {
+        let d = tempfile::tempdir().unwrap();
+        python(&[root().join("tests/mano_reference.py").to_str().unwrap(), d.path().to_str().unwrap(), "1"]);
+        d
+    });
+    dir.path().join("mano.npz")
+}
+
 /// The last build's counts (`.egohafl/last_run.json`: the card's numbers, as the build found them).
 pub fn last_counts(out: &Path) -> serde_json::Value {
     let p = out.join(".egohafl/last_run.json");

@@ -9,8 +9,7 @@ use crate::fixture::Fixture;
 #[test]
 fn damaged_shards_give_clear_errors_never_a_panic() {
     let f = Fixture::built("");
-    python(&[root().join("tests/mano_reference.py").to_str().unwrap(), f.dir.path().to_str().unwrap(), "1"]);
-    let mano = f.path("mano.npz");
+    let mano = crate::common::mano_npz();
     let variants = f.path("variants");
     let listing = python(&[root().join("tests/shard_fuzz.py").to_str().unwrap(), f.out().to_str().unwrap(), variants.to_str().unwrap()]);
     let (mut refused, mut read) = (0, 0);

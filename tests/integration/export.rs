@@ -7,7 +7,6 @@ use crate::common::{egohafl, python, root, text};
 fn the_sfhand_export_loads_like_sfhand_and_matches_the_parquet() {
     let dir = tempfile::tempdir().unwrap();
     let ds = &crate::common::sample_hamer().out;
-    python(&[root().join("tests/mano_reference.py").to_str().unwrap(), dir.path().to_str().unwrap(), "1"]);
     let out = dir.path().join("sfhand");
     let o = egohafl(&[
         "export",
@@ -16,7 +15,7 @@ fn the_sfhand_export_loads_like_sfhand_and_matches_the_parquet() {
         ds.to_str().unwrap(),
         out.to_str().unwrap(),
         "--mano",
-        dir.path().join("mano.npz").to_str().unwrap(),
+        crate::common::mano_npz().to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(

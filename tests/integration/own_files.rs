@@ -42,7 +42,7 @@ fn folders_are_claimed_by_the_marker_only_and_exports_stay_exports() {
     assert_eq!(std::fs::read_to_string(f.out().join("sources.json")).unwrap(), "{}");
     std::fs::remove_dir_all(f.out()).unwrap();
     f.build();
-    let mano = crate::probes::mano_npz(f.dir.path());
+    let mano = crate::common::mano_npz();
     let export = f.path("export");
     let run = |args: &[&str]| egohafl(args);
     let (ds, ex, m) = (f.out(), export.clone(), mano.clone());
@@ -87,7 +87,7 @@ fn bare_file_names_work_for_preview_and_export() {
     run(&["preview", s.out.to_str().unwrap(), "WolfgangLanger_Pexels_3.0", "-o", "clip.png"]);
     assert!(dir.path().join("clip.png").is_file());
     let f = Fixture::built("");
-    let mano = crate::probes::mano_npz(f.dir.path());
+    let mano = crate::common::mano_npz();
     let ds = f.out();
     run(&["export", ds.to_str().unwrap(), "out", "--mano", mano.to_str().unwrap()]);
     assert!(dir.path().join("out/EgoHaFL_train.csv").is_file());

@@ -257,14 +257,8 @@ fn probe_9_out_of_range_settings_are_refused_at_load() {
     assert!(t.contains("--threads must be in 1 ..= 1024"), "{t}");
 }
 
-/// A synthetic MANO file (tests/mano_reference.py) in `dir`, for exports' vertices.
-pub fn mano_npz(dir: &Path) -> std::path::PathBuf {
-    python(&[crate::common::root().join("tests/mano_reference.py").to_str().unwrap(), dir.to_str().unwrap(), "1"]);
-    dir.join("mano.npz")
-}
-
 fn export(ds: &Path, out: &Path, env: &[(&str, &str)], extra: &[&str]) -> std::process::Output {
-    let mano = mano_npz(ds.parent().unwrap());
+    let mano = crate::common::mano_npz();
     let mut c = Command::new(env!("CARGO_BIN_EXE_egohafl"));
     c.args(["export", ds.to_str().unwrap(), out.to_str().unwrap(), "--mano", mano.to_str().unwrap()]).args(extra);
     for (k, v) in env {

@@ -277,8 +277,7 @@ fn videos_exported_at_30_fps_give_sfhand_the_labelled_frames() {
     );
     let ds = d.join("ds");
     crate::common::build(&cfg, &ds, 2);
-    python(&[root().join("tests/mano_reference.py").to_str().unwrap(), d.to_str().unwrap(), "1"]);
-    let mano = d.join("mano.npz");
+    let mano = crate::common::mano_npz();
     let export = |out: &Path, with_videos: bool| {
         let mut a = vec!["export", ds.to_str().unwrap(), out.to_str().unwrap(), "--mano", mano.to_str().unwrap()];
         if with_videos {

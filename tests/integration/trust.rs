@@ -109,8 +109,7 @@ fn tree(dir: &std::path::Path) -> Vec<(String, Vec<u8>)> {
 #[test]
 fn exports_never_replace_a_dataset_and_read_every_codec() {
     let f = Fixture::built("");
-    python(&[crate::common::root().join("tests/mano_reference.py").to_str().unwrap(), f.dir.path().to_str().unwrap(), "1"]);
-    let mano = f.path("mano.npz");
+    let mano = crate::common::mano_npz();
     let before = tree(&f.out());
     for target in [f.out(), f.dir.path().to_path_buf(), f.out().join("data")] {
         let o = crate::common::egohafl(&[

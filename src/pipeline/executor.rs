@@ -183,7 +183,7 @@ impl Annotate<'_> {
         if done.iter().any(|(_, u)| u.tracked) {
             self.note_content(vp, &keys)?;
         }
-        let decoded = done.iter().any(|(_, u)| u.decoded);
+        let decoded = done.iter().any(|(_, u)| u.decode.is_some());
         let gathered: Vec<_> = keys.iter().zip(&done).map(|(k, (_, u))| (&k.unit, &u.track, u.recon.as_ref())).collect();
         let picks = VideoPicks::gather(&vp.entry.uid, &gathered);
         out.counts.videos += 1;
@@ -228,7 +228,7 @@ impl Annotate<'_> {
             out.keys.insert(k.track_key.clone());
             out.keys.extend(k.recon.as_ref().map(|r| r.0.clone()));
         }
-        let corrupt: u64 = done.iter().map(|(_, u)| u.decode.corrupt_packets).sum();
+        let corrupt: u64 = done.iter().filter_map(|(_, u)| u.decode).map(|d| d.corrupt_packets).sum();
         if corrupt > 0 {
             out.warnings.push(format!(
                 "video {}: the decoder skipped {corrupt} corrupt packet(s); frames they held are missing, and a clip that needs one is dropped as frames_missing",
@@ -245,10 +245,10 @@ impl Annotate<'_> {
             }
             if let (Some(have), Some((key, parts))) = (u.recon.as_mut(), k.recon.as_ref()) {
                 let new = fresh.remove(j);
-                if u.decoded {
+                if u.decode.is_some() {
                     *have = new.unwrap_or_default();
                 }
-                if u.decoded || !u.recon_loaded {
+                if u.decode.is_some() || !u.recon_loaded {
                     self.work.store(key, parts, &vp.entry.uid, &*have)?;
                 }
             }
@@ -259,7 +259,7 @@ impl Annotate<'_> {
             }
             out.detect.seconds += u.track.detect_seconds;
             out.decode.seconds += u.track.decode_seconds;
-            out.decoder.add(u.decode);
+            out.decoder.add(u.decode.unwrap_or_default());
             out.reconstruct.kept += u.crops_sent;
             out.reconstruct.cached += u.recon_cached;
         }

@@ -38,9 +38,8 @@ pub struct UnitOutcome {
     pub track: Track,
     /// The detector ran (no fresh track in the cache).
     pub tracked: bool,
-    pub decoded: bool,
-    /// What this run's decoding of the unit did (zero when it was not decoded).
-    pub decode: DecodeCounts,
+    /// What this run's decoding of the unit did; `None` when it was not decoded at all.
+    pub decode: Option<DecodeCounts>,
     /// The unit's cached reconstructions (HaMeR mode), to which the new ones are added.
     pub recon: Option<UnitRecon>,
     /// The reconstruct entry loaded (else it is stored, even empty, once the unit is done).
@@ -146,15 +145,5 @@ pub fn run_job(ctx: &UnitCtx, job: usize, vp: &VideoPlan, k: &UnitKeys) -> Resul
     let needed = if recon.is_some() { needed_hands(&track, &k.unit.targets).len() as u64 } else { 0 };
     let mut track = track;
     track.keep_picked(&k.unit.targets);
-    Ok(UnitOutcome {
-        track,
-        tracked,
-        decoded: decode.is_some(),
-        decode: decode.unwrap_or_default(),
-        recon,
-        recon_loaded,
-        crops_sent,
-        recon_cached: needed.saturating_sub(crops_sent),
-        corrupt,
-    })
+    Ok(UnitOutcome { track, tracked, decode, recon, recon_loaded, crops_sent, recon_cached: needed.saturating_sub(crops_sent), corrupt })
 }

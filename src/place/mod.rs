@@ -13,7 +13,7 @@
 pub mod picks;
 pub mod solve;
 
-pub use solve::{Camera, Placement, Rejection, HAMER_FOCAL, HAMER_PATCH, K_SHORT_SIDE};
+pub use solve::{Camera, Rejection, K_SHORT_SIDE};
 
 use crate::config::{PlaceConfig, ReconstructMode, WorldFit};
 use crate::dataset::card::Counts;
@@ -24,7 +24,7 @@ use crate::reconstruct::Reconstruction;
 use crate::report::{Reason, StageCounters};
 use crate::stage::StageName;
 use picks::{PickedFrame, VideoPicks};
-use solve::{place_hamer, place_world, place_world_translation};
+use solve::{place_hamer, place_world, place_world_translation, Placement};
 use std::collections::BTreeMap;
 
 /// Reprojection error distribution over the placed hands (px).

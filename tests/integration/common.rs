@@ -71,11 +71,16 @@ pub fn mano_npz() -> PathBuf {
     dir.path().join("mano.npz")
 }
 
-/// The last build's counts (`.egohafl/last_run.json`: the card's numbers, as the build found them).
-pub fn last_counts(out: &Path) -> serde_json::Value {
+/// The last build's record (`.egohafl/last_run.json`: wall time, the card's counts, the detector's
+/// and the decoder's work), as scripts read it rather than the printed summary.
+pub fn last_run(out: &Path) -> serde_json::Value {
     let p = out.join(".egohafl/last_run.json");
-    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))).unwrap();
-    j["counts"].clone()
+    serde_json::from_slice(&std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))).unwrap()
+}
+
+/// The last build's counts (`last_run.json`'s `counts`: the card's numbers, as the build found them).
+pub fn last_counts(out: &Path) -> serde_json::Value {
+    last_run(out)["counts"].clone()
 }
 
 pub fn python(args: &[&str]) -> String {

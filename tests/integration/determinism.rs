@@ -12,7 +12,7 @@ fn one_and_two_threads_give_identical_shards() {
     let summary = build(&root().join("manifests/sample.toml"), &one, 1);
     // The decoder's work is reported (summary and last_run.json) and, like the data, is the same at any thread count.
     let decoder = |out: &std::path::Path| {
-        let j: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join(".egohafl/last_run.json")).unwrap()).unwrap();
+        let j = crate::common::last_run(out);
         (
             j["decoder"]["frames"].as_u64().unwrap(),
             j["decoder"]["corrupt_packets"].as_u64().unwrap(),

@@ -316,7 +316,7 @@ fn input_faults_are_each_named_counted_and_skipped_in_one_build() {
     let card = std::fs::read_to_string(f.out().join("README.md")).unwrap();
     assert!(card.contains("| clips (train) | 2 |"), "the good clips are written:\n{card}");
     // The corrupt packets are counted (last_run.json, the summary) and named by video.
-    let run: serde_json::Value = serde_json::from_slice(&std::fs::read(f.out().join(".egohafl/last_run.json")).unwrap()).unwrap();
+    let run = crate::common::last_run(&f.out());
     let corrupt = run["decoder"]["corrupt_packets"].as_u64().unwrap();
     assert!(corrupt > 0, "{run}");
     assert!(t.contains(&format!("{corrupt} corrupt packets skipped")), "{t}");

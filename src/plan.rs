@@ -120,6 +120,7 @@ pub struct VideoPlan {
 pub struct Plan {
     pub videos: Vec<VideoPlan>,
     pub problems: Vec<Problem>,
+    /// What planning counted, handed on to the plan stage's counters by [`Planner`] (then empty).
     pub counters: StageCounters,
     /// What planning looked for, to say why a plan is empty.
     pub looked_for: LookedFor,
@@ -347,7 +348,6 @@ struct PlanRefs<'a> {
 /// Plans every clip. Memory: the rows move into their clips one video at a time, from the last video
 /// back, and the rows' buffer shrinks as it empties, so the rows and the clips are never both whole.
 pub fn plan(cfg: &PlanConfig, inp: PlanInputs) -> Plan {
-    let t0 = std::time::Instant::now();
     let mut out = Plan::default();
     let refs = PlanRefs { videos: inp.videos, intrinsics: inp.intrinsics, test_list: inp.test_list };
     let caption_rows = inp.captions.len();
@@ -381,8 +381,22 @@ pub fn plan(cfg: &PlanConfig, inp: PlanInputs) -> Plan {
     out.videos = planned;
     out.problems.extend(video_problems.into_iter().rev().flatten());
     test_split_warnings(cfg, &refs, &mut out);
-    out.counters.seconds = t0.elapsed().as_secs_f64();
     out
+}
+
+/// The plan stage: the read inputs in, the plan out; counts clips planned and dropped by reason.
+pub struct Planner<'a>(pub &'a PlanConfig);
+
+impl crate::stage::Stage for Planner<'_> {
+    const NAME: crate::stage::StageName = crate::stage::StageName::Plan;
+    type Input<'i> = PlanInputs<'i>;
+    type Output<'i> = Plan;
+    type Error = std::convert::Infallible;
+    fn run<'i>(&mut self, input: Self::Input<'i>, counters: &mut StageCounters) -> Result<Self::Output<'i>, Self::Error> {
+        let mut p = plan(self.0, input);
+        counters.merge(&std::mem::take(&mut p.counters));
+        Ok(p)
+    }
 }
 
 /// One video's plan, or `None` (counted) when it cannot be read or keeps no clip.

@@ -106,6 +106,10 @@ impl StageReport {
         debug_assert_eq!(counters.unit, stage.unit(), "{stage} counts in its own unit");
         self.0.insert(stage, counters);
     }
+    /// Records every stage of another report (a part of the run that drove its own stages).
+    pub fn append(&mut self, other: StageReport) {
+        self.0.extend(other.0);
+    }
     pub fn get(&self, stage: StageName) -> Option<&StageCounters> {
         self.0.get(&stage)
     }

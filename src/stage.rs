@@ -1,10 +1,12 @@
 //! The stage contract: every stage of the pipeline by name, the unit each stage's counters count, which
-//! stages the work directory caches, and [`Cached`], the type of a cached stage's entries.
+//! stages the work directory caches, [`Cached`] (the type of a cached stage's entries) and [`Stage`]
+//! (what one call of a stage takes, gives and counts).
 //!
 //! A stage is one module with one small contract (docs/design.md has the table); the executor
-//! ([`crate::pipeline`]) runs them in [`StageName::ALL`] order and keeps one [`crate::report::StageCounters`]
-//! per stage. The cache folders (`cache/{name}/`), `gc`, `status` and the summary table all come from
-//! here. Adding a stage means one variant here and one module.
+//! ([`crate::pipeline`]) drives every stage through [`Stage`] in [`StageName::ALL`] order and keeps one
+//! [`crate::report::StageCounters`] per stage. The cache folders (`cache/{name}/`), `gc`, `status` and
+//! the summary table all come from here. Adding a stage means one variant here, one module with its
+//! `Stage` impl, and one driven call in the executor.
 
 use serde::{Deserialize, Serialize};
 
@@ -39,6 +41,30 @@ pub enum Unit {
 /// work directory's `load` and `store` are typed by it, so an entry is always read as what its stage wrote.
 pub trait Cached: Serialize + serde::de::DeserializeOwned {
     const STAGE: StageName;
+}
+
+/// One stage's contract with the executor: which stage it is ([`Stage::NAME`], so its counters' unit
+/// and its place in every report), what one call takes and gives, and what it counts. A stage counts
+/// into the counters it is handed (kept, served from cache, dropped by [`crate::report::Reason`]) and
+/// never records them itself; the driver ([`crate::pipeline::drive`]) makes them, times the calls and
+/// files them under `NAME`. Nothing in a stage knows which executor runs it (local, one annotate shard
+/// of a Slurm array) or how many threads there are.
+///
+/// A stage that runs once per unit (a tracking unit on a worker thread, a video in plan order) is
+/// called once per unit; copies that ran on workers hand their counters back to be merged in unit
+/// order, so the counts never depend on scheduling.
+pub trait Stage {
+    const NAME: StageName;
+    /// Whether the driver adds each call's wall time to the stage's seconds (the default). `false` for
+    /// a stage whose work is interleaved with another's and which so measures its own: the tracker
+    /// decodes and detects in one pass over the frames; inference waits on a channel between batches.
+    const TIMED_BY_DRIVER: bool = true;
+    /// What one call takes, and what it gives (which may borrow from what it took).
+    type Input<'i>;
+    type Output<'i>;
+    type Error;
+    /// One call: counts into `counters`, which are in `NAME.unit()`.
+    fn run<'i>(&mut self, input: Self::Input<'i>, counters: &mut crate::report::StageCounters) -> Result<Self::Output<'i>, Self::Error>;
 }
 
 impl StageName {

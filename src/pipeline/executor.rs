@@ -6,6 +6,8 @@
 //! Results are gathered in plan order and every batch is cut within one unit, so nothing depends on
 //! the thread count or on timing.
 
+use super::drive::Driven;
+use super::gather::{Gather, VideoDone};
 use super::keys::{unit_keys, ReconId, UnitKeys};
 use super::unit::{run_job, UnitCtx, UnitOutcome};
 use super::{BuildError, DetectorPool};
@@ -15,13 +17,13 @@ use crate::dataset::card::Counts;
 use crate::dataset::schema::ClipRow;
 use crate::detect::ModelFiles;
 use crate::inputs::InputError;
-use crate::place::picks::VideoPicks;
-use crate::place::Placer;
+use crate::place::{PlaceClip, Placer};
 use crate::plan::{Split, VideoPlan};
-use crate::reconstruct::batch::{reconstruct_batches, CropBatch, UnitRecon};
+use crate::reconstruct::batch::{CropBatch, Infer, KeepEntries, UnitDone, UnitRecon};
 use crate::reconstruct::Reconstructor;
-use crate::report::{Problem, Reason, StageCounters};
+use crate::report::{Problem, Reason, StageCounters, StageReport};
 use crate::stage::StageName;
+use crate::track::TrackUnit;
 use crate::util::failpoint::Point;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -51,32 +53,38 @@ pub struct Annotated {
     /// Problems of whole videos (an annotate shard's marker carries them).
     pub video_problems: Vec<Problem>,
     pub warnings: Vec<String>,
-    pub decode: StageCounters,
-    pub detect: StageCounters,
-    pub reconstruct: StageCounters,
-    /// The place stage's counters (`None` when the mode places nothing).
-    pub place: Option<StageCounters>,
+    /// The decode and detect stages' counters, and reconstruct's and place's where the mode runs them.
+    pub stages: StageReport,
     pub decoder: crate::decode::DecodeCounts,
     /// The cache keys this run's videos refer to (the work directory's record of this config, for gc).
     pub keys: std::collections::BTreeSet<String>,
 }
 
+/// The stages driven on the executor's thread, in plan order, and the detect counters the workers'
+/// units hand back (merged in the same order).
+struct Stages<'a> {
+    detect: StageCounters,
+    keep: Driven<KeepEntries<'a>>,
+    gather: Driven<Gather>,
+    place: Driven<Placer<'a>>,
+}
+
 impl Annotate<'_> {
     pub fn run(mut self, videos: &[&VideoPlan], mut rec: Option<&mut Reconstructor>) -> Result<Annotated, BuildError> {
-        let mut placer = Placer::new(self.cfg.config.reconstruct.effective_mode(), &self.cfg.config.place);
-        let mut out = Annotated {
-            decode: StageCounters::of(StageName::Decode),
+        let cfg = self.cfg;
+        let mut st = Stages {
             detect: StageCounters::of(StageName::Detect),
-            reconstruct: StageCounters::of(StageName::Reconstruct),
-            ..Default::default()
+            keep: Driven::new(KeepEntries(self.work)),
+            gather: Driven::new(Gather),
+            place: Driven::new(Placer::new(cfg.config.reconstruct.effective_mode(), &cfg.config.place)),
         };
-        for chunk in videos.chunks(self.cfg.config.reconstruct.chunk_videos) {
+        let mut out = Annotated::default();
+        for chunk in videos.chunks(cfg.config.reconstruct.chunk_videos) {
             self.failpoint(Point::Decode);
             let keys: Vec<Result<Vec<UnitKeys>, InputError>> = chunk
                 .iter()
                 .map(|vp| {
-                    unit_keys(self.cfg, vp, self.files, self.rec_id)
-                        .map_err(|source| InputError::Io { path: vp.entry.path.clone(), source })
+                    unit_keys(cfg, vp, self.files, self.rec_id).map_err(|source| InputError::Io { path: vp.entry.path.clone(), source })
                 })
                 .collect();
             let jobs: Vec<(usize, &UnitKeys)> = keys
@@ -85,12 +93,9 @@ impl Annotate<'_> {
                 .filter_map(|(v, k)| k.as_ref().ok().map(|k| (v, k)))
                 .flat_map(|(v, ks)| ks.iter().map(move |k| (v, k)))
                 .collect();
-            let before = rec.as_ref().map_or(0.0, |r| r.infer_seconds);
-            let (outcomes, mut fresh) = self.run_units(chunk, &jobs, rec.as_deref_mut())?;
+            let (outcomes, mut fresh, infer) = self.run_units(chunk, &jobs, rec.as_deref_mut())?;
             drop(jobs);
-            if let Some(r) = rec.as_ref() {
-                out.reconstruct.seconds += r.infer_seconds - before;
-            }
+            st.keep.absorb(&infer);
             let mut outcomes = outcomes.into_iter().enumerate();
             for (vp, k) in chunk.iter().zip(keys) {
                 let mine: Vec<(usize, Result<UnitOutcome, BuildError>)> = match &k {
@@ -98,24 +103,30 @@ impl Annotate<'_> {
                     Err(_) => Vec::new(),
                 };
                 let k = k.map_err(|e| BuildError::Video { reason: Reason::UnreadableVideo, source: Box::new(e) });
-                self.finish_video(vp, k, mine, &mut fresh, &mut placer, &mut out)?;
+                self.finish_video(vp, k, mine, &mut fresh, &mut st, &mut out)?;
             }
         }
+        out.stages.insert(StageName::Detect, st.detect);
+        st.gather.record(&mut out.stages);
+        if rec.is_some() {
+            st.keep.record(&mut out.stages);
+        }
         // The place stage's results travel on with the rows: its counters, the card's hand counts, a warning.
-        out.place = placer.counters();
+        let placer = if st.place.stage().places() { st.place.record(&mut out.stages) } else { st.place.into_stage() };
         placer.count_into(&mut out.counts);
         out.warnings.extend(placer.warning());
         Ok(out)
     }
 
-    /// Runs a chunk's units on the workers and its crops through the reconstructor, side by side.
+    /// Runs a chunk's units on the workers and its crops through the reconstructor, side by side; gives
+    /// each unit's outcome, the new reconstructions by job, and the inference's counters.
     #[allow(clippy::type_complexity)]
     fn run_units(
         &self,
         chunk: &[&VideoPlan],
         jobs: &[(usize, &UnitKeys)],
         rec: Option<&mut Reconstructor>,
-    ) -> Result<(Vec<Result<UnitOutcome, BuildError>>, BTreeMap<usize, UnitRecon>), BuildError> {
+    ) -> Result<(Vec<Result<UnitOutcome, BuildError>>, BTreeMap<usize, UnitRecon>, StageCounters), BuildError> {
         let queue = self.cfg.config.reconstruct.queue_batches;
         let (tx, rx) = std::sync::mpsc::sync_channel::<CropBatch>(queue);
         let progress = self.progress;
@@ -125,7 +136,9 @@ impl Annotate<'_> {
             let handle = rec.map(|r| {
                 s.spawn(move || {
                     self.failpoint(Point::Inference);
-                    reconstruct_batches(r, rx)
+                    let mut infer = Driven::new(Infer(r));
+                    let fresh = infer.run(rx);
+                    fresh.map(|f| (f, infer.into_counters()))
                 })
             });
             let outcomes = {
@@ -140,11 +153,11 @@ impl Annotate<'_> {
                 self.workers.install(|| jobs.par_iter().enumerate().map(|(j, (v, k))| run_job(&ctx, j, chunk[*v], k)).collect())
             };
             drop(tx);
-            let fresh = match handle {
+            let (fresh, infer) = match handle {
                 Some(h) => h.join().expect("the reconstruct thread does not panic")?,
-                None => BTreeMap::new(),
+                None => (BTreeMap::new(), StageCounters::of(StageName::Reconstruct)),
             };
-            Ok((outcomes, fresh))
+            Ok((outcomes, fresh, infer))
         })
     }
 
@@ -154,13 +167,15 @@ impl Annotate<'_> {
         }
     }
 
+    /// A video whose units are done, in plan order: its units closed by reconstruct, then decode's
+    /// gather and place's rows; or, when it failed, its problem.
     fn finish_video(
         &mut self,
         vp: &VideoPlan,
         keys: Result<Vec<UnitKeys>, BuildError>,
         units: Vec<(usize, Result<UnitOutcome, BuildError>)>,
         fresh: &mut BTreeMap<usize, UnitRecon>,
-        placer: &mut Placer,
+        st: &mut Stages,
         out: &mut Annotated,
     ) -> Result<(), BuildError> {
         let keys = keys.and_then(|k| {
@@ -174,94 +189,51 @@ impl Annotate<'_> {
             Ok(v) => v,
             Err(BuildError::Video { reason, source }) => {
                 // The report is where the cause becomes text: failures.jsonl and the summary.
-                self.video_failed(vp, source.to_string(), reason, out);
+                let p = self.video_failed(vp, source.to_string(), reason);
+                let Ok(_) = st.gather.run(VideoDone::Failed(&p));
+                out.video_problems.push(p.clone());
+                out.problems.push(p);
                 return Ok(());
             }
             Err(e) => return Err(e),
         };
-        self.store_units(vp, &keys, &mut done, fresh, out)?;
+        self.close_units(vp, &keys, &mut done, fresh, st, out)?;
         if done.iter().any(|(_, u)| u.tracked) {
             self.note_content(vp, &keys)?;
         }
-        let decoded = done.iter().any(|(_, u)| u.decode.is_some());
-        let gathered: Vec<_> = keys.iter().zip(&done).map(|(k, (_, u))| (&k.unit, &u.track, u.recon.as_ref())).collect();
-        let picks = VideoPicks::gather(&vp.entry.uid, &gathered);
+        let units: Vec<(&TrackUnit, &UnitOutcome)> = keys.iter().zip(&done).map(|(k, (_, u))| (&k.unit, u)).collect();
+        let Ok(Some(g)) = st.gather.run(VideoDone::Units { vp, units: &units }) else { return Ok(()) };
         out.counts.videos += 1;
-        for c in &vp.clips {
-            match picks.clip_frames(c) {
-                Ok(frames) => {
-                    out.decode.kept += 1;
-                    if !decoded {
-                        out.decode.cached += 1;
-                    }
-                    out.rows.entry(c.split).or_default().push(placer.clip_row(c, &picks, &frames));
-                }
-                Err((planned, found)) => {
-                    out.decode.drop(Reason::FramesMissing, 1);
-                    out.problems.push(Problem {
-                        stage: StageName::Decode,
-                        reason: Reason::FramesMissing,
-                        subject: format!("clip {}", c.uid),
-                        message: format!(
-                            "video {} has a decoded frame within half a frame interval for {found} of the {planned} planned timestamps (it ends early, is truncated, has a hole in its timestamps or starts without a keyframe); the clip is dropped",
-                            vp.entry.uid
-                        ),
-                        clips: 1,
-                    });
-                }
-            }
+        out.decoder.add(g.decoder);
+        out.warnings.extend(g.warnings);
+        out.problems.extend(g.problems);
+        for (clip, p) in &g.clips {
+            let Ok(row) = st.place.run(PlaceClip { clip, picks: &g.picks, frames: g.picks.frames(p) });
+            out.rows.entry(clip.split).or_default().push(row);
         }
         Ok(())
     }
 
-    /// Each unit of a finished video: its reconstruct entry stored (a decoded unit's becomes exactly the
-    /// hands just reconstructed), its keys noted for gc, its counters added.
-    fn store_units(
+    /// Each unit of a finished video: its keys noted for gc, its detect counters merged, and its
+    /// reconstruct entry closed (a decoded unit's becomes exactly the hands just reconstructed).
+    fn close_units(
         &self,
         vp: &VideoPlan,
         keys: &[UnitKeys],
         done: &mut [(usize, UnitOutcome)],
         fresh: &mut BTreeMap<usize, UnitRecon>,
+        st: &mut Stages,
         out: &mut Annotated,
     ) -> Result<(), BuildError> {
-        for k in keys {
+        for ((j, u), k) in done.iter_mut().zip(keys) {
             out.keys.insert(k.track_key.clone());
             out.keys.extend(k.recon.as_ref().map(|r| r.0.clone()));
-        }
-        let corrupt: u64 = done.iter().filter_map(|(_, u)| u.decode).map(|d| d.corrupt_packets).sum();
-        if corrupt > 0 {
-            out.warnings.push(format!(
-                "video {}: the decoder skipped {corrupt} corrupt packet(s); frames they held are missing, and a clip that needs one is dropped as frames_missing",
-                vp.entry.uid
-            ));
-        }
-        for ((j, u), k) in done.iter_mut().zip(keys) {
-            out.warnings.extend(u.corrupt.iter().map(|c| format!("video {}: {c}; recomputed", vp.entry.uid)));
-            if u.track.preroll_frames == Some(0) {
-                out.warnings.push(format!(
-                    "video {}: the tracking block from {:.1} s has no decoded frame in its pre-roll ({:.1} .. {:.1} s: a hole in the video's timestamps), so a hand already in view at {:.1} s may be missed in its clips; set [detect] scope = \"video\" to track across the hole",
-                    vp.entry.uid, k.unit.keep_from, k.unit.start, k.unit.keep_from, k.unit.keep_from
-                ));
+            st.detect.merge(&u.detect);
+            if let (Some(recon), Some((key, parts))) = (u.recon.as_mut(), k.recon.as_ref()) {
+                let fresh = u.decode.is_some().then(|| fresh.remove(j));
+                let (crops_sent, cached, loaded) = (u.crops_sent, u.recon_cached, u.recon_loaded);
+                st.keep.run(UnitDone { video: &vp.entry.uid, key, parts, recon, loaded, fresh, crops_sent, cached })?;
             }
-            if let (Some(have), Some((key, parts))) = (u.recon.as_mut(), k.recon.as_ref()) {
-                let new = fresh.remove(j);
-                if u.decode.is_some() {
-                    *have = new.unwrap_or_default();
-                }
-                if u.decode.is_some() || !u.recon_loaded {
-                    self.work.store(key, parts, &vp.entry.uid, &*have)?;
-                }
-            }
-            if u.tracked {
-                out.detect.kept += 1;
-            } else {
-                out.detect.cached += 1;
-            }
-            out.detect.seconds += u.track.detect_seconds;
-            out.decode.seconds += u.track.decode_seconds;
-            out.decoder.add(u.decode.unwrap_or_default());
-            out.reconstruct.kept += u.crops_sent;
-            out.reconstruct.cached += u.recon_cached;
         }
         Ok(())
     }
@@ -277,14 +249,11 @@ impl Annotate<'_> {
         }
     }
 
-    fn video_failed(&mut self, vp: &VideoPlan, message: String, reason: Reason, out: &mut Annotated) {
-        let n = vp.clips.len() as u64;
+    /// A failed video's problem (the annotate shard's own, when `write` meets a video a shard failed).
+    fn video_failed(&mut self, vp: &VideoPlan, message: String, reason: Reason) -> Problem {
         let subject = format!("video {}", vp.entry.uid);
         let stage = failed_stage(reason);
-        let p = self.shard_problems.remove(&subject).unwrap_or(Problem { stage, reason, subject, message, clips: n });
-        out.decode.drop(p.reason, n);
-        out.video_problems.push(p.clone());
-        out.problems.push(p);
+        self.shard_problems.remove(&subject).unwrap_or(Problem { stage, reason, subject, message, clips: vp.clips.len() as u64 })
     }
 }
 

@@ -10,7 +10,9 @@
 //! order, batches are cut within a unit and rows are sorted by uid, so the shards are byte-identical
 //! whatever the thread count and whatever was cached.
 
+pub mod drive;
 mod executor;
+mod gather;
 pub mod keys;
 mod markers;
 mod pool;
@@ -23,7 +25,7 @@ mod write;
 pub use keys::{recon_parts_of, unit_keys, video_parts, ReconId};
 pub use markers::AnnotateMarker;
 pub use pool::DetectorPool;
-pub use prepare::{plan_build, provenance, read_inputs, ReadInputs};
+pub use prepare::{plan_build, provenance, read_inputs, ReadInputs, ReadStage};
 pub use status::{forget_changed, gc, status, status_of, GcReport, StageStatus, StatusReport};
 pub use write::{WriteOutcome, DATASET_MARKER};
 
@@ -33,11 +35,10 @@ use crate::dataset::card::Counts;
 use crate::dataset::{ShardInfo, WriteError};
 use crate::detect::{DetectCounts, ModelFiles};
 use crate::inputs::InputError;
-use crate::plan::{self, Plan, PlanInputs, VideoPlan};
+use crate::plan::{Plan, VideoPlan};
 use crate::reconstruct::Reconstructor;
-use crate::report::{Problem, Reason, StageCounters, StageReport};
+use crate::report::{Problem, Reason, StageReport};
 use crate::runtime::ModelError;
-use crate::stage::StageName;
 use crate::util::failpoint::Point;
 
 use std::collections::BTreeMap;
@@ -219,33 +220,6 @@ fn open_work(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<WorkDir, BuildEr
     })
 }
 
-/// The inputs and plan stages: problems met so far and their counters.
-fn read_and_plan(cfg: &LoadedConfig, workers: &rayon::ThreadPool, stages: &mut StageReport) -> Result<(Plan, Vec<Problem>), BuildError> {
-    let t = Instant::now();
-    let mut inp = read_inputs(cfg)?;
-    let mut problems = inp.problems.clone();
-    let mut s_in = StageCounters { kept: inp.captions.len() as u64, ..StageCounters::of(StageName::Inputs) };
-    for p in &inp.problems {
-        s_in.drop(p.reason, p.clips);
-    }
-    s_in.seconds = t.elapsed().as_secs_f64();
-    stages.insert(StageName::Inputs, s_in);
-    let plan = workers.install(|| {
-        plan::plan(
-            &cfg.config.plan,
-            PlanInputs {
-                videos: &inp.videos,
-                captions: std::mem::take(&mut inp.captions),
-                intrinsics: &inp.intrinsics,
-                test_list: inp.test_list.as_ref(),
-            },
-        )
-    });
-    problems.extend(plan.problems.iter().cloned());
-    stages.insert(StageName::Plan, plan.counters.clone());
-    Ok((plan, problems))
-}
-
 pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, BuildError> {
     let t0 = Instant::now();
     let workers = thread_pool(opts.threads)?;
@@ -261,7 +235,9 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
         _ => None,
     };
     let mut stages = StageReport::default();
-    let (plan, mut problems) = read_and_plan(cfg, &workers, &mut stages)?;
+    // The plan probes its videos on the workers.
+    let (inp, plan) = workers.install(|| prepare::read_and_plan(cfg, &mut stages))?;
+    let mut problems: Vec<Problem> = inp.problems.into_iter().chain(plan.problems.iter().cloned()).collect();
     let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
     let pool = DetectorPool::new(files.clone(), &cfg.config.detect)?;
     let mut rec = load_reconstructor(cfg)?;
@@ -275,7 +251,7 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
         None => BTreeMap::new(),
     };
     let pb = frames_progress(cfg, &selected, opts.progress, "annotate");
-    let a = executor::Annotate {
+    let mut a = executor::Annotate {
         cfg,
         work: &work,
         pool: &pool,
@@ -290,11 +266,7 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
     .run(&selected, rec.as_mut())?;
     pb.finish_and_clear();
     problems.extend(a.problems.iter().cloned());
-    stages.insert(StageName::Decode, a.decode.clone());
-    stages.insert(StageName::Detect, a.detect.clone());
-    if rec.is_some() {
-        stages.insert(StageName::Reconstruct, a.reconstruct.clone());
-    }
+    stages.append(std::mem::take(&mut a.stages));
     // This config's record of the keys it uses, for gc with another config on this work directory.
     let suffix = match opts.run {
         Run::Annotate { shard, of } => format!("-annotate-{shard}-of-{of}"),
@@ -336,12 +308,8 @@ fn finish(
     problems: Vec<Problem>,
     mut stages: StageReport,
 ) -> Result<BuildOutcome, BuildError> {
-    let executor::Annotated { mut counts, rows, mut warnings, decoder, place, .. } = done;
-    if let Some(s) = place {
-        stages.insert(StageName::Place, s);
-    }
+    let executor::Annotated { mut counts, rows, mut warnings, decoder, .. } = done;
     failpoint(opts, Point::Write);
-    let t = Instant::now();
     write::count_rows(&mut counts, &rows);
     for p in &problems {
         *counts.dropped.entry(p.reason.as_str().to_owned()).or_default() += p.clips;
@@ -354,8 +322,8 @@ fn finish(
     }
     let prov = provenance(cfg, f.files, f.rec);
     let about = crate::dataset::card::About::new(&cfg.config.output, f.plan.videos.iter().map(|v| v.entry.uid.as_str()));
-    let out = write::write_dataset(
-        &write::DatasetWrite {
+    let out = drive::once(
+        write::DatasetWrite {
             out_dir: &opts.output,
             work: f.work,
             cfg: &cfg.config.write,
@@ -368,14 +336,8 @@ fn finish(
             failpoint: &|n| failpoint(opts, n),
         },
         rows,
+        &mut stages,
     )?;
-    let s_write = StageCounters {
-        kept: out.written,
-        cached: out.unchanged,
-        seconds: t.elapsed().as_secs_f64(),
-        ..StageCounters::of(StageName::Write)
-    };
-    stages.insert(StageName::Write, s_write);
     let outcome = BuildOutcome {
         output: opts.output.clone(),
         shards: out.shards,

@@ -1,6 +1,7 @@
 //! Preparing a build: reading the inputs a config names (video list, captions, intrinsics, test list),
 //! planning (no decoding), and the provenance every output records.
 
+use super::drive::once;
 use super::BuildError;
 use crate::config::LoadedConfig;
 use crate::dataset::card::Provenance;
@@ -8,7 +9,8 @@ use crate::detect::ModelFiles;
 use crate::inputs::{self, captions, intrinsics, manifest, InputError, IntrinsicsIndex};
 use crate::plan::{self, PlanInputs};
 use crate::reconstruct::Reconstructor;
-use crate::report::Problem;
+use crate::report::{Problem, StageCounters, StageReport};
+use crate::stage::StageName;
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -21,6 +23,26 @@ pub struct ReadInputs {
     pub problems: Vec<Problem>,
 }
 
+/// The inputs stage: the files a config names in, their rows out; counts caption rows kept and the
+/// rows (of any input) dropped, by reason.
+pub struct ReadStage<'a>(pub &'a LoadedConfig);
+
+impl crate::stage::Stage for ReadStage<'_> {
+    const NAME: StageName = StageName::Inputs;
+    type Input<'i> = ();
+    type Output<'i> = ReadInputs;
+    type Error = InputError;
+    fn run<'i>(&mut self, _: Self::Input<'i>, counters: &mut StageCounters) -> Result<Self::Output<'i>, InputError> {
+        let inp = read_inputs(self.0)?;
+        counters.kept += inp.captions.len() as u64;
+        for p in &inp.problems {
+            counters.drop(p.reason, p.clips);
+        }
+        Ok(inp)
+    }
+}
+
+/// Reads every input a config names.
 pub fn read_inputs(cfg: &LoadedConfig) -> Result<ReadInputs, InputError> {
     let i = &cfg.config.inputs;
     let (videos, mut problems) = match (&i.manifest, &i.videos_dir) {
@@ -63,15 +85,18 @@ pub fn read_inputs(cfg: &LoadedConfig) -> Result<ReadInputs, InputError> {
     Ok(ReadInputs { videos, captions, intrinsics, test_list, problems })
 }
 
+/// The inputs and plan stages (no decoding), their counters filed in `stages`.
+pub fn read_and_plan(cfg: &LoadedConfig, stages: &mut StageReport) -> Result<(ReadInputs, plan::Plan), BuildError> {
+    let mut inp = once(ReadStage(cfg), (), stages)?;
+    let captions = std::mem::take(&mut inp.captions);
+    let input = PlanInputs { videos: &inp.videos, captions, intrinsics: &inp.intrinsics, test_list: inp.test_list.as_ref() };
+    let Ok(p) = once(plan::Planner(&cfg.config.plan), input, stages);
+    Ok((inp, p))
+}
+
 /// Reads the inputs and plans (no decoding).
 pub fn plan_build(cfg: &LoadedConfig) -> Result<(ReadInputs, plan::Plan), BuildError> {
-    let mut inp = read_inputs(cfg)?;
-    let captions = std::mem::take(&mut inp.captions);
-    let p = plan::plan(
-        &cfg.config.plan,
-        PlanInputs { videos: &inp.videos, captions, intrinsics: &inp.intrinsics, test_list: inp.test_list.as_ref() },
-    );
-    Ok((inp, p))
+    read_and_plan(cfg, &mut StageReport::default())
 }
 
 pub fn provenance(cfg: &LoadedConfig, models: &ModelFiles, rec: Option<&Reconstructor>) -> Provenance {

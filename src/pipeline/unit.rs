@@ -8,6 +8,7 @@
 //! them reconstructed again, and an incremental build equals a clean one byte for byte. A unit whose
 //! track is cached is then decoded again around its picked frames only, running no detector.
 
+use super::drive::Driven;
 use super::keys::UnitKeys;
 use super::{BuildError, DetectorPool};
 use crate::cache::{Loaded, WorkDir};
@@ -16,7 +17,8 @@ use crate::decode::{DecodeCounts, Frame};
 use crate::detect::Hand;
 use crate::plan::VideoPlan;
 use crate::reconstruct::batch::{Batcher, CropBatch, UnitRecon};
-use crate::report::Reason;
+use crate::report::{Reason, StageCounters};
+use crate::stage::{Stage, StageName};
 use crate::track::{run_unit, Hands, Track, TrackError};
 use std::collections::BTreeSet;
 use std::sync::mpsc::SyncSender;
@@ -49,6 +51,8 @@ pub struct UnitOutcome {
     pub recon_cached: u64,
     /// Cache entries that were present but did not load (recomputed), in words.
     pub corrupt: Vec<String>,
+    /// The detect stage's counters of this unit.
+    pub detect: StageCounters,
 }
 
 /// The loaded value of a fresh entry; a corrupt entry is noted (to be reported) and treated as missing.
@@ -104,7 +108,40 @@ fn missing_from_cache(what: &[String]) -> BuildError {
     }
 }
 
+/// The detect stage of one tracking unit: its track from the cache, or from one pass of the tracker over
+/// its frames (which decodes them, so decode's seconds are measured inside it). Counts the unit as
+/// tracked (kept) or cached, and the detector's own seconds.
+pub struct TrackStage<'c>(pub &'c UnitCtx<'c>);
+
+impl Stage for TrackStage<'_> {
+    const NAME: StageName = StageName::Detect;
+    const TIMED_BY_DRIVER: bool = false;
+    /// `(job, video, unit)`: the job numbers the unit's crop batches.
+    type Input<'i> = (usize, &'i VideoPlan, &'i UnitKeys);
+    type Output<'i> = UnitOutcome;
+    type Error = BuildError;
+    fn run<'i>(&mut self, (job, vp, k): Self::Input<'i>, counters: &mut StageCounters) -> Result<Self::Output<'i>, BuildError> {
+        let u = unit_job(self.0, job, vp, k)?;
+        if u.tracked {
+            counters.kept += 1;
+        } else {
+            counters.cached += 1;
+        }
+        counters.seconds += u.track.detect_seconds;
+        Ok(u)
+    }
+}
+
+/// One unit on a worker thread: the detect stage driven for it, its counters handed back with the
+/// outcome (the executor merges them in unit order).
 pub fn run_job(ctx: &UnitCtx, job: usize, vp: &VideoPlan, k: &UnitKeys) -> Result<UnitOutcome, BuildError> {
+    let mut d = Driven::new(TrackStage(ctx));
+    let mut u = d.run((job, vp, k))?;
+    u.detect = d.into_counters();
+    Ok(u)
+}
+
+fn unit_job(ctx: &UnitCtx, job: usize, vp: &VideoPlan, k: &UnitKeys) -> Result<UnitOutcome, BuildError> {
     let mut corrupt = Vec::new();
     let cached = fresh_or_note(load_track(ctx.work, &k.track_key, vp, ctx.cfg.config.decode.short_side), &mut corrupt);
     let loaded: Option<Option<UnitRecon>> = k.recon.as_ref().map(|(key, _)| fresh_or_note(ctx.work.load::<UnitRecon>(key), &mut corrupt));
@@ -145,5 +182,16 @@ pub fn run_job(ctx: &UnitCtx, job: usize, vp: &VideoPlan, k: &UnitKeys) -> Resul
     let needed = if recon.is_some() { needed_hands(&track, &k.unit.targets).len() as u64 } else { 0 };
     let mut track = track;
     track.keep_picked(&k.unit.targets);
-    Ok(UnitOutcome { track, tracked, decode, recon, recon_loaded, crops_sent, recon_cached: needed.saturating_sub(crops_sent), corrupt })
+    let recon_cached = needed.saturating_sub(crops_sent);
+    Ok(UnitOutcome {
+        track,
+        tracked,
+        decode,
+        recon,
+        recon_loaded,
+        crops_sent,
+        recon_cached,
+        corrupt,
+        detect: StageCounters::of(StageName::Detect),
+    })
 }

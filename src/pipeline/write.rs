@@ -91,6 +91,21 @@ pub struct DatasetWrite<'a> {
     pub failpoint: &'a dyn Fn(crate::util::failpoint::Point),
 }
 
+/// The write stage: every split's rows in, the dataset folder written; counts shards written (kept)
+/// and shards left as they were because their rows and settings did not change (cached).
+impl crate::stage::Stage for DatasetWrite<'_> {
+    const NAME: crate::stage::StageName = crate::stage::StageName::Write;
+    type Input<'i> = BTreeMap<Split, Vec<ClipRow>>;
+    type Output<'i> = WriteOutcome;
+    type Error = WriteError;
+    fn run<'i>(&mut self, rows: Self::Input<'i>, counters: &mut crate::report::StageCounters) -> Result<Self::Output<'i>, WriteError> {
+        let out = write_dataset(self, rows)?;
+        counters.kept += out.written;
+        counters.cached += out.unchanged;
+        Ok(out)
+    }
+}
+
 /// The output folder made ready to write: checked as egohafl's, its marker written, abandoned temporary
 /// files of killed builds removed, and the card removed first (a folder without it is incomplete).
 /// Returns the card's path.
@@ -117,7 +132,7 @@ fn prepare_folder(w: &DatasetWrite) -> Result<PathBuf, WriteError> {
     Ok(card_path)
 }
 
-pub fn write_dataset(w: &DatasetWrite, mut rows: BTreeMap<Split, Vec<ClipRow>>) -> Result<WriteOutcome, WriteError> {
+fn write_dataset(w: &DatasetWrite, mut rows: BTreeMap<Split, Vec<ClipRow>>) -> Result<WriteOutcome, WriteError> {
     let card_path = prepare_folder(w)?;
     let clips = super::shrink::counts(&rows);
     let shrink = super::shrink::load(w.work).map(|prev| super::shrink::warnings(&prev, &clips)).unwrap_or_default();

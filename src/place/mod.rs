@@ -4,7 +4,7 @@
 //! and the reprojection error). [`picks`] joins a video's tracks and reconstructions into the frames
 //! its clips take, which is what this stage reads.
 //!
-//! Contract: a video's picks and its clip plans in, one [`ClipRow`] per clip out. Nothing is lost: a
+//! Contract ([`Placer`]'s [`Stage`] impl): a clip's plan and picked frames in, its [`ClipRow`] out. Nothing is lost: a
 //! hand whose 3D fails a filter (no reconstruction, non-finite output, no placement in front of the
 //! camera, outside the depth window) keeps every 2D field; its 3D fields are null and `rejection` names
 //! the filter. Only `max_hands_per_frame` removes hands (the least confident). Nothing non-finite is
@@ -22,7 +22,7 @@ use crate::detect::Hand;
 use crate::plan::ClipPlan;
 use crate::reconstruct::Reconstruction;
 use crate::report::{Reason, StageCounters};
-use crate::stage::StageName;
+use crate::stage::{Stage, StageName};
 use picks::{PickedFrame, VideoPicks};
 use solve::{place_hamer, place_world, place_world_translation, Placement};
 use std::collections::BTreeMap;
@@ -63,7 +63,31 @@ pub struct Placer<'a> {
     hands_rejected: BTreeMap<Rejection, u64>,
     hands_placed: u64,
     reprojection: Vec<f64>,
-    seconds: f64,
+}
+
+/// One clip as the place stage takes it: its plan, its video's picks and its picked frames.
+pub struct PlaceClip<'i> {
+    pub clip: &'i ClipPlan,
+    pub picks: &'i VideoPicks,
+    pub frames: Vec<&'i PickedFrame>,
+}
+
+/// The place stage's call: one clip's row. Counts hands placed (kept) and hands kept with their 3D
+/// rejected (dropped as `hand_3d_rejected`; the card names the filter).
+impl Stage for Placer<'_> {
+    const NAME: StageName = StageName::Place;
+    type Input<'i> = PlaceClip<'i>;
+    type Output<'i> = ClipRow;
+    type Error = std::convert::Infallible;
+    fn run<'i>(&mut self, c: Self::Input<'i>, counters: &mut StageCounters) -> Result<Self::Output<'i>, Self::Error> {
+        let (placed, rejected) = (self.hands_placed, self.rejected());
+        let row = self.clip_row(c.clip, c.picks, &c.frames);
+        counters.kept += self.hands_placed - placed;
+        if self.rejected() > rejected {
+            counters.drop(Reason::Hand3dRejected, self.rejected() - rejected);
+        }
+        Ok(row)
+    }
 }
 
 fn f64s<const N: usize>(v: [f32; N]) -> [f64; N] {
@@ -97,21 +121,17 @@ fn finite32(v: &[f64]) -> bool {
 
 impl<'a> Placer<'a> {
     pub fn new(mode: ReconstructMode, place: &'a PlaceConfig) -> Self {
-        Self { mode, place, hands_over_cap: 0, hands_rejected: BTreeMap::new(), hands_placed: 0, reprojection: Vec::new(), seconds: 0.0 }
+        Self { mode, place, hands_over_cap: 0, hands_rejected: BTreeMap::new(), hands_placed: 0, reprojection: Vec::new() }
     }
 
-    /// The stage's counters (`None` when the mode places nothing): hands placed, and hands whose 3D
-    /// was rejected (kept, with their 2D).
-    pub fn counters(&self) -> Option<StageCounters> {
-        if self.mode == ReconstructMode::Off {
-            return None;
-        }
-        let mut s = StageCounters { kept: self.hands_placed, seconds: self.seconds, ..StageCounters::of(StageName::Place) };
-        let rejected: u64 = self.hands_rejected.values().sum();
-        if rejected > 0 {
-            s.drop(Reason::Hand3dRejected, rejected);
-        }
-        Some(s)
+    /// Whether this mode places anything (with `reconstruct` off, the stage only copies the 2D and
+    /// reports no counters).
+    pub fn places(&self) -> bool {
+        self.mode != ReconstructMode::Off
+    }
+
+    fn rejected(&self) -> u64 {
+        self.hands_rejected.values().sum()
     }
 
     /// The dataset card's hand counts: placed, rejected and dropped by reason, and the reprojection error.
@@ -240,9 +260,8 @@ impl<'a> Placer<'a> {
         keep
     }
 
-    /// One clip's row from its picked frames (timed into the stage's counters).
-    pub fn clip_row(&mut self, c: &ClipPlan, picks: &VideoPicks, frames: &[&PickedFrame]) -> ClipRow {
-        let t = std::time::Instant::now();
+    /// One clip's row from its picked frames.
+    fn clip_row(&mut self, c: &ClipPlan, picks: &VideoPicks, frames: &[&PickedFrame]) -> ClipRow {
         let (cam, source, k) = self.camera(c, picks.width, picks.height);
         let frames = frames
             .iter()
@@ -253,7 +272,7 @@ impl<'a> Placer<'a> {
                 FrameRow { frame_index: f.frame_index, timestamp: f.timestamp, hands }
             })
             .collect();
-        let row = ClipRow {
+        ClipRow {
             uid: c.uid.to_string(),
             video_id: c.video_id.to_string(),
             start_second: c.start_second,
@@ -268,9 +287,7 @@ impl<'a> Placer<'a> {
             intrinsics_source: source,
             intrinsics_cost: c.k.as_ref().and_then(|k| k.cost).map(|x| x as f32),
             frames,
-        };
-        self.seconds += t.elapsed().as_secs_f64();
-        row
+        }
     }
 }
 
@@ -314,7 +331,7 @@ mod tests {
         let mut counts = Counts::default();
         a.count_into(&mut counts);
         assert_eq!(counts.hands_dropped, [(HANDS_OVER_CAP.to_owned(), 2)].into());
-        assert!(a.counters().is_none(), "off mode places nothing");
+        assert!(!a.places(), "off mode places nothing");
     }
 
     #[test]
@@ -332,7 +349,7 @@ mod tests {
         assert_eq!(a.hand(&nan, None, &cam).rejection, Some(Rejection::NonFinite));
         assert_eq!(a.hands_rejected.get(&Rejection::DepthWindow), Some(&1));
         assert_eq!(a.hands_rejected.get(&Rejection::NonFinite), Some(&1));
-        assert_eq!(a.counters().map(|c| (c.kept, c.dropped.values().sum::<u64>())), Some((0, 2)));
+        assert_eq!((a.hands_placed, a.rejected()), (0, 2));
         assert!(a.warning().is_some_and(|w| w.contains("1 hands")), "no hand placed, one outside the window");
         // With the default window the same hand is placed, in front of the camera.
         let place = PlaceConfig::default();

@@ -62,18 +62,25 @@ impl VideoPicks {
         Self { video_id: video_id.to_owned(), width, height, picks }
     }
 
+    /// A clip's picks (indices into `picks`), in order; `Err((planned, found))` when the video lacks some.
+    pub fn clip_picks(&self, clip: &ClipPlan) -> Result<Vec<usize>, (usize, usize)> {
+        let found: Vec<usize> =
+            clip.timestamps().iter().filter_map(|t| self.picks.binary_search_by(|p| p.planned.total_cmp(t)).ok()).collect();
+        if found.len() == clip.frames as usize {
+            Ok(found)
+        } else {
+            Err((clip.frames as usize, found.len()))
+        }
+    }
+
+    /// The frames of picks given by [`VideoPicks::clip_picks`].
+    pub fn frames(&self, picks: &[usize]) -> Vec<&PickedFrame> {
+        picks.iter().filter_map(|&i| self.picks.get(i).map(|p| &p.frame)).collect()
+    }
+
     /// A clip's frames, in order; `Err((planned, found))` when the video lacks some.
     pub fn clip_frames(&self, clip: &ClipPlan) -> Result<Vec<&PickedFrame>, (usize, usize)> {
-        let frames: Vec<&PickedFrame> = clip
-            .timestamps()
-            .iter()
-            .filter_map(|t| self.picks.binary_search_by(|p| p.planned.total_cmp(t)).ok().map(|i| &self.picks[i].frame))
-            .collect();
-        if frames.len() == clip.frames as usize {
-            Ok(frames)
-        } else {
-            Err((clip.frames as usize, frames.len()))
-        }
+        self.clip_picks(clip).map(|p| self.frames(&p))
     }
 }
 

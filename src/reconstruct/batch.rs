@@ -5,12 +5,18 @@
 //! never on the thread count. Full batches go through a channel of `queue_batches`; a worker with one
 //! more waits. What is held is therefore bounded by the configuration, not by the video:
 //! `batch_size x (queue_batches + 1 + workers)` crops of 0.79 MB, whatever the video's length.
+//!
+//! The stage runs through two [`Stage`] impls: [`Infer`] (the batches through the model, on the
+//! reconstructor's thread) and [`KeepEntries`] (each unit's entry settled and stored, in plan order).
 
 use super::crop::{hamer_crop_with, CropKernel};
 use super::{Reconstruction, Reconstructor};
+use crate::cache::{CacheError, KeyParts, WorkDir};
 use crate::decode::Frame;
 use crate::detect::Hand;
+use crate::report::StageCounters;
 use crate::runtime::ModelError;
+use crate::stage::{Stage, StageName};
 use std::collections::BTreeMap;
 use std::sync::mpsc::{Receiver, SyncSender};
 
@@ -18,7 +24,7 @@ use std::sync::mpsc::{Receiver, SyncSender};
 pub type UnitRecon = BTreeMap<(i64, usize), Reconstruction>;
 
 impl crate::stage::Cached for UnitRecon {
-    const STAGE: crate::stage::StageName = crate::stage::StageName::Reconstruct;
+    const STAGE: StageName = StageName::Reconstruct;
 }
 
 /// One hand's crop, 3x256x256 CHW.
@@ -105,6 +111,68 @@ pub fn reconstruct_batches(rec: &mut Reconstructor, rx: Receiver<CropBatch>) -> 
     match failure {
         Some(e) => Err(e),
         None => Ok(out),
+    }
+}
+
+/// The reconstruct stage's inference, on its own thread: a chunk's crop batches in, each unit's new
+/// reconstructions out (by job). Its seconds are the model's own time: between batches it waits on the
+/// workers that decode, and that wait is theirs.
+pub struct Infer<'r>(pub &'r mut Reconstructor);
+
+impl Stage for Infer<'_> {
+    const NAME: StageName = StageName::Reconstruct;
+    const TIMED_BY_DRIVER: bool = false;
+    type Input<'i> = Receiver<CropBatch>;
+    type Output<'i> = BTreeMap<usize, UnitRecon>;
+    type Error = ModelError;
+    fn run<'i>(&mut self, rx: Receiver<CropBatch>, counters: &mut StageCounters) -> Result<Self::Output<'i>, ModelError> {
+        let before = self.0.infer_seconds;
+        let out = reconstruct_batches(self.0, rx);
+        counters.seconds += self.0.infer_seconds - before;
+        out
+    }
+}
+
+/// One finished unit, as the reconstruct stage closes it.
+pub struct UnitDone<'i> {
+    pub video: &'i str,
+    /// The unit's reconstruct key and its parts.
+    pub key: &'i str,
+    pub parts: &'i KeyParts,
+    /// The entry as loaded (empty when none loaded); once closed, the unit's reconstructions.
+    pub recon: &'i mut UnitRecon,
+    /// Whether an entry loaded (else one is stored, even empty).
+    pub loaded: bool,
+    /// This run's reconstructions of the unit when it was decoded: then they are the entry, whole.
+    pub fresh: Option<Option<UnitRecon>>,
+    /// Crops the unit sent to inference, and needed hands whose reconstruction was cached.
+    pub crops_sent: u64,
+    pub cached: u64,
+}
+
+/// The reconstruct stage's close of each unit, in plan order once a chunk's inference is done: a decoded
+/// unit's entry becomes exactly the hands just reconstructed (never a mix of two builds' batches), and
+/// an entry that changed or did not load is stored. Counts crops reconstructed and hands served from cache.
+pub struct KeepEntries<'w>(pub &'w WorkDir);
+
+impl Stage for KeepEntries<'_> {
+    const NAME: StageName = StageName::Reconstruct;
+    /// Storing is small beside inference, whose seconds [`Infer`] counts.
+    const TIMED_BY_DRIVER: bool = false;
+    type Input<'i> = UnitDone<'i>;
+    type Output<'i> = ();
+    type Error = CacheError;
+    fn run<'i>(&mut self, u: Self::Input<'i>, counters: &mut StageCounters) -> Result<Self::Output<'i>, CacheError> {
+        let decoded = u.fresh.is_some();
+        if let Some(fresh) = u.fresh {
+            *u.recon = fresh.unwrap_or_default();
+        }
+        if decoded || !u.loaded {
+            self.0.store(u.key, u.parts, u.video, &*u.recon)?;
+        }
+        counters.kept += u.crops_sent;
+        counters.cached += u.cached;
+        Ok(())
     }
 }
 

@@ -7,8 +7,9 @@
 //! [`decode`] (FFmpeg frames at the annotation size) -> [`detect`] / [`track`] (MediaPipe Hands,
 //! tracked per unit) -> [`reconstruct`] (HaMeR crops, their batches and the model) -> [`place`] (a
 //! video's picked frames, `camera_t` under each clip's K, the filters, rows) -> [`dataset`] (Parquet
-//! shards + dataset card). [`pipeline`] is the local executor that runs them; [`stage`] names them and
-//! holds the contract the cache and counters follow ([`report::StageReport`]: every run's counters).
+//! shards + dataset card). [`stage`] names them and holds their contract ([`stage::Stage`]: what one call
+//! takes, gives and counts; [`stage::Cached`]: a cached stage's entries); [`pipeline`] is the local
+//! executor that drives them through it ([`pipeline::drive`]) into one [`report::StageReport`].
 //!
 //! Only `main.rs` uses `anyhow`; every boundary here has its own `thiserror` enum.
 

@@ -57,6 +57,30 @@ impl<S: Stage> Driven<S> {
     }
 }
 
+/// The counters of a stage whose calls all run elsewhere (detect, on the worker threads, one copy per
+/// unit): each copy's counters are absorbed in plan order and the total is filed under the stage's name.
+pub struct Tally<S: Stage> {
+    counters: StageCounters,
+    stage: std::marker::PhantomData<fn() -> S>,
+}
+
+impl<S: Stage> Default for Tally<S> {
+    fn default() -> Self {
+        Self { counters: StageCounters::of(S::NAME), stage: std::marker::PhantomData }
+    }
+}
+
+impl<S: Stage> Tally<S> {
+    pub fn absorb(&mut self, other: &StageCounters) {
+        debug_assert_eq!(other.unit, self.counters.unit, "{} absorbs its own counters", S::NAME);
+        self.counters.merge(other);
+    }
+
+    pub fn record(self, report: &mut StageReport) {
+        report.insert(S::NAME, self.counters);
+    }
+}
+
 /// Runs a stage that is called once per build (inputs, plan, write) and files its counters.
 pub fn once<'i, S: Stage>(stage: S, input: S::Input<'i>, report: &mut StageReport) -> Result<S::Output<'i>, S::Error> {
     let mut d = Driven::new(stage);
@@ -96,6 +120,13 @@ mod tests {
         d.absorb(&worker.into_counters());
         let mut report = StageReport::default();
         d.record(&mut report);
+        let mut tally = Tally::<Evens>::default();
+        let mut elsewhere = Driven::new(Evens);
+        elsewhere.run(&[8]).unwrap();
+        tally.absorb(&elsewhere.into_counters());
+        let mut other = StageReport::default();
+        tally.record(&mut other);
+        assert_eq!(other.get(StageName::Detect).map(|c| c.kept), Some(1));
         let c = report.get(StageName::Detect).expect("filed under its name");
         assert_eq!((c.kept, c.dropped_total(), c.unit), (3, 2, StageName::Detect.unit()));
         assert_eq!(c.seconds, 0.0, "a stage that times itself is not timed by the driver");

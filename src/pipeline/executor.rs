@@ -1,15 +1,17 @@
 //! The local executor's annotate loop: videos in chunks of `chunk_videos`; within a chunk every
 //! tracking unit of every video runs on the rayon workers (so spare threads work on the same long
 //! video), while one thread runs the reconstructor on the crop batches they send through a bounded
-//! channel. Once a chunk's units and batches are done, its new reconstructions are stored per unit and
-//! the place stage ([`crate::place::Placer`], made here) turns each video's picks into its rows.
-//! Results are gathered in plan order and every batch is cut within one unit, so nothing depends on
-//! the thread count or on timing.
+//! channel. Once a chunk's units and batches are done, each video is closed in plan order by the stages
+//! driven on this thread: reconstruct stores its units' entries ([`KeepEntries`]), decode gathers its
+//! picks and drops clips that lack frames ([`Gather`]), and place ([`Placer`], made here) turns each
+//! clip into its row. Every stage is driven through [`Driven`]; the detect counters of the units that
+//! ran on the workers are merged in plan order. Every batch is cut within one unit, so nothing depends
+//! on the thread count or on timing.
 
-use super::drive::Driven;
+use super::drive::{Driven, Tally};
 use super::gather::{Gather, VideoDone};
 use super::keys::{unit_keys, ReconId, UnitKeys};
-use super::unit::{run_job, UnitCtx, UnitOutcome};
+use super::unit::{run_job, TrackStage, UnitCtx, UnitOutcome};
 use super::{BuildError, DetectorPool};
 use crate::cache::WorkDir;
 use crate::config::LoadedConfig;
@@ -63,7 +65,7 @@ pub struct Annotated {
 /// The stages driven on the executor's thread, in plan order, and the detect counters the workers'
 /// units hand back (merged in the same order).
 struct Stages<'a> {
-    detect: StageCounters,
+    detect: Tally<TrackStage<'a>>,
     keep: Driven<KeepEntries<'a>>,
     gather: Driven<Gather>,
     place: Driven<Placer<'a>>,
@@ -73,7 +75,7 @@ impl Annotate<'_> {
     pub fn run(mut self, videos: &[&VideoPlan], mut rec: Option<&mut Reconstructor>) -> Result<Annotated, BuildError> {
         let cfg = self.cfg;
         let mut st = Stages {
-            detect: StageCounters::of(StageName::Detect),
+            detect: Tally::default(),
             keep: Driven::new(KeepEntries(self.work)),
             gather: Driven::new(Gather),
             place: Driven::new(Placer::new(cfg.config.reconstruct.effective_mode(), &cfg.config.place)),
@@ -95,7 +97,9 @@ impl Annotate<'_> {
                 .collect();
             let (outcomes, mut fresh, infer) = self.run_units(chunk, &jobs, rec.as_deref_mut())?;
             drop(jobs);
-            st.keep.absorb(&infer);
+            if let Some(infer) = infer {
+                st.keep.absorb(&infer);
+            }
             let mut outcomes = outcomes.into_iter().enumerate();
             for (vp, k) in chunk.iter().zip(keys) {
                 let mine: Vec<(usize, Result<UnitOutcome, BuildError>)> = match &k {
@@ -106,7 +110,7 @@ impl Annotate<'_> {
                 self.finish_video(vp, k, mine, &mut fresh, &mut st, &mut out)?;
             }
         }
-        out.stages.insert(StageName::Detect, st.detect);
+        st.detect.record(&mut out.stages);
         st.gather.record(&mut out.stages);
         if rec.is_some() {
             st.keep.record(&mut out.stages);
@@ -126,7 +130,7 @@ impl Annotate<'_> {
         chunk: &[&VideoPlan],
         jobs: &[(usize, &UnitKeys)],
         rec: Option<&mut Reconstructor>,
-    ) -> Result<(Vec<Result<UnitOutcome, BuildError>>, BTreeMap<usize, UnitRecon>, StageCounters), BuildError> {
+    ) -> Result<(Vec<Result<UnitOutcome, BuildError>>, BTreeMap<usize, UnitRecon>, Option<StageCounters>), BuildError> {
         let queue = self.cfg.config.reconstruct.queue_batches;
         let (tx, rx) = std::sync::mpsc::sync_channel::<CropBatch>(queue);
         let progress = self.progress;
@@ -154,8 +158,11 @@ impl Annotate<'_> {
             };
             drop(tx);
             let (fresh, infer) = match handle {
-                Some(h) => h.join().expect("the reconstruct thread does not panic")?,
-                None => (BTreeMap::new(), StageCounters::of(StageName::Reconstruct)),
+                Some(h) => {
+                    let (fresh, infer) = h.join().expect("the reconstruct thread does not panic")?;
+                    (fresh, Some(infer))
+                }
+                None => (BTreeMap::new(), None),
             };
             Ok((outcomes, fresh, infer))
         })
@@ -228,7 +235,7 @@ impl Annotate<'_> {
         for ((j, u), k) in done.iter_mut().zip(keys) {
             out.keys.insert(k.track_key.clone());
             out.keys.extend(k.recon.as_ref().map(|r| r.0.clone()));
-            st.detect.merge(&u.detect);
+            st.detect.absorb(&u.detect);
             if let (Some(recon), Some((key, parts))) = (u.recon.as_mut(), k.recon.as_ref()) {
                 let fresh = u.decode.is_some().then(|| fresh.remove(j));
                 let (crops_sent, cached, loaded) = (u.crops_sent, u.recon_cached, u.recon_loaded);

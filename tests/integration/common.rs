@@ -59,6 +59,40 @@ pub fn sample_hamer() -> &'static SampleBuild {
     S.get_or_init(|| build_manifest("sample-hamer"))
 }
 
+/// The Pexels hand clip cut at its keyframe at 12.012 s, by stream copy: the same packets, so the same
+/// frames, and the same hands on every frame a fixture clip takes (tracking runs forwards from the start
+/// and back at most `backtrack_seconds`), at 62 % of the frames to track. Made once ([`derived`]).
+pub fn pexels_12s() -> PathBuf {
+    derived("WolfgangLanger_Pexels.mp4", "12s", &["-c", "copy", "-t", "12.012"])
+}
+
+/// A hand-free sample video (carphone, bikes) at 10 fps: the palm detector runs on every frame of a
+/// video without hands (carphone at its 30 fps is about a third of a fixture build's CPU), and a 3-s
+/// clip's 16 frames are still 16 distinct frames (0.1875 s apart, frames 0.1 s apart). Same size, same
+/// duration, same scenes.
+pub fn at_10fps(source: &str) -> PathBuf {
+    derived(source, "10fps", &["-vf", "fps=10", "-c:v", "libx264", "-crf", "12", "-threads", "1", "-an"])
+}
+
+/// `ffmpeg -i <sample video> <args>`, made once per target folder (keyed by the source's length) in
+/// the target's scratch folder, under a temporary name of its own and renamed, so that no test reads a
+/// half file (two that make it at once each write a whole one).
+fn derived(source: &str, tag: &str, args: &[&str]) -> PathBuf {
+    let src = video(source);
+    let len = std::fs::metadata(&src).unwrap().len();
+    let stem = source.trim_end_matches(".mp4");
+    let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("{stem}-{tag}-of-{len}.mp4"));
+    if !out.is_file() {
+        let tmp = out.with_extension(format!("{}-{:?}.mp4", std::process::id(), std::thread::current().id()).replace(['(', ')'], ""));
+        let mut all = vec!["-i", src.to_str().unwrap()];
+        all.extend_from_slice(args);
+        all.push(tmp.to_str().unwrap());
+        ffmpeg(&all);
+        std::fs::rename(&tmp, &out).unwrap();
+    }
+    out
+}
+
 /// The synthetic MANO model (`tests/mano_reference.py`, seeded, so always the same file), made once
 /// per test process (its torch import costs about 2 s a run); exports read it with `--mano`.
 pub fn mano_npz() -> PathBuf {
@@ -83,8 +117,19 @@ pub fn last_counts(out: &Path) -> serde_json::Value {
     last_run(out)["counts"].clone()
 }
 
+/// The interpreter `python3` names, resolved once: a version manager's shim (pyenv's) costs about 50 ms
+/// a call, and the suite makes a few hundred.
+pub fn python3() -> &'static Path {
+    static P: OnceLock<PathBuf> = OnceLock::new();
+    P.get_or_init(|| {
+        let o = Command::new("python3").args(["-c", "import sys; print(sys.executable)"]).output().expect("python3 runs");
+        assert!(o.status.success(), "python3: {}", text(&o));
+        PathBuf::from(String::from_utf8_lossy(&o.stdout).trim())
+    })
+}
+
 pub fn python(args: &[&str]) -> String {
-    let o = Command::new("python3").args(args).output().expect("python3 runs");
+    let o = Command::new(python3()).args(args).output().expect("python3 runs");
     let t = text(&o);
     assert!(o.status.success(), "python3 {args:?} failed:\n{t}");
     String::from_utf8_lossy(&o.stdout).into_owned()

@@ -122,7 +122,7 @@ fn bench_defaults_resolve_from_the_project_root() {
 #[test]
 fn a_block_whose_pre_roll_lies_in_a_hole_is_reported() {
     let f = Fixture::new("");
-    let src = crate::common::video("WolfgangLanger_Pexels.mp4");
+    let src = crate::common::pexels_12s();
     // Timestamps jump by 15 s after 5 s: 6-9 s of the clip plays at 21-24 s; the (default 5-s) block from
     // 20 s has its (default 1.5-s) pre-roll, 18.5-20 s, in the hole.
     crate::common::ffmpeg(&[

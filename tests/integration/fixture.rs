@@ -7,7 +7,7 @@
 //! as fresh as the original's), and [`Fixture::assert_equals_clean_build`] builds each distinct set of
 //! input files once (keyed by every file's relative path and bytes).
 
-use crate::common::{egohafl, root, text, video};
+use crate::common::{egohafl, root, text};
 use sha2::Digest;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -18,11 +18,12 @@ pub struct Fixture {
     pub dir: tempfile::TempDir,
 }
 
-/// The default inputs: the Pexels hand clip (3-6 s) and carphone (no hands).
+/// The default inputs: the Pexels hand clip (3-6 s; its first 12 s, [`crate::common::pexels_12s`]) and
+/// carphone (no hands; at 10 fps, [`crate::common::at_10fps`]).
 pub const CAPTIONS: &str =
     "video_id,start_second,end_second,text\npexels,3.0,6.0,C raises the hand.\ncarphone,0.5,3.5,C talks on the phone.\n";
-/// The default inputs' tracking units: with the default `auto` scope a 3-s clip covers over half of
-/// pexels' (19.7 s) and carphone's (4 s) blocks, so each video is one `video` unit.
+/// The default inputs' tracking units: with the default `auto` scope a 3-s clip's blocks cover over half
+/// of pexels' (12 s) and carphone's (4 s) duration, so each video is one `video` unit.
 pub const BLOCKS: u64 = 2;
 pub const INTRINSICS: &str = "video_uid,start_frame,end_frame,fx,fy,cx,cy\npexels,0,471,770,770,480,270\n";
 /// The fixture's detector section: its videos show at most one hand, so it tracks one, and the palm
@@ -40,8 +41,8 @@ impl Fixture {
         let f = Fixture { dir: tempfile::tempdir().unwrap() };
         let v = f.path("videos");
         std::fs::create_dir_all(&v).unwrap();
-        std::fs::copy(video("WolfgangLanger_Pexels.mp4"), v.join("pexels.mp4")).unwrap();
-        std::fs::copy(video("carphone_pristine.mp4"), v.join("carphone.mp4")).unwrap();
+        std::fs::copy(crate::common::pexels_12s(), v.join("pexels.mp4")).unwrap();
+        std::fs::copy(crate::common::at_10fps("carphone_pristine.mp4"), v.join("carphone.mp4")).unwrap();
         f.write("manifest.csv", "video_uid,path\npexels,pexels.mp4\ncarphone,carphone.mp4\n");
         f.write("captions.csv", CAPTIONS);
         f.write("k.csv", INTRINSICS);

@@ -81,12 +81,13 @@ fn a_new_video_annotates_only_that_video_and_rewrites_one_shard() {
     // 3 rows per shard: 7 clips -> 4 buckets by video (pexels' 6 clips and carphone's 1 fill at most
     // two: an empty bucket is no shard); with the new video's 3 clips, 10 -> still 4 buckets.
     let f = Fixture::new("[write]\nrows_per_shard = 3\n");
-    let more = "pexels,0.0,3.0,a\npexels,6.0,9.0,b\npexels,9.0,12.0,c\npexels,12.0,15.0,d\npexels,15.0,18.0,e\n";
+    let more = "pexels,0.0,3.0,a\npexels,1.5,4.5,b\npexels,6.0,9.0,c\npexels,7.5,10.5,d\npexels,9.0,12.0,e\n";
     f.write("captions.csv", &format!("{CAPTIONS}{more}"));
     f.build();
     let before = Fixture::shards(&f.out());
     assert!(before.iter().all(|s| s.0.ends_with("-of-00004.parquet")), "{:?}", before.iter().map(|s| &s.0).collect::<Vec<_>>());
-    std::fs::copy(crate::common::video("bikes.mp4"), f.path("videos/bikes.mp4")).unwrap();
+    // (bikes has no hands: at 10 fps, crate::common::at_10fps)
+    std::fs::copy(crate::common::at_10fps("bikes.mp4"), f.path("videos/bikes.mp4")).unwrap();
     f.write("manifest.csv", "video_uid,path\npexels,pexels.mp4\ncarphone,carphone.mp4\nbikes,bikes.mp4\n");
     f.write("captions.csv", &format!("{CAPTIONS}{more}bikes,0.0,3.0,x\nbikes,3.5,6.5,y\nbikes,6.8,9.8,z\n"));
     f.build();

@@ -33,8 +33,8 @@ fn assert_nothing_lost(s: &serde_json::Value, detected: u64, out: &std::path::Pa
 
 #[test]
 fn a_clip_without_intrinsics_keeps_every_detected_hand_at_defaults() {
-    // Detect-only first: the hands the detector finds.
-    let f = Fixture::new("");
+    // Detect-only first (the tracks cached by the fixture's build): the hands the detector finds.
+    let f = Fixture::built("");
     f.write("k.csv", "video_uid,start_frame,end_frame,fx,fy,cx,cy\n");
     let base = std::fs::read_to_string(f.config()).unwrap().replace("[place]\nrefine = false\n", "");
     f.write("build.toml", &base.replace("[reconstruct]\nmodel = \"hamer.onnx\"\n", "[reconstruct]\nmode = \"off\"\n"));
@@ -62,7 +62,7 @@ fn a_clip_without_intrinsics_keeps_every_detected_hand_at_defaults() {
 
 #[test]
 fn a_nan_model_keeps_the_2d_and_a_second_build_runs_no_model() {
-    let f = Fixture::new("");
+    let f = Fixture::built("");
     std::fs::copy(root().join("tests/models/hamer_nan.onnx"), f.path("hamer.onnx")).unwrap();
     let t = f.build();
     assert!(t.contains("hands kept with their 3D rejected (2D kept): non_finite"), "{t}");
@@ -98,7 +98,7 @@ fn a_nan_model_keeps_the_2d_and_a_second_build_runs_no_model() {
 
 #[test]
 fn the_depth_window_rejects_the_3d_and_keeps_the_hand() {
-    let f = Fixture::new("");
+    let f = Fixture::built("");
     let base = std::fs::read_to_string(f.config()).unwrap();
     f.write("build.toml", &base.replace("[place]\nrefine = false\n", "[place]\nmax_depth = 0.05\n"));
     let t = f.build();

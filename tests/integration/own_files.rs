@@ -133,7 +133,7 @@ fn awkward_names_round_trip_through_the_card() {
 /// paths, even with a config written with absolute paths.
 #[test]
 fn nothing_private_is_published() {
-    let f = Fixture::new("");
+    let f = Fixture::built("");
     let abs = f.dir.path().canonicalize().unwrap();
     let cfg = std::fs::read_to_string(f.config()).unwrap();
     let cfg = cfg

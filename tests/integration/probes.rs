@@ -31,7 +31,8 @@ fn frame_times(out: &Path) -> Vec<(String, Vec<(f64, f64)>)> {
 #[test]
 fn probe_1_no_distant_frames_at_a_missing_keyframe_or_a_hole() {
     let f = Fixture::new("");
-    let src = video("WolfgangLanger_Pexels.mp4");
+    // (the fixture's 12 s of the Pexels clip: the same packets, so the same GOPs, up to 12 s)
+    let src = f.path("videos/pexels.mp4");
     let v = f.path("videos");
     ffmpeg(&[
         "-i",
@@ -142,7 +143,8 @@ fn annotate(f: &Fixture, shard: usize, of: usize) -> std::process::Output {
 /// at all `write --of 2` names `--of 2`.
 #[test]
 fn probe_6_stale_annotate_markers_are_refused() {
-    let f = Fixture::new("");
+    // (a local build's caches, and none of its markers is an `--of 2` one)
+    let f = Fixture::built("");
     let write = |of: &str| egohafl(&["write", f.config().to_str().unwrap(), "--of", of, "--output", f.out().to_str().unwrap()]);
     let o = write("2");
     let t = text(&o);
@@ -168,7 +170,7 @@ fn probe_6_stale_annotate_markers_are_refused() {
 /// 7. A symlink inside the data root that leads out of it (directly, or through `lnk/..`) is refused.
 #[test]
 fn probe_7_symlinks_out_of_the_data_root_are_refused() {
-    let f = Fixture::new("");
+    let f = Fixture::built("");
     std::fs::create_dir_all(f.path("elsewhere/deep")).unwrap();
     std::fs::copy(video("bikes.mp4"), f.path("elsewhere/secret.mp4")).unwrap();
     std::os::unix::fs::symlink(f.path("elsewhere/secret.mp4"), f.path("videos/x.mp4")).unwrap();
@@ -323,7 +325,7 @@ fn probe_10_exports_are_swapped_whole_and_never_replace_a_users_folder() {
 #[test]
 fn probe_11_small_ones() {
     // An absurd K (finite in f64, infinite in float32) is a bad intrinsics row, not `Infinity` in the data.
-    let f = Fixture::new("");
+    let f = Fixture::built("");
     f.write("k.csv", "video_uid,start_frame,end_frame,fx,fy,cx,cy\npexels,0,471,1e39,770,480,270\n");
     f.build();
     let fl = failures(&f, &f.out());
@@ -347,7 +349,7 @@ fn probe_11_small_ones() {
     }
     // A lock held by a process that wrote no pid: the refusal says "pid unknown", not "pid )".
     let work = f.out().join(".egohafl");
-    let mut holder = Command::new("python3")
+    let mut holder = Command::new(crate::common::python3())
         .args(["-c", &format!("import fcntl, os, time\nf = open('{}/lock', 'w')\nfcntl.flock(f, fcntl.LOCK_EX)\nopen('{}/held', 'w').close()\ntime.sleep(60)", work.display(), work.display())])
         .spawn()
         .unwrap();

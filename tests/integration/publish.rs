@@ -22,7 +22,7 @@ impl Hub {
         let dir = tempfile::tempdir().unwrap();
         let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
         let store = dir.path().join("store");
-        let child = Command::new("python3")
+        let child = Command::new(crate::common::python3())
             .arg(root().join("tests/hub/loopback_hub.py"))
             .env("PORT", port.to_string())
             .env("MODE", mode)

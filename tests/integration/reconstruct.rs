@@ -69,7 +69,7 @@ fn crops_against_opencv(kernel: CropKernel, opencv: Option<&Path>, ipp: bool) ->
         json.push(serde_json::json!({"frame": k, "cx": c[0] as f64, "cy": c[1] as f64, "size": *s as f64, "right": right}));
     }
     std::fs::write(dir.path().join("cases.json"), serde_json::to_string(&json).unwrap()).unwrap();
-    let mut c = std::process::Command::new("python3");
+    let mut c = std::process::Command::new(crate::common::python3());
     c.arg(root().join("tests/hamer_crop_reference.py")).arg(dir.path()).env("EGOHAFL_OPENCV_IPP", if ipp { "1" } else { "0" });
     if let Some(p) = opencv {
         c.env("EGOHAFL_OPENCV_PATH", p);
@@ -121,14 +121,18 @@ fn hamer_crop_equals_opencv_to_the_gray_level() {
 fn config_with_model(dir: &Path, model: &str, extra: &str) -> std::path::PathBuf {
     let r = root();
     let c = dir.join("build.toml");
+    // The Pexels video's first 12 s under its sample id (the sample's K), tracked for one hand (the
+    // fixture's detector: on this video, the default's dataset).
+    let videos = dir.join("videos");
+    std::fs::create_dir_all(&videos).unwrap();
+    std::fs::copy(crate::common::pexels_12s(), videos.join("pexels.mp4")).unwrap();
+    std::fs::write(dir.join("manifest.csv"), "video_uid,path\nWolfgangLanger_Pexels,pexels.mp4\n").unwrap();
     std::fs::write(
         &c,
         format!(
-            "[inputs]\nmanifest = \"{m}\"\ndata_root = \"{v}\"\ncaptions = \"{cap}\"\nintrinsics = \"{k}\"\n[reconstruct]\nmodel = \"{model}\"\n{extra}\n",
-            m = r.join("manifests/sample/manifest.csv").display(),
-            v = r.join(".cache/videos").display(),
-            cap = dir.join("captions.csv").display(),
+            "[inputs]\nmanifest = \"manifest.csv\"\ndata_root = \"videos\"\ncaptions = \"captions.csv\"\nintrinsics = \"{k}\"\n{detect}[reconstruct]\nmodel = \"{model}\"\n{extra}\n",
             k = r.join("manifests/sample/intrinsics.csv").display(),
+            detect = crate::fixture::DETECT,
             model = r.join("tests/models").join(model).display(),
         ),
     )
@@ -291,7 +295,8 @@ fn a_mirrored_video_gives_mirrored_left_hands() {
     let vids = dir.path().join("videos");
     std::fs::create_dir_all(&vids).unwrap();
     let orig = vids.join("orig.mp4");
-    std::fs::copy(crate::common::video("WolfgangLanger_Pexels.mp4"), &orig).unwrap();
+    // The first 12 s: the clip's hands are those of the whole video, at less tracking.
+    std::fs::copy(crate::common::pexels_12s(), &orig).unwrap();
     let mirrored = vids.join("mirrored.mp4");
     let o = std::process::Command::new("ffmpeg")
         .args([

@@ -253,9 +253,12 @@ fn videos_exported_at_30_fps_give_sfhand_the_labelled_frames() {
     let digit = |k: u32| format!("mod(floor(N/{}),8)*32+16", 8u32.pow(k));
     let geq = format!("geq=lum='if(lt(X,32),{},if(lt(X,64),{},{}))':cb=128:cr=128", digit(0), digit(1), digit(2));
     let src = video("WolfgangLanger_Pexels.mp4");
+    // Its first 15 s: the last clip ends at 12 s, and the encoder's look-ahead (1.6 s) ends well before the cut.
     ffmpeg(&[
         "-i",
         src.to_str().unwrap(),
+        "-t",
+        "15",
         "-filter_complex",
         &format!("[0:v]scale=960:540,fps=25[b];nullsrc=s=96x32:r=25,{geq},format=yuv420p[p];[b][p]overlay=0:0:shortest=1,format=yuv420p"),
         "-c:v",

@@ -29,7 +29,9 @@ fn external_model(f: &Fixture, scale: f64) {
 
 #[test]
 fn new_weights_in_an_external_data_file_are_a_new_model() {
-    let f = Fixture::new("");
+    // From the fixture's build with the test model in one file: the same weights moved to a data file
+    // beside the graph are a new model file (every hand reconstructed again, the tracks cached).
+    let f = Fixture::built("");
     external_model(&f, 1.0);
     assert!(f.path("hamer.onnx.data").is_file());
     f.build();
@@ -186,7 +188,7 @@ fn a_build_concatenates_with_the_release() {
 /// authors, and Ego4D's licence appears when the video ids are Ego4D's (or the config says so).
 #[test]
 fn the_card_names_the_configured_licence_and_ego4d_only_for_ego4d() {
-    let f = Fixture::new("");
+    let f = Fixture::built("");
     let card = |f: &Fixture| -> serde_json::Value {
         let out = python(&["-c", &format!(
             "from huggingface_hub import DatasetCard\nimport json\nc = DatasetCard.load({:?})\nd = c.data.to_dict()\n\

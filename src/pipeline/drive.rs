@@ -12,28 +12,27 @@ use std::time::Instant;
 /// A stage and what its calls have counted so far.
 pub struct Driven<S: Stage> {
     stage: S,
-    counters: StageCounters,
+    tally: Tally<S>,
 }
 
 impl<S: Stage> Driven<S> {
     pub fn new(stage: S) -> Self {
-        Self { stage, counters: StageCounters::of(S::NAME) }
+        Self { stage, tally: Tally::default() }
     }
 
     /// One call of the stage.
     pub fn run<'i>(&mut self, input: S::Input<'i>) -> Result<S::Output<'i>, S::Error> {
         let t = Instant::now();
-        let out = self.stage.run(input, &mut self.counters);
+        let out = self.stage.run(input, &mut self.tally.counters);
         if S::TIMED_BY_DRIVER {
-            self.counters.seconds += t.elapsed().as_secs_f64();
+            self.tally.counters.seconds += t.elapsed().as_secs_f64();
         }
         out
     }
 
     /// Adds the counters of a copy of this stage that ran elsewhere (a unit on a worker thread).
     pub fn absorb(&mut self, other: &StageCounters) {
-        debug_assert_eq!(other.unit, self.counters.unit, "{} absorbs its own counters", S::NAME);
-        self.counters.merge(other);
+        self.tally.absorb(other);
     }
 
     pub fn stage(&self) -> &S {
@@ -42,7 +41,7 @@ impl<S: Stage> Driven<S> {
 
     /// The stage done: its counters, filed under its name.
     pub fn record(self, report: &mut StageReport) -> S {
-        report.insert(S::NAME, self.counters);
+        self.tally.record(report);
         self.stage
     }
 
@@ -53,12 +52,13 @@ impl<S: Stage> Driven<S> {
 
     /// The stage done, its counters handed back (a copy that ran on a worker thread).
     pub fn into_counters(self) -> StageCounters {
-        self.counters
+        self.tally.counters
     }
 }
 
-/// The counters of a stage whose calls all run elsewhere (detect, on the worker threads, one copy per
-/// unit): each copy's counters are absorbed in plan order and the total is filed under the stage's name.
+/// A stage's counters, made in its unit, with no stage in hand: what [`Driven`] counts into, and alone
+/// the tally of a stage whose calls all run elsewhere (detect, one copy per unit on the worker
+/// threads). Each copy's counters are absorbed in plan order; the total is filed under the stage's name.
 pub struct Tally<S: Stage> {
     counters: StageCounters,
     stage: std::marker::PhantomData<fn() -> S>,

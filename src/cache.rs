@@ -8,9 +8,15 @@
 //!
 //! An entry keeps exactly what the stage computed: a binary encoding (postcard) in which every float,
 //! NaN and infinities included, round-trips bit for bit, behind a magic line and the sha256 of the
-//! payload, which is verified on every load. "Fresh" means one thing everywhere (`build`, `write`,
-//! `status`): the entry [`Loaded::Fresh`] loads and verifies. An entry that is present but does not
+//! payload, which is verified on every load. "Fresh" means one thing for `build`, `write` and `status
+//! --verify`: the entry [`Loaded::Fresh`] loads and verifies. An entry that is present but does not
 //! load ([`Loaded::Corrupt`], edited, truncated, of another format) is reported, and recomputed.
+//!
+//! Beside each entry its record (`{key}.rec`, written after the entry: its size, its sha256, and what
+//! `status` needs to judge it, such as a track's frame size or the targets a reconstruction was made
+//! for), so that `status` and `gc` decide from a few hundred bytes per entry instead of loading it;
+//! `status --verify` and the build load entries. [`cache_reads`] counts what this process read of the
+//! cache, for `status` to report.
 //!
 //! `index/` remembers, per video, the parts of the last key stored, so `egohafl status` can say *why*
 //! something would re-run. A lock file (an OS advisory lock, released by the kernel when the process
@@ -117,6 +123,60 @@ pub struct ContentRecord {
     pub sha256: String,
 }
 
+/// What the cache keeps beside an entry (`{key}.rec`): enough for `status` and `gc` to judge it
+/// without reading it. Written after the entry, so a record always describes an entry that was whole.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct EntryRecord {
+    /// The entry file's size and sha256.
+    pub bytes: u64,
+    pub sha256: String,
+    /// A track's annotation frame size.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame: Option<(u32, u32)>,
+    /// A reconstruction's: the digest of the targets (picked timestamps) of the unit it holds the hands of.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub targets: Option<String>,
+}
+
+/// What an entry's record says, without reading the entry.
+#[derive(Debug)]
+pub enum Indexed {
+    /// The record, and an entry file of the recorded size beside it.
+    Present(EntryRecord),
+    Missing,
+    /// An entry without a record (written by an egohafl before records, or a store killed between the
+    /// two): only loading it can tell.
+    Unrecorded,
+    /// The entry's size is not the recorded one (truncated or replaced): it would be recomputed.
+    Altered(String),
+}
+
+/// What this process has read of work-directory caches: bytes, records and entries.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct CacheReads {
+    pub bytes: u64,
+    pub records: u64,
+    pub entries: u64,
+}
+
+static READ_BYTES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+static READ_RECORDS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+static READ_ENTRIES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// What this process has read of caches so far (entries, their records, the per-video index).
+pub fn cache_reads() -> CacheReads {
+    use std::sync::atomic::Ordering::Relaxed;
+    CacheReads { bytes: READ_BYTES.load(Relaxed), records: READ_RECORDS.load(Relaxed), entries: READ_ENTRIES.load(Relaxed) }
+}
+
+fn counted_read(path: &Path, counter: &std::sync::atomic::AtomicU64) -> std::io::Result<Vec<u8>> {
+    use std::sync::atomic::Ordering::Relaxed;
+    let bytes = std::fs::read(path)?;
+    READ_BYTES.fetch_add(bytes.len() as u64, Relaxed);
+    counter.fetch_add(1, Relaxed);
+    Ok(bytes)
+}
+
 /// What loading a cache entry found.
 #[derive(Debug)]
 pub enum Loaded<T> {
@@ -124,6 +184,16 @@ pub enum Loaded<T> {
     Missing,
     /// Present but unusable: why, in words (for the report).
     Corrupt(String),
+}
+
+impl<T> Loaded<T> {
+    /// The value of a fresh entry.
+    pub fn into_fresh(self) -> Option<T> {
+        match self {
+            Loaded::Fresh(v) => Some(v),
+            _ => None,
+        }
+    }
 }
 
 /// An entry's bytes: magic, its key, sha256 of key and payload, payload.
@@ -135,6 +205,16 @@ pub fn encode_entry<T: Serialize>(key: &str, value: &T) -> Vec<u8> {
     out.extend_from_slice(&Sha256::new().chain_update(key.as_bytes()).chain_update(&payload).finalize());
     out.extend_from_slice(&payload);
     out
+}
+
+/// The record of an entry's bytes.
+fn record_of<T: Cached>(bytes: &[u8], value: &T, targets: Option<&str>) -> EntryRecord {
+    EntryRecord {
+        bytes: bytes.len() as u64,
+        sha256: hex::encode(Sha256::digest(bytes)),
+        frame: value.frame_size(),
+        targets: targets.map(str::to_owned),
+    }
 }
 
 /// Why an entry's bytes do not load as the entry of a key.
@@ -176,6 +256,8 @@ pub const CACHE_DIR: &str = "cache";
 pub const INDEX_DIR: &str = "index";
 /// Per shard written, its rows' content key (`shards/{name}.json`), so an unchanged shard is kept.
 pub const SHARDS_DIR: &str = "shards";
+/// The rows of the build in progress, on their way to the write stage ([`crate::dataset::spill`]).
+pub const SPILL_DIR: &str = "spill";
 /// The annotate shards' own locks (`locks/annotate-I-of-N`).
 pub const LOCKS_DIR: &str = "locks";
 /// The annotate shards' completion markers (`annotate/I-of-N.json`).
@@ -243,16 +325,66 @@ impl WorkDir {
         self.root.join(CACHE_DIR).join(stage.as_str()).join(format!("{key}.bin"))
     }
 
+    fn record_path(&self, stage: StageName, key: &str) -> PathBuf {
+        self.root.join(CACHE_DIR).join(stage.as_str()).join(format!("{key}.rec"))
+    }
+
+    /// An entry's record, if it has one.
+    pub fn record(&self, stage: StageName, key: &str) -> Option<EntryRecord> {
+        serde_json::from_slice(&counted_read(&self.record_path(stage, key), &READ_RECORDS).ok()?).ok()
+    }
+
+    /// What a stage's entry is, judged from its record and the entry file's size (never its content).
+    pub fn indexed<T: Cached>(&self, key: &str) -> Indexed {
+        let entry = self.entry(T::STAGE, key);
+        let Ok(meta) = std::fs::metadata(&entry) else { return Indexed::Missing };
+        match self.record(T::STAGE, key) {
+            None => Indexed::Unrecorded,
+            Some(r) if r.bytes == meta.len() => Indexed::Present(r),
+            Some(r) => Indexed::Altered(format!(
+                "cache entry {} is {} bytes, not the {} recorded when it was written (truncated or replaced)",
+                entry.display(),
+                meta.len(),
+                r.bytes
+            )),
+        }
+    }
+
+    /// Writes an entry's record (after the entry).
+    fn store_record(&self, stage: StageName, key: &str, record: &EntryRecord) -> Result<(), CacheError> {
+        let p = self.record_path(stage, key);
+        crate::util::atomic::write_file(&p, &serde_json::to_vec(record).expect("records serialise")).map_err(io(&p))
+    }
+
+    /// Notes the targets a reconstruction entry now serves (the build, when a unit's new targets need
+    /// the same hands): its record is rewritten only when they changed.
+    pub fn note_targets<T: Cached>(&self, key: &str, targets: &str) -> Result<(), CacheError> {
+        match self.record(T::STAGE, key) {
+            Some(r) if r.targets.as_deref() == Some(targets) => Ok(()),
+            Some(mut r) => {
+                r.targets = Some(targets.to_owned());
+                self.store_record(T::STAGE, key, &r)
+            }
+            None => Ok(()),
+        }
+    }
+
     fn index_path(&self, video_id: &str) -> PathBuf {
         self.root.join(INDEX_DIR).join(format!("{}.json", &hex::encode(Sha256::digest(video_id.as_bytes()))[..32]))
     }
 
-    /// Loads and verifies an entry.
-    fn load_entry<T: serde::de::DeserializeOwned>(&self, stage: StageName, key: &str) -> Loaded<T> {
-        let p = self.entry(stage, key);
-        match std::fs::read(&p) {
-            Ok(bytes) => match decode_entry(key, &bytes) {
-                Ok(v) => Loaded::Fresh(v),
+    /// Loads and verifies an entry. A writable work directory gives a fresh entry without a record
+    /// (an older egohafl's) its record.
+    fn load_entry<T: Cached>(&self, key: &str) -> Loaded<T> {
+        let p = self.entry(T::STAGE, key);
+        match counted_read(&p, &READ_ENTRIES) {
+            Ok(bytes) => match decode_entry::<T>(key, &bytes) {
+                Ok(v) => {
+                    if self._lock.is_some() && !self.record_path(T::STAGE, key).exists() {
+                        let _ = self.store_record(T::STAGE, key, &record_of(&bytes, &v, None));
+                    }
+                    Loaded::Fresh(v)
+                }
                 Err(why) => Loaded::Corrupt(format!("cache entry {} {why}", p.display())),
             },
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => Loaded::Missing,
@@ -260,24 +392,31 @@ impl WorkDir {
         }
     }
 
-    fn store_entry<T: Serialize>(&self, stage: StageName, key: &str, value: &T) -> Result<(), CacheError> {
-        let p = self.entry(stage, key);
-        crate::util::atomic::write_file(&p, &encode_entry(key, value)).map_err(io(&p))
-    }
-
-    /// A stage's entry, loaded and verified: what "fresh" means for the build, `write` and `status` alike.
+    /// A stage's entry, loaded and verified: what "fresh" means for the build, `write` and
+    /// `status --verify` alike.
     pub fn load<T: Cached>(&self, key: &str) -> Loaded<T> {
-        self.load_entry(T::STAGE, key)
+        self.load_entry(key)
     }
 
-    /// Stores a stage's entry (atomically) and notes its key's parts in the video's index.
-    pub fn store<T: Cached>(&self, key: &str, parts: &KeyParts, video_id: &str, value: &T) -> Result<(), CacheError> {
-        self.store_entry(T::STAGE, key, value)?;
+    /// Stores a stage's entry (atomically), then its record (with `targets`, a reconstruction's unit
+    /// targets digest), and notes its key's parts in the video's index.
+    pub fn store<T: Cached>(
+        &self,
+        key: &str,
+        parts: &KeyParts,
+        video_id: &str,
+        value: &T,
+        targets: Option<&str>,
+    ) -> Result<(), CacheError> {
+        let p = self.entry(T::STAGE, key);
+        let bytes = encode_entry(key, value);
+        crate::util::atomic::write_file(&p, &bytes).map_err(io(&p))?;
+        self.store_record(T::STAGE, key, &record_of(&bytes, value, targets))?;
         self.note(video_id, T::STAGE, parts)
     }
 
     pub fn index(&self, video_id: &str) -> IndexEntry {
-        std::fs::read(self.index_path(video_id))
+        counted_read(&self.index_path(video_id), &READ_RECORDS)
             .ok()
             .and_then(|b| serde_json::from_slice(&b).ok())
             .unwrap_or_else(|| IndexEntry { video_id: video_id.to_owned(), ..Default::default() })
@@ -288,9 +427,11 @@ impl WorkDir {
         self.update_index(video_id, |e| e.content = Some(content))
     }
 
-    /// Removes a stage's entry (`build --verify`, for a video whose file changed unseen). Returns whether one was there.
+    /// Removes a stage's entry and its record (`build --verify`, for a video whose file changed
+    /// unseen). Returns whether an entry was there.
     pub fn forget(&self, stage: StageName, key: &str) -> Result<bool, CacheError> {
         let p = self.entry(stage, key);
+        let _ = std::fs::remove_file(self.record_path(stage, key));
         match std::fs::remove_file(&p) {
             Ok(()) => Ok(true),
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(false),
@@ -312,8 +453,9 @@ impl WorkDir {
         crate::util::atomic::write_file(&p, &serde_json::to_vec_pretty(&e).expect("index serialises")).map_err(io(&p))
     }
 
-    /// Removes cache entries whose key is not in `keep`, and temporary files left by killed builds
-    /// (with `dry_run`, removes nothing). Returns `(entries removed, bytes freed)`.
+    /// Removes cache entries whose key is not in `keep` (with their records), and temporary files left
+    /// by killed builds (with `dry_run`, removes nothing). Returns `(entries and temporary files removed,
+    /// bytes freed)`: a record goes with its entry and is not counted apart.
     pub fn gc(&self, keep: &std::collections::BTreeSet<String>, dry_run: bool) -> Result<(u64, u64), CacheError> {
         let (mut n, mut bytes) = (0, 0);
         for stage in StageName::CACHED {
@@ -328,7 +470,7 @@ impl WorkDir {
                     if !dry_run {
                         std::fs::remove_file(e.path()).map_err(io(&e.path()))?;
                     }
-                    n += 1;
+                    n += (temp || !name.ends_with(".rec")) as u64;
                 }
             }
         }

@@ -91,6 +91,9 @@ enum Cmd {
         /// Print the comparison as JSON.
         #[arg(long)]
         json: bool,
+        /// How many uids to list for each difference (the first, in uid order).
+        #[arg(long, default_value_t = egohafl::publish::compare::LISTED_UIDS)]
+        uids: usize,
     },
     /// Draw one clip's 16 frames with boxes, left/right colours and 2D skeletons as a contact sheet.
     Preview {
@@ -138,9 +141,13 @@ enum Cmd {
         #[arg(long)]
         force: bool,
         /// Also write each source video as SFHand's shipped config reads it: `v1/videos_224p/{video_id}.mp4`,
-        /// constant 30 fps, 224-px short side (then set `EgoHaFL_root` to that folder).
+        /// constant 30 fps, 224-px short side (then set `EgoHaFL_root` to that folder). Only videos whose
+        /// source or encoding settings changed since the export OUT holds are encoded again.
         #[arg(long)]
         videos: bool,
+        /// Without --videos: leave out the videos of the export OUT holds (they are kept by default).
+        #[arg(long, conflicts_with = "videos")]
+        drop_videos: bool,
     },
     /// Benchmarks (numbers for docs/PERFORMANCE.md).
     Bench {
@@ -200,6 +207,38 @@ enum BenchCmd {
     },
     /// Ego4D-shaped work made from the sample: a two-handed 1280x720 video looped to N minutes, each
     /// setting a child build, against the `video` scope.
+    /// Every command at release size: a dataset of SIZES clips (e.g. 50000,247000) built by egohafl
+    /// from the two-handed input of `bench long`, then build, status, gc, write, preview, export (with
+    /// and without --videos), compare, upload (loopback Hub) and plan as child processes: rows, wall,
+    /// CPU and peak RSS per command, and their growth from the first size to the last.
+    Release {
+        /// Clip counts, smallest first.
+        #[arg(long, value_delimiter = ',', default_value = "50000,247000")]
+        sizes: Vec<usize>,
+        /// 3-s clips per video (26: 247K clips are 9,600 videos, Ego4D's count).
+        #[arg(long, default_value_t = 26)]
+        clips_per_video: usize,
+        /// Where the input, the datasets and the logs go (tens of GB at 247K clips: the exports).
+        #[arg(long, default_value = "out/bench-release")]
+        work: PathBuf,
+        /// The clip `bench long` loops into the two-handed video.
+        #[arg(long, default_value = ".cache/videos/WolfgangLanger_Pexels.mp4")]
+        source: PathBuf,
+        /// A HaMeR ONNX export (tests/models/hamer_mano.onnx will do).
+        #[arg(long, default_value = "tests/models/hamer_mano.onnx")]
+        model: PathBuf,
+        /// A MANO `.npz` for the export's vertices (`python3 tests/mano_reference.py DIR 1` makes a synthetic one).
+        #[arg(long)]
+        mano: PathBuf,
+        #[arg(long, default_value_t = default_threads())]
+        threads: usize,
+        /// The Python that runs the loopback Hub for the upload (tests/hub/loopback_hub.py).
+        #[arg(long, default_value = "python3")]
+        python: PathBuf,
+        /// Commands to leave out: export, videos, compare, upload.
+        #[arg(long, value_delimiter = ',')]
+        skip: Vec<String>,
+    },
     Long {
         /// Minutes of video.
         #[arg(long, default_value_t = 10.0)]
@@ -341,16 +380,22 @@ fn run() -> Result<ExitCode> {
             let endpoint = endpoint.or_else(|| std::env::var("HF_ENDPOINT").ok());
             upload(egohafl::publish::hub::UploadOptions { dataset, repo, revision, private, endpoint, allow_empty, allow_shrink })?
         }
-        Cmd::Export { format: ExportFormat::Sfhand, dataset, out, mano, force, videos } => {
-            let r = egohafl::publish::export::export_sfhand(&dataset, &out, mano.as_deref(), force, videos)?;
+        Cmd::Export { format: ExportFormat::Sfhand, dataset, out, mano, force, videos, drop_videos } => {
+            let progress = std::io::stderr().is_terminal();
+            let o = egohafl::publish::export::ExportOptions { dataset, out: out.clone(), mano, force, videos, drop_videos, progress };
+            let r = egohafl::publish::export::export_sfhand(&o)?;
             for w in &r.warnings {
                 eprintln!("warning: {w}");
             }
-            let v = if videos { format!(", {} videos at 30 fps", r.videos) } else { String::new() };
+            let v = match (videos, r.videos) {
+                (true, n) => format!(", {n} videos at 30 fps ({} encoded, {} unchanged or shared)", r.videos_encoded, n - r.videos_encoded),
+                (false, 0) => String::new(),
+                (false, n) => format!(", {n} videos kept from the export replaced"),
+            };
             println!("wrote {}: {} clips, {} hands ({} hands without 3D left out){v}", out.display(), r.clips, r.hands, r.hands_without_3d);
         }
-        Cmd::Compare { a, b, json } => {
-            let c = egohafl::publish::compare::compare_dirs(&a, &b)?;
+        Cmd::Compare { a, b, json, uids } => {
+            let c = egohafl::publish::compare::compare_dirs(&a, &b, uids)?;
             if json {
                 let mut v = serde_json::to_value(&c).expect("json");
                 for (name, f) in &c.fields {
@@ -479,6 +524,8 @@ fn print_status(config: &std::path::Path, output: Option<PathBuf>, all: bool, ve
         println!("  {:<11} {:<7} {}{why}", e.stage, if e.fresh { "fresh" } else { "re-run" }, e.video);
     }
     println!("place, write: re-run from the cache on every build (cheap)");
+    let r = &rep.reads;
+    println!("cache read: {} bytes ({} records, {} entries loaded) for {} keys", r.bytes, r.records, r.entries, rep.keys.len());
     Ok(())
 }
 
@@ -521,6 +568,22 @@ fn bench(what: BenchCmd) -> Result<()> {
         BenchCmd::Plan { rows, videos, work, source } => {
             let source = egohafl::bench::bench_input(&source)?;
             egohafl::bench::plan::plan(&egohafl::bench::plan::PlanBenchOptions { rows, videos, work, source })?
+        }
+        BenchCmd::Release { sizes, clips_per_video, work, source, model, mano, threads, python, skip } => {
+            let source = egohafl::bench::bench_input(&source)?;
+            let model = egohafl::bench::bench_input(&model)?;
+            let hub = egohafl::bench::bench_input(std::path::Path::new("tests/hub/loopback_hub.py")).ok().map(|s| (python, s));
+            egohafl::bench::release::release(&egohafl::bench::release::ReleaseOptions {
+                sizes,
+                clips_per_video,
+                work,
+                source,
+                model,
+                mano,
+                threads,
+                hub,
+                skip,
+            })?
         }
         BenchCmd::Long { minutes, sparse, settings, model, work, source, threads, mediapipe, rounds, cpu_rounds } => {
             let settings = settings.iter().map(|s| egohafl::bench::long::Setting::parse(s)).collect::<Result<Vec<_>, _>>()?;

@@ -41,6 +41,10 @@ pub enum Unit {
 /// work directory's `load` and `store` are typed by it, so an entry is always read as what its stage wrote.
 pub trait Cached: Serialize + serde::de::DeserializeOwned {
     const STAGE: StageName;
+    /// The annotation frame size the entry was made at, kept in its record (a track's); `None` by default.
+    fn frame_size(&self) -> Option<(u32, u32)> {
+        None
+    }
 }
 
 /// One stage's contract with the executor: which stage it is ([`Stage::NAME`], so its counters' unit

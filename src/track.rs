@@ -32,6 +32,9 @@ pub enum TrackError {
 
 impl crate::stage::Cached for Track {
     const STAGE: crate::stage::StageName = crate::stage::StageName::Detect;
+    fn frame_size(&self) -> Option<(u32, u32)> {
+        Some((self.width, self.height))
+    }
 }
 
 /// One stretch of a video tracked in one pass with a fresh tracker.

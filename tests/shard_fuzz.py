@@ -6,8 +6,10 @@ Each variant is a dataset folder OUT_ROOT/<name>/ (the shard rewritten by pyarro
 sources.json copied) holding one damage: a null at every position of the schema (egohafl's own
 nullable fields included), a null inside a fixed-size array, another shape or type, extreme values,
 no rows, a missing column, a truncated file. Prints one JSON object per line:
-{"name", "dir", "uid", "mention"}: `mention` is a text the readers' error must contain, or null where
-the damage is legal data that must read (a null `camera_t` is a hand without 3D).
+{"name", "dir", "uid", "mention"}: `uid` is the (original) uid of the first row the damage touched (the
+first row's for damage to the whole file), so a reader of one clip (`preview`) reads the damaged row;
+`mention` is a text the readers' error must contain, or null where the damage is legal data that must
+read (a null `camera_t` is a hand without 3D).
 """
 import copy
 import glob
@@ -66,7 +68,8 @@ def main():
                 f.write(raw)
         else:
             pq.write_table(pa.Table.from_pylist(rows2, schema=schema2 or schema), path)
-        variants.append({"name": name, "dir": d, "uid": uid, "mention": mention})
+        touched = next((i for i, (a, b) in enumerate(zip(rows, rows2 or [])) if a != b), 0)
+        variants.append({"name": name, "dir": d, "uid": rows[touched]["uid"] if rows else uid, "mention": mention})
 
     # A null at every position (top-level column, frame field, hand field, MANO field, array element).
     # Legal nulls are the writer's nullable fields (dataset/schema.rs); the reader refuses the rest.

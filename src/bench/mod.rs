@@ -18,6 +18,7 @@ use std::process::Command;
 
 pub mod long;
 pub mod plan;
+pub mod release;
 pub mod versus;
 use std::time::Instant;
 

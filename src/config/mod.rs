@@ -23,6 +23,8 @@ pub const DEFAULT_ROWS_PER_SHARD: usize = 16384;
 pub const DEFAULT_MAX_ROW_GROUP_BYTES: usize = 64 << 20;
 pub const DEFAULT_MAX_ROW_GROUP_ROWS: usize = 4096;
 pub const DEFAULT_ZSTD_LEVEL: i32 = 3;
+/// Bytes of encoded rows a build holds in memory before it spills them to the work directory.
+pub const DEFAULT_SPILL_MEMORY_BYTES: usize = 64 << 20;
 /// Upper bounds that keep a mistyped value from exhausting memory or threads (see `validate`).
 pub const MAX_FRAMES_PER_CLIP: usize = 300;
 pub const MAX_THREADS: usize = 1024;
@@ -268,6 +270,24 @@ pub struct WriteConfig {
     pub zstd_level: i32,
     /// Parquet content-defined chunking (pages cut by content, so re-writes deduplicate on the Hub).
     pub content_defined_chunking: bool,
+    /// Bytes of encoded rows held in memory on their way to the write stage; past it they wait in the
+    /// work directory's `spill/` (about the dataset's size, uncompressed). Never changes the shards.
+    pub spill_memory_bytes: usize,
+}
+
+impl WriteConfig {
+    /// The settings that shape a shard's bytes (what a shard's content key holds besides its rows).
+    pub fn shard_settings(&self) -> String {
+        format!(
+            "rows_per_shard {} max_shard_bytes {} max_row_group_bytes {} max_row_group_rows {} zstd_level {} content_defined_chunking {}",
+            self.rows_per_shard,
+            self.max_shard_bytes,
+            self.max_row_group_bytes,
+            self.max_row_group_rows,
+            self.zstd_level,
+            self.content_defined_chunking
+        )
+    }
 }
 
 impl Default for WriteConfig {
@@ -279,6 +299,7 @@ impl Default for WriteConfig {
             max_row_group_rows: DEFAULT_MAX_ROW_GROUP_ROWS,
             zstd_level: DEFAULT_ZSTD_LEVEL,
             content_defined_chunking: true,
+            spill_memory_bytes: DEFAULT_SPILL_MEMORY_BYTES,
         }
     }
 }

@@ -1,11 +1,12 @@
 //! dataset: the published form. [`schema`] is the one row-per-clip Arrow schema and the conversion of
 //! annotated clips into record batches; [`shard`] lays clips out in stable shards and writes each
-//! atomically; [`card`] writes the dataset card (`README.md`) that `datasets` and the Hub read.
+//! atomically; [`spill`] holds a build's rows on disk on their way to the shards; [`card`] writes the dataset card (`README.md`) that `datasets` and the Hub read.
 
 pub mod card;
 pub mod read;
 pub mod schema;
 pub mod shard;
+pub mod spill;
 
 pub use schema::{ClipRow, HandRow};
 pub use shard::{ShardInfo, ShardWriter};
@@ -24,6 +25,8 @@ pub enum WriteError {
         "{path} is an egohafl export (it holds {marker}), not a dataset folder: a build there would be replaced by the next export; choose another --output"
     )]
     IsExport { path: std::path::PathBuf, marker: &'static str },
+    #[error("cannot spill the build's rows into {dir} (past [write] spill_memory_bytes they wait there for the write stage): {source}; free room there (about the dataset's size, uncompressed), or point [output] work_dir at a disk with room; nothing of the dataset was changed")]
+    Spill { dir: std::path::PathBuf, source: std::io::Error },
     #[error("cannot build the Arrow batch: {0}")]
     Arrow(#[from] arrow::error::ArrowError),
 }

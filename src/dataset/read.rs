@@ -31,7 +31,7 @@ pub enum ReadError {
 }
 
 /// One row read back: the clip as the writer wrote it, and the split its shard's name gives.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ReadClip {
     pub split: String,
     pub row: ClipRow,
@@ -326,13 +326,149 @@ fn shard_paths(dir: &Path) -> Result<Vec<PathBuf>, ReadError> {
     Ok(paths)
 }
 
-/// Every clip of a dataset folder, in shard-name order (the split from the shard's name).
+/// Every clip of a dataset folder, in shard-name order (the split from the shard's name). Holds them
+/// all: for tests and small datasets; the commands stream with [`for_each_clip`].
 pub fn read_dataset(dir: &Path) -> Result<Vec<ReadClip>, ReadError> {
     let mut out = Vec::new();
-    for path in shard_paths(dir)? {
-        read_shard(&path, &mut |c| out.push(c))?;
-    }
+    for_each_clip(dir, &mut |c| {
+        out.push(c);
+        Ok(())
+    })?;
     Ok(out)
+}
+
+/// Hands every clip of a dataset folder to `sink` as it is read, in shard-name order; memory: one
+/// batch. The sink's error stops the read.
+pub fn for_each_clip<E: From<ReadError>>(dir: &Path, sink: &mut dyn FnMut(ReadClip) -> Result<(), E>) -> Result<(), E> {
+    for path in shard_paths(dir)? {
+        let mut failed = None;
+        read_shard(&path, &mut |c| {
+            if failed.is_none() {
+                failed = sink(c).err();
+            }
+        })?;
+        if let Some(e) = failed {
+            return Err(e);
+        }
+    }
+    Ok(())
+}
+
+/// The shard files of a dataset folder with their splits (from their names), in name order: what the
+/// commands that work shard by shard iterate.
+pub fn shards(dir: &Path) -> Result<Vec<(String, PathBuf)>, ReadError> {
+    Ok(shard_paths(dir)?.into_iter().map(|p| (split_of(&p), p)).collect())
+}
+
+/// Reads one shard of a dataset, a clip at a time (see [`for_each_clip`]).
+pub fn for_each_in_shard(path: &Path, sink: &mut dyn FnMut(ReadClip)) -> Result<(), ReadError> {
+    read_shard(path, sink)
+}
+
+/// The distinct video ids of a dataset, from its `video_id` column alone (memory: the ids and one
+/// column batch).
+pub fn video_ids(dir: &Path) -> Result<std::collections::BTreeSet<String>, ReadError> {
+    use arrow::array::AsArray;
+    use parquet::arrow::ProjectionMask;
+    let mut ids = std::collections::BTreeSet::new();
+    for path in shard_paths(dir)? {
+        let parquet = |source| ReadError::Parquet { path: path.clone(), source };
+        let f = std::fs::File::open(&path).map_err(|source| ReadError::Io { path: path.clone(), source })?;
+        let b = ParquetRecordBatchReaderBuilder::try_new(f).map_err(parquet)?;
+        crate::dataset::schema::check_schema(b.schema()).map_err(|m| ReadError::Invalid { path: path.clone(), message: m })?;
+        let mask = ProjectionMask::columns(b.parquet_schema(), ["video_id"]);
+        for batch in b.with_projection(mask).build().map_err(parquet)? {
+            let batch = batch.map_err(|source| ReadError::Arrow { path: path.clone(), source })?;
+            let col = batch.column(0).as_string::<i32>();
+            for i in 0..col.len() {
+                if col.is_valid(i) && !ids.contains(col.value(i)) {
+                    ids.insert(col.value(i).to_owned());
+                }
+            }
+        }
+    }
+    Ok(ids)
+}
+
+/// Finds one clip by uid without reading the dataset: per shard, only the row groups whose `uid`
+/// statistics can hold it are looked at, their `uid` column first, then the one row (through the page
+/// index where the shard has one). Memory: one row group's uids and the row's pages.
+pub fn find_clip(dir: &Path, uid: &str) -> Result<Option<ReadClip>, ReadError> {
+    for path in shard_paths(dir)? {
+        if let Some(c) = find_in_shard(&path, uid)? {
+            return Ok(Some(c));
+        }
+    }
+    Ok(None)
+}
+
+/// Whether a row group's `uid` statistics allow `uid` in it (no statistics: they do; a null uid, which
+/// egohafl never writes, makes it a row group to look at, so the broken row is reported).
+fn may_hold(rg: &parquet::file::metadata::RowGroupMetaData, col: usize, uid: &[u8]) -> bool {
+    let Some(s) = rg.column(col).statistics() else { return true };
+    if s.null_count_opt().is_none_or(|n| n > 0) {
+        return true;
+    }
+    let below = s.min_bytes_opt().is_some_and(|min| uid < min);
+    let above = s.max_bytes_opt().is_some_and(|max| uid > max);
+    !(below || above)
+}
+
+fn find_in_shard(path: &Path, uid: &str) -> Result<Option<ReadClip>, ReadError> {
+    use arrow::array::AsArray;
+    use parquet::arrow::arrow_reader::{ArrowReaderMetadata, ArrowReaderOptions, RowSelection, RowSelector};
+    use parquet::arrow::ProjectionMask;
+    use parquet::file::metadata::PageIndexPolicy;
+    let parquet = |source| ReadError::Parquet { path: path.to_path_buf(), source };
+    let io = |source| ReadError::Io { path: path.to_path_buf(), source };
+    let arrow_err = |source| ReadError::Arrow { path: path.to_path_buf(), source };
+    let file = std::fs::File::open(path).map_err(io)?;
+    let options = ArrowReaderOptions::new().with_page_index_policy(PageIndexPolicy::Optional);
+    let meta = ArrowReaderMetadata::load(&file, options).map_err(parquet)?;
+    crate::dataset::schema::check_schema(meta.schema()).map_err(|m| ReadError::Invalid { path: path.to_path_buf(), message: m })?;
+    let pq = meta.metadata().file_metadata().schema_descr_ptr();
+    let Some(col) = pq.columns().iter().position(|c| c.path().string() == "uid") else { return Ok(None) };
+    let reader = |rg: usize| -> Result<_, ReadError> {
+        let f = file.try_clone().map_err(io)?;
+        Ok(ParquetRecordBatchReaderBuilder::new_with_metadata(f, meta.clone()).with_row_groups(vec![rg]))
+    };
+    for rg in 0..meta.metadata().num_row_groups() {
+        if !may_hold(meta.metadata().row_group(rg), col, uid.as_bytes()) {
+            continue;
+        }
+        let mut at = None;
+        let mut seen = 0usize;
+        for b in reader(rg)?.with_projection(ProjectionMask::leaves(&pq, [col])).build().map_err(parquet)? {
+            let b = b.map_err(arrow_err)?;
+            let uids = b.column(0).as_string::<i32>();
+            if let Some(i) = (0..uids.len()).find(|&i| uids.is_null(i)) {
+                return Err(ReadError::Invalid {
+                    path: path.to_path_buf(),
+                    message: format!(
+                        "row {} of row group {rg}: `uid` is null; this row breaks egohafl's schema (was the shard edited?): build it again",
+                        seen + i
+                    ),
+                });
+            }
+            if let Some(i) = (0..uids.len()).find(|&i| uids.value(i) == uid) {
+                at = Some(seen + i);
+                break;
+            }
+            seen += b.num_rows();
+        }
+        let Some(i) = at else { continue };
+        let selection = RowSelection::from(vec![RowSelector::skip(i), RowSelector::select(1)]);
+        for b in reader(rg)?.with_row_selection(selection).build().map_err(parquet)? {
+            let b = b.map_err(arrow_err)?;
+            let cols = Columns::new(&b, path)?;
+            let row = cols.row(0).map_err(|m| ReadError::Invalid {
+                path: path.to_path_buf(),
+                message: format!("clip `{uid}`: {m}; this row breaks egohafl's schema (was the shard edited?): build it again"),
+            })?;
+            return Ok(Some(ReadClip { split: split_of(path), row }));
+        }
+    }
+    Ok(None)
 }
 
 /// Reads every row of every shard and keeps none (memory: one batch): the check `upload` runs before
@@ -377,13 +513,33 @@ mod tests {
         let data = dir.join("data");
         std::fs::create_dir_all(&data).unwrap();
         let props = writer_properties(&Default::default(), Vec::new()).unwrap();
-        write_shard(&data, "train-00000-of-00001.parquet", &rows.iter().collect::<Vec<_>>(), &props).unwrap();
+        write_shard(&data, "train-00000-of-00001.parquet", rows, &props).unwrap();
     }
 
     fn scratch(name: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("egohafl-read-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&d);
         d
+    }
+
+    #[test]
+    fn one_clip_is_found_by_uid_in_its_row_group() {
+        let dir = scratch("find");
+        let data = dir.join("data");
+        std::fs::create_dir_all(&data).unwrap();
+        let mut rows: Vec<ClipRow> = (0..50).map(|i| sample_row(&format!("u{i:03}"), i % 3)).collect();
+        rows[37].caption = "the one".into();
+        let cfg = crate::config::WriteConfig { max_row_group_rows: 8, ..Default::default() };
+        let props = writer_properties(&cfg, Vec::new()).unwrap();
+        write_shard(&data, "test-00000-of-00001.parquet", &rows, &props).unwrap();
+        let f = std::fs::File::open(data.join("test-00000-of-00001.parquet")).unwrap();
+        assert_eq!(ParquetRecordBatchReaderBuilder::try_new(f).unwrap().metadata().num_row_groups(), 7);
+        let c = find_clip(&dir, "u037").unwrap().expect("found");
+        assert_eq!((c.split.as_str(), &c.row), ("test", &rows[37]));
+        assert_eq!(find_clip(&dir, "u000").unwrap().unwrap().row, rows[0]);
+        assert!(find_clip(&dir, "u0375").unwrap().is_none());
+        assert!(find_clip(&dir, "zzz").unwrap().is_none());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -11,7 +11,7 @@ use arrow::datatypes::{DataType, Field, Fields, Schema, SchemaRef};
 use std::sync::Arc;
 
 /// One hand on one frame, as written.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct HandRow {
     pub is_right: bool,
     pub score: f32,
@@ -30,7 +30,7 @@ pub struct HandRow {
     pub rejection: Option<crate::place::Rejection>,
 }
 
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FrameRow {
     pub frame_index: i64,
     pub timestamp: f64,
@@ -38,7 +38,7 @@ pub struct FrameRow {
 }
 
 /// One clip: one output row.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ClipRow {
     pub uid: String,
     pub video_id: String,

@@ -5,7 +5,8 @@
 //! `n = next_power_of_two(ceil(r / rows_per_shard))` shards, and a clip goes to the shard
 //! `sha256(video_id) mod n` (all clips of a video together), rows sorted by uid inside it. Adding a video
 //! changes only its shard while `n` stays; `n` doubles as the split grows, so shards stay bounded.
-//! Each shard is written whole by [`write_shard`]: a hidden temporary name, fsync, rename.
+//! Each shard is written by a [`ShardWriter`] (rows in their final order, a batch at a time; its size and
+//! sha256 computed as it is written): a hidden temporary name, fsync, rename.
 
 use super::schema::{schema, to_batch, ClipRow};
 use super::WriteError;
@@ -18,7 +19,7 @@ use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
 
 /// Rows encoded per Arrow batch.
-const ROWS_PER_BATCH: usize = 256;
+pub const ROWS_PER_BATCH: usize = 256;
 
 /// A finished shard.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -53,10 +54,35 @@ pub fn shard_count(rows: usize, rows_per_shard: usize) -> usize {
     rows.div_ceil(rows_per_shard.max(1)).max(1).next_power_of_two()
 }
 
-/// The shard of a video's clips.
+/// The shard of a video's clips: [`bucket_hash`] mod `n`.
 pub fn bucket(video_id: &str, n: usize) -> usize {
+    (bucket_hash(video_id) % n.max(1) as u64) as usize
+}
+
+/// The first 8 bytes (big-endian) of `sha256(video_id)`: a video's place in every shard count.
+pub fn bucket_hash(video_id: &str) -> u64 {
     let h = Sha256::digest(video_id.as_bytes());
-    (u64::from_be_bytes(h[..8].try_into().expect("8 bytes")) % n.max(1) as u64) as usize
+    u64::from_be_bytes(h[..8].try_into().expect("8 bytes"))
+}
+
+/// A file that hashes and counts what is written to it, so a finished shard's size and sha256 are known
+/// without reading it back.
+struct Hashing {
+    file: std::fs::File,
+    sha: Sha256,
+    bytes: u64,
+}
+
+impl std::io::Write for Hashing {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.file.write(buf)?;
+        self.sha.update(&buf[..n]);
+        self.bytes += n as u64;
+        Ok(n)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.file.flush()
+    }
 }
 
 /// One shard being written. Lifecycle as arrow-rs's writer: [`ShardWriter::try_new`], any number of
@@ -66,7 +92,7 @@ pub struct ShardWriter {
     target: PathBuf,
     temp: PathBuf,
     name: String,
-    writer: Option<ArrowWriter<std::fs::File>>,
+    writer: Option<ArrowWriter<std::io::BufWriter<Hashing>>>,
     rows: u64,
     renamed: bool,
 }
@@ -77,6 +103,7 @@ impl ShardWriter {
         let target = data_dir.join(name);
         let temp = crate::util::atomic::temp_path(&target);
         let file = std::fs::File::create(&temp).map_err(|source| WriteError::Io { path: temp.clone(), source })?;
+        let file = std::io::BufWriter::with_capacity(1 << 20, Hashing { file, sha: Sha256::new(), bytes: 0 });
         let mut w = Self { target, temp, name: name.to_owned(), writer: None, rows: 0, renamed: false };
         w.writer = Some(
             ArrowWriter::try_new(file, schema(), Some(props.clone()))
@@ -85,11 +112,11 @@ impl ShardWriter {
         Ok(w)
     }
 
-    pub fn write(&mut self, rows: &[&ClipRow]) -> Result<(), WriteError> {
+    /// Writes rows (in their final order), [`ROWS_PER_BATCH`] to an Arrow batch.
+    pub fn write(&mut self, rows: &[ClipRow]) -> Result<(), WriteError> {
         let writer = self.writer.as_mut().expect("not finished");
         for chunk in rows.chunks(ROWS_PER_BATCH) {
-            let owned: Vec<ClipRow> = chunk.iter().map(|r| (*r).clone()).collect();
-            writer.write(&to_batch(&owned)?).map_err(|source| WriteError::Parquet { path: self.target.clone(), source })?;
+            writer.write(&to_batch(chunk)?).map_err(|source| WriteError::Parquet { path: self.target.clone(), source })?;
         }
         self.rows += rows.len() as u64;
         Ok(())
@@ -97,18 +124,14 @@ impl ShardWriter {
 
     pub fn finish(mut self) -> Result<ShardInfo, WriteError> {
         let writer = self.writer.take().expect("finish called once");
-        let file = writer.into_inner().map_err(|source| WriteError::Parquet { path: self.target.clone(), source })?;
-        file.sync_all().map_err(|source| WriteError::Io { path: self.temp.clone(), source })?;
+        let out = writer.into_inner().map_err(|source| WriteError::Parquet { path: self.target.clone(), source })?;
+        let hashing = out.into_inner().map_err(|e| WriteError::Io { path: self.temp.clone(), source: e.into_error() })?;
+        hashing.file.sync_all().map_err(|source| WriteError::Io { path: self.temp.clone(), source })?;
+        let Hashing { file, sha, bytes } = hashing;
         drop(file);
-        let bytes = std::fs::read(&self.temp).map_err(|source| WriteError::Io { path: self.temp.clone(), source })?;
         crate::util::atomic::rename(&self.temp, &self.target).map_err(|source| WriteError::Io { path: self.target.clone(), source })?;
         self.renamed = true;
-        Ok(ShardInfo {
-            path: format!("data/{}", self.name),
-            rows: self.rows,
-            bytes: bytes.len() as u64,
-            sha256: hex::encode(Sha256::digest(&bytes)),
-        })
+        Ok(ShardInfo { path: format!("data/{}", self.name), rows: self.rows, bytes, sha256: hex::encode(sha.finalize()) })
     }
 }
 
@@ -122,7 +145,7 @@ impl Drop for ShardWriter {
 }
 
 /// Writes `rows` (in their final order) as one shard at `data_dir/name`, atomically.
-pub fn write_shard(data_dir: &Path, name: &str, rows: &[&ClipRow], props: &WriterProperties) -> Result<ShardInfo, WriteError> {
+pub fn write_shard(data_dir: &Path, name: &str, rows: &[ClipRow], props: &WriterProperties) -> Result<ShardInfo, WriteError> {
     let mut w = ShardWriter::try_new(data_dir, name, props)?;
     w.write(rows)?;
     w.finish()
@@ -168,8 +191,14 @@ mod tests {
         std::fs::write(data.join(".train-00001-of-00002.parquet.tmp-123"), b"half").unwrap();
         let props = writer_properties(&WriteConfig::default(), vec![]).unwrap();
         let (a, b) = (sample_row("a", 1), sample_row("b", 0));
-        let info = write_shard(&data, &shard_name("train", 0, 1), &[&a, &b], &props).unwrap();
+        let info = write_shard(&data, &shard_name("train", 0, 1), &[a, b], &props).unwrap();
         assert_eq!(info.rows, 2);
+        let bytes = std::fs::read(data.join("train-00000-of-00001.parquet")).unwrap();
+        assert_eq!(
+            (info.bytes, info.sha256.as_str()),
+            (bytes.len() as u64, hex::encode(Sha256::digest(&bytes)).as_str()),
+            "hashed while written"
+        );
         remove_stale(&data, "train", std::slice::from_ref(&info)).unwrap();
         let names: Vec<_> = std::fs::read_dir(&data).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
         assert_eq!(names, vec!["train-00000-of-00001.parquet".to_string()]);

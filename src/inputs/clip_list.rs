@@ -31,12 +31,25 @@ struct ListValues<'a> {
 
 /// Reads one list (`test`: it is the test split's).
 pub fn read_clip_list(path: &Path, test: bool) -> Result<(Vec<CaptionRow>, Vec<Problem>), InputError> {
+    let mut rows = Vec::new();
+    let problems = for_each_listed(path, test, &mut |r| rows.push(r))?;
+    Ok((rows, problems))
+}
+
+/// Reads one list, handing each row to `sink` as it is read (a Parquet batch or a CSV record at a
+/// time); returns the bad rows.
+pub fn for_each_listed(path: &Path, test: bool, sink: &mut dyn FnMut(CaptionRow)) -> Result<Vec<Problem>, InputError> {
     let parquet = path.is_dir() || path.extension().is_some_and(|e| e.eq_ignore_ascii_case("parquet"));
+    let mut problems = Vec::new();
     if parquet {
-        read_parquet(path, test)
+        let mut videos = Interner::default();
+        for file in parquet_files(path)? {
+            read_parquet_file(&file, test, sink, &mut problems, &mut videos)?;
+        }
     } else {
-        read_csv(path, test)
+        read_csv(path, test, sink, &mut problems)?;
     }
+    Ok(problems)
 }
 
 fn problem(subject: String, message: String) -> Problem {
@@ -90,13 +103,12 @@ fn number(s: Option<&String>) -> Option<f64> {
     s.map(|s| s.trim()).filter(|s| !s.is_empty()).and_then(|s| s.parse::<f64>().ok()).filter(|v| !v.is_nan())
 }
 
-fn read_csv(path: &Path, test: bool) -> Result<(Vec<CaptionRow>, Vec<Problem>), InputError> {
+fn read_csv(path: &Path, test: bool, sink: &mut dyn FnMut(CaptionRow), problems: &mut Vec<Problem>) -> Result<(), InputError> {
     let io = |source| InputError::Io { path: path.to_path_buf(), source };
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let (mut rdr, headers) = open_strict(path, &format!("`{}`", LIST_COLUMNS.join(",")))?;
     let req: Vec<usize> = LIST_COLUMNS[..5].iter().map(|c| require_column(path, &headers, c)).collect::<Result<_, _>>()?;
     let opt: Vec<Option<usize>> = LIST_COLUMNS[5..].iter().map(|c| column(&headers, c)).collect();
-    let (mut rows, mut problems) = (Vec::new(), Vec::new());
     let source: Arc<str> = Arc::from(format!("{name}:"));
     let mut videos = Interner::default();
     while let Some(item) = rdr.next_item().map_err(io)? {
@@ -121,11 +133,11 @@ fn read_csv(path: &Path, test: bool) -> Result<(Vec<CaptionRow>, Vec<Problem>), 
             k,
         };
         match row(v, test, At { source: &source, line: r.line as u32, videos: &mut videos }) {
-            Ok(c) => rows.push(c),
+            Ok(c) => sink(c),
             Err(m) => problems.push(problem(format!("{source}{}", r.line), m)),
         }
     }
-    Ok((rows, problems))
+    Ok(())
 }
 
 /// The Parquet files of a list: the file itself, or every `*.parquet` in the folder, sorted.
@@ -143,19 +155,10 @@ fn parquet_files(path: &Path) -> Result<Vec<PathBuf>, InputError> {
     Ok(files)
 }
 
-fn read_parquet(path: &Path, test: bool) -> Result<(Vec<CaptionRow>, Vec<Problem>), InputError> {
-    let (mut rows, mut problems) = (Vec::new(), Vec::new());
-    let mut videos = Interner::default();
-    for file in parquet_files(path)? {
-        read_parquet_file(&file, test, &mut rows, &mut problems, &mut videos)?;
-    }
-    Ok((rows, problems))
-}
-
 fn read_parquet_file(
     path: &Path,
     test: bool,
-    rows: &mut Vec<CaptionRow>,
+    sink: &mut dyn FnMut(CaptionRow),
     problems: &mut Vec<Problem>,
     videos: &mut Interner,
 ) -> Result<(), InputError> {
@@ -220,7 +223,7 @@ fn read_parquet_file(
             }
             let v = ListValues { uid: s(&uid, i), video_id: s(&vid, i), start: f(&start), end: f(&end), caption: s(&cap, i), k };
             match row(v, test, At { source: &source, line: (at + i) as u32, videos: &mut *videos }) {
-                Ok(c) => rows.push(c),
+                Ok(c) => sink(c),
                 Err(m) => problems.push(problem(format!("{source}{}", at + i), m)),
             }
         }

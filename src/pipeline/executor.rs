@@ -16,11 +16,10 @@ use super::{BuildError, DetectorPool};
 use crate::cache::WorkDir;
 use crate::config::LoadedConfig;
 use crate::dataset::card::Counts;
-use crate::dataset::schema::ClipRow;
 use crate::detect::ModelFiles;
 use crate::inputs::InputError;
 use crate::place::{PlaceClip, Placer};
-use crate::plan::{Split, VideoPlan};
+use crate::plan::VideoPlan;
 use crate::reconstruct::batch::{CropBatch, Infer, KeepEntries, UnitDone, UnitRecon};
 use crate::reconstruct::Reconstructor;
 use crate::report::{Problem, Reason, StageCounters, StageReport};
@@ -38,6 +37,8 @@ pub struct Annotate<'a> {
     pub files: &'a ModelFiles,
     pub workers: &'a rayon::ThreadPool,
     pub cache_only: bool,
+    /// Whether the placed rows are kept for a write (an annotate shard only counts them).
+    pub keep_rows: bool,
     pub rec_id: Option<&'a ReconId>,
     pub progress: &'a indicatif::ProgressBar,
     /// The fault tests' failpoint spec ([`crate::util::failpoint`]).
@@ -47,9 +48,9 @@ pub struct Annotate<'a> {
 }
 
 /// What the annotate loop produced.
-#[derive(Default)]
 pub struct Annotated {
-    pub rows: BTreeMap<Split, Vec<ClipRow>>,
+    /// Every placed clip's row, counted and (when the run writes a dataset) spilled.
+    pub rows: super::write::Rows,
     pub counts: Counts,
     pub problems: Vec<Problem>,
     /// Problems of whole videos (an annotate shard's marker carries them).
@@ -80,7 +81,16 @@ impl Annotate<'_> {
             gather: Driven::new(Gather),
             place: Driven::new(Placer::new(cfg.config.reconstruct.effective_mode(), &cfg.config.place)),
         };
-        let mut out = Annotated::default();
+        let mut out = Annotated {
+            rows: super::write::Rows::new(self.work, self.keep_rows, cfg.config.write.spill_memory_bytes)?,
+            counts: Default::default(),
+            problems: Vec::new(),
+            video_problems: Vec::new(),
+            warnings: Vec::new(),
+            stages: Default::default(),
+            decoder: Default::default(),
+            keys: Default::default(),
+        };
         for chunk in videos.chunks(cfg.config.reconstruct.chunk_videos) {
             self.failpoint(Point::Decode);
             let keys: Vec<Result<Vec<UnitKeys>, InputError>> = chunk
@@ -216,7 +226,7 @@ impl Annotate<'_> {
         out.problems.extend(g.problems);
         for (clip, p) in &g.clips {
             let Ok(row) = st.place.run(PlaceClip { clip, picks: &g.picks, frames: g.picks.frames(p) });
-            out.rows.entry(clip.split).or_default().push(row);
+            out.rows.push(clip.split, row)?;
         }
         Ok(())
     }
@@ -239,7 +249,8 @@ impl Annotate<'_> {
             if let (Some(recon), Some((key, parts))) = (u.recon.as_mut(), k.recon.as_ref()) {
                 let fresh = u.decode.is_some().then(|| fresh.remove(j));
                 let (crops_sent, cached, loaded) = (u.crops_sent, u.recon_cached, u.recon_loaded);
-                st.keep.run(UnitDone { video: &vp.entry.uid, key, parts, recon, loaded, fresh, crops_sent, cached })?;
+                let targets = &super::keys::targets_digest(&k.unit);
+                st.keep.run(UnitDone { video: &vp.entry.uid, key, parts, targets, recon, loaded, fresh, crops_sent, cached })?;
             }
         }
         Ok(())

@@ -51,6 +51,17 @@ pub fn recon_parts_of(track_key: &str, model_sha256: &str, mano_sha256: Option<&
         .with("crop", crop)
 }
 
+/// The digest of a unit's targets (its picked timestamps, bit for bit), kept in its reconstruction's
+/// record: the same track and the same targets need the same hands, so `status` needs no load to tell.
+pub fn targets_digest(unit: &TrackUnit) -> String {
+    use sha2::Digest;
+    let mut h = sha2::Sha256::new();
+    for t in &unit.targets {
+        h.update(t.to_bits().to_le_bytes());
+    }
+    hex::encode(&h.finalize()[..16])
+}
+
 /// The reconstructor's identity: `(model sha256, MANO sha256)`.
 pub type ReconId = (String, Option<String>);
 

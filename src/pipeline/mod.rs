@@ -258,6 +258,7 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
         files: &files,
         workers: &workers,
         cache_only: matches!(opts.run, Run::Write { .. }),
+        keep_rows: !matches!(opts.run, Run::Annotate { .. }),
         rec_id: rec_id.as_ref(),
         progress: &pb,
         failpoint: opts.failpoint.as_deref(),
@@ -310,16 +311,17 @@ fn finish(
 ) -> Result<BuildOutcome, BuildError> {
     let executor::Annotated { mut counts, rows, mut warnings, decoder, .. } = done;
     failpoint(opts, Point::Write);
-    write::count_rows(&mut counts, &rows);
+    rows.count_into(&mut counts);
     for p in &problems {
         *counts.dropped.entry(p.reason.as_str().to_owned()).or_default() += p.clips;
     }
     counts.dropped.retain(|_, n| *n > 0);
-    if rows.values().all(Vec::is_empty) {
+    let empty = rows.is_empty();
+    let Some(rows) = rows.finish()?.filter(|_| !empty) else {
         // Nothing usable (every video missing, say an unmounted disk): the previous output stays whole.
         warnings.push(format!("no clip could be annotated: nothing was written, {} is left as it was", opts.output.display()));
         return Ok(BuildOutcome { decoder, ..unwritten(opts, counts, problems, stages, f.pool.counts(), f.t0, warnings) });
-    }
+    };
     let prov = provenance(cfg, f.files, f.rec);
     let about = crate::dataset::card::About::new(&cfg.config.output, f.plan.videos.iter().map(|v| v.entry.uid.as_str()));
     let out = drive::once(

@@ -5,29 +5,15 @@
 //! (`publish`).
 
 use crate::cache::WorkDir;
-use crate::dataset::schema::ClipRow;
-use crate::plan::Split;
 use std::collections::BTreeMap;
 
-/// Clips by split, then by video.
+/// Clips by split, then by video (the write stage's [`super::write::Rows`] counts them as they come).
 pub type ClipCounts = BTreeMap<String, BTreeMap<String, u64>>;
 
 /// The work directory file that keeps the last written build's [`ClipCounts`].
 const FILE: &str = "clips.json";
 /// Videos named in a shrink warning, at most (the rest are counted).
 const NAMED: usize = 10;
-
-pub fn counts(rows: &BTreeMap<Split, Vec<ClipRow>>) -> ClipCounts {
-    let mut c = ClipCounts::new();
-    for (split, rs) in rows {
-        let per = c.entry(split.name().to_owned()).or_default();
-        for r in rs {
-            *per.entry(r.video_id.clone()).or_default() += 1;
-        }
-    }
-    c.retain(|_, v| !v.is_empty());
-    c
-}
 
 pub fn load(work: &WorkDir) -> Option<ClipCounts> {
     serde_json::from_slice(&std::fs::read(work.file(FILE)).ok()?).ok()

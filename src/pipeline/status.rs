@@ -2,18 +2,23 @@
 //! and expensive stage, whether the cached result is fresh or would re-run, and why (the key parts that
 //! changed since the last build, that it never ran, that its entry does not load, or how many hands of
 //! new caption rows would be reconstructed, with no detector run); place and write
-//! always re-run from the cache. "Fresh" is decided by loading the entry, as the build does, so the two
-//! never disagree. Status creates and writes nothing. gc removes the entries no video of the config
-//! refers to.
+//! always re-run from the cache. "Fresh" is decided from each entry's record (`cache::EntryRecord`: the
+//! entry is there at its recorded size, a track at this video's frame size, a reconstruction made for
+//! the unit's targets), a few hundred bytes an entry; where the record cannot tell (no record, new
+//! targets) and with `--verify`, the entry is loaded and verified as the build loads it. An entry
+//! damaged in place at its recorded size reads as fresh until `--verify` (or the build) loads it.
+//! Status creates and writes nothing. gc removes the entries no video of the config refers to; it
+//! needs only their keys, and reads no entry.
 
 use super::keys::{self, ReconId};
 use super::unit::needed_hands;
 use super::{plan_build, BuildError};
-use crate::cache::{IndexEntry, KeyParts, Loaded, WorkDir};
+use crate::cache::{IndexEntry, Indexed, KeyParts, Loaded, WorkDir};
 use crate::config::{LoadedConfig, ReconstructMode};
 use crate::detect::{sha256_hex, ModelFiles};
 use crate::reconstruct::batch::UnitRecon;
 use crate::stage::StageName;
+use crate::track::Track;
 use std::collections::BTreeSet;
 use std::path::Path;
 
@@ -39,6 +44,8 @@ pub struct StatusReport {
     pub changed_keys: Vec<(StageName, String)>,
     /// With `verify`: videos with no whole-file sha256 recorded (tracked by an older egohafl, or never).
     pub unverified: usize,
+    /// What status read of the cache: records (and the per-video index) and the entries it loaded.
+    pub reads: crate::cache::CacheReads,
 }
 
 impl StatusReport {
@@ -90,6 +97,48 @@ fn content_changed(index: &IndexEntry, vp: &crate::plan::VideoPlan, identity: Op
     }
 }
 
+/// A unit's track: `Ok(None)` when its record shows it present at the annotation size (not loaded),
+/// `Ok(Some(track))` when it had to be loaded (`verify`, or no record) and loads, else why it re-runs
+/// (`None`: it is missing, and the index says why).
+fn judge_track(
+    work: &WorkDir,
+    u: &keys::UnitKeys,
+    vp: &crate::plan::VideoPlan,
+    want: (u32, u32),
+    verify: bool,
+    cfg: &LoadedConfig,
+) -> Result<Option<Track>, Option<String>> {
+    let wrong = |f: (u32, u32)| {
+        format!("cache entry {} (detect) is a track of a {}x{} frame, not of this video's {}x{}", u.track_key, f.0, f.1, want.0, want.1)
+    };
+    match work.indexed::<Track>(&u.track_key) {
+        Indexed::Present(r) if !verify => match r.frame {
+            Some(f) if f == want => return Ok(None),
+            Some(f) => return Err(Some(wrong(f))),
+            None => {}
+        },
+        Indexed::Missing => return Err(None),
+        Indexed::Altered(why) if !verify => return Err(Some(why)),
+        _ => {}
+    }
+    match super::unit::load_track(work, &u.track_key, vp, cfg.config.decode.short_side) {
+        Loaded::Fresh(t) => Ok(Some(t)),
+        Loaded::Corrupt(why) => Err(Some(why)),
+        Loaded::Missing => Err(None),
+    }
+}
+
+/// The reconstructor's identity in hamer mode (its model's and MANO file's sha256s), without loading it.
+fn hamer_id(cfg: &LoadedConfig) -> Result<Option<ReconId>, BuildError> {
+    let r = &cfg.config.reconstruct;
+    if r.effective_mode() != ReconstructMode::Hamer {
+        return Ok(None);
+    }
+    let model = crate::runtime::model_identity(&cfg.resolve(r.model.as_ref().expect("validated")))?;
+    let mano = r.mano_model.as_ref().map(|m| file_sha(cfg, m)).transpose()?;
+    Ok(Some((model, mano)))
+}
+
 pub fn status(cfg: &LoadedConfig, output: &Path) -> Result<StatusReport, BuildError> {
     status_of(cfg, output, false)
 }
@@ -99,15 +148,9 @@ pub fn status_of(cfg: &LoadedConfig, output: &Path, verify: bool) -> Result<Stat
     let (_, plan) = plan_build(cfg)?;
     let work = WorkDir::open_readonly(&cfg.work_dir(output));
     let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
-    let r = &cfg.config.reconstruct;
-    let hamer: Option<ReconId> = if r.effective_mode() == ReconstructMode::Hamer {
-        let model = crate::runtime::model_identity(&cfg.resolve(r.model.as_ref().expect("validated")))?;
-        let mano = r.mano_model.as_ref().map(|m| file_sha(cfg, m)).transpose()?;
-        Some((model, mano))
-    } else {
-        None
-    };
+    let hamer = hamer_id(cfg)?;
     let mut rep = StatusReport { built: work.exists(), ..Default::default() };
+    let before = crate::cache::cache_reads();
     for vp in &plan.videos {
         let Ok(units) = keys::unit_keys(cfg, vp, &files, hamer.as_ref()) else { continue };
         let index = work.index(&vp.entry.uid);
@@ -129,22 +172,36 @@ pub fn status_of(cfg: &LoadedConfig, output: &Path, verify: bool) -> Result<Stat
         }
         // Units whose needed hands changed are reconstructed again whole (see pipeline::unit).
         let (mut new_hands, mut redo) = (0, 0);
+        let want = crate::decode::annotation_size(vp.info.width, vp.info.height, cfg.config.decode.short_side);
         for u in &units {
             rep.keys.insert(u.track_key.clone());
-            let track = match super::unit::load_track(&work, &u.track_key, vp, cfg.config.decode.short_side) {
-                Loaded::Fresh(t) => Some(t),
-                Loaded::Corrupt(why) => {
-                    det.push(why);
-                    None
-                }
-                Loaded::Missing => {
-                    det.push(why_missing(&index, StageName::Detect, &u.track_parts));
+            let track = match judge_track(&work, u, vp, want, verify, cfg) {
+                Ok(t) => Some(t),
+                Err(why) => {
+                    det.push(why.unwrap_or_else(|| why_missing(&index, StageName::Detect, &u.track_parts)));
                     None
                 }
             };
             let Some((key, parts)) = &u.recon else { continue };
             rep.keys.insert(key.clone());
-            match (work.load::<UnitRecon>(key), &track) {
+            // The record says which targets the entry's hands were made for: the same track and targets
+            // need the same hands. Anything else (new targets, `--verify`, no record) is decided by loading.
+            let recorded = match work.indexed::<UnitRecon>(key) {
+                Indexed::Present(_) if !verify && track.is_none() => {
+                    rec.push("its track re-runs, and its hands are reconstructed with it".into());
+                    continue;
+                }
+                Indexed::Present(r) if !verify && r.targets.as_deref() == Some(&*keys::targets_digest(&u.unit)) => continue,
+                Indexed::Missing => Loaded::Missing,
+                Indexed::Altered(why) => Loaded::Corrupt(why),
+                _ => work.load::<UnitRecon>(key),
+            };
+            let track = match track {
+                Some(Some(t)) => Some(t),
+                Some(None) => super::unit::load_track(&work, &u.track_key, vp, cfg.config.decode.short_side).into_fresh(),
+                None => None,
+            };
+            match (recorded, &track) {
                 (Loaded::Corrupt(why), _) => rec.push(why),
                 (Loaded::Missing, _) => rec.push(why_missing(&index, StageName::Reconstruct, parts)),
                 (Loaded::Fresh(_), None) => rec.push("its track re-runs, and its hands are reconstructed with it".into()),
@@ -167,7 +224,30 @@ pub fn status_of(cfg: &LoadedConfig, output: &Path, verify: bool) -> Result<Stat
             rep.entries.push(verdict(&vp.entry.uid, StageName::Reconstruct, rec));
         }
     }
+    let after = crate::cache::cache_reads();
+    rep.reads = crate::cache::CacheReads {
+        bytes: after.bytes - before.bytes,
+        records: after.records - before.records,
+        entries: after.entries - before.entries,
+    };
     Ok(rep)
+}
+
+/// Every cache key the config's videos refer to (their units' track and reconstruct keys), computed
+/// from the inputs and the models; no entry is read.
+pub fn config_keys(cfg: &LoadedConfig) -> Result<BTreeSet<String>, BuildError> {
+    let (_, plan) = plan_build(cfg)?;
+    let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
+    let hamer = hamer_id(cfg)?;
+    let mut keys = BTreeSet::new();
+    for vp in &plan.videos {
+        let Ok(units) = keys::unit_keys(cfg, vp, &files, hamer.as_ref()) else { continue };
+        for u in units {
+            keys.insert(u.track_key);
+            keys.extend(u.recon.map(|(k, _)| k));
+        }
+    }
+    Ok(keys)
 }
 
 /// What gc did (or, with `dry_run`, would do).
@@ -182,13 +262,12 @@ pub struct GcReport {
 /// Removes cache entries neither the config nor the last run of another config sharing the work
 /// directory refers to (with `dry_run`, only counts them); `None` (and nothing created) where no build ran.
 pub fn gc(cfg: &LoadedConfig, output: &Path, dry_run: bool) -> Result<Option<GcReport>, BuildError> {
-    let rep = status(cfg, output)?;
-    if !rep.built {
+    let read = WorkDir::open_readonly(&cfg.work_dir(output));
+    if !read.exists() {
         return Ok(None);
     }
-    let read = WorkDir::open_readonly(&cfg.work_dir(output));
     let (mut keep, kept_for) = read.other_configs(&super::config_id(cfg));
-    keep.extend(rep.keys);
+    keep.extend(config_keys(cfg)?);
     let (removed, bytes) = read.gc(&keep, true)?;
     // Nothing to remove: done without the lock, so gc works on a read-only output.
     if dry_run || removed == 0 {

@@ -173,7 +173,7 @@ fn unit_job(ctx: &UnitCtx, job: usize, vp: &VideoPlan, k: &UnitKeys) -> Result<U
         Some(t) => (t, false, None),
         None => {
             let t = ctx.pool.with(|det| run_unit(&vp.entry.path, &k.unit, io, Hands::Detect(det), &mut cut, ctx.tick))??;
-            ctx.work.store(&k.track_key, &k.track_parts, &vp.entry.uid, &t)?;
+            ctx.work.store(&k.track_key, &k.track_parts, &vp.entry.uid, &t, None)?;
             let c = counts(&t);
             (t, true, c)
         }

@@ -1,6 +1,9 @@
-//! write: rows -> the dataset folder. Lays each split out in stable shards (see `dataset::shard`),
-//! writes only the shards whose rows changed (a shard's content key, kept in the work directory, is the
-//! sha256 of its rows and the writer settings), removes shards no longer produced, and writes
+//! write: rows -> the dataset folder. Rows reach it through [`Rows`]: spilled to the work directory
+//! as each clip is placed ([`crate::dataset::spill`]), with the card's counts and the clips per video
+//! kept as they come, so no stage holds the dataset. The stage lays each split out in stable shards
+//! (see `dataset::shard`), reading back one shard's rows at a time in their final order; writes only
+//! the shards whose rows changed (a shard's content key, kept in the work directory, is the sha256 of
+//! its rows' bytes and the writer settings); removes shards no longer produced; and writes
 //! `failures.jsonl`, `sources.json` and, last, the card. An existing card is removed first: a folder
 //! with a card is a complete dataset.
 
@@ -8,7 +11,8 @@ use crate::cache::WorkDir;
 use crate::config::WriteConfig;
 use crate::dataset::card::{self, CardInput, Counts, Provenance};
 use crate::dataset::schema::{schema, ClipRow};
-use crate::dataset::shard::{bucket, remove_stale, shard_count, shard_name, write_shard, writer_properties};
+use crate::dataset::shard::{remove_stale, shard_count, shard_name, writer_properties, ShardWriter, ROWS_PER_BATCH};
+use crate::dataset::spill::{RowSpill, SpilledSplit};
 use crate::dataset::{ShardInfo, WriteError};
 use crate::plan::{Split, VideoPlan};
 use crate::report::Problem;
@@ -62,18 +66,83 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> WriteError + '_ {
     move |source| WriteError::Io { path: path.to_path_buf(), source }
 }
 
-/// Counts over the rows that will be written.
-pub fn count_rows(counts: &mut Counts, rows: &BTreeMap<Split, Vec<ClipRow>>) {
-    for split in Split::ALL {
-        let split_rows = rows.get(&split).map(Vec::as_slice).unwrap_or_default();
-        counts.clips.insert(split.name().to_owned(), split_rows.len() as u64);
-        for f in split_rows.iter().flat_map(|r| &r.frames) {
-            counts.frames += 1;
-            counts.frames_with_hands += (!f.hands.is_empty()) as u64;
-            counts.hands += f.hands.len() as u64;
-            counts.right_hands += f.hands.iter().filter(|h| h.is_right).count() as u64;
-            counts.left_hands += f.hands.iter().filter(|h| !h.is_right).count() as u64;
+/// The rows of a build on their way to the write stage. Each placed clip's row is counted (the card's
+/// clips, frames and hands; the clips per split and video for the shrink check) and, when the run
+/// writes a dataset, spilled to the work directory; an annotate shard only counts.
+pub struct Rows {
+    spill: Option<RowSpill>,
+    /// Where the spill writes past its memory budget.
+    dir: PathBuf,
+    counts: Counts,
+    clips: super::shrink::ClipCounts,
+}
+
+/// A build's rows, spilled and finished: each split's rows and the clips per split and video.
+pub struct Spilled {
+    pub splits: Vec<(Split, SpilledSplit)>,
+    pub clips: super::shrink::ClipCounts,
+}
+
+impl Rows {
+    /// Rows spilled under the work directory's `spill/` (abandoned spills of killed builds removed
+    /// first), or, with `keep` false, only counted.
+    pub fn new(work: &WorkDir, keep: bool, memory: usize) -> Result<Self, WriteError> {
+        let mut counts = Counts::default();
+        for split in Split::ALL {
+            counts.clips.insert(split.name().to_owned(), 0);
         }
+        let dir = work.file(crate::cache::SPILL_DIR);
+        let spill = match keep {
+            true => {
+                crate::util::atomic::remove_abandoned_temps_in(&dir).map_err(io(&dir))?;
+                Some(RowSpill::try_new(&dir, &Split::ALL.map(Split::name), memory).map_err(io(&dir))?)
+            }
+            false => None,
+        };
+        Ok(Self { spill, dir, counts, clips: Default::default() })
+    }
+
+    pub fn push(&mut self, split: Split, row: ClipRow) -> Result<(), WriteError> {
+        let c = &mut self.counts;
+        *c.clips.entry(split.name().to_owned()).or_default() += 1;
+        for f in &row.frames {
+            c.frames += 1;
+            c.frames_with_hands += (!f.hands.is_empty()) as u64;
+            c.hands += f.hands.len() as u64;
+            c.right_hands += f.hands.iter().filter(|h| h.is_right).count() as u64;
+            c.left_hands += f.hands.iter().filter(|h| !h.is_right).count() as u64;
+        }
+        *self.clips.entry(split.name().to_owned()).or_default().entry(row.video_id.clone()).or_default() += 1;
+        if let Some(s) = self.spill.as_mut() {
+            let i = Split::ALL.iter().position(|x| *x == split).expect("a split of Split::ALL");
+            s.push(i, &row).map_err(|source| WriteError::Spill { dir: self.dir.clone(), source })?;
+        }
+        Ok(())
+    }
+
+    /// Whether no row came.
+    pub fn is_empty(&self) -> bool {
+        self.clips.is_empty()
+    }
+
+    /// Adds the rows' clips, frames and hands to the card's counts.
+    pub fn count_into(&self, counts: &mut Counts) {
+        let c = &self.counts;
+        for (split, n) in &c.clips {
+            counts.clips.insert(split.clone(), *n);
+        }
+        counts.frames += c.frames;
+        counts.frames_with_hands += c.frames_with_hands;
+        counts.hands += c.hands;
+        counts.right_hands += c.right_hands;
+        counts.left_hands += c.left_hands;
+    }
+
+    /// The spilled rows, ready for the write stage (`None` for a run that only counted).
+    pub fn finish(self) -> Result<Option<Spilled>, WriteError> {
+        let Some(spill) = self.spill else { return Ok(None) };
+        let splits = spill.finish().map_err(|source| WriteError::Spill { dir: self.dir.clone(), source })?;
+        Ok(Some(Spilled { splits: Split::ALL.into_iter().zip(splits).collect(), clips: self.clips }))
     }
 }
 
@@ -91,11 +160,11 @@ pub struct DatasetWrite<'a> {
     pub failpoint: &'a dyn Fn(crate::util::failpoint::Point),
 }
 
-/// The write stage: every split's rows in, the dataset folder written; counts shards written (kept)
-/// and shards left as they were because their rows and settings did not change (cached).
+/// The write stage: every split's spilled rows in, the dataset folder written; counts shards written
+/// (kept) and shards left as they were because their rows and settings did not change (cached).
 impl crate::stage::Stage for DatasetWrite<'_> {
     const NAME: crate::stage::StageName = crate::stage::StageName::Write;
-    type Input<'i> = BTreeMap<Split, Vec<ClipRow>>;
+    type Input<'i> = Spilled;
     type Output<'i> = WriteOutcome;
     type Error = WriteError;
     fn run<'i>(&mut self, rows: Self::Input<'i>, counters: &mut crate::report::StageCounters) -> Result<Self::Output<'i>, WriteError> {
@@ -132,58 +201,79 @@ fn prepare_folder(w: &DatasetWrite) -> Result<PathBuf, WriteError> {
     Ok(card_path)
 }
 
-fn write_dataset(w: &DatasetWrite, mut rows: BTreeMap<Split, Vec<ClipRow>>) -> Result<WriteOutcome, WriteError> {
+/// The content key of one shard's rows: the writer settings and every row's bytes, in order.
+fn content_key(settings_key: &str, split: &SpilledSplit, offsets: &[u64]) -> std::io::Result<String> {
+    let mut h = Sha256::new();
+    h.update(settings_key.as_bytes());
+    for &o in offsets {
+        let raw = split.raw(o)?;
+        h.update((raw.len() as u64).to_le_bytes());
+        h.update(&raw);
+    }
+    Ok(hex::encode(h.finalize()))
+}
+
+/// Writes one shard from its spilled rows, a batch at a time.
+fn write_rows(c: &ShardCtx, name: &str, split: &SpilledSplit, offsets: &[u64]) -> Result<ShardInfo, WriteError> {
+    let mut w = ShardWriter::try_new(&c.data_dir, name, &c.props)?;
+    for chunk in offsets.chunks(ROWS_PER_BATCH) {
+        w.write(&split.rows(chunk).map_err(io(&c.w.work.file(crate::cache::SPILL_DIR)))?)?;
+    }
+    w.finish()
+}
+
+/// What the shards of one write share.
+struct ShardCtx<'a> {
+    w: &'a DatasetWrite<'a>,
+    data_dir: PathBuf,
+    props: parquet::file::properties::WriterProperties,
+    settings_key: String,
+}
+
+/// One shard: left as it is when its rows, its settings and its file are unchanged, else written.
+fn one_shard(c: &ShardCtx, name: &str, split: &SpilledSplit, offsets: &[u64], out: &mut WriteOutcome) -> Result<ShardInfo, WriteError> {
+    let w = c.w;
+    let content_key = content_key(&c.settings_key, split, offsets).map_err(io(&c.w.work.file(crate::cache::SPILL_DIR)))?;
+    let record_path: PathBuf = w.work.file(&format!("{}/{name}.json", crate::cache::SHARDS_DIR));
+    let target = c.data_dir.join(name);
+    let previous: Option<ShardRecord> = std::fs::read(&record_path).ok().and_then(|b| serde_json::from_slice(&b).ok());
+    // "Unchanged" means the same rows and settings, and the file on disk is the one written (its
+    // content hash, not just its size: a shard altered in place is rewritten).
+    let same = previous.as_ref().is_some_and(|p| {
+        p.content_key == content_key
+            && std::fs::metadata(&target).is_ok_and(|m| m.len() == p.info.bytes)
+            && file_sha256(&target).is_ok_and(|h| h == p.info.sha256)
+    });
+    if same {
+        out.unchanged += 1;
+        let info = previous.expect("checked above").info;
+        out.unchanged_paths.insert(info.path.clone());
+        return Ok(info);
+    }
+    (w.failpoint)(crate::util::failpoint::Point::Rename);
+    let info = write_rows(c, name, split, offsets)?;
+    let rec = ShardRecord { content_key, info: info.clone() };
+    crate::util::atomic::write_file(&record_path, &serde_json::to_vec_pretty(&rec).expect("record serialises"))
+        .map_err(io(&record_path))?;
+    out.written += 1;
+    Ok(info)
+}
+
+fn write_dataset(w: &DatasetWrite, rows: Spilled) -> Result<WriteOutcome, WriteError> {
     let card_path = prepare_folder(w)?;
-    let clips = super::shrink::counts(&rows);
-    let shrink = super::shrink::load(w.work).map(|prev| super::shrink::warnings(&prev, &clips)).unwrap_or_default();
+    let shrink = super::shrink::load(w.work).map(|prev| super::shrink::warnings(&prev, &rows.clips)).unwrap_or_default();
     let meta_json = serde_json::to_string(w.provenance).expect("provenance serialises");
     let props = writer_properties(w.cfg, vec![KeyValue::new("egohafl".to_owned(), meta_json.clone())])?;
-    let settings_key = format!("{meta_json}|{:?}", w.cfg);
-    let data_dir = w.out_dir.join("data");
+    let settings_key = format!("{meta_json}|{}", w.cfg.shard_settings());
+    let c = ShardCtx { w, data_dir: w.out_dir.join("data"), props, settings_key };
     let mut out = WriteOutcome { warnings: shrink, ..Default::default() };
-    for split in Split::ALL {
-        let mut split_rows = rows.remove(&split).unwrap_or_default();
-        split_rows.sort_by(|a, b| a.uid.cmp(&b.uid));
+    for (split, rows_of) in &rows.splits {
         let mut infos = Vec::new();
-        if !split_rows.is_empty() {
-            let n = shard_count(split_rows.len(), w.cfg.rows_per_shard);
-            let mut buckets: Vec<Vec<&ClipRow>> = vec![Vec::new(); n];
-            for r in &split_rows {
-                buckets[bucket(&r.video_id, n)].push(r);
-            }
+        if !rows_of.is_empty() {
+            let n = shard_count(rows_of.len(), w.cfg.rows_per_shard);
             // A bucket no video hashed to is no shard (never a 0-row file).
-            for (i, b) in buckets.iter().enumerate().filter(|(_, b)| !b.is_empty()) {
-                let name = shard_name(split.name(), i, n);
-                let mut h = Sha256::new();
-                h.update(settings_key.as_bytes());
-                for r in b {
-                    h.update(serde_json::to_vec(r).expect("rows serialise"));
-                }
-                let content_key = hex::encode(h.finalize());
-                let record_path: PathBuf = w.work.file(&format!("{}/{name}.json", crate::cache::SHARDS_DIR));
-                let target = data_dir.join(&name);
-                let previous: Option<ShardRecord> = std::fs::read(&record_path).ok().and_then(|b| serde_json::from_slice(&b).ok());
-                // "Unchanged" means the same rows and settings, and the file on disk is the one written
-                // (its content hash, not just its size: a shard altered in place is rewritten).
-                let same = previous.as_ref().is_some_and(|p| {
-                    p.content_key == content_key
-                        && std::fs::metadata(&target).is_ok_and(|m| m.len() == p.info.bytes)
-                        && file_sha256(&target).is_ok_and(|h| h == p.info.sha256)
-                });
-                let info = if same {
-                    out.unchanged += 1;
-                    let info = previous.expect("checked above").info;
-                    out.unchanged_paths.insert(info.path.clone());
-                    info
-                } else {
-                    (w.failpoint)(crate::util::failpoint::Point::Rename);
-                    let info = write_shard(&data_dir, &name, b, &props)?;
-                    let rec = ShardRecord { content_key, info: info.clone() };
-                    crate::util::atomic::write_file(&record_path, &serde_json::to_vec_pretty(&rec).expect("record serialises"))
-                        .map_err(io(&record_path))?;
-                    out.written += 1;
-                    info
-                };
+            for (i, offsets) in rows_of.shards(n).map_err(io(&w.work.file(crate::cache::SPILL_DIR)))? {
+                let info = one_shard(&c, &shard_name(split.name(), i, n), rows_of, &offsets, &mut out)?;
                 if info.bytes > w.cfg.max_shard_bytes {
                     out.warnings.push(format!(
                         "{} is {} bytes, over max_shard_bytes {}: lower [write] rows_per_shard",
@@ -193,9 +283,10 @@ fn write_dataset(w: &DatasetWrite, mut rows: BTreeMap<Split, Vec<ClipRow>>) -> R
                 infos.push(info);
             }
         }
-        remove_stale(&data_dir, split.name(), &infos)?;
+        remove_stale(&c.data_dir, split.name(), &infos)?;
         out.shards.push((split.name().to_owned(), infos));
     }
+    drop(c);
     let text = card::render(
         &CardInput { name: w.name, about: w.about, splits: &out.shards, counts: w.counts, provenance: w.provenance },
         &schema(),
@@ -204,7 +295,7 @@ fn write_dataset(w: &DatasetWrite, mut rows: BTreeMap<Split, Vec<ClipRow>>) -> R
     write_sources(w.out_dir, w.videos)?;
     crate::util::atomic::write_file(&card_path, text.as_bytes()).map_err(io(&card_path))?;
     // After the card: the next build compares with what this one wrote.
-    super::shrink::store(w.work, &clips).map_err(io(&w.work.file("clips.json")))?;
+    super::shrink::store(w.work, &rows.clips).map_err(io(&w.work.file("clips.json")))?;
     Ok(out)
 }
 

@@ -4,19 +4,60 @@
 //! Contract: clips are matched by uid; within a clip, frames by position (0..16) and hands within a
 //! frame by side, then by nearest box centre (greedy, in A's order). Every field both hands hold is
 //! compared value by value: a value differs when its bits differ, and the report keeps the largest and
-//! mean absolute difference per field. A hand whose 3D one side has and the other lacks is counted
-//! apart. A side that is not an egohafl dataset but a clip list in the Hub release's layout (Parquet
-//! with `uid, video_id, start_second, end_second, caption, fx, fy, cx, cy, vid_w, vid_h`, in `data/` or
-//! in the folder itself, the split from each file's name) is compared clip by clip only, and the report
-//! says its hands were not compared. Nothing is written.
+//! mean absolute difference per field and the first uids (in uid order) of the clips where it
+//! differs. Clip fields (split, video, times, caption, K, frame size) are compared per clip, times at
+//! the release's float32 precision. A uid present more than once on a side is a difference, named. A
+//! hand whose 3D one side has and the other lacks is counted apart. A side that is not an egohafl
+//! dataset but a clip list (the Hub release's Parquet, in `data/` or in the folder itself, or SFHand's
+//! `EgoHaFL_{train,test}.csv`, the split from each file's name) is compared clip by clip only: its
+//! times (`start_second, end_second`; an egohafl export's CSV holds SFHand's window of each clip, which
+//! is compared with the other side's annotated window), caption and K; the report says its hands were
+//! not compared.
+//!
+//! Neither side is held: each is streamed into an external sort by uid (`util::extsort`, runs under the
+//! system's temporary folder, removed after) and the two sorted streams are merged. Memory: the sort
+//! budget per side and the clip pair being compared. Nothing is written beside the datasets.
 
-use crate::dataset::read::{read_dataset, ReadClip, ReadError};
+use crate::dataset::read::{ReadClip, ReadError};
 use crate::dataset::schema::{ClipRow, HandRow};
-use std::collections::{BTreeMap, HashMap};
-use std::path::Path;
+use crate::util::extsort::{Merged, Sorter};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 
-/// How many uids of clips in one dataset only are listed by name.
+/// How many uids are listed per difference by default.
 pub const LISTED_UIDS: usize = 10;
+/// Bytes of clips each side's sort holds in memory before it spills a run.
+const SORT_BUDGET: usize = 128 << 20;
+
+#[derive(Debug, thiserror::Error)]
+pub enum CompareError {
+    #[error(transparent)]
+    Read(#[from] ReadError),
+    #[error(transparent)]
+    List(#[from] crate::inputs::InputError),
+    #[error(
+        "{path} is not something compare reads: an egohafl dataset folder (data/*.parquet with egohafl's schema), a folder of the Hub release's Parquet clip lists, or SFHand's EgoHaFL_train.csv / EgoHaFL_test.csv (a folder holding them, or one CSV){found}"
+    )]
+    NotASide { path: PathBuf, found: String },
+    #[error("compare needs temporary space to sort the clips by uid (under {dir}): {source}")]
+    Sort { dir: PathBuf, source: std::io::Error },
+}
+
+/// The clips of one difference: how many, and the first uids (uid order).
+#[derive(Debug, Default, Clone, PartialEq, serde::Serialize)]
+pub struct Clips {
+    pub clips: u64,
+    pub uids: Vec<String>,
+}
+
+impl Clips {
+    fn add(&mut self, uid: &str, listed: usize) {
+        self.clips += 1;
+        if self.uids.len() < listed {
+            self.uids.push(uid.to_owned());
+        }
+    }
+}
 
 /// The differences of one field over every matched hand.
 #[derive(Debug, Default, Clone, PartialEq, serde::Serialize)]
@@ -25,10 +66,14 @@ pub struct FieldDiff {
     pub differing: u64,
     pub max_abs: f64,
     sum_abs: f64,
+    /// The clips where a value of this field differs.
+    pub differing_clips: Clips,
 }
 
 impl FieldDiff {
-    fn add(&mut self, a: &[f32], b: &[f32]) {
+    /// Adds one hand's values; returns whether any differed.
+    fn add(&mut self, a: &[f32], b: &[f32]) -> bool {
+        let before = self.differing;
         for (x, y) in a.iter().zip(b) {
             self.values += 1;
             if x.to_bits() != y.to_bits() {
@@ -40,6 +85,7 @@ impl FieldDiff {
                 }
             }
         }
+        self.differing > before
     }
 
     pub fn mean_abs(&self) -> f64 {
@@ -51,7 +97,13 @@ impl FieldDiff {
     }
 }
 
-/// What `compare` found.
+/// The clip-level fields compared, in report order.
+pub const CLIP_FIELDS: [&str; 6] = ["split", "video_id", "times", "caption", "k", "frame_size"];
+/// The hand-level differences that are not values of a field, in report order.
+pub const HAND_SETS: [&str; 4] = ["hands_only_in_a", "hands_only_in_b", "3d_only_in_a", "3d_only_in_b"];
+
+/// What `compare` found. Counts keep their names from before the uid lists (`only_a`, `hands_only_a`,
+/// ...), so scripts that read the JSON keep working; each list holds the first uids, in uid order.
 #[derive(Debug, Default, Clone, PartialEq, serde::Serialize)]
 pub struct Comparison {
     pub clips_a: usize,
@@ -59,12 +111,19 @@ pub struct Comparison {
     pub clips_both: usize,
     pub only_a: usize,
     pub only_b: usize,
-    /// The first [`LISTED_UIDS`] uids of each side's own clips.
     pub only_a_uids: Vec<String>,
     pub only_b_uids: Vec<String>,
-    /// Clips in both whose split, video, window, caption or K differ.
+    /// Extra copies of a uid on one side (a uid twice is one extra), and those uids.
+    pub duplicates_a: usize,
+    pub duplicates_b: usize,
+    pub duplicates_a_uids: Vec<String>,
+    pub duplicates_b_uids: Vec<String>,
+    /// Clips in both whose split, video, times, caption, K or frame size differ.
     pub clips_meta_differ: usize,
+    /// Per clip field ([`CLIP_FIELDS`]): the clips where it differs.
+    pub clip_fields: BTreeMap<&'static str, Clips>,
     pub clips_hands_differ: usize,
+    pub clips_hands_differ_uids: Vec<String>,
     pub hands_a: u64,
     pub hands_b: u64,
     pub hands_matched: u64,
@@ -73,9 +132,21 @@ pub struct Comparison {
     /// Matched hands with 3D on one side only.
     pub hands_3d_only_a: u64,
     pub hands_3d_only_b: u64,
+    /// Per [`HAND_SETS`] entry: the clips holding such hands.
+    pub hand_clips: BTreeMap<&'static str, Clips>,
     pub fields: BTreeMap<&'static str, FieldDiff>,
-    /// False when a side is a release clip list without egohafl's annotation: hands were not compared.
+    /// False when a side is a clip list without egohafl's annotation: hands were not compared.
     pub hands_compared: bool,
+    /// How many uids each list holds at most.
+    pub listed: usize,
+}
+
+/// Counts a clip into a count and its uid list.
+fn note(n: &mut usize, uids: &mut Vec<String>, uid: &str, listed: usize) {
+    *n += 1;
+    if uids.len() < listed {
+        uids.push(uid.to_owned());
+    }
 }
 
 impl Comparison {
@@ -83,119 +154,317 @@ impl Comparison {
     pub fn identical(&self) -> bool {
         self.only_a == 0
             && self.only_b == 0
+            && self.duplicates_a == 0
+            && self.duplicates_b == 0
             && self.clips_meta_differ == 0
             && self.clips_hands_differ == 0
             && self.fields.values().all(|f| f.differing == 0)
     }
 }
 
-/// Reads both datasets and compares them.
-pub fn compare_dirs(a: &Path, b: &Path) -> Result<Comparison, ReadError> {
-    let (ca, ha) = read_side(a)?;
-    let (cb, hb) = read_side(b)?;
-    let mut c = compare(&ca, &cb);
-    c.hands_compared = ha && hb;
-    Ok(c)
+/// What a side is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Kind {
+    Dataset,
+    /// A clip list (the Hub release's Parquet, SFHand's CSVs); `export`: an egohafl export's CSVs,
+    /// whose times are SFHand's window of each clip.
+    List {
+        export: bool,
+    },
 }
 
-/// A side's clips, and whether they carry egohafl's annotation (else a release clip list, clips only).
-fn read_side(dir: &Path) -> Result<(Vec<ReadClip>, bool), ReadError> {
-    match read_dataset(dir) {
-        Ok(c) => Ok((c, true)),
-        // Not an egohafl dataset: a release clip list, or the dataset's own error.
-        Err(e) => match read_release(dir) {
-            Some(c) if !c.is_empty() => Ok((c, false)),
-            _ => Err(e),
-        },
-    }
+/// One side's clips, sorted by uid.
+struct Side {
+    kind: Kind,
+    clips: usize,
+    sorted: Merged,
 }
 
-/// A Hub-release-shaped folder of Parquet clip lists (`data/*.parquet` or `*.parquet`), clips only.
-fn read_release(dir: &Path) -> Option<Vec<ReadClip>> {
-    let data = if dir.join("data").is_dir() { dir.join("data") } else { dir.to_path_buf() };
-    let mut files: Vec<_> =
-        std::fs::read_dir(&data).ok()?.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "parquet")).collect();
-    files.sort();
-    let mut out = Vec::new();
-    for f in files {
-        let split = f.file_name()?.to_string_lossy().split(['-', '_', '.']).next().unwrap_or("train").to_owned();
-        let (rows, _) = crate::inputs::clip_list::read_clip_list(&f, split == "test").ok()?;
-        for r in rows {
-            let l = r.listed.as_deref()?;
-            let (k, w, h) = match l.k {
-                Some((k, w, h)) => (Some([k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32]), w as i32, h as i32),
-                None => (None, 0, 0),
-            };
-            let row = ClipRow {
-                uid: r.uid.to_string(),
-                video_id: r.video_id.to_string(),
-                start_second: r.start_second,
-                end_second: r.end_second,
-                clip_start: r.start_second,
-                clip_end: l.window_end,
-                caption: r.caption(),
-                sentences: r.sentences.to_vec(),
-                k,
-                vid_w: w,
-                vid_h: h,
-                // Not compared: a release clip list says only the K.
-                intrinsics_source: "release".into(),
-                intrinsics_cost: None,
-                frames: Vec::new(),
-            };
-            out.push(ReadClip { split: split.clone(), row });
+/// Compares two datasets (or clip lists), listing up to `listed` uids per difference.
+pub fn compare_dirs(a: &Path, b: &Path, listed: usize) -> Result<Comparison, CompareError> {
+    let tmp = tempfile::tempdir().map_err(|source| CompareError::Sort { dir: std::env::temp_dir(), source })?;
+    let sa = read_side(a, &tmp.path().join("a"))?;
+    let sb = read_side(b, &tmp.path().join("b"))?;
+    let sort_err = |source| CompareError::Sort { dir: tmp.path().to_path_buf(), source };
+    merge(sa, sb, listed).map_err(sort_err)
+}
+
+fn pushed(sorter: &mut Sorter, c: &ReadClip) -> std::io::Result<()> {
+    let value = postcard::to_stdvec(c).map_err(std::io::Error::other)?;
+    sorter.push(c.row.uid.as_bytes().to_vec(), value)
+}
+
+/// Streams a side into a sort by uid.
+fn read_side(path: &Path, tmp: &Path) -> Result<Side, CompareError> {
+    let sort_err = |source| CompareError::Sort { dir: tmp.to_path_buf(), source };
+    let mut sorter = Sorter::new(tmp, SORT_BUDGET).map_err(sort_err)?;
+    let mut clips = 0usize;
+    let kind = side_kind(path)?;
+    match &kind {
+        (Kind::Dataset, _) => {
+            crate::dataset::read::for_each_clip::<CompareError>(path, &mut |c| {
+                clips += 1;
+                pushed(&mut sorter, &c).map_err(sort_err)
+            })?;
         }
-    }
-    Some(out)
-}
-
-pub fn compare(a: &[ReadClip], b: &[ReadClip]) -> Comparison {
-    let by_uid: HashMap<&str, &ReadClip> = b.iter().map(|c| (c.row.uid.as_str(), c)).collect();
-    let in_a: std::collections::HashSet<&str> = a.iter().map(|c| c.row.uid.as_str()).collect();
-    let mut r = Comparison { clips_a: a.len(), clips_b: b.len(), hands_compared: true, ..Default::default() };
-    for ca in a {
-        let Some(cb) = by_uid.get(ca.row.uid.as_str()) else {
-            r.only_a += 1;
-            if r.only_a_uids.len() < LISTED_UIDS {
-                r.only_a_uids.push(ca.row.uid.clone());
+        (Kind::List { export }, files) => {
+            for (split, f) in files {
+                let mut failed = None;
+                crate::inputs::clip_list::for_each_listed(f, split == "test", &mut |r| {
+                    clips += 1;
+                    let c = ReadClip { split: split.clone(), row: listed_row(&r, *export) };
+                    if failed.is_none() {
+                        failed = pushed(&mut sorter, &c).err();
+                    }
+                })?;
+                if let Some(e) = failed {
+                    return Err(sort_err(e));
+                }
             }
-            continue;
+        }
+    }
+    Ok(Side { kind: kind.0, clips, sorted: sorter.finish().map_err(sort_err)? })
+}
+
+/// Parquet or CSV files directly in `dir`, sorted.
+fn files_with(dir: &Path, ext: &str) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.is_file() && p.extension().is_some_and(|x| x.eq_ignore_ascii_case(ext)))
+        .filter(|p| !p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.')))
+        .collect();
+    v.sort();
+    v
+}
+
+/// The split a list file's name gives (`test-00000-of-00001.parquet`, `EgoHaFL_test.csv`: test).
+fn split_of_name(f: &Path) -> String {
+    let name = f.file_name().map(|n| n.to_string_lossy().to_lowercase()).unwrap_or_default();
+    let stem = name.strip_prefix("egohafl_").unwrap_or(&name);
+    if stem.starts_with("test") {
+        "test".into()
+    } else {
+        "train".into()
+    }
+}
+
+/// What a side is, and for a list its files with their splits.
+fn side_kind(path: &Path) -> Result<(Kind, Vec<(String, PathBuf)>), CompareError> {
+    let not = |found: String| CompareError::NotASide { path: path.to_path_buf(), found };
+    if path.is_file() {
+        let csv = path.extension().is_some_and(|x| x.eq_ignore_ascii_case("csv"));
+        let pq = path.extension().is_some_and(|x| x.eq_ignore_ascii_case("parquet"));
+        if csv || pq {
+            return Ok((Kind::List { export: false }, vec![(split_of_name(path), path.to_path_buf())]));
+        }
+        return Err(not(" (it is a file, neither .csv nor .parquet)".into()));
+    }
+    if !path.is_dir() {
+        return Err(not(" (it does not exist)".into()));
+    }
+    let data = path.join("data");
+    let parquet = if data.is_dir() { files_with(&data, "parquet") } else { files_with(path, "parquet") };
+    if let Some(first) = parquet.first() {
+        if is_dataset_shard(first) {
+            return Ok((Kind::Dataset, Vec::new()));
+        }
+        return Ok((Kind::List { export: false }, parquet.into_iter().map(|f| (split_of_name(&f), f)).collect()));
+    }
+    let csvs: Vec<PathBuf> = files_with(path, "csv")
+        .into_iter()
+        .filter(|f| f.file_name().is_some_and(|n| n.to_string_lossy().to_lowercase().starts_with("egohafl_")))
+        .collect();
+    if !csvs.is_empty() {
+        let export = path.join(super::export::EXPORT_MARKER).is_file();
+        return Ok((Kind::List { export }, csvs.into_iter().map(|f| (split_of_name(&f), f)).collect()));
+    }
+    let entries: Vec<String> =
+        std::fs::read_dir(path).into_iter().flatten().flatten().take(8).map(|e| e.file_name().to_string_lossy().into_owned()).collect();
+    Err(not(if entries.is_empty() { " (the folder is empty)".into() } else { format!(" (it holds: {})", entries.join(", ")) }))
+}
+
+/// Whether a Parquet file has egohafl's schema (its footer only is read).
+fn is_dataset_shard(f: &Path) -> bool {
+    let Ok(file) = std::fs::File::open(f) else { return false };
+    parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
+        .is_ok_and(|b| crate::dataset::schema::check_schema(b.schema()).is_ok())
+}
+
+/// A list row as a clip without annotation.
+fn listed_row(r: &crate::inputs::CaptionRow, export: bool) -> ClipRow {
+    let l = r.listed.as_deref();
+    let (k, w, h) = match l.and_then(|l| l.k) {
+        Some((k, w, h)) => (Some([k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32]), w as i32, h as i32),
+        None => (None, 0, 0),
+    };
+    let end = l.map_or(r.end_second, |l| l.window_end);
+    // An egohafl export's CSV holds `sfhand_window(clip_start, clip_end)`.
+    let window = if export { (r.start_second, end - super::export::SFHAND_END_PAD) } else { (r.start_second, end) };
+    ClipRow {
+        uid: r.uid.to_string(),
+        video_id: r.video_id.to_string(),
+        start_second: r.start_second,
+        end_second: r.end_second,
+        clip_start: window.0,
+        clip_end: window.1,
+        caption: r.caption(),
+        sentences: r.sentences.to_vec(),
+        k,
+        vid_w: w,
+        vid_h: h,
+        // Not compared: a clip list says only the K.
+        intrinsics_source: "list".into(),
+        intrinsics_cost: None,
+        frames: Vec::new(),
+    }
+}
+
+/// The next uid's clips of a side (more than one: a duplicated uid).
+fn next_group(side: &mut Side) -> std::io::Result<Option<(Vec<u8>, Vec<ReadClip>)>> {
+    let Some(first) = side.sorted.next().transpose()? else { return Ok(None) };
+    let decode = |v: &[u8]| postcard::from_bytes::<ReadClip>(v).map_err(std::io::Error::other);
+    let mut group = vec![decode(&first.1)?];
+    while side.sorted.peek_key() == Some(first.0.as_slice()) {
+        let (_, v) = side.sorted.next().transpose()?.expect("peeked");
+        group.push(decode(&v)?);
+    }
+    Ok(Some((first.0, group)))
+}
+
+/// Merges two uid-sorted sides.
+fn merge(mut a: Side, mut b: Side, listed: usize) -> std::io::Result<Comparison> {
+    let times = Times::of(a.kind, b.kind);
+    let mut r = Comparison {
+        clips_a: a.clips,
+        clips_b: b.clips,
+        hands_compared: a.kind == Kind::Dataset && b.kind == Kind::Dataset,
+        listed,
+        ..Default::default()
+    };
+    let (mut ga, mut gb) = (next_group(&mut a)?, next_group(&mut b)?);
+    loop {
+        let order = match (&ga, &gb) {
+            (None, None) => break,
+            (Some(_), None) => std::cmp::Ordering::Less,
+            (None, Some(_)) => std::cmp::Ordering::Greater,
+            (Some((ka, _)), Some((kb, _))) => ka.cmp(kb),
         };
-        r.clips_both += 1;
-        if meta(ca) != meta(cb) {
-            r.clips_meta_differ += 1;
+        let take_a = order != std::cmp::Ordering::Greater;
+        let take_b = order != std::cmp::Ordering::Less;
+        let ca = if take_a { std::mem::replace(&mut ga, next_group(&mut a)?) } else { None };
+        let cb = if take_b { std::mem::replace(&mut gb, next_group(&mut b)?) } else { None };
+        let (ca, cb) = (ca.map(|g| g.1), cb.map(|g| g.1));
+        let uid = ca.as_ref().or(cb.as_ref()).map(|g| g[0].row.uid.clone()).unwrap_or_default();
+        for _ in 1..ca.as_ref().map_or(1, Vec::len) {
+            note(&mut r.duplicates_a, &mut r.duplicates_a_uids, &uid, listed);
         }
-        let before = hand_differences(&r);
-        compare_hands(&ca.row, &cb.row, &mut r);
-        if hand_differences(&r) != before {
-            r.clips_hands_differ += 1;
+        for _ in 1..cb.as_ref().map_or(1, Vec::len) {
+            note(&mut r.duplicates_b, &mut r.duplicates_b_uids, &uid, listed);
+        }
+        match (ca, cb) {
+            (Some(x), Some(y)) => compare_clip(&x[0], &y[0], times, &mut r),
+            (Some(_), None) => note(&mut r.only_a, &mut r.only_a_uids, &uid, listed),
+            (None, Some(_)) => note(&mut r.only_b, &mut r.only_b_uids, &uid, listed),
+            (None, None) => unreachable!("a group was taken"),
         }
     }
-    for cb in b.iter().filter(|c| !in_a.contains(c.row.uid.as_str())) {
-        r.only_b += 1;
-        if r.only_b_uids.len() < LISTED_UIDS {
-            r.only_b_uids.push(cb.row.uid.clone());
+    Ok(r)
+}
+
+/// Which times two sides are compared on (at float32, the release's precision).
+#[derive(Debug, Clone, Copy)]
+enum Times {
+    /// Both datasets: the caption's times and the annotated window.
+    All,
+    /// A clip list: its `start_second, end_second`.
+    Listed,
+    /// An egohafl export: the annotated window.
+    Window,
+}
+
+impl Times {
+    fn of(a: Kind, b: Kind) -> Times {
+        match (a, b) {
+            (Kind::Dataset, Kind::Dataset) => Times::All,
+            (Kind::List { export: true }, _) | (_, Kind::List { export: true }) => Times::Window,
+            _ => Times::Listed,
         }
     }
-    r
+
+    fn of_clip(self, c: &ClipRow) -> Vec<u32> {
+        let t = match self {
+            Times::All => vec![c.start_second, c.end_second, c.clip_start, c.clip_end],
+            Times::Listed => vec![c.start_second, c.end_second],
+            Times::Window => vec![c.clip_start, c.clip_end],
+        };
+        t.into_iter().map(|x| (x as f32).to_bits()).collect()
+    }
 }
 
-/// Every hand difference counted so far: unmatched hands, 3D on one side only, differing values.
-fn hand_differences(r: &Comparison) -> u64 {
-    r.hands_only_a + r.hands_only_b + r.hands_3d_only_a + r.hands_3d_only_b + r.fields.values().map(|f| f.differing).sum::<u64>()
+/// The clip fields of A and B that differ.
+fn clip_fields_differing(a: &ReadClip, b: &ReadClip, times: Times) -> Vec<&'static str> {
+    let k = |c: &ClipRow| c.k.map(|k| k.map(f32::to_bits));
+    let same = [
+        a.split == b.split,
+        a.row.video_id == b.row.video_id,
+        times.of_clip(&a.row) == times.of_clip(&b.row),
+        a.row.sentences == b.row.sentences,
+        k(&a.row) == k(&b.row),
+        (a.row.vid_w, a.row.vid_h) == (b.row.vid_w, b.row.vid_h),
+    ];
+    CLIP_FIELDS.iter().zip(same).filter(|(_, s)| !s).map(|(n, _)| *n).collect()
 }
 
-type Meta<'a> = (&'a str, &'a str, [u64; 4], &'a [String], Option<[u32; 4]>, i32, i32);
-
-fn meta(c: &ReadClip) -> Meta<'_> {
-    let (split, c) = (&c.split, &c.row);
-    let t = [c.start_second, c.end_second, c.clip_start, c.clip_end].map(f64::to_bits);
-    (split, &c.video_id, t, &c.sentences, c.k.map(|k| k.map(f32::to_bits)), c.vid_w, c.vid_h)
+fn compare_clip(a: &ReadClip, b: &ReadClip, times: Times, r: &mut Comparison) {
+    r.clips_both += 1;
+    let uid = a.row.uid.as_str();
+    let differing = clip_fields_differing(a, b, times);
+    if !differing.is_empty() {
+        r.clips_meta_differ += 1;
+    }
+    for f in differing {
+        r.clip_fields.entry(f).or_default().add(uid, r.listed);
+    }
+    if !r.hands_compared {
+        return;
+    }
+    let mut per_clip = HandTally::default();
+    compare_hands(&a.row, &b.row, r, &mut per_clip);
+    let listed = r.listed;
+    let mut any = false;
+    let [a_only, b_only, a3, b3] = per_clip.sets;
+    r.hands_only_a += a_only;
+    r.hands_only_b += b_only;
+    r.hands_3d_only_a += a3;
+    r.hands_3d_only_b += b3;
+    for (set, n) in HAND_SETS.iter().zip(per_clip.sets) {
+        if n > 0 {
+            any = true;
+            r.hand_clips.entry(set).or_default().add(uid, listed);
+        }
+    }
+    for name in per_clip.fields {
+        any = true;
+        r.fields.get_mut(name).expect("counted").differing_clips.add(uid, listed);
+    }
+    if any {
+        note(&mut r.clips_hands_differ, &mut r.clips_hands_differ_uids, uid, listed);
+    }
 }
 
-fn compare_hands(ca: &ClipRow, cb: &ClipRow, r: &mut Comparison) {
-    for (t, fa) in ca.frames.iter().enumerate() {
-        let hb: &[HandRow] = cb.frames.get(t).map_or(&[], |f| &f.hands);
+/// One clip's hand differences: counts per [`HAND_SETS`] entry and the fields with a differing value.
+#[derive(Default)]
+struct HandTally {
+    sets: [u64; 4],
+    fields: std::collections::BTreeSet<&'static str>,
+}
+
+fn compare_hands(ca: &ClipRow, cb: &ClipRow, r: &mut Comparison, t: &mut HandTally) {
+    for (i, fa) in ca.frames.iter().enumerate() {
+        let hb: &[HandRow] = cb.frames.get(i).map_or(&[], |f| &f.hands);
         r.hands_a += fa.hands.len() as u64;
         r.hands_b += hb.len() as u64;
         let mut used = vec![false; hb.len()];
@@ -206,36 +475,45 @@ fn compare_hands(ca: &ClipRow, cb: &ClipRow, r: &mut Comparison) {
                 .filter(|(j, h)| !used[*j] && h.is_right == ha.is_right)
                 .min_by(|(_, x), (_, y)| dist(ha, x).total_cmp(&dist(ha, y)));
             let Some((j, hbj)) = best else {
-                r.hands_only_a += 1;
+                t.sets[0] += 1;
                 continue;
             };
             used[j] = true;
             r.hands_matched += 1;
-            field(r, "box_center", &ha.box_center, &hbj.box_center);
-            field(r, "box_size", &[ha.box_size], &[hbj.box_size]);
-            field(r, "keypoints_2d", ha.keypoints_2d.as_flattened(), hbj.keypoints_2d.as_flattened());
-            match (ha.camera_t.is_some(), hbj.camera_t.is_some()) {
-                (true, false) => r.hands_3d_only_a += 1,
-                (false, true) => r.hands_3d_only_b += 1,
-                _ => {}
-            }
-            if let (Some(x), Some(y)) = (&ha.camera_t, &hbj.camera_t) {
-                field(r, "camera_t", x, y);
-            }
-            if let (Some(x), Some(y)) = (&ha.keypoints_3d, &hbj.keypoints_3d) {
-                field(r, "keypoints_3d", x, y);
-            }
-            if let (Some(x), Some(y)) = (&ha.mano, &hbj.mano) {
-                field(r, "mano.global_orient", &x.0, &y.0);
-                field(r, "mano.hand_pose", &x.1, &y.1);
-                field(r, "mano.betas", &x.2, &y.2);
-            }
+            compare_hand(ha, hbj, r, t);
         }
-        r.hands_only_b += used.iter().filter(|u| !**u).count() as u64;
+        t.sets[1] += used.iter().filter(|u| !**u).count() as u64;
     }
     for fb in cb.frames.iter().skip(ca.frames.len()) {
         r.hands_b += fb.hands.len() as u64;
-        r.hands_only_b += fb.hands.len() as u64;
+        t.sets[1] += fb.hands.len() as u64;
+    }
+}
+
+fn compare_hand(ha: &HandRow, hb: &HandRow, r: &mut Comparison, t: &mut HandTally) {
+    let mut field = |name: &'static str, a: &[f32], b: &[f32]| {
+        if r.fields.entry(name).or_default().add(a, b) {
+            t.fields.insert(name);
+        }
+    };
+    field("box_center", &ha.box_center, &hb.box_center);
+    field("box_size", &[ha.box_size], &[hb.box_size]);
+    field("keypoints_2d", ha.keypoints_2d.as_flattened(), hb.keypoints_2d.as_flattened());
+    match (ha.camera_t.is_some(), hb.camera_t.is_some()) {
+        (true, false) => t.sets[2] += 1,
+        (false, true) => t.sets[3] += 1,
+        _ => {}
+    }
+    if let (Some(x), Some(y)) = (&ha.camera_t, &hb.camera_t) {
+        field("camera_t", x, y);
+    }
+    if let (Some(x), Some(y)) = (&ha.keypoints_3d, &hb.keypoints_3d) {
+        field("keypoints_3d", x, y);
+    }
+    if let (Some(x), Some(y)) = (&ha.mano, &hb.mano) {
+        field("mano.global_orient", &x.0, &y.0);
+        field("mano.hand_pose", &x.1, &y.1);
+        field("mano.betas", &x.2, &y.2);
     }
 }
 
@@ -244,33 +522,56 @@ fn dist(a: &HandRow, b: &HandRow) -> f64 {
     dx * dx + dy * dy
 }
 
-fn field(r: &mut Comparison, name: &'static str, a: &[f32], b: &[f32]) {
-    r.fields.entry(name).or_default().add(a, b);
+/// A list of uids as a person reads it: `a, b, c ...` when there are more than listed.
+fn uid_list(n: u64, uids: &[String]) -> String {
+    let more = if n as usize > uids.len() { " ..." } else { "" };
+    format!("{}{more}", uids.join(", "))
 }
 
 /// The comparison as a person reads it.
 pub fn render(c: &Comparison) -> String {
     let mut s = String::new();
-    let list = |v: &[String], n: usize| if n > v.len() { format!("{} ...", v.join(", ")) } else { v.join(", ") };
+    let line = |s: &mut String, what: &str, n: u64, uids: &[String]| {
+        if n > 0 {
+            *s += &format!("  {what} ({n}): {}\n", uid_list(n, uids));
+        }
+    };
     s += &format!("clips: A {}  B {}  both {}  only A {}  only B {}\n", c.clips_a, c.clips_b, c.clips_both, c.only_a, c.only_b);
-    if c.only_a > 0 {
-        s += &format!("  only in A: {}\n", list(&c.only_a_uids, c.only_a));
+    line(&mut s, "only in A", c.only_a as u64, &c.only_a_uids);
+    line(&mut s, "only in B", c.only_b as u64, &c.only_b_uids);
+    line(&mut s, "uids more than once in A", c.duplicates_a as u64, &c.duplicates_a_uids);
+    line(&mut s, "uids more than once in B", c.duplicates_b as u64, &c.duplicates_b_uids);
+    s += &format!("clips in both whose split, video, times, caption, K or frame size differ: {}\n", c.clips_meta_differ);
+    for f in CLIP_FIELDS {
+        if let Some(x) = c.clip_fields.get(f) {
+            line(&mut s, f, x.clips, &x.uids);
+        }
     }
-    if c.only_b > 0 {
-        s += &format!("  only in B: {}\n", list(&c.only_b_uids, c.only_b));
-    }
-    s += &format!("clips in both whose split, video, times, caption or K differ: {}\n", c.clips_meta_differ);
     s += &format!("clips in both whose hands differ: {}\n", c.clips_hands_differ);
+    line(&mut s, "hands differ", c.clips_hands_differ as u64, &c.clips_hands_differ_uids);
     if !c.hands_compared {
-        s += "hands: not compared (a side is a release clip list without egohafl's annotation; its times, captions and K are compared)\n";
+        s += "hands: not compared (a side is a clip list without egohafl's annotation; its times, captions and K are compared)\n";
     }
     s += &format!(
         "hands: A {}  B {}  matched {}  only A {}  only B {}  3D only in A {}  3D only in B {}\n",
         c.hands_a, c.hands_b, c.hands_matched, c.hands_only_a, c.hands_only_b, c.hands_3d_only_a, c.hands_3d_only_b
     );
-    s += "| field | values | differing | max abs | mean abs |\n|---|---|---|---|---|\n";
+    for set in HAND_SETS {
+        if let Some(x) = c.hand_clips.get(set) {
+            line(&mut s, &format!("clips with {set}"), x.clips, &x.uids);
+        }
+    }
+    s += "| field | values | differing | max abs | mean abs | clips | first clips |\n|---|---|---|---|---|---|---|\n";
     for (name, f) in &c.fields {
-        s += &format!("| {name} | {} | {} | {:.3e} | {:.3e} |\n", f.values, f.differing, f.max_abs, f.mean_abs());
+        s += &format!(
+            "| {name} | {} | {} | {:.3e} | {:.3e} | {} | {} |\n",
+            f.values,
+            f.differing,
+            f.max_abs,
+            f.mean_abs(),
+            f.differing_clips.clips,
+            uid_list(f.differing_clips.clips, &f.differing_clips.uids)
+        );
     }
     s += if c.identical() { "identical\n" } else { "different\n" };
     s
@@ -317,27 +618,64 @@ mod tests {
         ReadClip { split: "train".into(), row }
     }
 
-    #[test]
-    fn a_dataset_equals_itself() {
-        let a = vec![clip("x", vec![hand(true, 5.0, Some(0.5)), hand(false, 9.0, None)])];
-        let c = compare(&a, &a);
-        assert!(c.identical(), "{c:?}");
-        assert_eq!((c.clips_both, c.hands_matched), (1, 2));
+    /// A side of these clips, sorted as `read_side` sorts (a tiny budget: several runs).
+    fn side(clips: &[ReadClip], dir: &Path) -> Side {
+        let mut s = Sorter::new(dir, 200).unwrap();
+        for c in clips {
+            pushed(&mut s, c).unwrap();
+        }
+        Side { kind: Kind::Dataset, clips: clips.len(), sorted: s.finish().unwrap() }
+    }
+
+    fn compare(a: &[ReadClip], b: &[ReadClip]) -> Comparison {
+        let dir = tempfile::tempdir().unwrap();
+        merge(side(a, &dir.path().join("a")), side(b, &dir.path().join("b")), LISTED_UIDS).unwrap()
     }
 
     #[test]
-    fn differences_are_counted_where_they_are() {
+    fn a_dataset_equals_itself() {
+        let a = vec![clip("x", vec![hand(true, 5.0, Some(0.5)), hand(false, 9.0, None)]), clip("w", vec![])];
+        let c = compare(&a, &a);
+        assert!(c.identical(), "{c:?}");
+        assert_eq!((c.clips_both, c.hands_matched), (2, 2));
+    }
+
+    #[test]
+    fn differences_are_counted_where_they_are_and_named() {
         let a = vec![clip("x", vec![hand(true, 5.0, Some(0.5)), hand(false, 9.0, None)]), clip("only-a", vec![])];
         let b =
             vec![clip("x", vec![hand(true, 5.0, Some(0.75)), hand(false, 9.0, Some(1.0)), hand(true, 90.0, None)]), clip("only-b", vec![])];
         let c = compare(&a, &b);
         assert_eq!((c.only_a, c.only_b, c.clips_both), (1, 1, 1));
         assert_eq!((c.hands_matched, c.hands_only_b, c.hands_3d_only_b), (2, 1, 1));
+        assert_eq!(c.hand_clips["3d_only_in_b"].uids, ["x"]);
         assert_eq!(c.fields["camera_t"].differing, 1);
+        assert_eq!(c.fields["camera_t"].differing_clips.uids, ["x"]);
         assert!((c.fields["camera_t"].max_abs - 0.25).abs() < 1e-9);
         assert_eq!(c.fields["keypoints_2d"].differing, 0);
-        assert_eq!(c.clips_hands_differ, 1);
+        assert!(c.fields["keypoints_2d"].differing_clips.uids.is_empty());
+        assert_eq!(c.clips_hands_differ_uids, ["x"]);
         assert!(!c.identical());
-        assert!(render(&c).contains("only in A: only-a"));
+        let text = render(&c);
+        assert!(text.contains("only in A (1): only-a") && text.contains("| camera_t | 3 | 1 |"), "{text}");
+    }
+
+    #[test]
+    fn a_uid_twice_is_a_difference_and_times_compare_at_float32() {
+        let mut dup = clip("x", vec![]);
+        dup.row.caption = "other".into();
+        dup.row.sentences = vec!["other".into()];
+        let a = vec![clip("x", vec![]), clip("y", vec![])];
+        let c = compare(&a, &[clip("x", vec![]), dup, clip("y", vec![])]);
+        assert_eq!((c.duplicates_b, c.duplicates_b_uids.as_slice()), (1, &["x".to_owned()][..]));
+        assert!(!c.identical());
+        // A window a float32 cannot tell apart is the same window.
+        let mut near = clip("y", vec![]);
+        near.row.clip_end = 3.0 + 1e-9;
+        let c = compare(&a, &[clip("x", vec![]), near.clone()]);
+        assert!(c.identical(), "{c:?}");
+        near.row.clip_end = 3.01;
+        let c = compare(&a, &[clip("x", vec![]), near]);
+        assert_eq!(c.clip_fields["times"].uids, ["y"]);
     }
 }

@@ -139,6 +139,8 @@ pub struct UnitDone<'i> {
     /// The unit's reconstruct key and its parts.
     pub key: &'i str,
     pub parts: &'i KeyParts,
+    /// The digest of the unit's targets, kept in the entry's record (so `status` needs no load).
+    pub targets: &'i str,
     /// The entry as loaded (empty when none loaded); once closed, the unit's reconstructions.
     pub recon: &'i mut UnitRecon,
     /// Whether an entry loaded (else one is stored, even empty).
@@ -168,7 +170,10 @@ impl Stage for KeepEntries<'_> {
             *u.recon = fresh.unwrap_or_default();
         }
         if decoded || !u.loaded {
-            self.0.store(u.key, u.parts, u.video, &*u.recon)?;
+            self.0.store(u.key, u.parts, u.video, &*u.recon, Some(u.targets))?;
+        } else {
+            // The same hands serve these targets too: the record says so, for the next `status`.
+            self.0.note_targets::<UnitRecon>(u.key, u.targets)?;
         }
         counters.kept += u.crops_sent;
         counters.cached += u.cached;

@@ -6,8 +6,13 @@ use crate::common::{egohafl, ffmpeg, text, video};
 use crate::fixture::Fixture;
 use std::path::{Path, PathBuf};
 
+/// A stage's cache entries (`{key}.bin`; each has its record, `{key}.rec`, beside it).
 fn entries(f: &Fixture, stage: &str) -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(f.out().join(".egohafl/cache").join(stage)).unwrap().map(|e| e.unwrap().path()).collect();
+    let mut v: Vec<PathBuf> = std::fs::read_dir(f.out().join(".egohafl/cache").join(stage))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "bin"))
+        .collect();
     v.sort();
     v
 }
@@ -39,8 +44,13 @@ fn swapped_cache_entries_are_refused_and_recomputed() {
     if rec.len() == 2 {
         swap(&rec[0], &rec[1]);
     }
+    // The records show each entry is not the size written under its key; `--verify` loads them and
+    // says what they are.
     let s = f.status();
-    assert!(s.contains("detect: 0 video(s) fresh, 2 would re-run") && s.contains("moved or swapped"), "{s}");
+    assert!(s.contains("detect: 0 video(s) fresh, 2 would re-run") && s.contains("not the"), "{s}");
+    let (cfg, out) = (f.config(), f.out());
+    let v = text(&egohafl(&["status", cfg.to_str().unwrap(), "--output", out.to_str().unwrap(), "--verify"]));
+    assert!(v.contains("detect: 0 video(s) fresh, 2 would re-run") && v.contains("moved or swapped"), "{v}");
     let t = f.build();
     assert_eq!(f.counters("detect").0, 2, "both tracks computed again:\n{t}");
     assert!(t.contains("moved or swapped") && t.contains("recomputed"), "{t}");

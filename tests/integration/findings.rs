@@ -6,8 +6,13 @@
 use crate::common::{egohafl, text};
 use crate::fixture::Fixture;
 
+/// Cache entries of both cached stages (`{key}.bin`; their records, `{key}.rec`, aside).
 fn entries(f: &Fixture) -> usize {
-    ["detect", "reconstruct"].iter().map(|s| std::fs::read_dir(f.out().join(".egohafl/cache").join(s)).unwrap().count()).sum()
+    let bins = |s: &&str| {
+        let dir = std::fs::read_dir(f.out().join(".egohafl/cache").join(s)).unwrap();
+        dir.filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "bin")).count()
+    };
+    ["detect", "reconstruct"].iter().map(bins).sum()
 }
 
 #[test]

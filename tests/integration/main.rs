@@ -22,5 +22,6 @@ mod readers;
 mod reconstruct;
 mod releases;
 mod slurm;
+mod streaming;
 mod tracking;
 mod trust;

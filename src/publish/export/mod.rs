@@ -7,28 +7,48 @@
 //! arrays `camera_t (N,3)`, `is_right (N,)`, `mano_params {global_orient (N,1,3,3), hand_pose (N,15,3,3),
 //! betas (N,10)}`, `keypoints_3d (N,21,3)`, `box_center (N,2)`, `box_size (N,)`, `vertices (N,778,3)`:
 //! every key SFHand's loader reads, always. A dataset whose export SFHand could not read (no MANO
-//! parameters, no MANO model for the vertices) is refused before anything is written. Hands without 3D
-//! are left out of the dicts. No Python runs at export time.
+//! parameters, no MANO model for the vertices) is refused, before the export replaces anything. Hands
+//! without 3D are left out of the dicts. No Python runs at export time.
+//!
+//! The export streams: the dataset is read a shard and a batch at a time, each clip's CSV row and
+//! pickle are written as they come (pickles made [`CHUNK`] clips at a time on the rayon threads, in
+//! order), the LMDB commits in bounded batches ([`lmdb`]). Memory does not grow with the dataset.
+//! `--videos` re-encodes only the videos whose source or settings changed since the export it replaces
+//! ([`reuse`]), with a progress bar; without `--videos`, that export's videos are kept (or dropped on
+//! request), never lost silently.
+//!
 //! The export is written in a temporary sibling folder and swapped into place when complete: one
 //! atomic exchange with the old export (`renameat2(RENAME_EXCHANGE)`), then the old one removed; where
 //! the file system has no exchange, the old export is renamed aside, the new one renamed in, the old
 //! one removed. A crash at any moment leaves a whole export (the next run restores a set-aside one and
-//! removes abandoned temporary folders). An existing `out` is replaced only if it is an earlier egohafl export (it holds
-//! [`EXPORT_MARKER`]) or with `force`: egohafl never deletes a folder it did not write.
+//! removes abandoned temporary folders); a failed export removes its temporary folder. An existing `out`
+//! is replaced only if it is an earlier egohafl export (it holds [`EXPORT_MARKER`]) or with `force`:
+//! egohafl never deletes a folder it did not write.
 
+mod lmdb;
+pub mod reuse;
 pub mod videos;
 
-use crate::dataset::read::{read_dataset, ReadClip};
+use crate::dataset::read::ReadClip;
 use crate::dataset::schema::{ClipRow, HandRow};
 use crate::reconstruct::mano::Mano;
 use crate::reconstruct::mirror_rotation;
 use crate::util::pickle::{dumps, Py};
+use rayon::prelude::*;
+use std::collections::BTreeSet;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// The file every egohafl export holds, so that a later export may replace the folder.
 pub const EXPORT_MARKER: &str = ".egohafl-export";
 /// LMDB's largest key (the uid): `MDB_MAXKEYSIZE`.
 const LMDB_MAX_KEY: usize = 511;
+/// Clips whose pickles are made side by side (then written in order).
+pub const CHUNK: usize = 256;
+/// Videos named in a warning that lists videos (the rest are counted).
+const NAMED_VIDEOS: usize = 5;
+/// What [`sfhand_window`] adds to a window's end.
+pub const SFHAND_END_PAD: f64 = 1.5 / videos::SFHAND_FPS as f64;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ExportError {
@@ -71,16 +91,44 @@ pub struct ExportReport {
     pub clips: u64,
     pub hands: u64,
     pub hands_without_3d: u64,
-    /// Videos written under `v1/videos_224p/` (`--videos`).
+    /// Videos under `v1/videos_224p/` (`--videos`, or kept from the export replaced).
     pub videos: u64,
+    /// Of those, the ones encoded by this export (the rest were unchanged, linked from the export
+    /// replaced, or share a source with another id).
+    pub videos_encoded: u64,
     pub warnings: Vec<String>,
 }
 
+/// What an export is asked to do.
+#[derive(Debug, Clone, Default)]
+pub struct ExportOptions {
+    pub dataset: PathBuf,
+    pub out: PathBuf,
+    /// MANO `.npz` for the vertices.
+    pub mano: Option<PathBuf>,
+    /// Replace `out` even when it is not an earlier egohafl export.
+    pub force: bool,
+    /// Write `v1/videos_224p/` (re-encoding what changed).
+    pub videos: bool,
+    /// Leave the replaced export's videos out (without `videos`).
+    pub drop_videos: bool,
+    /// A progress bar for the videos encoded.
+    pub progress: bool,
+}
+
+/// The first few of a list of videos, and how many more: "a, b, c and 12 more".
+fn some(v: &[String]) -> String {
+    let mut s = v.iter().take(NAMED_VIDEOS).cloned().collect::<Vec<_>>().join(", ");
+    if v.len() > NAMED_VIDEOS {
+        s += &format!(" and {} more", v.len() - NAMED_VIDEOS);
+    }
+    s
+}
+
 /// Each exported video's source file (from the dataset's `sources.json`), in video order.
-fn sources(dataset: &Path, clips: &[ReadClip]) -> Result<Vec<(String, PathBuf)>, ExportError> {
-    let vids: std::collections::BTreeSet<&str> = clips.iter().map(|c| c.row.video_id.as_str()).collect();
+fn sources(dataset: &Path, vids: &BTreeSet<String>) -> Result<Vec<(String, PathBuf)>, ExportError> {
     let map = crate::publish::preview::recorded_videos(dataset);
-    vids.into_iter()
+    vids.iter()
         .map(|v| {
             let no = |why: &str| ExportError::NoSource { dataset: dataset.to_path_buf(), video: v.to_owned(), why: why.to_owned() };
             let map = map.as_ref().ok_or_else(|| no("cannot be read"))?;
@@ -93,10 +141,11 @@ fn sources(dataset: &Path, clips: &[ReadClip]) -> Result<Vec<(String, PathBuf)>,
         .collect()
 }
 
-/// Without `--videos`: a warning for each source video SFHand's shipped config would read at the wrong
-/// rate (it reads `{video_id}.mp4` at `EgoHaFL_fps: 30`, whatever the file's rate).
-fn fps_warnings(dataset: &Path, clips: &[ReadClip]) -> Vec<String> {
-    let Ok(srcs) = sources(dataset, clips) else {
+/// Without `--videos`: a warning for the source videos SFHand's shipped config would read at the wrong
+/// rate (it reads `{video_id}.mp4` at `EgoHaFL_fps: 30`, whatever the file's rate), as a count and the
+/// first few.
+fn fps_warnings(dataset: &Path, vids: &BTreeSet<String>) -> Vec<String> {
+    let Ok(srcs) = sources(dataset, vids) else {
         return vec![
             "the source videos' frame rates could not be checked (no sources.json); SFHand reads every video at `EgoHaFL_fps: 30`".into(),
         ];
@@ -115,7 +164,7 @@ fn fps_warnings(dataset: &Path, clips: &[ReadClip]) -> Vec<String> {
     vec![format!(
         "{} source video(s) are not 30 fps: {}. SFHand's shipped config reads frames at `EgoHaFL_fps: 30`, so its frames would not be the labelled ones: export with --videos (30-fps copies in v1/videos_224p/, then `EgoHaFL_root: <export>/v1/videos_224p`), or set `EgoHaFL_fps` to the videos' rate when they all share one",
         off.len(),
-        off.join(", ")
+        some(&off)
     )]
 }
 
@@ -186,7 +235,7 @@ pub fn clip_value(c: &ClipRow, mano: Option<&Mano>, report: &mut ExportReport) -
 /// itself, its last frames land 1.2 frames early. One frame and a half more of `end` (`int()` then gives
 /// exactly one frame more, whatever the float rounding) puts every frame within one frame of its label.
 pub fn sfhand_window(clip_start: f64, clip_end: f64) -> (f64, f64) {
-    (clip_start, clip_end + 1.5 / videos::SFHAND_FPS as f64)
+    (clip_start, clip_end + SFHAND_END_PAD)
 }
 
 fn csv_field(s: &str) -> String {
@@ -338,116 +387,239 @@ pub fn sfhand_caption(sentences: &[String], caption: &str) -> String {
     }
 }
 
-/// Refuses, before anything is written, a dataset whose export SFHand's loader could not read.
-fn check_sfhand(dataset: &Path, clips: &[ReadClip], mano: bool) -> Result<(), ExportError> {
-    let placed =
-        || clips.iter().flat_map(|c| &c.row.frames).flat_map(|f| &f.hands).filter(|h| h.camera_t.is_some() && h.keypoints_3d.is_some());
-    let not = |why: String| Err(ExportError::NotSfhand { dataset: dataset.to_path_buf(), why });
-    if placed().next().is_none() {
-        return not("no hand has 3D (a detect-only dataset, or every 3D rejected): build it with `[reconstruct] model` (HaMeR)".into());
-    }
-    if placed().any(|h| h.mano.is_none()) {
-        return not(
-            "its hands have no MANO parameters (a world-landmarks dataset): build it in hamer mode with `[reconstruct] model`".into()
-        );
-    }
-    if !mano {
-        return not("vertices (N,778,3) need the MANO model: pass `--mano MANO_RIGHT.npz` (docs/models.md)".into());
-    }
-    Ok(())
+/// The hands of a clip SFHand's loader reads: those with `camera_t` and 3D joints.
+fn placed(c: &ClipRow) -> impl Iterator<Item = &HandRow> {
+    c.frames.iter().flat_map(|f| &f.hands).filter(|h| h.camera_t.is_some() && h.keypoints_3d.is_some())
 }
 
-/// `EgoHaFL_train.csv` and `EgoHaFL_test.csv` in SFHand's columns.
-fn write_lists(tmp: &Path, clips: &[ReadClip]) -> Result<(), ExportError> {
-    for split in ["train", "test"] {
-        let mut s = String::from("uid,video_id,start_second,end_second,caption,fx,fy,cx,cy,vid_w,vid_h\n");
-        for c in clips.iter().filter(|c| c.split == split).map(|c| &c.row) {
-            let (start, end) = sfhand_window(c.clip_start, c.clip_end);
-            s.push_str(&format!(
-                "{},{},{},{},{},{},{},{},{},{},{}\n",
-                csv_field(&c.uid),
-                csv_field(&c.video_id),
-                start,
-                end,
-                csv_field(&sfhand_caption(&c.sentences, &c.caption)),
-                opt(c.k.map(|k| k[0])),
-                opt(c.k.map(|k| k[1])),
-                opt(c.k.map(|k| k[2])),
-                opt(c.k.map(|k| k[3])),
-                c.vid_w,
-                c.vid_h
-            ));
+fn not_sfhand(dataset: &Path, why: &str) -> ExportError {
+    ExportError::NotSfhand { dataset: dataset.to_path_buf(), why: why.to_owned() }
+}
+
+const NO_3D: &str = "no hand has 3D (a detect-only dataset, or every 3D rejected): build it with `[reconstruct] model` (HaMeR)";
+const NO_MANO: &str = "its hands have no MANO parameters (a world-landmarks dataset): build it in hamer mode with `[reconstruct] model`";
+
+/// Without `--mano`: the reason SFHand could not read the export (found at the first hand with 3D, or
+/// after every clip when none has it).
+fn why_not_without_mano(dataset: &Path) -> ExportError {
+    let r = crate::dataset::read::for_each_clip::<ExportError>(dataset, &mut |c| match placed(&c.row).next() {
+        Some(h) if h.mano.is_none() => Err(not_sfhand(dataset, NO_MANO)),
+        Some(_) => Err(not_sfhand(dataset, "vertices (N,778,3) need the MANO model: pass `--mano MANO_RIGHT.npz` (docs/models.md)")),
+        None => Ok(()),
+    });
+    match r {
+        Err(e) => e,
+        Ok(()) => not_sfhand(dataset, NO_3D),
+    }
+}
+
+/// One clip's CSV row in SFHand's columns.
+fn csv_row(c: &ClipRow) -> String {
+    let (start, end) = sfhand_window(c.clip_start, c.clip_end);
+    format!(
+        "{},{},{},{},{},{},{},{},{},{},{}\n",
+        csv_field(&c.uid),
+        csv_field(&c.video_id),
+        start,
+        end,
+        csv_field(&sfhand_caption(&c.sentences, &c.caption)),
+        opt(c.k.map(|k| k[0])),
+        opt(c.k.map(|k| k[1])),
+        opt(c.k.map(|k| k[2])),
+        opt(c.k.map(|k| k[3])),
+        c.vid_w,
+        c.vid_h
+    )
+}
+
+/// The lists and the LMDB being written, clip by clip.
+struct Writing<'a> {
+    dataset: &'a Path,
+    mano: &'a Mano,
+    lists: Vec<(&'static str, crate::util::atomic::AtomicFile)>,
+    lmdb: lmdb::LmdbWriter,
+    chunk: Vec<ReadClip>,
+    report: ExportReport,
+}
+
+impl Writing<'_> {
+    /// Takes one clip, refusing what SFHand could not read; every [`CHUNK`] clips, writes them.
+    fn take(&mut self, c: ReadClip) -> Result<(), ExportError> {
+        let row = &c.row;
+        if row.uid.len() > LMDB_MAX_KEY {
+            let cut = (0..=64).rev().find(|&i| row.uid.is_char_boundary(i)).unwrap_or(0);
+            return Err(ExportError::UidTooLong { uid: row.uid[..cut].to_owned(), len: row.uid.len() });
         }
-        let p = tmp.join(format!("EgoHaFL_{split}.csv"));
-        crate::util::atomic::write_file(&p, s.as_bytes()).map_err(|e| werr(&p, e))?;
+        if placed(row).any(|h| h.mano.is_none()) {
+            return Err(not_sfhand(self.dataset, NO_MANO));
+        }
+        self.chunk.push(c);
+        if self.chunk.len() >= CHUNK {
+            self.flush()?;
+        }
+        Ok(())
     }
+
+    /// The chunk's pickles made side by side, then its rows and values written in order.
+    fn flush(&mut self) -> Result<(), ExportError> {
+        let mano = self.mano;
+        let made: Vec<(Vec<u8>, ExportReport)> = self
+            .chunk
+            .par_iter()
+            .map(|c| {
+                let mut r = ExportReport::default();
+                (dumps(&clip_value(&c.row, Some(mano), &mut r)), r)
+            })
+            .collect();
+        for (c, (value, r)) in std::mem::take(&mut self.chunk).into_iter().zip(made) {
+            let list = self.lists.iter_mut().find(|(s, _)| *s == c.split).map(|(_, f)| f);
+            if let Some(f) = list {
+                f.write_all(csv_row(&c.row).as_bytes()).map_err(|e| werr(Path::new(&format!("EgoHaFL_{}.csv", c.split)), e))?;
+            }
+            self.report.clips += 1;
+            self.report.hands += r.hands;
+            self.report.hands_without_3d += r.hands_without_3d;
+            let dir = self.lmdb.dir().to_path_buf();
+            self.lmdb.put(c.row.uid.into_bytes(), value).map_err(|e| werr(&dir, e))?;
+        }
+        Ok(())
+    }
+}
+
+/// Writes the lists and the LMDB into `tmp`, streaming the dataset.
+fn write_clips(dataset: &Path, tmp: &Path, mano: &Mano) -> Result<ExportReport, ExportError> {
+    let lmdb_dir = tmp.join("EgoHaFL_lmdb");
+    let mut lists = Vec::new();
+    for split in ["train", "test"] {
+        let p = tmp.join(format!("EgoHaFL_{split}.csv"));
+        let mut f = crate::util::atomic::AtomicFile::create(&p).map_err(|e| werr(&p, e))?;
+        f.write_all(b"uid,video_id,start_second,end_second,caption,fx,fy,cx,cy,vid_w,vid_h\n").map_err(|e| werr(&p, e))?;
+        lists.push((split, f));
+    }
+    let lmdb = lmdb::LmdbWriter::try_new(&lmdb_dir).map_err(|e| werr(&lmdb_dir, e))?;
+    let mut w = Writing { dataset, mano, lists, lmdb, chunk: Vec::with_capacity(CHUNK), report: ExportReport::default() };
+    crate::dataset::read::for_each_clip::<ExportError>(dataset, &mut |c| w.take(c))?;
+    w.flush()?;
+    if w.report.hands == 0 {
+        return Err(not_sfhand(dataset, NO_3D));
+    }
+    w.lmdb.finish().map_err(|e| werr(&lmdb_dir, e))?;
+    for (split, f) in w.lists {
+        f.commit().map_err(|e| werr(&tmp.join(format!("EgoHaFL_{split}.csv")), e))?;
+    }
+    Ok(w.report)
+}
+
+/// A bar over the frames of the videos to encode (hidden off a terminal).
+fn video_progress(plan: &reuse::VideoPlan, enabled: bool) -> indicatif::ProgressBar {
+    let todo: Vec<&PathBuf> = plan.videos.iter().filter(|v| v.3 == reuse::Source::Encode).map(|v| &v.1).collect();
+    if !enabled || todo.is_empty() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let frames: f64 =
+        todo.iter().filter_map(|p| crate::decode::probe(p).ok()).map(|i| i.duration.max(0.0) * videos::SFHAND_FPS as f64).sum();
+    let pb = indicatif::ProgressBar::with_draw_target(Some(frames as u64), indicatif::ProgressDrawTarget::stderr());
+    pb.set_style(
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {human_pos}/{human_len} frames {per_sec} ETA {eta} ({elapsed}) {msg}")
+            .expect("static template")
+            .progress_chars("=> "),
+    );
+    pb.set_prefix(format!("videos ({} to encode)", todo.len()));
+    pb
+}
+
+/// `--videos`: each video's file in `tmp/v1/videos_224p/`, encoded or linked as [`reuse::plan`] says,
+/// and their record.
+fn write_videos(o: &ExportOptions, tmp: &Path, srcs: &[(String, PathBuf)], report: &mut ExportReport) -> Result<(), ExportError> {
+    let dir = tmp.join(videos::VIDEOS_DIR);
+    std::fs::create_dir_all(&dir).map_err(|e| werr(&dir, e))?;
+    let earlier = o.out.join(videos::VIDEOS_DIR);
+    let earlier = (o.out.join(EXPORT_MARKER).is_file() && earlier.is_dir()).then_some(earlier);
+    let plan = reuse::plan(srcs, earlier.as_deref()).map_err(|(video, source)| ExportError::Video { video, source })?;
+    let pb = video_progress(&plan, o.progress);
+    let tick = || pb.inc(1);
+    let mut records = reuse::Records::new();
+    let todo = plan.videos.iter().filter(|v| v.3 == reuse::Source::Encode).count();
+    for (v, src, identity, how) in &plan.videos {
+        let bytes = match how {
+            reuse::Source::Link(from) => reuse::link_into(&dir, v, from).map_err(|e| werr(&dir.join(format!("{v}.mp4")), e))?,
+            reuse::Source::Same(first) => {
+                reuse::link_into(&dir, v, &dir.join(format!("{first}.mp4"))).map_err(|e| werr(&dir.join(format!("{v}.mp4")), e))?
+            }
+            reuse::Source::Encode => {
+                report.videos_encoded += 1;
+                pb.set_message(format!("{}/{todo} {v}", report.videos_encoded));
+                let dest = dir.join(format!("{v}.mp4"));
+                videos::export_video(src, &dest, &tick).map_err(|source| ExportError::Video { video: v.clone(), source })?;
+                std::fs::metadata(&dest).map_err(|e| werr(&dest, e))?.len()
+            }
+        };
+        records.insert(v.clone(), reuse::VideoRecord { source: identity.clone(), settings: plan.settings.clone(), bytes });
+        report.videos += 1;
+    }
+    pb.finish_and_clear();
+    reuse::store(&dir, &records).map_err(|e| werr(&dir, e))
+}
+
+/// Without `--videos`: the replaced export's videos kept (said), or dropped when asked (said too).
+fn keep_videos(o: &ExportOptions, tmp: &Path, vids: &BTreeSet<String>, report: &mut ExportReport) -> Result<(), ExportError> {
+    let earlier = o.out.join(videos::VIDEOS_DIR);
+    if !o.out.join(EXPORT_MARKER).is_file() || !earlier.is_dir() {
+        return Ok(());
+    }
+    let had = reuse::load(&earlier).len();
+    if had == 0 {
+        return Ok(());
+    }
+    if o.drop_videos {
+        report.warnings.push(format!("--drop-videos: the {had} video(s) of the export replaced are not in the new one"));
+        return Ok(());
+    }
+    let dir = tmp.join(videos::VIDEOS_DIR);
+    let (kept, gone) = reuse::keep_earlier(&earlier, &dir, vids).map_err(|e| werr(&dir, e))?;
+    if !kept.is_empty() {
+        reuse::store(&dir, &kept).map_err(|e| werr(&dir, e))?;
+    }
+    report.videos = kept.len() as u64;
+    let gone = if gone > 0 { format!(" ({gone} belong to no clip now and were left out)") } else { String::new() };
+    report.warnings.push(format!(
+        "kept {} video(s) of the export replaced in {}{gone}, unchecked: export with --videos to bring them up to date (only changed ones are encoded), or --drop-videos to leave them out",
+        kept.len(),
+        videos::VIDEOS_DIR
+    ));
     Ok(())
 }
 
-pub fn export_sfhand(
-    dataset: &Path,
-    out: &Path,
-    mano_model: Option<&Path>,
-    force: bool,
-    with_videos: bool,
-) -> Result<ExportReport, ExportError> {
-    let clips = read_dataset(dataset)?;
-    check_sfhand(dataset, &clips, mano_model.is_some())?;
-    let srcs = if with_videos { sources(dataset, &clips)? } else { Vec::new() };
-    if let Some(c) = clips.iter().map(|c| &c.row).find(|c| c.uid.len() > LMDB_MAX_KEY) {
-        let cut = (0..=64).rev().find(|&i| c.uid.is_char_boundary(i)).unwrap_or(0);
-        return Err(ExportError::UidTooLong { uid: c.uid[..cut].to_owned(), len: c.uid.len() });
-    }
-    let mano = mano_model.map(Mano::load).transpose()?;
+pub fn export_sfhand(o: &ExportOptions) -> Result<ExportReport, ExportError> {
+    let (dataset, out) = (o.dataset.as_path(), o.out.as_path());
+    let Some(mano_path) = o.mano.as_deref() else { return Err(why_not_without_mano(dataset)) };
+    let vids = crate::dataset::read::video_ids(dataset)?;
+    let srcs = if o.videos { sources(dataset, &vids)? } else { Vec::new() };
+    let mano = Mano::load(mano_path)?;
     refuse_datasets(dataset, out)?;
     let parent = crate::util::atomic::parent_dir(out);
     std::fs::create_dir_all(parent).map_err(|e| werr(parent, e))?;
-    prepare_target(out, force)?;
+    prepare_target(out, o.force)?;
     let tmp = sibling(out, "tmp", std::process::id());
     let _ = std::fs::remove_dir_all(&tmp);
-    let lmdb_dir = tmp.join("EgoHaFL_lmdb");
-    std::fs::create_dir_all(&lmdb_dir).map_err(|e| werr(&lmdb_dir, e))?;
-    let mut report = ExportReport::default();
-    if !with_videos {
-        report.warnings = fps_warnings(dataset, &clips);
-    }
-    write_lists(&tmp, &clips)?;
-    // LMDB.
-    let values: Vec<(Vec<u8>, Vec<u8>)> = clips
-        .iter()
-        .map(|c| {
-            report.clips += 1;
-            (c.row.uid.as_bytes().to_vec(), dumps(&clip_value(&c.row, mano.as_ref(), &mut report)))
-        })
-        .collect();
-    let total: usize = values.iter().map(|(k, v)| k.len() + v.len() + 64).sum();
-    let map_size = ((total * 2 + (16 << 20)) / 4096 + 1) * 4096;
-    {
-        let env = unsafe { heed::EnvOpenOptions::new().map_size(map_size).max_dbs(1).open(&lmdb_dir) }.map_err(|e| werr(&lmdb_dir, e))?;
-        let mut wtxn = env.write_txn().map_err(|e| werr(&lmdb_dir, e))?;
-        let db: heed::Database<heed::types::Bytes, heed::types::Bytes> =
-            env.create_database(&mut wtxn, None).map_err(|e| werr(&lmdb_dir, e))?;
-        for (k, v) in &values {
-            db.put(&mut wtxn, k, v).map_err(|e| werr(&lmdb_dir, e))?;
+    let written = (|| {
+        let mut report = write_clips(dataset, &tmp, &mano)?;
+        match o.videos {
+            true => write_videos(o, &tmp, &srcs, &mut report)?,
+            false => {
+                report.warnings = fps_warnings(dataset, &vids);
+                keep_videos(o, &tmp, &vids, &mut report)?;
+            }
         }
-        wtxn.commit().map_err(|e| werr(&lmdb_dir, e))?;
-        env.force_sync().map_err(|e| werr(&lmdb_dir, e))?;
-    }
-    if !srcs.is_empty() {
-        let dir = tmp.join(videos::VIDEOS_DIR);
-        std::fs::create_dir_all(&dir).map_err(|e| werr(&dir, e))?;
-        for (v, src) in &srcs {
-            videos::export_video(src, &dir.join(format!("{v}.mp4"))).map_err(|source| ExportError::Video { video: v.clone(), source })?;
-            report.videos += 1;
-        }
-    }
-    let marker = tmp.join(EXPORT_MARKER);
-    crate::util::atomic::write_file(&marker, b"written by egohafl export; a later export may replace this folder\n")
-        .map_err(|e| werr(&marker, e))?;
-    if let Err(e) = swap_into_place(&tmp, out) {
-        // Nothing half-done is left behind: the finished export in its temporary folder goes too.
+        let marker = tmp.join(EXPORT_MARKER);
+        crate::util::atomic::write_file(&marker, b"written by egohafl export; a later export may replace this folder\n")
+            .map_err(|e| werr(&marker, e))?;
+        swap_into_place(&tmp, out)?;
+        Ok(report)
+    })();
+    if written.is_err() {
+        // Nothing half-done is left behind: the temporary folder goes, whatever failed.
         let _ = std::fs::remove_dir_all(&tmp);
-        return Err(e);
     }
-    Ok(report)
+    written
 }

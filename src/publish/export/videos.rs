@@ -19,6 +19,22 @@ pub const SFHAND_SHORT_SIDE: u32 = 224;
 pub const VIDEOS_DIR: &str = "v1/videos_224p";
 /// x264's constant quality for the export (visually lossless at 224 px).
 const CRF: &str = "18";
+/// Bump when the export's video encoding changes in a way its settings string does not show: every
+/// earlier export's videos are then encoded again.
+const ENCODING_VERSION: u32 = 1;
+
+fn encoder() -> Result<ffmpeg::Codec, VideoExportError> {
+    ffmpeg::encoder::find_by_name("libx264").or_else(|| ffmpeg::encoder::find(ffmpeg::codec::Id::MPEG4)).ok_or(VideoExportError::NoEncoder)
+}
+
+/// The encoding settings recorded with each exported video: a later export re-encodes a video whose
+/// settings differ.
+pub fn settings() -> Result<String, VideoExportError> {
+    Ok(format!(
+        "egohafl video export v{ENCODING_VERSION}: {} preset veryfast crf {CRF} threads 1, {SFHAND_FPS} fps constant, {SFHAND_SHORT_SIDE}-px short side",
+        encoder()?.name()
+    ))
+}
 
 #[derive(Debug, thiserror::Error)]
 pub enum VideoExportError {
@@ -54,9 +70,7 @@ impl Encoder {
     fn new(path: &Path, size: (u32, u32), from: (u32, u32)) -> Result<Self, VideoExportError> {
         let e = |source| VideoExportError::Encode { path: path.to_path_buf(), source };
         let mut octx = ffmpeg::format::output_as(&path, "mp4").map_err(e)?;
-        let codec = ffmpeg::encoder::find_by_name("libx264")
-            .or_else(|| ffmpeg::encoder::find(ffmpeg::codec::Id::MPEG4))
-            .ok_or(VideoExportError::NoEncoder)?;
+        let codec = encoder()?;
         let global = octx.format().flags().contains(ffmpeg::format::Flags::GLOBAL_HEADER);
         let mut ost = octx.add_stream(codec).map_err(e)?;
         let mut enc = ffmpeg::codec::context::Context::new_with_codec(codec).encoder().video().map_err(e)?;
@@ -125,8 +139,9 @@ impl Encoder {
     }
 }
 
-/// Re-encodes `src` into `dest` at 30 fps and a 224-px short side (even sides, for 4:2:0).
-pub fn export_video(src: &Path, dest: &Path) -> Result<VideoExport, VideoExportError> {
+/// Re-encodes `src` into `dest` at 30 fps and a 224-px short side (even sides, for 4:2:0); `tick` is
+/// called once per frame written (for a progress bar).
+pub fn export_video(src: &Path, dest: &Path, tick: &dyn Fn()) -> Result<VideoExport, VideoExportError> {
     let mut dec = Decoder::open(src, SFHAND_SHORT_SIDE, 2)?;
     let from = dec.out_size();
     let size = ((from.0 & !1).max(2), (from.1 & !1).max(2));
@@ -148,11 +163,13 @@ pub fn export_video(src: &Path, dest: &Path) -> Result<VideoExport, VideoExportE
                 // `target` lies before this frame: the nearer of the two (the earlier on a tie).
                 let pick = if target - tp <= f.time - target { img } else { &f.image };
                 enc.push(pick)?;
+                tick();
             }
             if prev.is_none() {
                 // Output times before the first frame show the first frame.
                 while (enc.written as f64 * step) < f.time {
                     enc.push(&f.image)?;
+                    tick();
                 }
             }
             Ok::<(), VideoExportError>(())
@@ -173,6 +190,7 @@ pub fn export_video(src: &Path, dest: &Path) -> Result<VideoExport, VideoExportE
         let end = tp + 1.0 / source_fps.max(1.0);
         while (enc.written as f64 * step) < end - step / 2.0 {
             enc.push(img)?;
+            tick();
         }
     }
     let frames_out = enc.finish()?;

@@ -92,19 +92,36 @@ pub fn dataset_files(dir: &Path) -> Result<Vec<LocalFile>, PublishError> {
     paths
         .into_iter()
         .map(|(path_in_repo, local)| {
-            let bytes = std::fs::read(&local).map_err(|source| PublishError::Io { path: local.clone(), source })?;
-            let mut g = sha1::Sha1::new();
-            sha1::Digest::update(&mut g, format!("blob {}\0", bytes.len()).as_bytes());
-            sha1::Digest::update(&mut g, &bytes);
-            Ok(LocalFile {
-                path_in_repo,
-                local,
-                size: bytes.len() as u64,
-                sha256: hex::encode(Sha256::digest(&bytes)),
-                git_oid: hex::encode(sha1::Digest::finalize(g)),
-            })
+            let (size, sha256, git_oid) = hashes(&local).map_err(|source| PublishError::Io { path: local.clone(), source })?;
+            Ok(LocalFile { path_in_repo, local, size, sha256, git_oid })
         })
         .collect()
+}
+
+/// A file's size, sha256 and git blob id, read in blocks (never held whole): the size first, for the
+/// blob header, then one pass that feeds both hashes.
+fn hashes(path: &Path) -> std::io::Result<(u64, String, String)> {
+    use std::io::Read;
+    let mut f = std::fs::File::open(path)?;
+    let size = f.metadata()?.len();
+    let mut g = sha1::Sha1::new();
+    sha1::Digest::update(&mut g, format!("blob {size}\0").as_bytes());
+    let mut h = Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    let mut read = 0u64;
+    loop {
+        let n = f.read(&mut buf)?;
+        if n == 0 {
+            break;
+        }
+        sha1::Digest::update(&mut g, &buf[..n]);
+        h.update(&buf[..n]);
+        read += n as u64;
+    }
+    if read != size {
+        return Err(std::io::Error::other(format!("changed while it was read ({size} bytes, then {read})")));
+    }
+    Ok((size, hex::encode(h.finalize()), hex::encode(sha1::Digest::finalize(g))))
 }
 
 /// Whether the Hub already has this content at this path.

@@ -99,13 +99,11 @@ impl ClipView {
     }
 }
 
-/// Finds a clip's row in the dataset's shards.
+/// Finds a clip's row in the dataset's shards, reading only the row group that holds it
+/// ([`crate::dataset::read::find_clip`]).
 pub fn read_clip(dataset: &Path, uid: &str) -> Result<ClipView, PreviewError> {
-    let clips = crate::dataset::read::read_dataset(dataset)?;
-    let c = clips
-        .into_iter()
+    let c = crate::dataset::read::find_clip(dataset, uid)?
         .map(|c| c.row)
-        .find(|c| c.uid == uid)
         .ok_or_else(|| PreviewError::NoSuchClip { uid: uid.to_owned(), path: dataset.to_path_buf() })?;
     let frames = c
         .frames

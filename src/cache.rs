@@ -94,14 +94,20 @@ pub fn video_identity(path: &Path) -> std::io::Result<String> {
         std::io::copy(&mut f, &mut h)?;
     } else {
         let last = len - IDENTITY_RANGE_BYTES;
-        for i in 0..IDENTITY_RANGES {
-            f.seek(SeekFrom::Start(last / (IDENTITY_RANGES - 1) * i))?;
+        let step = last / (IDENTITY_RANGES - 1);
+        for i in 0..IDENTITY_RANGES - 1 {
+            f.seek(SeekFrom::Start(step * i))?;
             f.read_exact(&mut buf)?;
             h.update(&buf);
         }
-        f.seek(SeekFrom::Start(last))?;
-        f.read_exact(&mut buf)?;
-        h.update(&buf);
+        // The last spread range and the file's last bytes overlap (they are at most 63 bytes apart):
+        // one read gives both, hashed as two ranges (the identity of earlier versions, read once).
+        let from = step * (IDENTITY_RANGES - 1);
+        let mut tail = vec![0u8; (len - from) as usize];
+        f.seek(SeekFrom::Start(from))?;
+        f.read_exact(&mut tail)?;
+        h.update(&tail[..IDENTITY_RANGE_BYTES as usize]);
+        h.update(&tail[(last - from) as usize..]);
     }
     Ok(format!("{len} bytes, mtime {mtime}, sha256({IDENTITY_RANGES} ranges) {}", hex::encode(h.finalize())))
 }
@@ -549,6 +555,25 @@ mod tests {
         // Another key's entry in this one's place is refused.
         let other = KeyParts::default().with("video", "v2").key();
         assert!(decode_entry::<Vec<f32>>(&other, &bytes).unwrap_err().to_string().contains("moved or swapped"));
+    }
+
+    #[test]
+    fn the_identity_reads_each_range_once_and_is_what_it_was() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("v.mp4");
+        let bytes: Vec<u8> = (0..1_000_003u32).map(|i| (i.wrapping_mul(2654435761) >> 24) as u8).collect();
+        std::fs::write(&p, &bytes).unwrap();
+        // The identity as earlier versions computed it: 64 spread ranges, then the last bytes again.
+        let (len, r) = (bytes.len() as u64, IDENTITY_RANGE_BYTES);
+        let last = len - r;
+        let mut h = Sha256::new();
+        for i in 0..IDENTITY_RANGES {
+            let at = (last / (IDENTITY_RANGES - 1) * i) as usize;
+            h.update(&bytes[at..at + r as usize]);
+        }
+        h.update(&bytes[last as usize..]);
+        let id = video_identity(&p).unwrap();
+        assert!(id.starts_with("1000003 bytes, mtime ") && id.ends_with(&hex::encode(h.finalize())), "{id}");
     }
 
     #[test]

@@ -461,15 +461,10 @@ fn annotate(
 fn print_plan(config: &std::path::Path) -> Result<ExitCode> {
     let cfg = LoadedConfig::load(config)?;
     let (inp, plan) = plan_build(&cfg)?;
-    println!(
-        "videos listed: {}  caption rows read: {}  EgoVid clips with K: {}",
-        inp.videos.len(),
-        inp.captions.len(),
-        inp.intrinsics.len()
-    );
+    println!("videos listed: {}  caption rows read: {}  EgoVid clips with K: {}", inp.videos.len(), inp.caption_rows, inp.intrinsics.len());
     println!("videos planned: {}  clips planned: {}", plan.videos.len(), plan.clip_count());
     for split in egohafl::plan::Split::ALL {
-        let n: usize = plan.videos.iter().flat_map(|v| &v.clips).filter(|c| c.split == split).count();
+        let n = plan.split_count(split);
         println!("  {}: {n} clips", split.name());
     }
     for p in inp.problems.iter().chain(&plan.problems) {

@@ -6,21 +6,28 @@
 //! Contract: pure apart from probing each video's container for its frame rate and duration.
 //! Clips that cannot be annotated (unknown, missing or unreadable video, window past the video's end,
 //! duplicate uid) are dropped here with a [`Problem`] and a counted [`Reason`].
+//!
+//! The plan streams: the rows come sorted by video ([`crate::inputs::rows`]), a batch of videos is
+//! probed (side by side) and planned at a time, and each video's clips go to the plan's store (in
+//! memory up to [`PLAN_MEMORY`], then an anonymous temporary file): a [`Plan`] holds a [`VideoHead`]
+//! per video (its entry, its probe, its clip counts), and [`Plan::video`] reads a video's clips back.
+//! Memory: one batch of videos' rows, the store's budget, and a few hundred bytes a video.
 
 use crate::config::PlanConfig;
 use crate::decode::{probe, VideoInfo};
+use crate::inputs::rows::SortedRows;
 use crate::inputs::{CaptionRow, EgoVidClip, Intrinsics, IntrinsicsIndex, Sentences, VideoEntry};
 use crate::report::{Problem, Reason, StageCounters};
 use crate::stage::StageName;
 use rayon::prelude::*;
 use sha2::{Digest, Sha256};
-use std::collections::{BTreeMap, BTreeSet, HashSet};
+use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 
 /// Slack when comparing a window's end with the video's duration (container durations are rounded).
 const END_SLACK_SECONDS: f64 = 1e-3;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Split {
     Train,
@@ -38,7 +45,7 @@ impl Split {
 }
 
 /// How a clip got its K.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum IntrinsicsMatch {
     /// The EgoVid clip of the same video overlapping the window most.
     Overlap,
@@ -50,7 +57,7 @@ pub enum IntrinsicsMatch {
 }
 
 /// The K a clip is placed with. One is shared by every clip placed with the same EgoVid clip.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ClipK {
     pub k: Intrinsics,
     /// The frame `k` is in: `None` for a 540-px short side (EgoVid's), else `w x h` pixels (a clip
@@ -68,8 +75,9 @@ impl ClipK {
     }
 }
 
-/// One planned clip. Compact: a release-sized plan holds a quarter of a million to millions.
-#[derive(Debug, Clone)]
+/// One planned clip. Compact: a release-sized plan holds a quarter of a million to millions (in its
+/// store, a video's clips in memory at a time).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct ClipPlan {
     pub uid: Box<str>,
     pub video_id: Arc<str>,
@@ -116,9 +124,34 @@ pub struct VideoPlan {
     pub clips: Vec<ClipPlan>,
 }
 
+/// Bytes of planned clips the plan holds in memory before its store moves to a temporary file.
+pub const PLAN_MEMORY: usize = 16 << 20;
+/// Videos probed side by side and planned together.
+const PROBE_BATCH: usize = 64;
+
+/// A planned video without its clips (they are in the plan's store): what the commands that go
+/// through the videos one at a time need to know of all of them.
+#[derive(Debug, Clone)]
+pub struct VideoHead {
+    pub entry: VideoEntry,
+    pub info: VideoInfo,
+    /// Clips planned, and of them in each split (`Split::ALL` order).
+    pub clips: usize,
+    pub by_split: [usize; 2],
+    /// Where its encoded clips are in the store.
+    at: (u64, usize),
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum PlanError {
+    #[error("cannot hold the plan: its temporary file or the caption rows' sort failed ({0}); check the free space of the temporary folder ($TMPDIR)")]
+    Store(#[from] std::io::Error),
+}
+
 #[derive(Debug, Default)]
 pub struct Plan {
-    pub videos: Vec<VideoPlan>,
+    pub videos: Vec<VideoHead>,
+    store: crate::util::spool::Spool,
     pub problems: Vec<Problem>,
     /// What planning counted, handed on to the plan stage's counters by [`Planner`] (then empty).
     pub counters: StageCounters,
@@ -140,7 +173,38 @@ pub struct LookedFor {
 
 impl Plan {
     pub fn clip_count(&self) -> usize {
-        self.videos.iter().map(|v| v.clips.len()).sum()
+        self.videos.iter().map(|v| v.clips).sum()
+    }
+
+    /// Clips planned in a split.
+    pub fn split_count(&self, split: Split) -> usize {
+        let i = Split::ALL.iter().position(|s| *s == split).expect("a split of Split::ALL");
+        self.videos.iter().map(|v| v.by_split[i]).sum()
+    }
+
+    /// Video `i` with its clips, read back from the store.
+    pub fn video(&self, i: usize) -> Result<VideoPlan, PlanError> {
+        let h = &self.videos[i];
+        let bytes = self.store.read(h.at.0, h.at.1)?;
+        let clips: Vec<ClipPlan> = postcard::from_bytes(&bytes).map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, e))?;
+        Ok(VideoPlan { entry: h.entry.clone(), info: h.info.clone(), clips })
+    }
+
+    /// Every video with its clips (a small plan's: benchmarks and tests; commands go one at a time).
+    pub fn all(&self) -> Result<Vec<VideoPlan>, PlanError> {
+        (0..self.videos.len()).map(|i| self.video(i)).collect()
+    }
+
+    /// Stores a planned video's clips and keeps its head.
+    fn keep(&mut self, v: VideoPlan) -> Result<(), PlanError> {
+        let bytes = postcard::to_stdvec(&v.clips).map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, e))?;
+        let at = (self.store.append(&bytes)?, bytes.len());
+        let mut by_split = [0; 2];
+        for c in &v.clips {
+            by_split[Split::ALL.iter().position(|s| *s == c.split).expect("a split of Split::ALL")] += 1;
+        }
+        self.videos.push(VideoHead { entry: v.entry, info: v.info, clips: v.clips.len(), by_split, at });
+        Ok(())
     }
 
     /// Why the plan holds no clip, in one line; `None` when it holds one.
@@ -240,8 +304,8 @@ fn usable_egovid<'a>(index: &'a IntrinsicsIndex, vid: &str, info: &VideoInfo, ou
 
 pub struct PlanInputs<'a> {
     pub videos: &'a BTreeMap<String, VideoEntry>,
-    /// Consumed: each row moves into its clip.
-    pub captions: Vec<CaptionRow>,
+    /// The caption rows, sorted by video (consumed).
+    pub captions: SortedRows,
     pub intrinsics: &'a IntrinsicsIndex,
     pub test_list: Option<&'a BTreeSet<String>>,
 }
@@ -253,34 +317,22 @@ impl Plan {
     }
 }
 
-/// The caption rows that can be clips, sorted by (video, uid): a repeated uid or an unknown video is a
-/// problem, and the row is dropped. Rows are moved, never copied.
-fn usable_rows(mut rows: Vec<CaptionRow>, videos: &BTreeMap<String, VideoEntry>, out: &mut Plan) -> Vec<CaptionRow> {
-    let keep: Vec<bool> = {
-        let mut seen: HashSet<&str> = HashSet::with_capacity(rows.len());
-        rows.iter()
-            .map(|row| {
-                if !seen.insert(&row.uid) {
-                    out.problem(Reason::DuplicateUid, row.subject(), format!("uid `{}` appears again; the first row is kept", row.uid), 1);
-                    false
-                } else if !videos.contains_key(&*row.video_id) {
-                    let message = format!("video `{}` is not in the video list; add it to the manifest or drop the row", row.video_id);
-                    out.problem(Reason::UnknownVideo, row.subject(), message, 1);
-                    false
-                } else {
-                    true
-                }
-            })
-            .collect()
-    };
-    let mut i = 0;
-    rows.retain(|_| {
-        i += 1;
-        keep[i - 1]
-    });
-    // uids are unique now: a total order, whatever the file's row order.
-    rows.sort_unstable_by(|a, b| (&a.video_id, &a.uid).cmp(&(&b.video_id, &b.uid)));
-    rows
+/// A video's rows that can be clips: a repeated uid or an unknown video is a problem, and the row is
+/// dropped. The rest are sorted by uid (a total order: uids are unique now).
+fn usable_rows(rows: Vec<(CaptionRow, bool)>, videos: &BTreeMap<String, VideoEntry>, out: &mut Plan) -> Vec<CaptionRow> {
+    let mut kept = Vec::with_capacity(rows.len());
+    for (row, repeated) in rows {
+        if repeated {
+            out.problem(Reason::DuplicateUid, row.subject(), format!("uid `{}` appears again; the first row is kept", row.uid), 1);
+        } else if !videos.contains_key(&*row.video_id) {
+            let message = format!("video `{}` is not in the video list; add it to the manifest or drop the row", row.video_id);
+            out.problem(Reason::UnknownVideo, row.subject(), message, 1);
+        } else {
+            kept.push(row);
+        }
+    }
+    kept.sort_unstable_by(|a, b| a.uid.cmp(&b.uid));
+    kept
 }
 
 /// One probed video's clips: a window past the video's end is a problem, and the clip is dropped.
@@ -345,43 +397,45 @@ struct PlanRefs<'a> {
     test_list: Option<&'a BTreeSet<String>>,
 }
 
-/// Plans every clip. Memory: the rows move into their clips one video at a time, from the last video
-/// back, and the rows' buffer shrinks as it empties, so the rows and the clips are never both whole.
-pub fn plan(cfg: &PlanConfig, inp: PlanInputs) -> Plan {
-    let mut out = Plan::default();
+/// Plans every clip, video by video in `video_id` order, a batch of videos at a time (probed side by
+/// side), each video's clips into the plan's store (see the module doc).
+pub fn plan(cfg: &PlanConfig, inp: PlanInputs) -> Result<Plan, PlanError> {
+    plan_in(cfg, inp, std::env::temp_dir(), PLAN_MEMORY)
+}
+
+/// [`plan`], with the store's folder and memory budget given.
+pub fn plan_in(cfg: &PlanConfig, inp: PlanInputs, dir: std::path::PathBuf, memory: usize) -> Result<Plan, PlanError> {
+    let mut out = Plan { store: crate::util::spool::Spool::new(dir, memory), ..Default::default() };
     let refs = PlanRefs { videos: inp.videos, intrinsics: inp.intrinsics, test_list: inp.test_list };
-    let caption_rows = inp.captions.len();
-    let mut rows = usable_rows(inp.captions, refs.videos, &mut out);
-    // Each video's run of rows.
-    let mut groups: Vec<(Arc<str>, usize)> = Vec::new();
-    for (i, r) in rows.iter().enumerate() {
-        if groups.last().is_none_or(|g| g.0 != r.video_id) {
-            groups.push((r.video_id.clone(), i));
+    let mut rows = inp.captions;
+    out.looked_for = LookedFor { caption_rows: rows.count, videos_listed: refs.videos.len(), ..Default::default() };
+    let mut batch: Vec<(String, Vec<CaptionRow>)> = Vec::with_capacity(PROBE_BATCH);
+    while let Some((vid, video_rows)) = rows.next_video()? {
+        let kept = usable_rows(video_rows, refs.videos, &mut out);
+        if kept.is_empty() {
+            continue;
+        }
+        out.looked_for.videos += 1;
+        batch.push((vid, kept));
+        if batch.len() >= PROBE_BATCH {
+            plan_batch(cfg, &refs, std::mem::take(&mut batch), &mut out)?;
         }
     }
-    out.looked_for = LookedFor { caption_rows, videos_listed: refs.videos.len(), videos: groups.len(), ..Default::default() };
-    // Probe every video that has rows (in parallel; results in video order).
-    let probed: Vec<Result<VideoInfo, crate::decode::DecodeError>> =
-        groups.par_iter().map(|(vid, _)| probe(&refs.videos[&**vid].path)).collect();
-    let mut planned = Vec::new();
-    // Each video's problems, kept apart while the videos are planned from the last back.
-    let mut video_problems = Vec::new();
-    for ((vid, start), info) in groups.iter().zip(probed).rev() {
-        let video_rows = rows.split_off(*start);
-        if rows.capacity() > rows.len() + (1 << 16) {
-            rows.shrink_to_fit();
-        }
-        let before = out.problems.len();
-        if let Some(v) = plan_video(cfg, &refs, vid, video_rows, info, &mut out) {
-            planned.push(v);
-        }
-        video_problems.push(out.problems.split_off(before));
-    }
-    planned.reverse();
-    out.videos = planned;
-    out.problems.extend(video_problems.into_iter().rev().flatten());
+    plan_batch(cfg, &refs, batch, &mut out)?;
     test_split_warnings(cfg, &refs, &mut out);
-    out
+    Ok(out)
+}
+
+/// A batch of videos: probed side by side (results in video order), then planned in order.
+fn plan_batch(cfg: &PlanConfig, refs: &PlanRefs, batch: Vec<(String, Vec<CaptionRow>)>, out: &mut Plan) -> Result<(), PlanError> {
+    let probed: Vec<Result<VideoInfo, crate::decode::DecodeError>> =
+        batch.par_iter().map(|(vid, _)| probe(&refs.videos[vid.as_str()].path)).collect();
+    for ((vid, rows), info) in batch.into_iter().zip(probed) {
+        if let Some(v) = plan_video(cfg, refs, &vid, rows, info, out) {
+            out.keep(v)?;
+        }
+    }
+    Ok(())
 }
 
 /// The plan stage: the read inputs in, the plan out; counts clips planned and dropped by reason.
@@ -391,9 +445,9 @@ impl crate::stage::Stage for Planner<'_> {
     const NAME: crate::stage::StageName = crate::stage::StageName::Plan;
     type Input<'i> = PlanInputs<'i>;
     type Output<'i> = Plan;
-    type Error = std::convert::Infallible;
+    type Error = PlanError;
     fn run<'i>(&mut self, input: Self::Input<'i>, counters: &mut StageCounters) -> Result<Self::Output<'i>, Self::Error> {
-        let mut p = plan(self.0, input);
+        let mut p = plan(self.0, input)?;
         counters.merge(&std::mem::take(&mut p.counters));
         Ok(p)
     }
@@ -415,8 +469,8 @@ fn plan_video(
             let reason = if entry.path.exists() { Reason::UnreadableVideo } else { Reason::MissingVideo };
             if reason == Reason::MissingVideo {
                 out.looked_for.missing += 1;
-                // Videos are planned from the last back: the last one set is the first missing.
-                out.looked_for.first_missing = Some(entry.path.clone());
+                // Videos are planned in order: the first one set is the first missing.
+                out.looked_for.first_missing.get_or_insert_with(|| entry.path.clone());
             }
             out.problem(reason, format!("video {vid}"), e.to_string(), rows.len() as u64);
             return None;
@@ -443,7 +497,7 @@ fn test_split_warnings(cfg: &PlanConfig, inp: &PlanRefs, out: &mut Plan) {
             ));
         }
     }
-    let test = out.videos.iter().flat_map(|v| &v.clips).filter(|c| c.split == Split::Test).count();
+    let test = out.split_count(Split::Test);
     // `test_fraction = 0` without a list asks for no test split.
     if test == 0 && out.clip_count() > 0 && (inp.test_list.is_some() || cfg.test_fraction > 0.0) {
         let why = if inp.test_list.is_some() {

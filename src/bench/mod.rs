@@ -111,11 +111,12 @@ fn time_ffmpeg(args: &[String]) -> Result<f64, BenchError> {
 
 pub fn decode(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
     let (_, plan) = plan_build(cfg)?;
+    let videos = plan.all().map_err(BuildError::from)?;
     let threads = cfg.config.decode.decoder_threads.max(1);
     println!("| video | mode | frames decoded | egohafl s | ffmpeg CLI s | ratio |");
     println!("|---|---|---|---|---|---|");
     let (mut ours_total, mut cli_total) = (0.0, 0.0);
-    for vp in &plan.videos {
+    for vp in &videos {
         for scope in [TrackScope::Video, TrackScope::Window] {
             let segs = unit_segments(vp, &DetectConfig { scope, ..cfg.config.detect.clone() });
             let mut ours = Vec::new();
@@ -179,13 +180,14 @@ pub fn decode(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
 /// on the same batches. The sample's crops are repeated `repeat` times to make the run long enough.
 pub fn infer(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
     let (_, plan) = plan_build(cfg)?;
+    let videos = plan.all().map_err(BuildError::from)?;
     let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
     let pool = DetectorPool::new(files, &cfg.config.detect)?;
     let Some(mut rec) = crate::pipeline::load_reconstructor(cfg)? else {
         return Err(BenchError::Setup("bench infer needs a config with [reconstruct] model (HaMeR mode)".into()));
     };
     let mut crops: Vec<(Vec<f32>, bool)> = Vec::new();
-    for vp in &plan.videos {
+    for vp in &videos {
         let kernel = cfg.config.reconstruct.crop;
         let mut cut =
             |f: &Frame, hands: &[Hand]| {
@@ -455,8 +457,9 @@ pub fn scale(cfg: &LoadedConfig) -> Result<(), BenchError> {
     let four = replicate_config(cfg, 4, &mkdir(tmp.path().join("x4"))?)?;
     // Decode alone, one thread, the same segments as the pipeline's.
     let (_, plan) = plan_build(cfg)?;
+    let videos = plan.all().map_err(BuildError::from)?;
     let t = Instant::now();
-    for vp in &plan.videos {
+    for vp in &videos {
         for seg in unit_segments(vp, &cfg.config.detect) {
             let mut dec = Decoder::open(&vp.entry.path, cfg.config.decode.short_side, cfg.config.decode.decoder_threads.max(1))?;
             sample(&mut dec, &[seg], &mut |_| {})?;
@@ -493,15 +496,16 @@ fn mkdir(p: std::path::PathBuf) -> Result<std::path::PathBuf, BenchError> {
 
 pub fn detect(cfg: &LoadedConfig, scopes: &[TrackScope]) -> Result<(), BenchError> {
     let (_, plan) = plan_build(cfg)?;
+    let videos = plan.all().map_err(BuildError::from)?;
     let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
     let pool = DetectorPool::new(files, &cfg.config.detect)?;
-    let sampled: u64 = plan.videos.iter().map(|v| v.clips.iter().map(|c| c.frames as u64).sum::<u64>()).sum();
+    let sampled: u64 = videos.iter().map(|v| v.clips.iter().map(|c| c.frames as u64).sum::<u64>()).sum();
     println!("| scope | frames tracked | palm runs | landmark runs | detect s | ms / tracked frame | ms / annotated frame | annotated frames with a hand |");
     println!("|---|---|---|---|---|---|---|---|");
     for &scope in scopes {
         let d = DetectConfig { scope, ..cfg.config.detect.clone() };
         let (mut secs, mut tracked, mut palm, mut lm, mut with_hand) = (0.0, 0, 0, 0, 0u64);
-        for vp in &plan.videos {
+        for vp in &videos {
             let tracks = pool.with(|det| track_video(cfg, &d, vp, det, &mut |_, _| {}))??;
             let parts: Vec<_> = tracks.iter().map(|(u, t)| (u, t, None)).collect();
             let a = crate::place::picks::VideoPicks::gather(&vp.entry.uid, &parts);

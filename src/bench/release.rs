@@ -7,7 +7,9 @@
 //! an EgoHOD-shaped caption CSV of `clips_per_video` 3-s clips per video. A size of N clips is
 //! `ceil(N / clips_per_video)` videos (247K clips at 26 a video is 9,600 videos, Ego4D's count).
 //!
-//! Every size shares one work directory (the cache), so only the first build tracks.
+//! Every size shares one work directory (the cache), and a one-video seed build tracks and
+//! reconstructs the video first, so every measured build is the assembly of a release from the cache:
+//! planning, loading, placing, spilling and writing, what `write` does on a cluster.
 //!
 //! Each command runs as a child process (`wait4`: its own peak RSS and CPU) in the order a lab runs
 //! them: `build`, `status`, `gc --dry-run`, `annotate --shard 0 --of 1` and `write` (of every shard: the
@@ -293,6 +295,24 @@ fn one_size(o: &ReleaseOptions, video: &Path, clips: usize) -> Result<SizeReport
     Ok(rep)
 }
 
+/// One video's build into the shared work directory: the tracks and reconstructions every size reads.
+fn seed(o: &ReleaseOptions, video: &Path) -> Result<(), BenchError> {
+    let dir = o.work.join("seed");
+    let _ = std::fs::remove_dir_all(&dir);
+    let logs = dir.join("logs");
+    std::fs::create_dir_all(&logs)?;
+    let ids = vec![super::plan::video_id(0)];
+    link_videos(video, &o.work.join("videos"), &ids)?;
+    write_captions(&dir.join("captions.csv"), &ids, o.clips_per_video.max(1), false)?;
+    let cfg = write_config(o, &dir, &dir.join("captions.csv"), &o.work.join("videos"))?.display().to_string();
+    let out = dir.join("out").display().to_string();
+    let th = o.threads.to_string();
+    let m = must("seed build", &s(&["build", &cfg, "-o", &out, "--threads", &th, "--quiet"]), &[], &logs, &[0])?;
+    eprintln!("seed (tracks and reconstructs the video once): {:.1} s wall, {:.1} s CPU, {:.0} MiB", m.wall_s, m.cpu_s, m.peak_rss_mib);
+    std::fs::remove_dir_all(&dir)?;
+    Ok(())
+}
+
 pub fn release(o: &ReleaseOptions) -> Result<(), BenchError> {
     for (what, p) in [("--model", &o.model), ("--mano", &o.mano)] {
         if !p.is_file() {
@@ -301,6 +321,7 @@ pub fn release(o: &ReleaseOptions) -> Result<(), BenchError> {
     }
     std::fs::create_dir_all(&o.work)?;
     let video = super::long::make_video(&o.source, 1.0, &o.work)?;
+    seed(o, &video)?;
     let mut sizes = Vec::new();
     for &n in &o.sizes {
         eprintln!("size {n} clips:");
@@ -312,7 +333,9 @@ pub fn release(o: &ReleaseOptions) -> Result<(), BenchError> {
 }
 
 fn print_tables(sizes: &[SizeReport]) {
-    println!("input: the two-handed 1-minute video hard-linked per video id, {} thread(s) of work per command\n", "the default");
+    println!(
+        "input: the two-handed 1-minute video hard-linked per video id; every command a child process (wait4: its own peak RSS and CPU)\n"
+    );
     println!("| clips | videos | hands | hands a frame | status: cache bytes read per (video, stage) | entries loaded |");
     println!("|---|---|---|---|---|---|");
     for r in sizes {
@@ -327,24 +350,26 @@ fn print_tables(sizes: &[SizeReport]) {
         );
     }
     println!();
+    let Some((last, earlier)) = sizes.split_last() else { return };
     let head: Vec<String> = sizes.iter().map(|r| format!("{} clips: wall s / CPU s / peak MiB", r.clips)).collect();
-    println!("| command | {} | peak RSS ratio | CPU per clip ratio |", head.join(" | "));
-    println!("|---|{}---|---|", "---|".repeat(sizes.len()));
-    let Some(first) = sizes.first() else { return };
-    for (i, m) in first.runs.iter().enumerate() {
+    let ratios: Vec<String> =
+        earlier.iter().map(|e| format!("peak RSS {} / {} | CPU per clip {} / {}", last.clips, e.clips, last.clips, e.clips)).collect();
+    println!("| command | {} | {} |", head.join(" | "), ratios.join(" | "));
+    println!("|---|{}{}", "---|".repeat(sizes.len()), "---|---|".repeat(earlier.len()));
+    for (i, m) in last.runs.iter().enumerate() {
         let cells: Vec<String> = sizes
             .iter()
             .map(|r| r.runs.get(i).map_or("-".into(), |x| format!("{:.1} / {:.1} / {:.0}", x.wall_s, x.cpu_s, x.peak_rss_mib)))
             .collect();
-        let last = sizes.last().and_then(|r| r.runs.get(i));
-        let (rss, cpu) = match last {
-            Some(l) => (
-                l.peak_rss_mib / m.peak_rss_mib.max(1e-9),
-                (l.cpu_s / l.clips.max(1) as f64) / (m.cpu_s / m.clips.max(1) as f64).max(1e-12),
-            ),
-            None => (f64::NAN, f64::NAN),
-        };
-        println!("| {} | {} | {rss:.2}x | {cpu:.2}x |", m.command, cells.join(" | "));
+        let per_clip = |x: &Measured| x.cpu_s / x.clips.max(1) as f64;
+        let ratios: Vec<String> = earlier
+            .iter()
+            .map(|e| match e.runs.get(i) {
+                Some(x) => format!("{:.2}x | {:.2}x", m.peak_rss_mib / x.peak_rss_mib.max(1e-9), per_clip(m) / per_clip(x).max(1e-12)),
+                None => "- | -".into(),
+            })
+            .collect();
+        println!("| {} | {} | {} |", m.command, cells.join(" | "), ratios.join(" | "));
     }
 }
 

@@ -19,7 +19,7 @@ use std::sync::Arc;
 /// One caption row, compact: a plan holds millions (EgoHOD's release is about 4M rows), so the video id
 /// is shared by its rows, the sentences are one allocation and the row's origin is a shared file name
 /// and a line number.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CaptionRow {
     pub uid: Box<str>,
     pub video_id: Arc<str>,
@@ -36,7 +36,7 @@ pub struct CaptionRow {
 }
 
 /// What a released clip list fixes beyond a caption row.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Listed {
     /// The window is `[start_second, window_end)`.
     pub window_end: f64,
@@ -59,7 +59,7 @@ impl CaptionRow {
 }
 
 /// A row's sentences in one allocation: each a little-endian `u32` length and its UTF-8 bytes.
-#[derive(Clone, PartialEq, Eq, Default)]
+#[derive(Clone, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Sentences(Box<[u8]>);
 
 impl Sentences {
@@ -126,26 +126,54 @@ impl Interner {
     }
 }
 
+/// Reads a captions file whole (tests and small inputs; builds stream it with [`for_each_caption`]).
 pub fn read_captions(path: &Path) -> Result<(Vec<CaptionRow>, Vec<Problem>), InputError> {
+    let mut rows = Vec::new();
+    let problems = for_each_caption(path, &mut |r| rows.push(r))?;
+    Ok((rows, problems))
+}
+
+/// The columns of a captions file, from its header.
+fn columns(path: &Path, headers: &csv::StringRecord) -> Result<Columns, InputError> {
+    Ok(Columns {
+        vid: require_column(path, headers, "video_id")?,
+        start: require_column(path, headers, "start_second")?,
+        end: require_column(path, headers, "end_second")?,
+        text: require_column(path, headers, "text")?,
+        uid: column(headers, "uid"),
+    })
+}
+
+const HEADER: &str = "`video_id,start_second,end_second,text`";
+
+/// Whether every readable row's `start_second` is an integer: pandas then reads the column as int64,
+/// and a row without a uid gets `{video_id}_{start}` with the integer (else Python's float repr).
+fn integer_starts(path: &Path) -> Result<bool, InputError> {
+    let io = |source| InputError::Io { path: path.to_path_buf(), source };
+    let (mut rdr, headers) = open_strict(path, HEADER)?;
+    let cols = columns(path, &headers)?;
+    while let Some(item) = rdr.next_item().map_err(io)? {
+        if let Item::Record(r) = item {
+            if parse_row(&r.fields, &cols).is_ok_and(|p| !is_pandas_int(p.start_raw)) {
+                return Ok(false);
+            }
+        }
+    }
+    Ok(true)
+}
+
+/// Reads a captions file row by row, handing each row to `sink` (memory: one row); returns the bad
+/// rows. The file is read twice: a row without a uid takes its start as pandas typed the whole
+/// column, which is known only once every row is seen.
+pub fn for_each_caption(path: &Path, sink: &mut dyn FnMut(CaptionRow)) -> Result<Vec<Problem>, InputError> {
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let source: Arc<str> = Arc::from(format!("{name}:"));
     let io = |source| InputError::Io { path: path.to_path_buf(), source };
-    let (mut rdr, headers) = open_strict(path, "`video_id,start_second,end_second,text`")?;
-    let cols = Columns {
-        vid: require_column(path, &headers, "video_id")?,
-        start: require_column(path, &headers, "start_second")?,
-        end: require_column(path, &headers, "end_second")?,
-        text: require_column(path, &headers, "text")?,
-        uid: column(&headers, "uid"),
-    };
-    let mut rows = Vec::new();
+    let int_starts = integer_starts(path)?;
+    let (mut rdr, headers) = open_strict(path, HEADER)?;
+    let cols = columns(path, &headers)?;
     let mut problems = Vec::new();
     let mut videos = Interner::default();
-    // pandas reads `start_second` as int64 when every value is an integer, else as float64: the
-    // fallback uid follows the column's type, so it is made once the whole file is read. Until then a
-    // row without a uid holds its start as written.
-    let mut int_starts = true;
-    let mut pending: Vec<u32> = Vec::new();
     while let Some(item) = rdr.next_item().map_err(io)? {
         let record;
         let (line, result) = match item {
@@ -157,15 +185,19 @@ pub fn read_captions(path: &Path) -> Result<(Vec<CaptionRow>, Vec<Problem>), Inp
         };
         match result {
             Ok(p) => {
-                int_starts &= is_pandas_int(p.start_raw);
-                let uid = match p.uid {
+                let uid: Box<str> = match p.uid {
                     Some(u) => u.into(),
                     None => {
-                        pending.push(rows.len() as u32);
-                        p.start_raw.into()
+                        let start = if int_starts {
+                            let raw = p.start_raw.trim_start_matches('+');
+                            raw.parse::<i64>().map(|v| v.to_string()).unwrap_or_else(|_| p.start_raw.to_owned())
+                        } else {
+                            float_repr(p.start)
+                        };
+                        format!("{}_{start}", p.video_id).into()
                     }
                 };
-                rows.push(CaptionRow {
+                sink(CaptionRow {
                     uid,
                     video_id: videos.get(p.video_id),
                     start_second: p.start,
@@ -182,16 +214,7 @@ pub fn read_captions(path: &Path) -> Result<(Vec<CaptionRow>, Vec<Problem>), Inp
             }
         }
     }
-    for i in pending {
-        let r = &mut rows[i as usize];
-        let start = if int_starts {
-            r.uid.trim_start_matches('+').parse::<i64>().map(|v| v.to_string()).unwrap_or_else(|_| r.uid.to_string())
-        } else {
-            float_repr(r.start_second)
-        };
-        r.uid = format!("{}_{start}", r.video_id).into();
-    }
-    Ok((rows, problems))
+    Ok(problems)
 }
 
 struct Columns {
@@ -217,6 +240,9 @@ fn parse_row<'a>(rec: &'a [String], c: &Columns) -> Result<Parsed<'a>, String> {
     let video_id = field(c.vid, "video_id")?;
     if video_id.is_empty() {
         return Err("empty video_id".into());
+    }
+    if video_id.contains('\0') {
+        return Err("video_id holds a NUL character".into());
     }
     let start_raw = field(c.start, "start_second")?;
     let s: f64 = start_raw.parse().map_err(|_| format!("start_second `{start_raw}` is not a number"))?;

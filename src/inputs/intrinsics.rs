@@ -13,7 +13,7 @@ use std::path::Path;
 /// No entry of a K at a 540-px short side comes near this (and it keeps every value exact in float32).
 pub const MAX_K_ENTRY: f64 = 1e6;
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Intrinsics {
     pub fx: f64,
     pub fy: f64,

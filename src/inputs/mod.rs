@@ -12,6 +12,7 @@ pub mod intrinsics;
 pub mod manifest;
 pub mod npy;
 pub mod pyliteral;
+pub mod rows;
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};

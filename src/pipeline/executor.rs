@@ -19,7 +19,7 @@ use crate::dataset::card::Counts;
 use crate::detect::ModelFiles;
 use crate::inputs::InputError;
 use crate::place::{PlaceClip, Placer};
-use crate::plan::VideoPlan;
+use crate::plan::{Plan, VideoPlan};
 use crate::reconstruct::batch::{CropBatch, Infer, KeepEntries, UnitDone, UnitRecon};
 use crate::reconstruct::Reconstructor;
 use crate::report::{Problem, Reason, StageCounters, StageReport};
@@ -73,7 +73,8 @@ struct Stages<'a> {
 }
 
 impl Annotate<'_> {
-    pub fn run(mut self, videos: &[&VideoPlan], mut rec: Option<&mut Reconstructor>) -> Result<Annotated, BuildError> {
+    /// Annotates the plan's videos `videos` (indices, in plan order), a chunk read from the plan at a time.
+    pub fn run(mut self, plan: &Plan, videos: &[usize], mut rec: Option<&mut Reconstructor>) -> Result<Annotated, BuildError> {
         let cfg = self.cfg;
         let mut st = Stages {
             detect: Tally::default(),
@@ -91,7 +92,9 @@ impl Annotate<'_> {
             decoder: Default::default(),
             keys: Default::default(),
         };
-        for chunk in videos.chunks(cfg.config.reconstruct.chunk_videos) {
+        for indices in videos.chunks(cfg.config.reconstruct.chunk_videos) {
+            let owned: Vec<VideoPlan> = indices.iter().map(|&i| plan.video(i)).collect::<Result<_, _>>()?;
+            let chunk: &[&VideoPlan] = &owned.iter().collect::<Vec<_>>();
             self.failpoint(Point::Decode);
             let keys: Vec<Result<Vec<UnitKeys>, InputError>> = chunk
                 .iter()

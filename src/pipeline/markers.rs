@@ -9,7 +9,7 @@ use crate::cache::WorkDir;
 use crate::config::LoadedConfig;
 use crate::dataset::WriteError;
 use crate::detect::ModelFiles;
-use crate::plan::VideoPlan;
+use crate::plan::Plan;
 use crate::report::Problem;
 use sha2::{Digest, Sha256};
 use std::collections::{BTreeMap, BTreeSet};
@@ -24,16 +24,23 @@ pub struct AnnotateMarker {
     pub problems: Vec<Problem>,
 }
 
-/// The videos of shard `shard` of `of`: plan order, index mod `of`.
-pub fn shard_videos(videos: &[VideoPlan], shard: usize, of: usize) -> Vec<&VideoPlan> {
-    videos.iter().enumerate().filter(|(i, _)| i % of == shard).map(|(_, v)| v).collect()
+/// The videos (plan indices) of shard `shard` of `of`: plan order, index mod `of`.
+pub fn shard_videos(videos: usize, shard: usize, of: usize) -> Vec<usize> {
+    (0..videos).filter(|i| i % of == shard).collect()
 }
 
 /// A fingerprint of everything a shard's results depend on: each video's planned timestamps and its
-/// units' track (and reconstruct) keys.
-pub fn fingerprint(cfg: &LoadedConfig, videos: &[&VideoPlan], files: &ModelFiles, rec: Option<&keys::ReconId>) -> String {
+/// units' track (and reconstruct) keys (the videos read from the plan one at a time).
+pub fn fingerprint(
+    cfg: &LoadedConfig,
+    plan: &Plan,
+    videos: &[usize],
+    files: &ModelFiles,
+    rec: Option<&keys::ReconId>,
+) -> Result<String, BuildError> {
     let mut h = Sha256::new();
-    for vp in videos {
+    for &i in videos {
+        let vp = &plan.video(i)?;
         h.update(vp.entry.uid.as_bytes());
         for t in crate::track::planned_times(vp) {
             h.update(t.to_bits().to_le_bytes());
@@ -51,7 +58,7 @@ pub fn fingerprint(cfg: &LoadedConfig, videos: &[&VideoPlan], files: &ModelFiles
         }
         h.update(b"\n");
     }
-    hex::encode(h.finalize())
+    Ok(hex::encode(h.finalize()))
 }
 
 fn read_markers(work: &WorkDir) -> Vec<AnnotateMarker> {
@@ -87,12 +94,16 @@ pub fn verify(
     markers: Vec<AnnotateMarker>,
     of: usize,
     cfg: &LoadedConfig,
-    videos: &[VideoPlan],
+    plan: &Plan,
     files: &ModelFiles,
     rec: Option<&keys::ReconId>,
 ) -> Result<BTreeMap<String, Problem>, BuildError> {
-    let stale: Vec<usize> =
-        markers.iter().filter(|m| m.plan != fingerprint(cfg, &shard_videos(videos, m.shard, of), files, rec)).map(|m| m.shard).collect();
+    let mut stale = Vec::new();
+    for m in &markers {
+        if m.plan != fingerprint(cfg, plan, &shard_videos(plan.videos.len(), m.shard, of), files, rec)? {
+            stale.push(m.shard);
+        }
+    }
     if !stale.is_empty() {
         return Err(BuildError::ShardsStale { stale, of });
     }

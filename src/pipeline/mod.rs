@@ -35,7 +35,7 @@ use crate::dataset::card::Counts;
 use crate::dataset::{ShardInfo, WriteError};
 use crate::detect::{DetectCounts, ModelFiles};
 use crate::inputs::InputError;
-use crate::plan::{Plan, VideoPlan};
+use crate::plan::Plan;
 use crate::reconstruct::Reconstructor;
 use crate::report::{Problem, Reason, StageReport};
 use crate::runtime::ModelError;
@@ -60,6 +60,8 @@ pub enum BuildError {
     Video { reason: Reason, source: Box<dyn std::error::Error + Send + Sync> },
     #[error(transparent)]
     Cache(#[from] CacheError),
+    #[error(transparent)]
+    Plan(#[from] crate::plan::PlanError),
     #[error("annotate shards {missing:?} of {of} have not completed (no annotate/I-of-{of}.json in the work directory); run or resubmit them first")]
     ShardsMissing { missing: Vec<usize>, of: usize },
     #[error("no annotate shard has completed in this work directory{}; run `egohafl annotate --shard I --of N` for every shard first", of.map(|n| format!(" (for --of {n})")).unwrap_or_default())]
@@ -127,18 +129,23 @@ impl BuildOutcome {
 
 /// A bar that moves with every decoded frame, with rate and ETA: its length is the frames the selected
 /// videos' tracking units span (estimated from their durations and frame rates).
-fn frames_progress(cfg: &LoadedConfig, videos: &[&VideoPlan], enabled: bool, what: &str) -> indicatif::ProgressBar {
+fn frames_progress(
+    cfg: &LoadedConfig,
+    plan: &Plan,
+    videos: &[usize],
+    enabled: bool,
+    what: &str,
+) -> Result<indicatif::ProgressBar, BuildError> {
     if !enabled {
-        return indicatif::ProgressBar::hidden();
+        return Ok(indicatif::ProgressBar::hidden());
     }
-    let frames: f64 = videos
-        .iter()
-        .map(|vp| {
-            let duration = vp.info.duration.max(0.0);
-            let spans: f64 = crate::track::units(vp, &cfg.config.detect).iter().map(|u| u.end.min(duration) - u.start.min(duration)).sum();
-            spans.max(0.0) * vp.info.fps
-        })
-        .sum();
+    let mut frames = 0.0;
+    for &i in videos {
+        let vp = plan.video(i)?;
+        let duration = vp.info.duration.max(0.0);
+        let spans: f64 = crate::track::units(&vp, &cfg.config.detect).iter().map(|u| u.end.min(duration) - u.start.min(duration)).sum();
+        frames += spans.max(0.0) * vp.info.fps;
+    }
     let pb = indicatif::ProgressBar::with_draw_target(Some(frames as u64), indicatif::ProgressDrawTarget::stderr());
     pb.set_style(
         indicatif::ProgressStyle::with_template("{prefix:>9} [{bar:30}] {human_pos}/{human_len} frames {per_sec} ETA {eta} ({elapsed})")
@@ -146,7 +153,7 @@ fn frames_progress(cfg: &LoadedConfig, videos: &[&VideoPlan], enabled: bool, wha
             .progress_chars("=> "),
     );
     pb.set_prefix(what.to_owned());
-    pb
+    Ok(pb)
 }
 
 /// Loads the reconstructor a config asks for (HaMeR mode only), refusing a broken export at start.
@@ -242,15 +249,15 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
     let pool = DetectorPool::new(files.clone(), &cfg.config.detect)?;
     let mut rec = load_reconstructor(cfg)?;
     let rec_id: Option<ReconId> = rec.as_ref().map(|r| (r.model_sha256.clone(), r.mano_sha256().map(str::to_owned)));
-    let selected: Vec<&VideoPlan> = match opts.run {
-        Run::Annotate { shard, of } => markers::shard_videos(&plan.videos, shard, of),
-        _ => plan.videos.iter().collect(),
+    let selected: Vec<usize> = match opts.run {
+        Run::Annotate { shard, of } => markers::shard_videos(plan.videos.len(), shard, of),
+        _ => (0..plan.videos.len()).collect(),
     };
     let shard_problems = match markers {
-        Some((of, m)) => markers::verify(m, of, cfg, &plan.videos, &files, rec_id.as_ref())?,
+        Some((of, m)) => markers::verify(m, of, cfg, &plan, &files, rec_id.as_ref())?,
         None => BTreeMap::new(),
     };
-    let pb = frames_progress(cfg, &selected, opts.progress, "annotate");
+    let pb = frames_progress(cfg, &plan, &selected, opts.progress, "annotate")?;
     let mut a = executor::Annotate {
         cfg,
         work: &work,
@@ -264,7 +271,7 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
         failpoint: opts.failpoint.as_deref(),
         shard_problems,
     }
-    .run(&selected, rec.as_mut())?;
+    .run(&plan, &selected, rec.as_mut())?;
     pb.finish_and_clear();
     problems.extend(a.problems.iter().cloned());
     stages.append(std::mem::take(&mut a.stages));
@@ -276,7 +283,7 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
     work.note_config(&format!("{}{suffix}", config_id(cfg)), &cfg.path, &a.keys)?;
     if let Run::Annotate { shard, of } = opts.run {
         // The shard's completion marker, written last.
-        let plan_fp = markers::fingerprint(cfg, &selected, &files, rec_id.as_ref());
+        let plan_fp = markers::fingerprint(cfg, &plan, &selected, &files, rec_id.as_ref())?;
         markers::write(&work, &AnnotateMarker { shard, of, plan: plan_fp, problems: a.video_problems })?;
         let decoder = a.decoder;
         return Ok(BuildOutcome { decoder, ..unwritten(opts, a.counts, problems, stages, pool.counts(), t0, a.warnings) });

@@ -1,5 +1,7 @@
 //! Preparing a build: reading the inputs a config names (video list, captions, intrinsics, test list),
-//! planning (no decoding), and the provenance every output records.
+//! planning (no decoding), and the provenance every output records. Caption rows are not held: they
+//! go from their readers into a sort by video on disk ([`crate::inputs::rows`]), which the plan reads
+//! a video at a time.
 
 use super::drive::once;
 use super::BuildError;
@@ -17,7 +19,10 @@ use std::path::Path;
 /// The inputs of a build, read.
 pub struct ReadInputs {
     pub videos: BTreeMap<String, inputs::VideoEntry>,
-    pub captions: Vec<captions::CaptionRow>,
+    /// The caption rows (captions file and clip lists), sorted by video on disk for the plan.
+    pub captions: inputs::rows::SortedRows,
+    /// How many caption rows were read (`captions` is consumed by the plan).
+    pub caption_rows: usize,
     pub intrinsics: IntrinsicsIndex,
     pub test_list: Option<std::collections::BTreeSet<String>>,
     pub problems: Vec<Problem>,
@@ -34,7 +39,7 @@ impl crate::stage::Stage for ReadStage<'_> {
     type Error = InputError;
     fn run<'i>(&mut self, _: Self::Input<'i>, counters: &mut StageCounters) -> Result<Self::Output<'i>, InputError> {
         let inp = read_inputs(self.0)?;
-        counters.kept += inp.captions.len() as u64;
+        counters.kept += inp.caption_rows as u64;
         for p in &inp.problems {
             counters.drop(p.reason, p.clips);
         }
@@ -55,21 +60,30 @@ pub fn read_inputs(cfg: &LoadedConfig) -> Result<ReadInputs, InputError> {
         (None, Some(d)) => manifest::read_videos_dir(&cfg.resolve(d))?,
         (None, None) => unreachable!("validated in LoadedConfig::load"),
     };
-    let mut captions = Vec::new();
+    let tmp = std::env::temp_dir();
+    let sort_err = |source| InputError::Io { path: tmp.clone(), source };
+    let mut sort = inputs::rows::RowSort::new(&tmp).map_err(sort_err)?;
+    let mut failed = None;
+    let mut push = |r: captions::CaptionRow| {
+        if failed.is_none() {
+            failed = sort.push(&r).err();
+        }
+    };
     if let Some(c) = &i.captions {
-        let (rows, p) = captions::read_captions(&cfg.resolve(c))?;
-        captions = rows;
-        problems.extend(p);
+        problems.extend(captions::for_each_caption(&cfg.resolve(c), &mut push)?);
     }
     if let Some(lists) = &i.clips {
         for (list, test) in [(&lists.train, false), (&lists.test, true)] {
             if let Some(l) = list {
-                let (rows, p) = inputs::clip_list::read_clip_list(&cfg.resolve(l), test)?;
-                captions.extend(rows);
-                problems.extend(p);
+                problems.extend(inputs::clip_list::for_each_listed(&cfg.resolve(l), test, &mut push)?);
             }
         }
     }
+    if let Some(e) = failed {
+        return Err(sort_err(e));
+    }
+    let caption_rows = sort.len();
+    let captions = sort.finish().map_err(sort_err)?;
     let intrinsics = match &i.intrinsics {
         Some(k) => {
             let (mut idx, p) = intrinsics::read_intrinsics(&cfg.resolve(k), i.egovid_max_cost)?;
@@ -82,15 +96,16 @@ pub fn read_inputs(cfg: &LoadedConfig) -> Result<ReadInputs, InputError> {
         None => IntrinsicsIndex::default(),
     };
     let test_list = i.test_list.as_ref().map(|t| inputs::read_test_list(&cfg.resolve(t))).transpose()?;
-    Ok(ReadInputs { videos, captions, intrinsics, test_list, problems })
+    Ok(ReadInputs { videos, captions, caption_rows, intrinsics, test_list, problems })
 }
 
 /// The inputs and plan stages (no decoding), their counters filed in `stages`.
 pub fn read_and_plan(cfg: &LoadedConfig, stages: &mut StageReport) -> Result<(ReadInputs, plan::Plan), BuildError> {
     let mut inp = once(ReadStage(cfg), (), stages)?;
-    let captions = std::mem::take(&mut inp.captions);
+    let none = inputs::rows::SortedRows::empty(&std::env::temp_dir()).map_err(|e| BuildError::Plan(e.into()))?;
+    let captions = std::mem::replace(&mut inp.captions, none);
     let input = PlanInputs { videos: &inp.videos, captions, intrinsics: &inp.intrinsics, test_list: inp.test_list.as_ref() };
-    let Ok(p) = once(plan::Planner(&cfg.config.plan), input, stages);
+    let p = once(plan::Planner(&cfg.config.plan), input, stages)?;
     Ok((inp, p))
 }
 

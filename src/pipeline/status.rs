@@ -151,7 +151,8 @@ pub fn status_of(cfg: &LoadedConfig, output: &Path, verify: bool) -> Result<Stat
     let hamer = hamer_id(cfg)?;
     let mut rep = StatusReport { built: work.exists(), ..Default::default() };
     let before = crate::cache::cache_reads();
-    for vp in &plan.videos {
+    for i in 0..plan.videos.len() {
+        let vp = &plan.video(i)?;
         let Ok(units) = keys::unit_keys(cfg, vp, &files, hamer.as_ref()) else { continue };
         let index = work.index(&vp.entry.uid);
         let (mut det, mut rec) = (Vec::new(), Vec::new());
@@ -240,7 +241,8 @@ pub fn config_keys(cfg: &LoadedConfig) -> Result<BTreeSet<String>, BuildError> {
     let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
     let hamer = hamer_id(cfg)?;
     let mut keys = BTreeSet::new();
-    for vp in &plan.videos {
+    for i in 0..plan.videos.len() {
+        let vp = &plan.video(i)?;
         let Ok(units) = keys::unit_keys(cfg, vp, &files, hamer.as_ref()) else { continue };
         for u in units {
             keys.insert(u.track_key);

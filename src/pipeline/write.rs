@@ -14,7 +14,7 @@ use crate::dataset::schema::{schema, ClipRow};
 use crate::dataset::shard::{remove_stale, shard_count, shard_name, writer_properties, ShardWriter, ROWS_PER_BATCH};
 use crate::dataset::spill::{RowSpill, SpilledSplit};
 use crate::dataset::{ShardInfo, WriteError};
-use crate::plan::{Split, VideoPlan};
+use crate::plan::{Split, VideoHead};
 use crate::report::Problem;
 use parquet::file::metadata::KeyValue;
 use sha2::{Digest, Sha256};
@@ -155,7 +155,7 @@ pub struct DatasetWrite<'a> {
     pub provenance: &'a Provenance,
     pub counts: &'a Counts,
     pub problems: &'a [Problem],
-    pub videos: &'a [VideoPlan],
+    pub videos: &'a [VideoHead],
     /// Called between shard renames (the fault tests kill the build there).
     pub failpoint: &'a dyn Fn(crate::util::failpoint::Point),
 }
@@ -315,7 +315,7 @@ pub fn file_sha256(path: &Path) -> std::io::Result<String> {
 }
 
 /// `sources.json`: where each annotated video was read from (for `preview`; not part of the data).
-fn write_sources(out_dir: &Path, videos: &[VideoPlan]) -> Result<(), WriteError> {
+fn write_sources(out_dir: &Path, videos: &[VideoHead]) -> Result<(), WriteError> {
     let path = out_dir.join("sources.json");
     let map: BTreeMap<&str, PathBuf> = videos
         .iter()

@@ -14,8 +14,8 @@
 //! is compared with the other side's annotated window), caption and K; the report says its hands were
 //! not compared.
 //!
-//! Neither side is held: each is streamed into an external sort by uid (`util::extsort`, runs under the
-//! system's temporary folder, removed after) and the two sorted streams are merged. Memory: the sort
+//! Neither side is held: each is streamed into an external sort by uid (`util::extsort`, runs in
+//! anonymous files of the system's temporary folder) and the two sorted streams are merged. Memory: the sort
 //! budget per side and the clip pair being compared. Nothing is written beside the datasets.
 
 use crate::dataset::read::{ReadClip, ReadError};
@@ -182,11 +182,10 @@ struct Side {
 
 /// Compares two datasets (or clip lists), listing up to `listed` uids per difference.
 pub fn compare_dirs(a: &Path, b: &Path, listed: usize) -> Result<Comparison, CompareError> {
-    let tmp = tempfile::tempdir().map_err(|source| CompareError::Sort { dir: std::env::temp_dir(), source })?;
-    let sa = read_side(a, &tmp.path().join("a"))?;
-    let sb = read_side(b, &tmp.path().join("b"))?;
-    let sort_err = |source| CompareError::Sort { dir: tmp.path().to_path_buf(), source };
-    merge(sa, sb, listed).map_err(sort_err)
+    let tmp = std::env::temp_dir();
+    let sa = read_side(a, &tmp)?;
+    let sb = read_side(b, &tmp)?;
+    merge(sa, sb, listed).map_err(|source| CompareError::Sort { dir: tmp.clone(), source })
 }
 
 fn pushed(sorter: &mut Sorter, c: &ReadClip) -> std::io::Result<()> {

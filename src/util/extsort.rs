@@ -3,14 +3,15 @@
 //! [`Sorter::finish`] merges the runs into one stream in key order. Ties keep the order the records were
 //! pushed in, so the output is a function of the input alone.
 //!
-//! Lifecycle: [`Sorter::new`] (a folder for the runs: hidden temporary names, removed when the sorter or
-//! its [`Merged`] stream is dropped), any number of [`Sorter::push`], [`Sorter::finish`], then iterate.
-//! Memory: the budget, plus one record and one 64 KiB read buffer per run while merging.
+//! Lifecycle: [`Sorter::new`] (a folder for the runs: anonymous temporary files, unlinked from the start,
+//! so nothing is left behind whatever happens to the process), any number of [`Sorter::push`],
+//! [`Sorter::finish`], then iterate. Memory: the budget, plus one record and one 64 KiB read buffer per
+//! run while merging.
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 use std::fs::File;
-use std::io::{self, BufReader, BufWriter, Read, Write};
+use std::io::{self, BufReader, BufWriter, Read, Seek, Write};
 use std::path::{Path, PathBuf};
 
 /// One record: its key and value.
@@ -21,7 +22,7 @@ pub struct Sorter {
     budget: usize,
     buffered: Vec<Record>,
     bytes: usize,
-    runs: Vec<PathBuf>,
+    runs: Vec<File>,
 }
 
 impl Sorter {
@@ -46,14 +47,13 @@ impl Sorter {
             return Ok(());
         }
         self.buffered.sort_by(|a, b| a.0.cmp(&b.0));
-        let path = crate::util::atomic::temp_path(&self.dir.join(format!("run-{}", self.runs.len())));
-        // Recorded before writing, so a failed write's file is removed with the rest.
-        self.runs.push(path.clone());
-        let mut w = BufWriter::with_capacity(1 << 20, File::create(&path)?);
+        let mut w = BufWriter::with_capacity(1 << 20, tempfile::tempfile_in(&self.dir)?);
         for (k, v) in self.buffered.drain(..) {
             write_record(&mut w, &k, &v)?;
         }
-        w.flush()?;
+        let mut f = w.into_inner().map_err(|e| e.into_error())?;
+        f.rewind()?;
+        self.runs.push(f);
         self.bytes = 0;
         Ok(())
     }
@@ -66,23 +66,15 @@ impl Sorter {
             sources.push(Source::Memory(std::mem::take(&mut self.buffered).into_iter()));
         } else {
             self.spill()?;
-            for p in &self.runs {
-                sources.push(Source::Run(BufReader::with_capacity(64 << 10, File::open(p)?)));
+            for f in std::mem::take(&mut self.runs) {
+                sources.push(Source::Run(BufReader::with_capacity(64 << 10, f)));
             }
         }
-        let mut m = Merged { sources, heap: BinaryHeap::new(), runs: std::mem::take(&mut self.runs) };
+        let mut m = Merged { sources, heap: BinaryHeap::new() };
         for i in 0..m.sources.len() {
             m.refill(i)?;
         }
         Ok(m)
-    }
-}
-
-impl Drop for Sorter {
-    fn drop(&mut self) {
-        for p in &self.runs {
-            let _ = std::fs::remove_file(p);
-        }
     }
 }
 
@@ -131,7 +123,6 @@ pub struct Merged {
     /// The next record of each source: `(key, source)`, smallest first; runs are in push order, so the
     /// source index breaks ties as push order does.
     heap: BinaryHeap<Reverse<(Vec<u8>, usize, Vec<u8>)>>,
-    runs: Vec<PathBuf>,
 }
 
 impl Merged {
@@ -156,14 +147,6 @@ impl Iterator for Merged {
     }
 }
 
-impl Drop for Merged {
-    fn drop(&mut self) {
-        for p in &self.runs {
-            let _ = std::fs::remove_file(p);
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -181,13 +164,13 @@ mod tests {
             want.push((key.clone(), i.to_le_bytes().to_vec()));
             s.push(key, i.to_le_bytes().to_vec()).unwrap();
         }
-        assert!(std::fs::read_dir(dir.path()).unwrap().count() > 10, "spilled to runs");
+        assert!(s.runs.len() > 10, "spilled to runs");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "runs are anonymous files");
         let merged = s.finish().unwrap();
         assert_eq!(merged.peek_key(), Some(&[0u8][..]));
         let got: Vec<Record> = merged.map(Result::unwrap).collect();
         want.sort_by(|a, b| a.0.cmp(&b.0)); // stable: the reference
         assert_eq!(got, want);
-        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "runs removed");
     }
 
     #[test]

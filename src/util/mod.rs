@@ -7,3 +7,4 @@ pub mod extsort;
 pub mod failpoint;
 pub mod image_ops;
 pub mod pickle;
+pub mod spool;

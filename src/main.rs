@@ -495,6 +495,8 @@ fn gc(config: &std::path::Path, output: Option<PathBuf>, dry_run: bool) -> Resul
     if !r.kept_for.is_empty() {
         println!("kept the entries the last runs of these configs on the same work directory use: {}", r.kept_for.join(", "));
     }
+    let c = egohafl::cache::cache_reads();
+    println!("cache read: {} bytes ({} records, {} entries loaded): gc needs only the keys", c.bytes, c.records, c.entries);
     Ok(())
 }
 

@@ -190,6 +190,29 @@ impl Drop for Hub {
     }
 }
 
+/// Bytes of the files under a folder (as allocated on disk).
+fn folder_bytes(dir: &Path) -> u64 {
+    use std::os::unix::fs::MetadataExt;
+    let mut total = 0;
+    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        match e.metadata() {
+            Ok(m) if m.is_dir() => total += folder_bytes(&e.path()),
+            Ok(m) => total += m.blocks() * 512,
+            Err(_) => {}
+        }
+    }
+    total
+}
+
+/// Free bytes on the file system of `dir`.
+fn free_bytes(dir: &Path) -> Option<u64> {
+    use std::os::unix::ffi::OsStrExt;
+    let c = std::ffi::CString::new(dir.as_os_str().as_bytes()).ok()?;
+    // SAFETY: statvfs fills the struct it is given from a valid NUL-terminated path.
+    let mut s: libc::statvfs = unsafe { std::mem::zeroed() };
+    (unsafe { libc::statvfs(c.as_ptr(), &mut s) } == 0).then(|| s.f_bavail as u64 * s.f_frsize as u64)
+}
+
 /// A number after `key` in a command's output (`cache read: 123 bytes`).
 fn number_after(text: &str, key: &str) -> Option<f64> {
     text.split(key).nth(1)?.split_whitespace().next()?.trim_matches(|c: char| !c.is_ascii_digit() && c != '.').parse().ok()
@@ -207,6 +230,10 @@ pub struct SizeReport {
     pub status_bytes: f64,
     pub status_lookups: usize,
     pub status_entries_loaded: f64,
+    /// `gc --dry-run`: bytes of cache entries and records read.
+    pub gc_bytes: f64,
+    /// What was not run, and why (disk space).
+    pub notes: Vec<String>,
 }
 
 fn s(v: &[&str]) -> Vec<String> {
@@ -244,7 +271,9 @@ fn one_size(o: &ReleaseOptions, video: &Path, clips: usize) -> Result<SizeReport
     rep.status_entries_loaded = number_after(&st.stdout, "records, ").unwrap_or(0.0);
     rep.status_lookups = 2 * n_videos;
     add(st);
-    add(must("gc --dry-run", &s(&["gc", &cfg, "-o", &out, "--dry-run"]), &[], &logs, &[0])?);
+    let gc = must("gc --dry-run", &s(&["gc", &cfg, "-o", &out, "--dry-run"]), &[], &logs, &[0])?;
+    rep.gc_bytes = number_after(&gc.stdout, "cache read:").unwrap_or(f64::NAN);
+    add(gc);
     add(must("annotate (cached)", &s(&["annotate", &cfg, "-o", &out, "--shard", "0", "--of", "1", "--threads", &th]), &[], &logs, &[0])?);
     std::fs::remove_dir_all(dir.join("a/data"))?;
     add(must("write", &s(&["write", &cfg, "-o", &out, "--of", "1", "--threads", &th]), &[], &logs, &[0])?);
@@ -255,9 +284,28 @@ fn one_size(o: &ReleaseOptions, video: &Path, clips: usize) -> Result<SizeReport
     let mano = o.mano.display().to_string();
     if !skip("export") {
         add(must("export", &s(&["export", &out, &exp, "--mano", &mano]), &[], &logs, &[0])?);
+        // An export replacing another needs room for both (the new one is whole before the swap).
+        let size = folder_bytes(Path::new(&exp));
+        let room = |need: u64| free_bytes(&dir).is_some_and(|f| f > need + need / 8);
         if !skip("videos") {
+            if !room(size) {
+                rep.notes.push(format!(
+                    "export --videos ran into an empty folder: replacing the {:.1} GB export needs that much again free ({:.1} GB free)",
+                    size as f64 / 1e9,
+                    free_bytes(&dir).unwrap_or(0) as f64 / 1e9
+                ));
+                std::fs::remove_dir_all(&exp)?;
+            }
             add(must("export --videos", &s(&["export", &out, &exp, "--mano", &mano, "--videos"]), &[], &logs, &[0])?);
-            add(must("export --videos (again)", &s(&["export", &out, &exp, "--mano", &mano, "--videos"]), &[], &logs, &[0])?);
+            if room(size) {
+                add(must("export --videos (again)", &s(&["export", &out, &exp, "--mano", &mano, "--videos"]), &[], &logs, &[0])?);
+            } else {
+                rep.notes.push(format!(
+                    "export --videos (again) not run: replacing the {:.1} GB export needs that much again free ({:.1} GB free); the smaller sizes and the tests show it encodes nothing",
+                    size as f64 / 1e9,
+                    free_bytes(&dir).unwrap_or(0) as f64 / 1e9
+                ));
+            }
         }
         std::fs::remove_dir_all(&exp)?;
     }
@@ -336,18 +384,25 @@ fn print_tables(sizes: &[SizeReport]) {
     println!(
         "input: the two-handed 1-minute video hard-linked per video id; every command a child process (wait4: its own peak RSS and CPU)\n"
     );
-    println!("| clips | videos | hands | hands a frame | status: cache bytes read per (video, stage) | entries loaded |");
-    println!("|---|---|---|---|---|---|");
+    println!("| clips | videos | hands | hands a frame | status: cache bytes read per (video, stage) | status: entries loaded | gc: cache bytes read |");
+    println!("|---|---|---|---|---|---|---|");
     for r in sizes {
         println!(
-            "| {} | {} | {} | {:.2} | {:.0} | {:.0} |",
+            "| {} | {} | {} | {:.2} | {:.0} | {:.0} | {:.0} |",
             r.clips,
             r.videos,
             r.hands,
             r.hands as f64 / r.frames.max(1) as f64,
             r.status_bytes / r.status_lookups.max(1) as f64,
-            r.status_entries_loaded
+            r.status_entries_loaded,
+            r.gc_bytes
         );
+    }
+    println!();
+    for r in sizes {
+        for n in &r.notes {
+            println!("{} clips: {n}", r.clips);
+        }
     }
     println!();
     let Some((last, earlier)) = sizes.split_last() else { return };
@@ -356,20 +411,24 @@ fn print_tables(sizes: &[SizeReport]) {
         earlier.iter().map(|e| format!("peak RSS {} / {} | CPU per clip {} / {}", last.clips, e.clips, last.clips, e.clips)).collect();
     println!("| command | {} | {} |", head.join(" | "), ratios.join(" | "));
     println!("|---|{}{}", "---|".repeat(sizes.len()), "---|---|".repeat(earlier.len()));
-    for (i, m) in last.runs.iter().enumerate() {
+    // Commands by name, in the order the first size ran them (a size may have left one out).
+    let run_of = |r: &'_ SizeReport, name: &str| r.runs.iter().find(|x| x.command == name).cloned();
+    for name in sizes[0].runs.iter().map(|x| x.command.clone()) {
         let cells: Vec<String> = sizes
             .iter()
-            .map(|r| r.runs.get(i).map_or("-".into(), |x| format!("{:.1} / {:.1} / {:.0}", x.wall_s, x.cpu_s, x.peak_rss_mib)))
+            .map(|r| run_of(r, &name).map_or("not run".into(), |x| format!("{:.1} / {:.1} / {:.0}", x.wall_s, x.cpu_s, x.peak_rss_mib)))
             .collect();
         let per_clip = |x: &Measured| x.cpu_s / x.clips.max(1) as f64;
         let ratios: Vec<String> = earlier
             .iter()
-            .map(|e| match e.runs.get(i) {
-                Some(x) => format!("{:.2}x | {:.2}x", m.peak_rss_mib / x.peak_rss_mib.max(1e-9), per_clip(m) / per_clip(x).max(1e-12)),
-                None => "- | -".into(),
+            .map(|e| match (run_of(last, &name), run_of(e, &name)) {
+                (Some(m), Some(x)) => {
+                    format!("{:.2}x | {:.2}x", m.peak_rss_mib / x.peak_rss_mib.max(1e-9), per_clip(&m) / per_clip(&x).max(1e-12))
+                }
+                _ => "- | -".into(),
             })
             .collect();
-        println!("| {} | {} | {} |", m.command, cells.join(" | "), ratios.join(" | "));
+        println!("| {name} | {} | {} |", cells.join(" | "), ratios.join(" | "));
     }
 }
 

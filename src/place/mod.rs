@@ -39,14 +39,71 @@ pub struct ReprojectionStats {
 impl ReprojectionStats {
     /// `None` for no values. Values are rounded to 1e-3 px so that the card does not depend on summation noise.
     pub fn of(values: &[f64]) -> Option<Self> {
-        if values.is_empty() {
+        let mut h = ErrorHistogram::default();
+        values.iter().for_each(|v| h.add(*v));
+        h.stats()
+    }
+}
+
+/// Errors below this (px) are counted in a dense array of milli-pixels; the rare larger ones in a map.
+const DENSE_PX: usize = 100;
+
+/// The distribution of the placed hands' reprojection errors, in memory that does not grow with the
+/// hands: a count per milli-pixel (the card's precision). The card's order statistics are exact: the
+/// k-th smallest rounded error is the rounded k-th smallest error (rounding is monotone). The mean is
+/// a compensated sum (Neumaier's), rounded likewise.
+#[derive(Debug)]
+pub struct ErrorHistogram {
+    dense: Vec<u64>,
+    tail: BTreeMap<u64, u64>,
+    n: u64,
+    sum: f64,
+    compensation: f64,
+}
+
+impl Default for ErrorHistogram {
+    fn default() -> Self {
+        Self { dense: Vec::new(), tail: BTreeMap::new(), n: 0, sum: 0.0, compensation: 0.0 }
+    }
+}
+
+impl ErrorHistogram {
+    pub fn add(&mut self, px: f64) {
+        let milli = (px.max(0.0) * 1000.0).round() as u64;
+        if milli <= (DENSE_PX * 1000) as u64 {
+            if self.dense.is_empty() {
+                self.dense = vec![0; DENSE_PX * 1000 + 1];
+            }
+            self.dense[milli as usize] += 1;
+        } else {
+            *self.tail.entry(milli).or_default() += 1;
+        }
+        self.n += 1;
+        let t = self.sum + px;
+        self.compensation += if self.sum.abs() >= px.abs() { (self.sum - t) + px } else { (px - t) + self.sum };
+        self.sum = t;
+    }
+
+    /// The `k`-th smallest error (0-based), in milli-pixels.
+    fn kth(&self, k: u64) -> u64 {
+        let mut seen = 0;
+        let counts = self.dense.iter().enumerate().map(|(m, c)| (m as u64, *c)).chain(self.tail.iter().map(|(m, c)| (*m, *c)));
+        for (m, c) in counts {
+            seen += c;
+            if seen > k {
+                return m;
+            }
+        }
+        0
+    }
+
+    pub fn stats(&self) -> Option<ReprojectionStats> {
+        if self.n == 0 {
             return None;
         }
-        let mut v = values.to_vec();
-        v.sort_by(f64::total_cmp);
-        let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
-        let r = |x: f64| (x * 1000.0).round() / 1000.0;
-        Some(Self { median_px: r(at(0.5)), p90_px: r(at(0.9)), mean_px: r(v.iter().sum::<f64>() / v.len() as f64), hands: v.len() as u64 })
+        let at = |q: f64| self.kth(((self.n - 1) as f64 * q).round() as u64) as f64 / 1000.0;
+        let mean = (self.sum + self.compensation) / self.n as f64;
+        Some(ReprojectionStats { median_px: at(0.5), p90_px: at(0.9), mean_px: (mean * 1000.0).round() / 1000.0, hands: self.n })
     }
 }
 
@@ -62,7 +119,7 @@ pub struct Placer<'a> {
     /// Hands kept with their 3D rejected, by reason.
     hands_rejected: BTreeMap<Rejection, u64>,
     hands_placed: u64,
-    reprojection: Vec<f64>,
+    reprojection: ErrorHistogram,
 }
 
 /// One clip as the place stage takes it: its plan, its video's picks and its picked frames.
@@ -121,7 +178,7 @@ fn finite32(v: &[f64]) -> bool {
 
 impl<'a> Placer<'a> {
     pub fn new(mode: ReconstructMode, place: &'a PlaceConfig) -> Self {
-        Self { mode, place, hands_over_cap: 0, hands_rejected: BTreeMap::new(), hands_placed: 0, reprojection: Vec::new() }
+        Self { mode, place, hands_over_cap: 0, hands_rejected: BTreeMap::new(), hands_placed: 0, reprojection: ErrorHistogram::default() }
     }
 
     /// Whether this mode places anything (with `reconstruct` off, the stage only copies the 2D and
@@ -139,7 +196,7 @@ impl<'a> Placer<'a> {
         counts.hands_dropped = (self.hands_over_cap > 0).then(|| (HANDS_OVER_CAP.to_owned(), self.hands_over_cap)).into_iter().collect();
         counts.hands_rejected = self.hands_rejected.iter().map(|(r, n)| (r.as_str().to_owned(), *n)).collect();
         counts.hands_placed = self.hands_placed;
-        counts.reprojection = ReprojectionStats::of(&self.reprojection);
+        counts.reprojection = self.reprojection.stats();
     }
 
     /// A warning when every hand's 3D was rejected by the depth window: no hand can pass it.
@@ -204,7 +261,7 @@ impl<'a> Placer<'a> {
                 row.camera_t = Some(p.camera_t.map(|v| v as f32));
                 row.reprojection_error = p.reprojection_error.map(|e| e as f32);
                 if let Some(e) = p.reprojection_error {
-                    self.reprojection.push(e);
+                    self.reprojection.add(e);
                 }
                 match self.mode {
                     ReconstructMode::Hamer => {
@@ -301,6 +358,30 @@ mod tests {
         let s = ReprojectionStats::of(&v).unwrap();
         assert_eq!((s.median_px, s.p90_px, s.mean_px, s.hands), (6.0, 9.0, 5.5, 10));
         assert!(ReprojectionStats::of(&[]).is_none());
+    }
+
+    #[test]
+    fn the_histogram_gives_the_sorted_values_order_statistics() {
+        // The reference: sort every value, pick, round (what the card held before the histogram).
+        let mut x = 7u64;
+        let v: Vec<f64> = (0..20_001)
+            .map(|i| {
+                x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                let u = (x >> 11) as f64 / (1u64 << 53) as f64;
+                if i % 97 == 0 {
+                    150.0 + 900.0 * u
+                } else {
+                    40.0 * u * u
+                }
+            })
+            .collect();
+        let mut sorted = v.clone();
+        sorted.sort_by(f64::total_cmp);
+        let r = |x: f64| (x * 1000.0).round() / 1000.0;
+        let at = |q: f64| r(sorted[((sorted.len() - 1) as f64 * q).round() as usize]);
+        let s = ReprojectionStats::of(&v).unwrap();
+        assert_eq!((s.median_px, s.p90_px, s.hands), (at(0.5), at(0.9), 20_001));
+        assert_eq!(s.mean_px, r(sorted.iter().sum::<f64>() / sorted.len() as f64));
     }
 
     fn hand_at(world_scale: f32) -> Hand {

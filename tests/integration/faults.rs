@@ -152,18 +152,7 @@ fn a_full_disk_while_writing_a_shard_fails_clearly_and_loses_nothing() {
     f.write("k.csv", &crate::fixture::INTRINSICS.replace("770,770", "650,650"));
     // A file-size limit stands in for a full disk: writes past half the shard's size fail with EFBIG.
     let limit_kib = (good[0].1.len() / 2048).max(1);
-    let o = Command::new("bash")
-        .args([
-            "-c",
-            &format!(
-                "trap '' XFSZ; ulimit -f {limit_kib}; exec {} build {} --output {} --quiet",
-                env!("CARGO_BIN_EXE_egohafl"),
-                f.config().display(),
-                f.out().display()
-            ),
-        ])
-        .output()
-        .unwrap();
+    let o = f.build_with_file_limit(limit_kib);
     let t = text(&o);
     assert_eq!(o.status.code(), Some(1), "{t}");
     assert!(t.contains("data/") && t.contains(".parquet"), "the message names the shard: {t}");

@@ -102,6 +102,18 @@ impl Fixture {
         c.output().unwrap()
     }
 
+    /// Builds into `out` with every file the build writes limited to `kib` KiB (`ulimit -f`, with
+    /// SIGXFSZ ignored, so a write past it fails with EFBIG): a full disk, as the build sees one.
+    pub fn build_with_file_limit(&self, kib: usize) -> Output {
+        let script = format!(
+            "trap '' XFSZ; ulimit -f {kib}; exec {} build {} --output {} --quiet",
+            env!("CARGO_BIN_EXE_egohafl"),
+            self.config().display(),
+            self.out().display()
+        );
+        std::process::Command::new("bash").args(["-c", &script]).output().unwrap()
+    }
+
     /// Builds into `out`, asserting success; returns the summary.
     pub fn build(&self) -> String {
         let o = self.build_into(&self.out(), &[]);

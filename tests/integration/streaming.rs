@@ -176,18 +176,7 @@ fn rows_spilled_to_disk_are_the_rows_held_in_memory_and_a_full_spill_loses_nothi
     // dataset as it was, no spill file left.
     let good = Fixture::shards(&disk.out());
     disk.write("k.csv", &crate::fixture::INTRINSICS.replace("770,770", "650,650"));
-    let o = std::process::Command::new("bash")
-        .args([
-            "-c",
-            &format!(
-                "trap '' XFSZ; ulimit -f 8; exec {} build {} --output {} --quiet",
-                env!("CARGO_BIN_EXE_egohafl"),
-                disk.config().display(),
-                disk.out().display()
-            ),
-        ])
-        .output()
-        .unwrap();
+    let o = disk.build_with_file_limit(8);
     let t = text(&o);
     assert_eq!(o.status.code(), Some(1), "{t}");
     assert!(t.contains("cannot spill the build's rows into") && t.contains(".egohafl/spill") && t.contains("free room"), "{t}");

@@ -66,6 +66,10 @@ pub enum ExportError {
     Read(#[from] crate::dataset::read::ReadError),
     #[error("cannot write {path}: {source}")]
     Write { path: PathBuf, source: Box<dyn std::error::Error + Send + Sync> },
+    #[error(
+        "cannot write the LMDB {path}: {source} ({free} free there; LMDB reports a full disk as an I/O error, and an export of EgoHaFL's 247K clips takes about 45 GB, a replaced export's room included twice): free room there or export elsewhere; the export it would replace is untouched"
+    )]
+    Lmdb { path: PathBuf, source: heed::Error, free: String },
     #[error(transparent)]
     Mano(#[from] crate::reconstruct::mano::ManoError),
     #[error(
@@ -84,6 +88,18 @@ pub enum ExportError {
 
 fn werr(path: &Path, e: impl std::error::Error + Send + Sync + 'static) -> ExportError {
     ExportError::Write { path: path.to_path_buf(), source: Box::new(e) }
+}
+
+/// An LMDB error, with the free space where it is (a full disk reads as an I/O error there).
+fn lmdb_err(path: &Path, source: heed::Error) -> ExportError {
+    use std::os::unix::ffi::OsStrExt;
+    let free = std::ffi::CString::new(path.as_os_str().as_bytes()).ok().and_then(|c| {
+        // SAFETY: statvfs fills the struct it is given from a valid NUL-terminated path.
+        let mut s: libc::statvfs = unsafe { std::mem::zeroed() };
+        (unsafe { libc::statvfs(c.as_ptr(), &mut s) } == 0).then(|| s.f_bavail as u64 * s.f_frsize as u64)
+    });
+    let free = free.map_or("unknown space".into(), |b| format!("{:.1} GB", b as f64 / 1e9));
+    ExportError::Lmdb { path: path.to_path_buf(), source, free }
 }
 
 #[derive(Debug, Default)]
@@ -480,7 +496,7 @@ impl Writing<'_> {
             self.report.hands += r.hands;
             self.report.hands_without_3d += r.hands_without_3d;
             let dir = self.lmdb.dir().to_path_buf();
-            self.lmdb.put(c.row.uid.into_bytes(), value).map_err(|e| werr(&dir, e))?;
+            self.lmdb.put(c.row.uid.into_bytes(), value).map_err(|e| lmdb_err(&dir, e))?;
         }
         Ok(())
     }
@@ -496,14 +512,14 @@ fn write_clips(dataset: &Path, tmp: &Path, mano: &Mano) -> Result<ExportReport, 
         f.write_all(b"uid,video_id,start_second,end_second,caption,fx,fy,cx,cy,vid_w,vid_h\n").map_err(|e| werr(&p, e))?;
         lists.push((split, f));
     }
-    let lmdb = lmdb::LmdbWriter::try_new(&lmdb_dir).map_err(|e| werr(&lmdb_dir, e))?;
+    let lmdb = lmdb::LmdbWriter::try_new(&lmdb_dir).map_err(|e| lmdb_err(&lmdb_dir, e))?;
     let mut w = Writing { dataset, mano, lists, lmdb, chunk: Vec::with_capacity(CHUNK), report: ExportReport::default() };
     crate::dataset::read::for_each_clip::<ExportError>(dataset, &mut |c| w.take(c))?;
     w.flush()?;
     if w.report.hands == 0 {
         return Err(not_sfhand(dataset, NO_3D));
     }
-    w.lmdb.finish().map_err(|e| werr(&lmdb_dir, e))?;
+    w.lmdb.finish().map_err(|e| lmdb_err(&lmdb_dir, e))?;
     for (split, f) in w.lists {
         f.commit().map_err(|e| werr(&tmp.join(format!("EgoHaFL_{split}.csv")), e))?;
     }

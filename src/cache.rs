@@ -112,6 +112,32 @@ pub fn video_identity(path: &Path) -> std::io::Result<String> {
     Ok(format!("{len} bytes, mtime {mtime}, sha256({IDENTITY_RANGES} ranges) {}", hex::encode(h.finalize())))
 }
 
+/// The sha256 of a file's content, read in blocks.
+pub fn file_sha256(path: &Path) -> std::io::Result<String> {
+    use std::io::Read;
+    let mut f = std::fs::File::open(path)?;
+    let mut h = sha2::Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    loop {
+        let n = f.read(&mut buf)?;
+        if n == 0 {
+            return Ok(hex::encode(h.finalize()));
+        }
+        h.update(&buf[..n]);
+    }
+}
+
+/// Whether two [`video_identity`] strings name the same content: the same size and sampled ranges,
+/// whatever the modification times (a copy of a file is the same video).
+pub fn same_content(a: &str, b: &str) -> bool {
+    let content = |s: &str| -> Option<(String, String)> {
+        let (len, rest) = s.split_once(" bytes, ")?;
+        let (_, hash) = rest.rsplit_once(' ')?;
+        Some((len.to_owned(), hash.to_owned()))
+    };
+    content(a).is_some_and(|x| Some(x) == content(b))
+}
+
 /// The parts of the last key stored for a video, per stage (any of its units).
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct IndexEntry {
@@ -574,6 +600,20 @@ mod tests {
         h.update(&bytes[last as usize..]);
         let id = video_identity(&p).unwrap();
         assert!(id.starts_with("1000003 bytes, mtime ") && id.ends_with(&hex::encode(h.finalize())), "{id}");
+    }
+
+    #[test]
+    fn a_copy_has_the_same_content_and_an_edit_does_not() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("v.mp4");
+        std::fs::write(&p, vec![7u8; 10_000]).unwrap();
+        let a = video_identity(&p).unwrap();
+        let q = dir.path().join("copy.mp4");
+        std::fs::write(&q, vec![7u8; 10_000]).unwrap();
+        assert!(same_content(&a, &video_identity(&q).unwrap()));
+        std::fs::write(&q, vec![8u8; 10_000]).unwrap();
+        assert!(!same_content(&a, &video_identity(&q).unwrap()));
+        assert!(!same_content(&a, "not an identity"));
     }
 
     #[test]

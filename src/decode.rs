@@ -202,7 +202,13 @@ pub struct Decoder {
     /// Frames before this time (the run-up from the keyframe before a seek target) are decoded but
     /// neither converted to RGB nor handed out.
     skip_before: f64,
+    /// After a seek, before its first frame: `(target, how far before it the seek went)`.
+    landing: Option<(f64, f64)>,
 }
+
+/// How far before its target a seek may go looking for the keyframe the target needs (see
+/// [`Decoder::seek`]): past it, frames missing before the target are a hole in the video.
+pub const MAX_SEEK_BACK: f64 = 64.0;
 
 /// What the frame callback wants next.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -247,6 +253,7 @@ impl Decoder {
             corrupt_packets: 0,
             decoded_frames: 0,
             skip_before: f64::NEG_INFINITY,
+            landing: None,
         })
     }
 
@@ -260,11 +267,33 @@ impl Decoder {
     }
 
     /// Seeks so that the next frames handed out start at or before `time` (the keyframe before it).
+    /// A container without a keyframe index (MPEG-TS) may land on a frame that is no keyframe, and the
+    /// decoder then gives nothing until the next one, after `time`: the first frame decoded after the
+    /// seek is checked, and while it comes later than `time` the seek goes further back (1, 2, 4, ...
+    /// up to [`MAX_SEEK_BACK`] s, or the file's start), so such a container is never taken for one with
+    /// a hole in its timestamps. A real hole stays one.
     pub fn seek(&mut self, time: f64) -> Result<(), DecodeError> {
-        let ts = (time.max(0.0) * ffmpeg::ffi::AV_TIME_BASE as f64) as i64;
-        self.ictx.seek(ts, ..ts).map_err(|source| DecodeError::Read { path: self.path.clone(), at: time, source })?;
+        self.seek_to(time, 0.0)
+    }
+
+    fn seek_to(&mut self, time: f64, back: f64) -> Result<(), DecodeError> {
+        // The file's timeline starts at the stream's start time (1.4 s in an MPEG-TS, 0 in most MP4s):
+        // frame times count from it, seek targets are on the file's own clock.
+        let at = (time - back).max(0.0);
+        let abs = at + self.start_pts as f64 * self.time_base;
+        let ts = (abs * ffmpeg::ffi::AV_TIME_BASE as f64) as i64;
+        // Back at the start: rewound by bytes where the demuxer can (an MPEG-TS seek to its first
+        // timestamp can land past its first keyframe), else by time.
+        // SAFETY: the context is open and owned by `self`; the call only moves its read position.
+        let rewound = at <= 0.0
+            && back > 0.0
+            && unsafe { ffmpeg::ffi::avformat_seek_file(self.ictx.as_mut_ptr(), -1, i64::MIN, 0, 0, ffmpeg::ffi::AVSEEK_FLAG_BYTE) } >= 0;
+        if !rewound {
+            self.ictx.seek(ts, ..ts).map_err(|source| DecodeError::Read { path: self.path.clone(), at: time, source })?;
+        }
         self.decoder.flush();
         self.position = f64::NEG_INFINITY;
+        self.landing = Some((time, back));
         Ok(())
     }
 
@@ -314,6 +343,14 @@ impl Decoder {
                     self.decoded_frames += 1;
                     let pts = raw.timestamp().or(raw.pts()).unwrap_or(0);
                     let time = (pts - self.start_pts) as f64 * self.time_base;
+                    // The first frame after a seek, later than the target: the seek landed past the
+                    // keyframe before it; go further back (nothing of this run was handed out yet).
+                    if let Some((target, back)) = self.landing.take() {
+                        if time > target + 1.0 / self.fps && back < MAX_SEEK_BACK && target - back > 0.0 {
+                            self.seek_to(target, if back == 0.0 { 1.0 } else { back * 2.0 })?;
+                            return Ok(Flow::Continue);
+                        }
+                    }
                     if time < self.skip_before {
                         self.position = time;
                         continue;

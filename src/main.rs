@@ -123,8 +123,8 @@ enum Cmd {
         /// Publish even a dataset with no rows (its commit deletes the shards the repo has).
         #[arg(long)]
         allow_empty: bool,
-        /// Publish even a dataset with fewer rows in a split than the Hub has (a video lost since the
-        /// last upload, say), or one whose commit deletes shards egohafl has no record of uploading.
+        /// Publish even a dataset with fewer rows in a split than the Hub's shards hold (a video lost
+        /// since the last upload, say), or one that replaces Hub shards whose rows cannot be read.
         #[arg(long)]
         allow_shrink: bool,
     },
@@ -145,6 +145,10 @@ enum Cmd {
         /// source or encoding settings changed since the export OUT holds are encoded again.
         #[arg(long)]
         videos: bool,
+        /// With --videos: hash each source video's whole file and refuse one that is not the file the
+        /// build hashed when it tracked it (the size and sampled ranges are always checked).
+        #[arg(long, requires = "videos")]
+        verify: bool,
         /// Without --videos: leave out the videos of the export OUT holds (they are kept by default).
         #[arg(long, conflicts_with = "videos")]
         drop_videos: bool,
@@ -380,12 +384,13 @@ fn run() -> Result<ExitCode> {
             let endpoint = endpoint.or_else(|| std::env::var("HF_ENDPOINT").ok());
             upload(egohafl::publish::hub::UploadOptions { dataset, repo, revision, private, endpoint, allow_empty, allow_shrink })?
         }
-        Cmd::Export { format: ExportFormat::Sfhand, dataset, out, mano, force, videos, drop_videos } => {
+        Cmd::Export { format: ExportFormat::Sfhand, dataset, out, mano, force, videos, verify, drop_videos } => {
             let progress = std::io::stderr().is_terminal();
-            let o = egohafl::publish::export::ExportOptions { dataset, out: out.clone(), mano, force, videos, drop_videos, progress };
+            let o =
+                egohafl::publish::export::ExportOptions { dataset, out: out.clone(), mano, force, videos, verify, drop_videos, progress };
             let r = egohafl::publish::export::export_sfhand(&o)?;
             for w in &r.warnings {
-                eprintln!("warning: {w}");
+                eprintln!("warning: {}", egohafl::util::secrets::redact(w));
             }
             let v = match (videos, r.videos) {
                 (true, n) => format!(", {n} videos at 30 fps ({} encoded, {} unchanged or shared)", r.videos_encoded, n - r.videos_encoded),
@@ -535,9 +540,6 @@ fn upload(o: egohafl::publish::hub::UploadOptions) -> Result<()> {
     for f in &r.deleted {
         println!("  delete   {f}");
     }
-    if let Some(why) = &r.record_lost {
-        eprintln!("warning: the upload's record could not be kept ({why}): the next upload can tell a shrink only by deleted shards");
-    }
     match &r.commit {
         Some(c) => println!(
             "{repo}: {} uploaded, {} unchanged, {} deleted in one commit ({c})",
@@ -619,10 +621,17 @@ fn report(e: &anyhow::Error) -> String {
 }
 
 fn main() -> ExitCode {
+    // Before any thread starts: ONNX Runtime keeps a device id and an event store under
+    // `$HOME/.cache/Microsoft/` unless this is set (its telemetry switch alone does not stop that), and
+    // egohafl writes nothing outside its output and work directory.
+    if std::env::var_os("ORT_DISABLE_TELEMETRY").is_none() {
+        std::env::set_var("ORT_DISABLE_TELEMETRY", "1");
+    }
     match run() {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {}", report(&e));
+            // The last line of defence: no error prints a registered secret or a credential.
+            eprintln!("error: {}", egohafl::util::secrets::redact(&report(&e)));
             ExitCode::from(1)
         }
     }

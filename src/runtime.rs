@@ -144,12 +144,19 @@ fn library_path() -> Result<PathBuf, ModelError> {
     Err(ModelError::Library { message: "ORT_DYLIB_PATH is not set and no libonnxruntime.so is beside the executable".into() })
 }
 
-/// The process's one ONNX Runtime environment, created on first use.
+/// The process's one ONNX Runtime environment, created on first use, with telemetry off (with it on,
+/// ONNX Runtime keeps a device id and an event store under `$HOME/.cache/Microsoft/`, outside the output
+/// and the inputs).
 pub fn environment() -> Result<&'static ort::environment::Environment, ModelError> {
     ENV.get_or_init(|| {
         let path = library_path()?;
         let init = |source: Cause| ModelError::Init { path: path.clone(), source };
-        ort::init_from(&path).map_err(|e| init(Arc::new(e)))?.with_name("egohafl").build().map_err(|e| init(Arc::new(e)))
+        ort::init_from(&path)
+            .map_err(|e| init(Arc::new(e)))?
+            .with_name("egohafl")
+            .with_telemetry(false)
+            .build()
+            .map_err(|e| init(Arc::new(e)))
     })
     .as_ref()
     .map_err(Clone::clone)

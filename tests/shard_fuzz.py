@@ -5,9 +5,10 @@ usage: shard_fuzz.py DATASET OUT_ROOT
 Each variant is a dataset folder OUT_ROOT/<name>/ (the shard rewritten by pyarrow, the card and
 sources.json copied) holding one damage: a null at every position of the schema (egohafl's own
 nullable fields included), a null inside a fixed-size array, another shape or type, extreme values,
-no rows, a missing column, a truncated file. Prints one JSON object per line:
+no rows, a missing column, a truncated file, ids that are not plain names. Prints one JSON object per line:
 {"name", "dir", "uid", "mention"}: `uid` is the (original) uid of the first row the damage touched (the
-first row's for damage to the whole file), so a reader of one clip (`preview`) reads the damaged row;
+first row's for damage to the whole file; the damaged uid where the damage is to the uid), so a reader
+of one clip (`preview`) reads the damaged row;
 `mention` is a text the readers' error must contain, or null where the damage is legal data that must
 read (a null `camera_t` is a hand without 3D).
 """
@@ -56,7 +57,7 @@ def main():
     schema = loose(table.schema)
     variants = []
 
-    def emit(name, rows2, mention, schema2=None, raw=None):
+    def emit(name, rows2, mention, schema2=None, raw=None, uid_now=None):
         d = os.path.join(root, name)
         os.makedirs(os.path.join(d, "data"), exist_ok=True)
         for f in ("README.md", "sources.json"):
@@ -69,7 +70,8 @@ def main():
         else:
             pq.write_table(pa.Table.from_pylist(rows2, schema=schema2 or schema), path)
         touched = next((i for i, (a, b) in enumerate(zip(rows, rows2 or [])) if a != b), 0)
-        variants.append({"name": name, "dir": d, "uid": rows[touched]["uid"] if rows else uid, "mention": mention})
+        shown = uid_now or (rows[touched]["uid"] if rows else uid)
+        variants.append({"name": name, "dir": d, "uid": shown, "mention": mention})
 
     # A null at every position (top-level column, frame field, hand field, MANO field, array element).
     # Legal nulls are the writer's nullable fields (dataset/schema.rs); the reader refuses the rest.
@@ -185,9 +187,15 @@ def main():
         fr["frame_index"] = -(2**62)
     emit("no-hands", r2, None)
     r2 = copy.deepcopy(rows)
-    r2[0]["uid"] = r2[0]["uid"] + "\u0000\u2028"
-    r2[0]["caption"] = "\u202e" * 5000
+    r2[0]["uid"] = r2[0]["uid"] + "\u2028\u00e9"
+    r2[0]["caption"] = "\u0000\u202e" * 5000
     emit("odd-text", r2, None)
+    r2 = copy.deepcopy(rows)
+    r2[0]["uid"] = r2[0]["uid"] + "\u0001"
+    emit("control-uid", r2, "a control character", uid_now=r2[0]["uid"])
+    r2 = copy.deepcopy(rows)
+    r2[0]["video_id"] = "../../outside"
+    emit("path-video_id", r2, "a path separator")
     emit("no-rows", [], None)
     with open(shard, "rb") as f:
         data = f.read()

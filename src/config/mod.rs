@@ -446,6 +446,49 @@ impl LoadedConfig {
         }
     }
 
+    /// What the build reads and never writes over: the videos folder (or the manifest's data root: no
+    /// target inside it either), the manifest's folder, and the caption, clip-list, intrinsics,
+    /// test-list and metadata files.
+    pub fn input_places(&self) -> Vec<crate::util::places::Input> {
+        use crate::util::places::Input;
+        let i = &self.config.inputs;
+        let mut v = Vec::new();
+        if let Some(d) = &i.videos_dir {
+            v.push(Input::dir("the videos folder", self.resolve(d)));
+        }
+        if let Some(m) = &i.manifest {
+            let m = self.resolve(m);
+            let folder = m.parent().filter(|p| !p.as_os_str().is_empty()).map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+            match &i.data_root {
+                Some(d) => v.push(Input::dir("the videos' data root", self.resolve(d))),
+                // The manifest's folder as the data root: a folder of its own when the videos are in it
+                // (the Ego4D CLI's download folder), else a project folder (see below).
+                None if holds_videos(&folder) => v.push(Input::dir("the videos' folder (the manifest's)", folder.clone())),
+                None => {}
+            }
+            // Not a folder a target may not lie in: a project folder holding the manifest, the captions
+            // and `out/` is the usual layout. Being it or holding it is refused.
+            v.push(Input::file("the manifest's folder", folder));
+        }
+        let files = [
+            ("the captions file", &i.captions),
+            ("the intrinsics", &i.intrinsics),
+            ("the test list", &i.test_list),
+            ("the EgoVid metadata", &i.egovid_metadata),
+        ];
+        for (what, f) in files {
+            if let Some(f) = f {
+                v.push(Input::at(what, self.resolve(f)));
+            }
+        }
+        if let Some(l) = &i.clips {
+            for f in [&l.train, &l.test].into_iter().flatten() {
+                v.push(Input::at("a clip list", self.resolve(f)));
+            }
+        }
+        v
+    }
+
     /// The output folder: `--output` when given, else `[output] dir`.
     pub fn output_dir(&self, cli: Option<&Path>) -> PathBuf {
         match cli {
@@ -453,6 +496,18 @@ impl LoadedConfig {
             None => self.resolve(&self.config.output.dir),
         }
     }
+}
+
+/// Whether a folder directly holds a video file (by extension), read from its listing alone.
+fn holds_videos(dir: &Path) -> bool {
+    const VIDEO_EXTENSIONS: [&str; 6] = ["mp4", "mov", "mkv", "ts", "webm", "avi"];
+    let dir = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
+    std::fs::read_dir(dir).into_iter().flatten().flatten().any(|e| {
+        Path::new(&e.file_name())
+            .extension()
+            .and_then(|x| x.to_str())
+            .is_some_and(|x| VIDEO_EXTENSIONS.iter().any(|v| x.eq_ignore_ascii_case(v)))
+    })
 }
 
 #[cfg(test)]

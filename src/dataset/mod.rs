@@ -1,11 +1,13 @@
 //! dataset: the published form. [`schema`] is the one row-per-clip Arrow schema and the conversion of
 //! annotated clips into record batches; [`shard`] lays clips out in stable shards and writes each
-//! atomically; [`spill`] holds a build's rows on disk on their way to the shards; [`card`] writes the dataset card (`README.md`) that `datasets` and the Hub read.
+//! atomically; [`spill`] holds a build's rows on disk on their way to the shards; [`card`] writes the dataset card (`README.md`) that `datasets` and the Hub read; [`sources`] is the
+//! record of where its videos were read from.
 
 pub mod card;
 pub mod read;
 pub mod schema;
 pub mod shard;
+pub mod sources;
 pub mod spill;
 
 pub use schema::{ClipRow, HandRow};

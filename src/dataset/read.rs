@@ -259,6 +259,9 @@ impl Columns {
             4 => Some(self.k.each_ref().map(|a| a.value(i))),
             _ => return Err("`fx, fy, cx, cy` are partly null (a K is all four or none)".into()),
         };
+        // Ids name files downstream (an export's videos): an edited row cannot smuggle a path in.
+        crate::util::ids::check("video_id", self.video_id.value(i)).map_err(|e| e.to_string())?;
+        crate::util::ids::check("uid", self.uid.value(i)).map_err(|e| e.to_string())?;
         let t = self.times.each_ref().map(|a| a.value(i));
         if let Some(x) = t.iter().find(|x| !x.is_finite()) {
             return Err(format!("a time of the clip (`start_second`, `end_second`, `clip_start`, `clip_end`) is {x}"));
@@ -377,14 +380,23 @@ pub fn video_ids(dir: &Path) -> Result<std::collections::BTreeSet<String>, ReadE
         let b = ParquetRecordBatchReaderBuilder::try_new(f).map_err(parquet)?;
         crate::dataset::schema::check_schema(b.schema()).map_err(|m| ReadError::Invalid { path: path.clone(), message: m })?;
         let mask = ProjectionMask::columns(b.parquet_schema(), ["video_id"]);
+        let mut first = 0usize;
         for batch in b.with_projection(mask).build().map_err(parquet)? {
             let batch = batch.map_err(|source| ReadError::Arrow { path: path.clone(), source })?;
             let col = batch.column(0).as_string::<i32>();
             for i in 0..col.len() {
                 if col.is_valid(i) && !ids.contains(col.value(i)) {
+                    crate::util::ids::check("video_id", col.value(i)).map_err(|e| ReadError::Invalid {
+                        path: path.clone(),
+                        message: format!(
+                            "row {}: {e}; this row breaks egohafl's schema (was the shard edited?): build it again",
+                            first + i
+                        ),
+                    })?;
                     ids.insert(col.value(i).to_owned());
                 }
             }
+            first += col.len();
         }
     }
     Ok(ids)

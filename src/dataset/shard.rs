@@ -122,16 +122,23 @@ impl ShardWriter {
         Ok(())
     }
 
-    pub fn finish(mut self) -> Result<ShardInfo, WriteError> {
+    pub fn finish(self) -> Result<ShardInfo, WriteError> {
+        self.finish_staged()?.commit()
+    }
+
+    /// Finishes the file under its temporary name, fsynced: the shard is whole but not in place until
+    /// [`Staged::commit`], so a write that fails later leaves every earlier shard as it was.
+    pub fn finish_staged(mut self) -> Result<Staged, WriteError> {
         let writer = self.writer.take().expect("finish called once");
         let out = writer.into_inner().map_err(|source| WriteError::Parquet { path: self.target.clone(), source })?;
         let hashing = out.into_inner().map_err(|e| WriteError::Io { path: self.temp.clone(), source: e.into_error() })?;
         hashing.file.sync_all().map_err(|source| WriteError::Io { path: self.temp.clone(), source })?;
         let Hashing { file, sha, bytes } = hashing;
         drop(file);
-        crate::util::atomic::rename(&self.temp, &self.target).map_err(|source| WriteError::Io { path: self.target.clone(), source })?;
+        // The staged file owns the temporary name from here.
         self.renamed = true;
-        Ok(ShardInfo { path: format!("data/{}", self.name), rows: self.rows, bytes, sha256: hex::encode(sha.finalize()) })
+        let info = ShardInfo { path: format!("data/{}", self.name), rows: self.rows, bytes, sha256: hex::encode(sha.finalize()) };
+        Ok(Staged { temp: std::mem::take(&mut self.temp), target: std::mem::take(&mut self.target), info, done: false })
     }
 }
 
@@ -144,11 +151,46 @@ impl Drop for ShardWriter {
     }
 }
 
+/// A finished shard under its temporary name; dropped without [`Staged::commit`], the file goes.
+pub struct Staged {
+    temp: PathBuf,
+    target: PathBuf,
+    pub info: ShardInfo,
+    done: bool,
+}
+
+impl Staged {
+    /// Renames the shard into place (and fsyncs its folder).
+    pub fn commit(mut self) -> Result<ShardInfo, WriteError> {
+        crate::util::atomic::rename(&self.temp, &self.target).map_err(|source| WriteError::Io { path: self.target.clone(), source })?;
+        self.done = true;
+        Ok(self.info.clone())
+    }
+}
+
+impl Drop for Staged {
+    fn drop(&mut self) {
+        if !self.done {
+            let _ = std::fs::remove_file(&self.temp);
+        }
+    }
+}
+
 /// Writes `rows` (in their final order) as one shard at `data_dir/name`, atomically.
 pub fn write_shard(data_dir: &Path, name: &str, rows: &[ClipRow], props: &WriterProperties) -> Result<ShardInfo, WriteError> {
     let mut w = ShardWriter::try_new(data_dir, name, props)?;
     w.write(rows)?;
     w.finish()
+}
+
+/// Whether `data/` holds a shard of `split` not in `keep` (that [`remove_stale`] would remove).
+pub fn has_stale(data_dir: &Path, split: &str, keep: &[ShardInfo]) -> bool {
+    let Ok(rd) = std::fs::read_dir(data_dir) else { return false };
+    rd.flatten().any(|e| {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let ours = name.starts_with(&format!("{split}-")) && name.ends_with(".parquet") && name.contains("-of-");
+        ours && !keep.iter().any(|s| s.path.ends_with(&name))
+    })
 }
 
 /// Removes `data/{split}-*-of-*.parquet` files not in `keep` (left by a build with another shard count),

@@ -238,12 +238,7 @@ fn parse_row<'a>(rec: &'a [String], c: &Columns) -> Result<Parsed<'a>, String> {
     let field =
         |i: usize, name: &str| rec.get(i).map(String::as_str).ok_or_else(|| format!("row has {} fields; `{name}` is missing", rec.len()));
     let video_id = field(c.vid, "video_id")?;
-    if video_id.is_empty() {
-        return Err("empty video_id".into());
-    }
-    if video_id.contains('\0') {
-        return Err("video_id holds a NUL character".into());
-    }
+    crate::util::ids::check("video_id", video_id).map_err(|e| e.to_string())?;
     let start_raw = field(c.start, "start_second")?;
     let s: f64 = start_raw.parse().map_err(|_| format!("start_second `{start_raw}` is not a number"))?;
     let end_raw = field(c.end, "end_second")?;
@@ -255,6 +250,9 @@ fn parse_row<'a>(rec: &'a [String], c: &Columns) -> Result<Parsed<'a>, String> {
     }
     let sentences = parse_text(field(c.text, "text")?)?;
     let uid = c.uid.and_then(|i| rec.get(i)).map(String::as_str).filter(|u| !u.is_empty());
+    if let Some(u) = uid {
+        crate::util::ids::check("uid", u).map_err(|e| e.to_string())?;
+    }
     Ok(Parsed { uid, video_id, start_raw, start: s, end: e, sentences })
 }
 

@@ -65,12 +65,8 @@ struct At<'a> {
 }
 
 fn row(v: ListValues, test: bool, at: At) -> Result<CaptionRow, String> {
-    if v.uid.is_empty() || v.video_id.is_empty() {
-        return Err("empty uid or video_id".into());
-    }
-    if v.video_id.contains('\0') {
-        return Err("video_id holds a NUL character".into());
-    }
+    crate::util::ids::check("uid", v.uid).map_err(|e| e.to_string())?;
+    crate::util::ids::check("video_id", v.video_id).map_err(|e| e.to_string())?;
     let (Some(s), Some(e)) = (v.start, v.end) else {
         return Err("start_second and end_second must be numbers".into());
     };

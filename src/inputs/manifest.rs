@@ -73,9 +73,7 @@ fn local_path(uid: &str, rel: &str) -> Result<String, String> {
     if !remote {
         return Ok(rel.to_owned());
     }
-    if uid.contains(['/', '\\']) || uid == "." || uid == ".." {
-        return Err(format!("video_uid `{uid}` cannot be a file name, so the local copy of `{rel}` cannot be found"));
-    }
+    // The uid is an id (checked by the caller): one plain file name.
     Ok(format!("{uid}.mp4"))
 }
 
@@ -103,8 +101,12 @@ pub fn read_manifest(path: &Path, data_root: &Path) -> Result<VideoList, InputEr
             problems.push(bad(format!("row has {} fields, the header {}", rec.len(), headers.len())));
             continue;
         };
-        if uid.is_empty() || rel.is_empty() {
-            problems.push(bad("empty video_uid or path".into()));
+        if rel.is_empty() {
+            problems.push(bad("empty path".into()));
+            continue;
+        }
+        if let Err(e) = crate::util::ids::check("video_uid", uid) {
+            problems.push(bad(e.to_string()));
             continue;
         }
         let local = match local_path(uid, rel) {
@@ -152,7 +154,22 @@ pub fn read_videos_dir(dir: &Path) -> Result<VideoList, InputError> {
             });
             continue;
         }
-        if let Some(stem) = p.file_stem().and_then(|s| s.to_str()) {
+        let problem = |message: String| Problem {
+            stage: crate::stage::StageName::Inputs,
+            reason: Reason::BadManifestRow,
+            subject: p.display().to_string(),
+            message,
+            clips: 0,
+        };
+        let Some(stem) = p.file_stem().and_then(|s| s.to_str()) else {
+            problems.push(problem("the file name is not UTF-8, so it is no video uid; rename it".into()));
+            continue;
+        };
+        if let Err(e) = crate::util::ids::check("video uid", stem) {
+            problems.push(problem(format!("{e}; rename the file")));
+            continue;
+        }
+        {
             videos.insert(stem.to_owned(), VideoEntry::bare(stem.to_owned(), p.clone()));
         }
     }

@@ -263,7 +263,7 @@ impl Annotate<'_> {
     /// small beside decoding it).
     fn note_content(&self, vp: &VideoPlan, keys: &[UnitKeys]) -> Result<(), BuildError> {
         let Some(identity) = keys.first().and_then(|k| k.track_parts.0.get("video")) else { return Ok(()) };
-        match super::write::file_sha256(&vp.entry.path) {
+        match crate::cache::file_sha256(&vp.entry.path) {
             Ok(sha256) => Ok(self.work.note_content(&vp.entry.uid, crate::cache::ContentRecord { identity: identity.clone(), sha256 })?),
             // Unreadable now: nothing recorded, and `--verify` says so.
             Err(_) => Ok(()),

@@ -42,7 +42,7 @@ use crate::runtime::ModelError;
 use crate::util::failpoint::Point;
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 #[derive(Debug, thiserror::Error)]
@@ -74,6 +74,29 @@ pub enum BuildError {
     ThreadCount { threads: usize },
     #[error("cannot start {threads} worker threads: {source}")]
     Threads { threads: usize, source: rayon::ThreadPoolBuildError },
+    #[error("{which}: {source}")]
+    Place { which: &'static str, source: crate::util::places::PlaceError },
+    #[error(
+        "work_dir {path} holds files egohafl did not write (no `{}/` in it): a work directory lies inside the output, or is a new, empty or earlier egohafl work directory; choose another",
+        crate::cache::CACHE_DIR
+    )]
+    ForeignWorkDir { path: PathBuf },
+}
+
+/// Refuses an output or work directory that is, holds or lies in an input (or is the root or the home
+/// folder), and a work directory outside the output that holds someone else's files.
+fn check_places(cfg: &LoadedConfig, output: &Path) -> Result<(), BuildError> {
+    let inputs = cfg.input_places();
+    let place = |which| move |source| BuildError::Place { which, source };
+    crate::util::places::check_target(output, &inputs).map_err(place("the output"))?;
+    let work = cfg.work_dir(output);
+    crate::util::places::check_target(&work, &inputs).map_err(place("work_dir"))?;
+    let inside = crate::util::places::resolved(&work).starts_with(crate::util::places::resolved(output));
+    let owned = |w: &Path| std::fs::read_dir(w).map_or(true, |mut d| d.next().is_none()) || w.join(crate::cache::CACHE_DIR).is_dir();
+    if !inside && work.exists() && !owned(&work) {
+        return Err(BuildError::ForeignWorkDir { path: work });
+    }
+    Ok(())
 }
 
 /// What a run does: everything, one annotate shard of a cluster job, or the final write.
@@ -230,6 +253,7 @@ fn open_work(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<WorkDir, BuildEr
 pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, BuildError> {
     let t0 = Instant::now();
     let workers = thread_pool(opts.threads)?;
+    check_places(cfg, &opts.output)?;
     if !matches!(opts.run, Run::Annotate { .. }) {
         // Before any work: a folder holding someone else's README.md or data/ is refused, not overwritten.
         write::check_output_folder(&opts.output)?;

@@ -90,7 +90,7 @@ fn content_changed(index: &IndexEntry, vp: &crate::plan::VideoPlan, identity: Op
     if Some(&rec.identity) != identity {
         return None; // a changed identity already changes the keys
     }
-    match super::write::file_sha256(&vp.entry.path) {
+    match crate::cache::file_sha256(&vp.entry.path) {
         Ok(sha) if sha == rec.sha256 => None,
         Ok(_) => Some("changed: video content (the whole file's sha256 is not the one it was tracked with, though its size, mtime and sampled ranges are): `egohafl build --verify` re-runs it".into()),
         Err(e) => Some(format!("its file cannot be read to verify: {e}")),

@@ -4,14 +4,16 @@
 //! (see `dataset::shard`), reading back one shard's rows at a time in their final order; writes only
 //! the shards whose rows changed (a shard's content key, kept in the work directory, is the sha256 of
 //! its rows' bytes and the writer settings); removes shards no longer produced; and writes
-//! `failures.jsonl`, `sources.json` and, last, the card. An existing card is removed first: a folder
-//! with a card is a complete dataset.
+//! `failures.jsonl`, `sources.json` and, last, the card. Changed shards are written whole under
+//! temporary names first; only then is the existing card removed (a folder with a card is a complete
+//! dataset) and the shards renamed into place, so a write that fails on the way (a full disk) leaves
+//! the previous dataset as it was.
 
 use crate::cache::WorkDir;
 use crate::config::WriteConfig;
 use crate::dataset::card::{self, CardInput, Counts, Provenance};
 use crate::dataset::schema::{schema, ClipRow};
-use crate::dataset::shard::{remove_stale, shard_count, shard_name, writer_properties, ShardWriter, ROWS_PER_BATCH};
+use crate::dataset::shard::{has_stale, remove_stale, shard_count, shard_name, writer_properties, ShardWriter, Staged, ROWS_PER_BATCH};
 use crate::dataset::spill::{RowSpill, SpilledSplit};
 use crate::dataset::{ShardInfo, WriteError};
 use crate::plan::{Split, VideoHead};
@@ -194,11 +196,20 @@ fn prepare_folder(w: &DatasetWrite) -> Result<PathBuf, WriteError> {
         let dir = w.work.file(d);
         crate::util::atomic::remove_abandoned_temps_in(&dir).map_err(io(&dir))?;
     }
-    let card_path = w.out_dir.join("README.md");
-    if card_path.exists() {
-        std::fs::remove_file(&card_path).map_err(io(&card_path))?;
+    // Temporaries of killed builds in the cache (a write holds the work directory's lock).
+    for stage in crate::stage::StageName::CACHED {
+        let dir = w.work.file(&format!("{}/{}", crate::cache::CACHE_DIR, stage.as_str()));
+        crate::util::atomic::remove_abandoned_temps_in(&dir).map_err(io(&dir))?;
     }
-    Ok(card_path)
+    Ok(w.out_dir.join("README.md"))
+}
+
+/// Removes the card: from here until the new card is written, the folder reads as incomplete.
+fn remove_card(card_path: &Path) -> Result<(), WriteError> {
+    match std::fs::remove_file(card_path) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(WriteError::Io { path: card_path.to_path_buf(), source: e }),
+        _ => Ok(()),
+    }
 }
 
 /// The content key of one shard's rows: the writer settings and every row's bytes, in order.
@@ -213,13 +224,20 @@ fn content_key(settings_key: &str, split: &SpilledSplit, offsets: &[u64]) -> std
     Ok(hex::encode(h.finalize()))
 }
 
-/// Writes one shard from its spilled rows, a batch at a time.
-fn write_rows(c: &ShardCtx, name: &str, split: &SpilledSplit, offsets: &[u64]) -> Result<ShardInfo, WriteError> {
+/// Writes one shard from its spilled rows, a batch at a time, under its temporary name.
+fn write_rows(c: &ShardCtx, name: &str, split: &SpilledSplit, offsets: &[u64]) -> Result<Staged, WriteError> {
     let mut w = ShardWriter::try_new(&c.data_dir, name, &c.props)?;
     for chunk in offsets.chunks(ROWS_PER_BATCH) {
         w.write(&split.rows(chunk).map_err(io(&c.w.work.file(crate::cache::SPILL_DIR)))?)?;
     }
-    w.finish()
+    w.finish_staged()
+}
+
+/// A shard written under its temporary name, with the record to keep once it is in place.
+struct Pending {
+    staged: Staged,
+    record_path: PathBuf,
+    record: ShardRecord,
 }
 
 /// What the shards of one write share.
@@ -230,8 +248,16 @@ struct ShardCtx<'a> {
     settings_key: String,
 }
 
-/// One shard: left as it is when its rows, its settings and its file are unchanged, else written.
-fn one_shard(c: &ShardCtx, name: &str, split: &SpilledSplit, offsets: &[u64], out: &mut WriteOutcome) -> Result<ShardInfo, WriteError> {
+/// One shard: left as it is when its rows, its settings and its file are unchanged, else written under
+/// its temporary name (put in place by the caller once every shard is written).
+fn one_shard(
+    c: &ShardCtx,
+    name: &str,
+    split: &SpilledSplit,
+    offsets: &[u64],
+    out: &mut WriteOutcome,
+    pending: &mut Vec<Pending>,
+) -> Result<ShardInfo, WriteError> {
     let w = c.w;
     let content_key = content_key(&c.settings_key, split, offsets).map_err(io(&c.w.work.file(crate::cache::SPILL_DIR)))?;
     let record_path: PathBuf = w.work.file(&format!("{}/{name}.json", crate::cache::SHARDS_DIR));
@@ -242,7 +268,7 @@ fn one_shard(c: &ShardCtx, name: &str, split: &SpilledSplit, offsets: &[u64], ou
     let same = previous.as_ref().is_some_and(|p| {
         p.content_key == content_key
             && std::fs::metadata(&target).is_ok_and(|m| m.len() == p.info.bytes)
-            && file_sha256(&target).is_ok_and(|h| h == p.info.sha256)
+            && crate::cache::file_sha256(&target).is_ok_and(|h| h == p.info.sha256)
     });
     if same {
         out.unchanged += 1;
@@ -251,10 +277,9 @@ fn one_shard(c: &ShardCtx, name: &str, split: &SpilledSplit, offsets: &[u64], ou
         return Ok(info);
     }
     (w.failpoint)(crate::util::failpoint::Point::Rename);
-    let info = write_rows(c, name, split, offsets)?;
-    let rec = ShardRecord { content_key, info: info.clone() };
-    crate::util::atomic::write_file(&record_path, &serde_json::to_vec_pretty(&rec).expect("record serialises"))
-        .map_err(io(&record_path))?;
+    let staged = write_rows(c, name, split, offsets)?;
+    let info = staged.info.clone();
+    pending.push(Pending { staged, record_path, record: ShardRecord { content_key, info: info.clone() } });
     out.written += 1;
     Ok(info)
 }
@@ -267,13 +292,16 @@ fn write_dataset(w: &DatasetWrite, rows: Spilled) -> Result<WriteOutcome, WriteE
     let settings_key = format!("{meta_json}|{}", w.cfg.shard_settings());
     let c = ShardCtx { w, data_dir: w.out_dir.join("data"), props, settings_key };
     let mut out = WriteOutcome { warnings: shrink, ..Default::default() };
+    // Every changed shard is written whole before anything in the folder changes: a write that fails
+    // (a full disk) leaves the previous dataset, card included, as it was.
+    let mut pending = Vec::new();
     for (split, rows_of) in &rows.splits {
         let mut infos = Vec::new();
         if !rows_of.is_empty() {
             let n = shard_count(rows_of.len(), w.cfg.rows_per_shard);
             // A bucket no video hashed to is no shard (never a 0-row file).
             for (i, offsets) in rows_of.shards(n).map_err(io(&w.work.file(crate::cache::SPILL_DIR)))? {
-                let info = one_shard(&c, &shard_name(split.name(), i, n), rows_of, &offsets, &mut out)?;
+                let info = one_shard(&c, &shard_name(split.name(), i, n), rows_of, &offsets, &mut out, &mut pending)?;
                 if info.bytes > w.cfg.max_shard_bytes {
                     out.warnings.push(format!(
                         "{} is {} bytes, over max_shard_bytes {}: lower [write] rows_per_shard",
@@ -283,8 +311,18 @@ fn write_dataset(w: &DatasetWrite, rows: Spilled) -> Result<WriteOutcome, WriteE
                 infos.push(info);
             }
         }
-        remove_stale(&c.data_dir, split.name(), &infos)?;
         out.shards.push((split.name().to_owned(), infos));
+    }
+    if !pending.is_empty() || out.shards.iter().any(|(s, infos)| has_stale(&c.data_dir, s, infos)) {
+        remove_card(&card_path)?;
+    }
+    for p in pending {
+        p.staged.commit()?;
+        crate::util::atomic::write_file(&p.record_path, &serde_json::to_vec_pretty(&p.record).expect("record serialises"))
+            .map_err(io(&p.record_path))?;
+    }
+    for (split, infos) in &out.shards {
+        remove_stale(&c.data_dir, split, infos)?;
     }
     drop(c);
     let text = card::render(
@@ -292,34 +330,29 @@ fn write_dataset(w: &DatasetWrite, rows: Spilled) -> Result<WriteOutcome, WriteE
         &schema(),
     );
     write_failures(w.out_dir, w.problems)?;
-    write_sources(w.out_dir, w.videos)?;
+    write_sources(w.out_dir, w.work, w.videos)?;
     crate::util::atomic::write_file(&card_path, text.as_bytes()).map_err(io(&card_path))?;
     // After the card: the next build compares with what this one wrote.
     super::shrink::store(w.work, &rows.clips).map_err(io(&w.work.file("clips.json")))?;
     Ok(out)
 }
 
-/// The sha256 of a file's content, read in blocks.
-pub fn file_sha256(path: &Path) -> std::io::Result<String> {
-    use std::io::Read;
-    let mut f = std::fs::File::open(path)?;
-    let mut h = Sha256::new();
-    let mut buf = vec![0u8; 1 << 20];
-    loop {
-        let n = f.read(&mut buf)?;
-        if n == 0 {
-            return Ok(hex::encode(h.finalize()));
-        }
-        h.update(&buf[..n]);
-    }
-}
-
-/// `sources.json`: where each annotated video was read from (for `preview`; not part of the data).
-fn write_sources(out_dir: &Path, videos: &[VideoHead]) -> Result<(), WriteError> {
+/// `sources.json`: where each annotated video was read from, and its identity when it was tracked (from
+/// the work directory's index), for `preview` and `export --videos` (which refuses a source that is
+/// no longer that video). Not part of the data.
+fn write_sources(out_dir: &Path, work: &WorkDir, videos: &[VideoHead]) -> Result<(), WriteError> {
     let path = out_dir.join("sources.json");
-    let map: BTreeMap<&str, PathBuf> = videos
+    let map: BTreeMap<&str, crate::dataset::sources::Recorded> = videos
         .iter()
-        .map(|v| (v.entry.uid.as_str(), std::fs::canonicalize(&v.entry.path).unwrap_or_else(|_| v.entry.path.clone())))
+        .map(|v| {
+            let index = work.index(&v.entry.uid);
+            let identity = index.stages.get(&crate::stage::StageName::Detect).and_then(|k| k.0.get("video").cloned());
+            // The whole-file hash taken when it was tracked, if it is of that same content.
+            let sha256 =
+                index.content.filter(|c| identity.as_deref().is_some_and(|i| crate::cache::same_content(&c.identity, i))).map(|c| c.sha256);
+            let path = std::fs::canonicalize(&v.entry.path).unwrap_or_else(|_| v.entry.path.clone());
+            (v.entry.uid.as_str(), crate::dataset::sources::Recorded::With { path, identity, sha256 })
+        })
         .collect();
     let text = serde_json::to_string_pretty(&map).expect("paths serialise");
     crate::util::atomic::write_file(&path, text.as_bytes()).map_err(|source| WriteError::Io { path, source })

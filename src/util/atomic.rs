@@ -34,13 +34,20 @@ impl AtomicFile {
         Ok(Self { target: target.to_path_buf(), temp, writer: Some(BufWriter::new(file)) })
     }
 
-    /// Flushes, fsyncs, renames into place and fsyncs the folder.
+    /// Flushes, fsyncs, renames into place and fsyncs the folder. A failure on the way (a full disk
+    /// at the flush, say) removes the temporary file.
     pub fn commit(mut self) -> io::Result<()> {
         let writer = self.writer.take().expect("commit called once");
-        let file = writer.into_inner().map_err(|e| e.into_error())?;
-        file.sync_all()?;
-        drop(file);
-        fs::rename(&self.temp, &self.target)?;
+        let placed = (|| {
+            let file = writer.into_inner().map_err(|e| e.into_error())?;
+            file.sync_all()?;
+            drop(file);
+            fs::rename(&self.temp, &self.target)
+        })();
+        if placed.is_err() {
+            let _ = fs::remove_file(&self.temp);
+        }
+        placed?;
         sync_dir(parent_dir(&self.target))
     }
 }
@@ -71,9 +78,14 @@ pub fn write_file(path: &Path, bytes: &[u8]) -> io::Result<()> {
 
 /// Fsyncs a file that another writer (FFmpeg, say) finished under a temporary name, then renames it
 /// into place and fsyncs the folder.
+/// A failure removes the temporary file.
 pub fn sync_and_rename(temp: &Path, target: &Path) -> io::Result<()> {
-    File::open(temp)?.sync_all()?;
-    rename(temp, target)
+    let placed = File::open(temp).and_then(|f| f.sync_all()).and_then(|()| fs::rename(temp, target));
+    if placed.is_err() {
+        let _ = fs::remove_file(temp);
+    }
+    placed?;
+    sync_dir(parent_dir(target))
 }
 
 /// Renames `from` to `to` and fsyncs the destination folder.

@@ -1,10 +1,15 @@
 //! Utilities the stages share, owning no stage of their own: whole-or-nothing file writes
 //! ([`atomic`]), an external sort of byte records ([`extsort`]), Python pickles for SFHand's exports ([`pickle`]), MediaPipe's and OpenCV's image warps
-//! ([`image_ops`]) and the fault tests' stopping points ([`failpoint`]).
+//! ([`image_ops`]), the fault tests' stopping points ([`failpoint`]) and what an id read from data may be
+//! and the path it may name ([`ids`]),
+//! the one redaction layer for secrets ([`secrets`]) and the folders a command may not write ([`places`]).
 
 pub mod atomic;
 pub mod extsort;
 pub mod failpoint;
+pub mod ids;
 pub mod image_ops;
 pub mod pickle;
+pub mod places;
+pub mod secrets;
 pub mod spool;

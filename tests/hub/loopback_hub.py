@@ -1,8 +1,10 @@
 """A loopback stand-in for the Hugging Face Hub (and its Xet CAS), for the upload tests: the real Hub is
 unreachable here. Extends shared/hub/loopback_hub.py with what an incremental uploader needs, each route
 checked against the real `huggingface_hub` client too: repository creation, a persistent file tree per
-repo and revision (filled by commits), `paths-info` and `tree` listings. It accepts what it is sent and does
-not check xorb contents: tests check the commits (paths, sizes, sha256s) it records.
+repo and revision (filled by commits), `paths-info` and `tree` listings, `repo_info`, and ranged downloads
+(`resolve`, with `Range: bytes=a-b | a- | -n`) of the files whose bytes it holds: those sent inline
+(`MODE=regular`). It accepts what it is sent and does not decode xorbs, so in `xet` and `basic` modes a
+file's bytes are not held and `resolve` answers 404: tests check the commits (paths, sizes, sha256s).
 
 Faults for the tests: while STORE/fail-ROUTE exists (ROUTE = tree or paths-info), that route answers
 500 with a body that echoes the request's Authorization header, as a careless proxy might.
@@ -17,6 +19,7 @@ import os
 import re
 import threading
 import time
+import urllib.parse
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 MODE = os.environ.get("MODE", "xet")
@@ -79,7 +82,32 @@ class H(BaseHTTPRequestHandler):
         self.wfile.write(data)
 
     def files(self, repo, rev):
-        return TREE["repos"].get(repo, {}).get("revs", {}).get(rev, {})
+        revs = TREE["repos"].get(repo, {}).get("revs", {})
+        # A commit id (what `repo_info` gives as `sha`) reads the branch: the stand-in keeps no history.
+        if rev not in revs and re.fullmatch(r"[0-9a-f]{40}", rev):
+            rev = "main"
+        return revs.get(rev, {})
+
+    def resolve(self, f, method):
+        blob = f and os.path.join(STORE, "blobs", f["sha256"])
+        if not blob or not os.path.exists(blob):
+            return self._send(404, {"error": "Entry not found"})
+        raw = open(blob, "rb").read()
+        rng = re.match(r"^bytes=(\d*)-(\d*)$", self.headers.get("Range", ""))
+        if not rng or rng.groups() == ("", ""):
+            return self._send(200, b"" if method == "HEAD" else raw, "application/octet-stream")
+        a, b = rng.groups()
+        start, end = (max(len(raw) - int(b), 0), len(raw) - 1) if a == "" else (int(a), min(int(b or len(raw) - 1), len(raw) - 1))
+        if start >= len(raw) or start > end:
+            return self._send(416, {"error": "Range not satisfiable"})
+        part = raw[start : end + 1]
+        self.send_response(206)
+        self.send_header("Content-Type", "application/octet-stream")
+        self.send_header("Content-Range", f"bytes {start}-{end}/{len(raw)}")
+        self.send_header("Content-Length", str(len(part)))
+        self.end_headers()
+        if method != "HEAD":
+            self.wfile.write(part)
 
     def handle_any(self, method):
         body = self._body() if method in ("POST", "PUT") else b""
@@ -114,6 +142,16 @@ class H(BaseHTTPRequestHandler):
             fs = self.files(m.group(2), m.group(3))
             out = [entry(q, f) for q, f in sorted(fs.items()) if not prefix or q.startswith(prefix + "/")]
             return self._send(200, out)
+        m = re.match(r"^/api/(models|datasets|spaces)/([^/]+/[^/]+)(/revision/([^/]+))?$", p)
+        if m and method == "GET":
+            if m.group(2) not in TREE["repos"]:
+                return self._send(404, {"error": "Repository not found"})
+            fs = self.files(m.group(2), urllib.parse.unquote(m.group(4) or "main"))
+            sha = hashlib.sha1(json.dumps(sorted(fs.items())).encode()).hexdigest()
+            return self._send(200, {"id": m.group(2), "sha": sha, "private": TREE["repos"][m.group(2)].get("private", False), "siblings": [{"rfilename": q} for q in sorted(fs)]})
+        m = re.match(r"^/(datasets/|spaces/)?([^/]+/[^/]+)/resolve/([^/]+)/(.+)$", p)
+        if m and method in ("GET", "HEAD"):
+            return self.resolve(self.files(m.group(2), urllib.parse.unquote(m.group(3))).get(urllib.parse.unquote(m.group(4))), method)
         m = re.match(r"^/api/(models|datasets|spaces)/([^/]+/[^/]+)/preupload/([^/]+)$", p)
         if m and method == "POST":
             files = json.loads(body)["files"]
@@ -158,6 +196,9 @@ class H(BaseHTTPRequestHandler):
                         raw = base64.b64decode(v["content"])
                         sha = hashlib.sha256(raw).hexdigest()
                         fs[v["path"]] = {"size": len(raw), "sha256": sha, "oid": git_oid(raw), "lfs": False}
+                        os.makedirs(os.path.join(STORE, "blobs"), exist_ok=True)
+                        with open(os.path.join(STORE, "blobs", sha), "wb") as out:
+                            out.write(raw)
                         summ.append({"op": "file", "path": v["path"], "size": len(raw), "sha256": sha})
                     elif l["key"] == "lfsFile":
                         fs[v["path"]] = {"size": v["size"], "sha256": v["oid"], "oid": hashlib.sha1(v["oid"].encode()).hexdigest(), "lfs": True}

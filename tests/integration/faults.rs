@@ -57,6 +57,85 @@ fn assert_no_half_files(out: &Path) {
     }
 }
 
+/// Every egohafl temporary name (`.NAME.tmp-PID[.N]`) under `dir`, the work directory included.
+fn temporaries(dir: &Path) -> Vec<String> {
+    let mut v = Vec::new();
+    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.contains(".tmp-") {
+            v.push(e.path().display().to_string());
+        }
+        if e.path().is_dir() {
+            v.extend(temporaries(&e.path()));
+        }
+    }
+    v
+}
+
+/// Runs `script` in a private mount namespace with a tmpfs of `kib` KiB at `$M` (a real full disk:
+/// ENOSPC, not a file-size limit), `$E` the egohafl binary; returns its output. The tmpfs goes with
+/// the namespace, so the script itself reports what it left.
+fn on_small_tmpfs(kib: u64, script: &str) -> String {
+    let m = tempfile::tempdir().unwrap();
+    let full = format!("set -u; mount -t tmpfs -o size={kib}k tmpfs \"$M\" || exit 99; {script}");
+    let o = std::process::Command::new("unshare")
+        .args(["-Urm", "bash", "-c", &full])
+        .env("M", m.path())
+        .env("E", env!("CARGO_BIN_EXE_egohafl"))
+        .output()
+        .unwrap();
+    assert_ne!(o.status.code(), Some(99), "could not mount a tmpfs in a user namespace: {}", text(&o));
+    text(&o)
+}
+
+/// A fresh build on a full disk fails, and leaves no temporary file (a 0-byte cache entry, say) that
+/// later builds would keep; a rebuild that runs out of room leaves the previous dataset whole, card
+/// included (it reads, and `upload` would take it).
+#[test]
+fn a_full_tmpfs_leaves_the_previous_dataset_whole_and_no_temporary_file() {
+    let f = Fixture::new("");
+    let cfg = f.config();
+    let t = on_small_tmpfs(
+        60,
+        &format!("\"$E\" build {} -o \"$M/out\" --quiet; echo \"EXIT=$?\"; echo TEMPS; find \"$M\" -name '*.tmp-*'; echo END; test -e \"$M/out/README.md\" && echo CARD", cfg.display()),
+    );
+    assert!(t.contains("EXIT=1"), "{t}");
+    assert!(t.contains("TEMPS\nEND"), "temporary files left: {t}");
+    assert!(!t.contains("CARD"), "{t}");
+    // A rebuild with changed intrinsics, on the copy of a finished build with 4 KB left.
+    f.build();
+    let card = egohafl::detect::sha256_hex(&std::fs::read(f.out().join("README.md")).unwrap());
+    f.write("k.csv", &crate::fixture::INTRINSICS.replace("770,770", "650,650"));
+    let size_kib = crate::common::python(&[
+        "-c",
+        &format!(
+            "import os\nprint(sum(os.path.getsize(os.path.join(d, n)) for d, _, fs in os.walk('{}') for n in fs) // 1024)",
+            f.out().display()
+        ),
+    ]);
+    let kib = size_kib.trim().parse::<u64>().unwrap() * 2 + 512;
+    let t = on_small_tmpfs(
+        kib,
+        &format!(
+            "cp -a {out} \"$M/out\" || exit 98; free=$(( $(stat -f -c '%a*%S' \"$M\") - 4096 )); head -c $free /dev/zero > \"$M/fill\"; \
+             \"$E\" build {cfg} -o \"$M/out\" --quiet; echo \"EXIT=$?\"; echo TEMPS; find \"$M\" -name '*.tmp-*'; echo END; \
+             echo \"CARD=$(sha256sum < \"$M/out/README.md\" | cut -c1-64)\"; rm \"$M/fill\"; \"$E\" compare \"$M/out\" \"$M/out\" > /dev/null; echo \"READS=$?\"; \
+             HF_TOKEN=hf_tmpfs_test_token HF_HOME=\"$M/hf\" \"$E\" upload \"$M/out\" --repo lab/tmpfs --endpoint http://127.0.0.1:9 2>&1 | sed 's/^/UPLOAD: /'",
+            out = f.out().display(),
+            cfg = cfg.display()
+        ),
+    );
+    assert!(t.contains("EXIT=1"), "{t}");
+    assert!(t.contains("TEMPS\nEND"), "temporary files left: {t}");
+    assert!(t.contains(&format!("CARD={card}")), "the old card survives: {t}");
+    assert!(t.contains("READS=0"), "{t}");
+    // Uploadable: `upload` takes it (every shard read back, the card there) and stops only at the Hub,
+    // which this test does not run.
+    assert!(t.contains("UPLOAD: error: the Hub (http://127.0.0.1:9") && !t.contains("not a complete dataset"), "{t}");
+    f.build();
+    f.assert_equals_clean_build();
+}
+
 fn sigkill_then_resume(point: &str) {
     let f = Fixture::new("");
     let (child, _marker) = start_paused(&f, point);
@@ -149,6 +228,7 @@ fn a_model_replaced_mid_build_does_not_mix_models() {
 fn a_full_disk_while_writing_a_shard_fails_clearly_and_loses_nothing() {
     let f = Fixture::built("");
     let good = Fixture::shards(&f.out());
+    let card = std::fs::read(f.out().join("README.md")).unwrap();
     f.write("k.csv", &crate::fixture::INTRINSICS.replace("770,770", "650,650"));
     // A file-size limit stands in for a full disk: writes past half the shard's size fail with EFBIG.
     let limit_kib = (good[0].1.len() / 2048).max(1);
@@ -161,6 +241,12 @@ fn a_full_disk_while_writing_a_shard_fails_clearly_and_loses_nothing() {
     let digest = |v: &[(String, Vec<u8>)]| v.iter().map(|(n, b)| (n.clone(), egohafl::detect::sha256_hex(b))).collect::<Vec<_>>();
     assert_eq!(digest(&good), digest(&Fixture::shards(&f.out())), "the old shard must survive untouched");
     assert_no_half_files(&f.out());
+    // The previous dataset is whole: its card is still there (it reads as complete, `upload` takes
+    // it), and the failed write left no temporary file anywhere.
+    assert_eq!(std::fs::read(f.out().join("README.md")).unwrap(), card, "the old card survives a failed write");
+    assert_eq!(temporaries(&f.out()), Vec::<String>::new());
+    let o = crate::common::egohafl(&["compare", f.out().to_str().unwrap(), f.out().to_str().unwrap()]);
+    assert!(o.status.success(), "the old dataset reads: {}", text(&o));
     f.build();
     assert_eq!(f.counters("detect"), (0, BLOCKS));
     f.assert_equals_clean_build();

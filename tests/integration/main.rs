@@ -25,3 +25,4 @@ mod slurm;
 mod streaming;
 mod tracking;
 mod trust;
+mod untrusted;

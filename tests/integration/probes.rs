@@ -312,13 +312,21 @@ fn probe_10_exports_are_swapped_whole_and_never_replace_a_users_folder() {
     let t = text(&o);
     assert!(!o.status.success() && t.contains("not an egohafl export") && t.contains("--force"), "{t}");
     assert_eq!(std::fs::read_to_string(mine.join("thesis.tex")).unwrap(), "my work");
-    // A uid over LMDB's 511-byte key limit.
+    // A uid over LMDB's 511-byte key limit is refused where it enters (ids are at most 200 bytes,
+    // issue 28): a bad caption row, named, never a failed export.
     let long = "v".repeat(600);
-    f.write("captions.csv", &format!("video_id,start_second,end_second,text,uid\npexels,3.0,6.0,a,{long}\n"));
+    f.write(
+        "captions.csv",
+        &format!(
+            "video_id,start_second,end_second,text,uid\npexels,3.0,6.0,a,{long}\n{}",
+            &crate::fixture::CAPTIONS[crate::fixture::CAPTIONS.find('\n').unwrap() + 1..].replace('\n', ",\n")
+        ),
+    );
     f.build();
+    let fl = failures(&f, &f.out());
+    assert!(fl.contains("bad_caption_row") && fl.contains("is 600 bytes; at most 200 are accepted"), "{fl}");
     let o = export(&f.out(), &f.path("export2"), &[], &[]);
-    let t = text(&o);
-    assert!(!o.status.success() && t.contains("600 bytes") && t.contains("at most 511"), "{t}");
+    assert!(o.status.success(), "{}", text(&o));
 }
 
 /// 11. The small ones.

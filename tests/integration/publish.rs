@@ -184,6 +184,23 @@ fn the_stand_in_hub_accepts_the_real_python_client() {
         let tree = hub.tree();
         let f = &tree["repos"]["lab/py"]["revs"]["main"]["data/train-00000-of-00001.parquet"];
         assert_eq!(f["sha256"], sha256_file(&s.out.join("data/train-00000-of-00001.parquet")), "{mode}");
+        if mode == "regular" {
+            // The ranged reads `upload` makes of the Hub's footers, as the real client (and pyarrow
+            // through it, as `datasets` does) makes them.
+            let script = format!(
+                "import os\nos.environ['HF_HOME'] = {home:?}\nos.environ['HF_HUB_DISABLE_TELEMETRY'] = '1'\n\
+                 from huggingface_hub import HfFileSystem\nimport pyarrow.parquet as pq\n\
+                 fs = HfFileSystem(endpoint={ep:?}, token='hf_python_client')\n\
+                 with fs.open('datasets/lab/py/data/train-00000-of-00001.parquet', 'rb', block_size=4096) as f:\n    \
+                 print('rows', pq.ParquetFile(f).metadata.num_rows)\n",
+                home = home.path().display().to_string(),
+                ep = hub.endpoint(),
+            );
+            let out = python(&["-c", &script]);
+            let local = egohafl::dataset::read::check_dataset(&s.out).unwrap()["train"];
+            assert!(out.contains(&format!("rows {local}")), "{out}");
+            assert!(hub.log().contains("GET /datasets/lab/py/resolve/main/data/train-00000-of-00001.parquet"), "{}", hub.log());
+        }
     }
 }
 
@@ -254,28 +271,116 @@ fn an_empty_dataset_is_not_published() {
 }
 
 /// A rebuild that lost a video says so by video, and `upload` refuses to publish the loss (the Hub
-/// would lose those rows) unless told with `--allow-shrink`.
+/// would lose those rows) unless told with `--allow-shrink`. The Hub's rows are counted from the Hub's
+/// own shards (ranged reads of their footers), so a copy of the folder on another machine, or a record
+/// beside the dataset claiming fewer rows, changes nothing.
 #[test]
 fn a_shrunk_dataset_is_named_at_build_and_refused_at_upload() {
     let f = crate::fixture::Fixture::built("");
-    let hub = Hub::start("xet", "0");
+    let hub = Hub::start("regular", "0");
     let home = tempfile::tempdir().unwrap();
     let o = upload_cmd(&hub, &f.out(), "lab/shrink", home.path()).output().unwrap();
     assert!(o.status.success(), "{}", text(&o));
     // carphone gone (an unmounted disk, say): its clip vanishes from train.
-    std::fs::remove_file(f.path("videos/carphone.mp4")).unwrap();
+    let carphone = f.path("carphone.kept");
+    std::fs::rename(f.path("videos/carphone.mp4"), &carphone).unwrap();
     let t = f.build();
     assert!(t.contains("split train has 1 clips, the previous build 2: 1 video(s) lost clips (carphone 1 -> 0)"), "{t}");
     let commits = hub.tree()["commits"].as_array().unwrap().len();
+    let refused = "fewer rows than the Hub has (train 2 -> 1, counted from the Hub's own shards)";
     let home = tempfile::tempdir().unwrap();
     let o = upload_cmd(&hub, &f.out(), "lab/shrink", home.path()).output().unwrap();
     let t = text(&o);
     assert_eq!(o.status.code(), Some(1), "{t}");
-    assert!(t.contains("fewer rows than the Hub has (train 2 -> 1)") && t.contains("--allow-shrink"), "{t}");
+    assert!(t.contains(refused) && t.contains("--allow-shrink"), "{t}");
+    assert!(hub.log().contains("GET /datasets/lab/shrink/resolve/main/data/train-"), "the Hub's shard was read: {}", hub.log());
+    // A copy of the folder (no local state at all) and a record claiming the Hub holds 1 row: the same.
+    let copy = f.path("copy");
+    assert!(Command::new("cp").arg("-r").arg(f.out()).arg(&copy).status().unwrap().success());
+    std::fs::remove_dir_all(copy.join(".egohafl")).ok();
+    let o = upload_cmd(&hub, &copy, "lab/shrink", home.path()).output().unwrap();
+    assert!(o.status.code() == Some(1) && text(&o).contains(refused), "{}", text(&o));
+    let published = f.out().join(".egohafl/published");
+    std::fs::create_dir_all(&published).unwrap();
+    let lie = serde_json::json!({"repo": "lab/shrink", "revision": "main", "shards": {}, "rows": {"train": 1, "test": 0}});
+    for name in ["record.json", &format!("{}.json", "0".repeat(32))] {
+        std::fs::write(published.join(name), lie.to_string()).unwrap();
+    }
+    let o = upload_cmd(&hub, &f.out(), "lab/shrink", home.path()).output().unwrap();
+    assert!(o.status.code() == Some(1) && text(&o).contains(refused), "{}", text(&o));
     assert_eq!(hub.tree()["commits"].as_array().unwrap().len(), commits, "nothing committed");
     let o = upload_cmd(&hub, &f.out(), "lab/shrink", home.path()).arg("--allow-shrink").output().unwrap();
     assert!(o.status.success() && text(&o).contains("in one commit"), "{}", text(&o));
-    // The next upload of the same dataset compares with what was just published: nothing to refuse.
+    // The next upload of the same dataset finds the Hub holding what it has: nothing to refuse.
     let o = upload_cmd(&hub, &f.out(), "lab/shrink", home.path()).output().unwrap();
     assert!(o.status.success() && text(&o).contains("up to date"), "{}", text(&o));
+    // carphone back: the split grows, its replaced shard is read (1 row) and the upload goes through.
+    std::fs::rename(&carphone, f.path("videos/carphone.mp4")).unwrap();
+    f.build();
+    let o = upload_cmd(&hub, &f.out(), "lab/shrink", home.path()).output().unwrap();
+    assert!(o.status.success() && text(&o).contains("in one commit"), "{}", text(&o));
+}
+
+/// A Hub shard whose rows cannot be read (here: the stand-in keeps no bytes of Xet uploads) is a
+/// possible shrink: replacing it is refused, naming it, unless `--allow-shrink`.
+#[test]
+fn a_hub_shard_of_unknown_rows_is_not_replaced_without_allow_shrink() {
+    let f = crate::fixture::Fixture::built("");
+    let hub = Hub::start("xet", "0");
+    let home = tempfile::tempdir().unwrap();
+    let o = upload_cmd(&hub, &f.out(), "lab/unknown", home.path()).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    std::fs::remove_file(f.path("videos/carphone.mp4")).unwrap();
+    f.build();
+    let o = upload_cmd(&hub, &f.out(), "lab/unknown", home.path()).output().unwrap();
+    let t = text(&o);
+    assert!(o.status.code() == Some(1) && t.contains("the rows of the Hub's data/train-") && t.contains("cannot be read"), "{t}");
+    assert!(!t.contains(TOKEN), "{t}");
+    let o = upload_cmd(&hub, &f.out(), "lab/unknown", home.path()).arg("--allow-shrink").output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+}
+
+/// A token from each standard place, in each form (long and short, with and without `hf_`), never
+/// appears in the output or any file written, even when the Hub's error echoes the Authorization header.
+#[test]
+fn no_token_prints_wherever_it_came_from() {
+    let s = sample();
+    let hub = Hub::start("xet", "0");
+    std::fs::write(hub.store.join("fail-tree"), "").unwrap();
+    std::fs::write(hub.store.join("fail-paths-info"), "").unwrap();
+    let tokens = ["hf_egohafl_test_SECRET_7f3a9c", "probe_private_endpoint_token_9d2e", "shortk", "hf_ab"];
+    for token in tokens {
+        for place in ["HF_TOKEN", "HF_TOKEN_PATH", "HF_HOME/token"] {
+            let home = tempfile::tempdir().unwrap();
+            let mut c = upload_cmd(&hub, &s.out, "lab/tokens", home.path());
+            c.env_remove("HF_TOKEN").env_remove("HF_TOKEN_PATH");
+            match place {
+                "HF_TOKEN" => {
+                    c.env("HF_TOKEN", token);
+                }
+                "HF_TOKEN_PATH" => {
+                    let f = home.path().join("elsewhere-token");
+                    std::fs::write(&f, format!("{token}\n")).unwrap();
+                    c.env("HF_TOKEN_PATH", &f);
+                }
+                _ => std::fs::write(home.path().join("token"), token).unwrap(),
+            }
+            let o = c.output().unwrap();
+            let t = text(&o);
+            assert!(!o.status.success(), "{place} {token}: the failing listing stops the upload: {t}");
+            assert!(t.contains("so nothing was committed"), "{place} {token}: {t}");
+            assert!(!t.contains(token), "{place}: the token `{token}` is printed: {t}");
+            let mut files = Vec::new();
+            all_files(s.out.as_path(), &mut files);
+            all_files(home.path(), &mut files);
+            // The token's own files (ours) apart, nothing egohafl or hf-hub wrote holds it.
+            files.retain(|f| !matches!(f.file_name().and_then(|n| n.to_str()), Some("token" | "elsewhere-token")));
+            for f in files {
+                let bytes = std::fs::read(&f).unwrap();
+                assert!(!bytes.windows(token.len()).any(|w| w == token.as_bytes()), "{place}: `{token}` is written in {}", f.display());
+            }
+        }
+    }
+    // The Hub did receive them (the echo had something to leak).
+    assert!(hub.log().contains("auth=True"), "{}", hub.log());
 }

@@ -52,6 +52,17 @@ fn a_second_export_encodes_no_video_a_changed_source_is_encoded_again_and_none_i
     let mut b = std::fs::read(&src).unwrap();
     b.extend_from_slice(b"changed");
     std::fs::write(&src, b).unwrap();
+    // Not the video the labels were made on until the dataset is built from it (issue 28).
+    let mano = crate::common::mano_npz();
+    let o = egohafl(&["export", f.out().to_str().unwrap(), out.to_str().unwrap(), "--mano", mano.to_str().unwrap(), "--videos"]);
+    assert!(
+        !o.status.success()
+            && text(&o).contains("video `pexels`")
+            && text(&o).contains("is not the video the dataset's labels were made on"),
+        "{}",
+        text(&o)
+    );
+    f.build();
     let t = export(&f.out(), &out, &["--videos"]);
     assert!(t.contains("2 videos at 30 fps (1 encoded, 1 unchanged or shared)"), "{t}");
     let t = export(&f.out(), &out, &["--drop-videos"]);

@@ -63,3 +63,46 @@ fn a_hand_found_late_is_tracked_back_and_picks_see_its_final_hands() {
     );
     assert_eq!(picks, vec![(57, 0), (58, 1), (59, 1), (60, 1), (61, 1), (100, 1)], "each pick once, in order, with its final hands");
 }
+
+/// An MPEG-TS (no keyframe index: a seek lands on a frame that is no keyframe, and nothing decodes
+/// until the next one) keeps every hand in the `window`, `auto` and `video` scopes, with no false
+/// "hole" warning; a video with a real hole in its timestamps still gets the warning.
+#[test]
+fn an_intact_mpeg_ts_keeps_every_hand_and_a_real_hole_is_still_one() {
+    let f = crate::fixture::Fixture::new("");
+    let src = crate::common::pexels_12s();
+    let (gop, hole) = (f.path("videos/gop.ts"), f.path("videos/hole.mp4"));
+    crate::common::ffmpeg(&["-i", src.to_str().unwrap(), "-t", "12", "-g", "120", "-f", "mpegts", gop.to_str().unwrap()]);
+    // Frames from 3.4 s to 5.2 s dropped, the others keeping their timestamps: the pre-roll of the
+    // block from 5.0 s (3.5 .. 5.0 s) has no frame at all.
+    crate::common::ffmpeg(&[
+        "-i",
+        src.to_str().unwrap(),
+        "-vf",
+        "select='not(between(t,3.4,5.2))'",
+        "-fps_mode",
+        "passthrough",
+        "-an",
+        hole.to_str().unwrap(),
+    ]);
+    f.write("manifest.csv", "video_uid,path\ngop,gop.ts\nhole,hole.mp4\n");
+    f.write(
+        "captions.csv",
+        "video_id,start_second,end_second,text\ngop,0.0,3.0,C a.\ngop,6.0,9.0,C b.\nhole,0.0,3.0,C a.\nhole,6.0,9.0,C b.\n",
+    );
+    let base = std::fs::read_to_string(f.config()).unwrap();
+    for scope in ["window", "auto", "video"] {
+        f.write("build.toml", &base.replace("[detect]\nmax_hands = 1\n", &format!("[detect]\nmax_hands = 1\nscope = \"{scope}\"\n")));
+        let out = f.path(&format!("out-{scope}"));
+        let o = f.build_into(&out, &[]);
+        let t = crate::common::text(&o);
+        assert!(o.status.success(), "{t}");
+        assert!(!t.contains("video gop:"), "{scope}: a false warning for the intact .ts: {t}");
+        let rows = crate::common::read_rows(&out);
+        let with_hand = |uid: &str| rows.iter().find(|r| r.uid == uid).map(|r| r.frames.iter().filter(|fr| !fr.hands.is_empty()).count());
+        assert_eq!(with_hand("gop_6.0"), Some(16), "{scope}: {t}");
+        if scope == "window" {
+            assert!(t.contains("video hole: the tracking block from 5.0 s has no decoded frame in its pre-roll"), "{t}");
+        }
+    }
+}

@@ -84,6 +84,23 @@ pub enum ExportError {
     BadTarget { out: PathBuf, why: &'static str },
     #[error("video `{video}`: {source}")]
     Video { video: String, source: videos::VideoExportError },
+    #[error("the export target: {0}")]
+    Place(#[from] crate::util::places::PlaceError),
+}
+
+/// Refuses a target that is, holds or lies in a folder of the dataset's source videos (as its
+/// `sources.json` records them), or is or holds the MANO file (the dataset itself is
+/// [`refuse_datasets`]'s).
+fn refuse_inputs(dataset: &Path, out: &Path, mano: &Path) -> Result<(), ExportError> {
+    use crate::util::places::Input;
+    let folders: BTreeSet<PathBuf> = crate::publish::preview::recorded_videos(dataset)
+        .unwrap_or_default()
+        .into_values()
+        .filter_map(|p| p.parent().map(Path::to_path_buf))
+        .collect();
+    let mut inputs: Vec<Input> = folders.into_iter().map(|f| Input::dir("a folder of the source videos", f)).collect();
+    inputs.push(Input::file("the MANO file", mano));
+    Ok(crate::util::places::check_target(out, &inputs)?)
 }
 
 fn werr(path: &Path, e: impl std::error::Error + Send + Sync + 'static) -> ExportError {
@@ -126,6 +143,9 @@ pub struct ExportOptions {
     pub force: bool,
     /// Write `v1/videos_224p/` (re-encoding what changed).
     pub videos: bool,
+    /// With `videos`: hash each source's whole file and refuse one that is not the file hashed when
+    /// it was tracked (the size and sampled ranges are always checked).
+    pub verify: bool,
     /// Leave the replaced export's videos out (without `videos`).
     pub drop_videos: bool,
     /// A progress bar for the videos encoded.
@@ -141,18 +161,24 @@ fn some(v: &[String]) -> String {
     s
 }
 
-/// Each exported video's source file (from the dataset's `sources.json`), in video order.
-fn sources(dataset: &Path, vids: &BTreeSet<String>) -> Result<Vec<(String, PathBuf)>, ExportError> {
-    let map = crate::publish::preview::recorded_videos(dataset);
+/// Each exported video's source file and its identity when it was tracked (from the dataset's
+/// `sources.json`), in video order.
+fn sources(dataset: &Path, vids: &BTreeSet<String>) -> Result<Vec<reuse::SourceVideo>, ExportError> {
+    let map = crate::dataset::sources::recorded_sources(dataset);
     vids.iter()
         .map(|v| {
             let no = |why: &str| ExportError::NoSource { dataset: dataset.to_path_buf(), video: v.to_owned(), why: why.to_owned() };
             let map = map.as_ref().ok_or_else(|| no("cannot be read"))?;
-            let p = map.get(v).ok_or_else(|| no("does not name it"))?;
-            if !p.is_file() {
-                return Err(no(&format!("names {}, which is not there", p.display())));
+            let r = map.get(v).ok_or_else(|| no("does not name it"))?;
+            if !r.path().is_file() {
+                return Err(no(&format!("names {}, which is not there", r.path().display())));
             }
-            Ok((v.to_owned(), p.clone()))
+            Ok(reuse::SourceVideo {
+                video: v.to_owned(),
+                path: r.path().to_path_buf(),
+                tracked: r.identity().map(str::to_owned),
+                sha256: r.sha256().map(str::to_owned),
+            })
         })
         .collect()
 }
@@ -167,7 +193,7 @@ fn fps_warnings(dataset: &Path, vids: &BTreeSet<String>) -> Vec<String> {
         ];
     };
     let mut off = Vec::new();
-    for (v, p) in srcs {
+    for reuse::SourceVideo { video: v, path: p, .. } in srcs {
         if let Ok(info) = crate::decode::probe(&p) {
             if (info.fps - videos::SFHAND_FPS as f64).abs() > 0.01 {
                 off.push(format!("{v} ({:.3} fps)", info.fps));
@@ -546,26 +572,27 @@ fn video_progress(plan: &reuse::VideoPlan, enabled: bool) -> indicatif::Progress
 
 /// `--videos`: each video's file in `tmp/v1/videos_224p/`, encoded or linked as [`reuse::plan`] says,
 /// and their record.
-fn write_videos(o: &ExportOptions, tmp: &Path, srcs: &[(String, PathBuf)], report: &mut ExportReport) -> Result<(), ExportError> {
+fn write_videos(o: &ExportOptions, tmp: &Path, srcs: &[reuse::SourceVideo], report: &mut ExportReport) -> Result<(), ExportError> {
     let dir = tmp.join(videos::VIDEOS_DIR);
     std::fs::create_dir_all(&dir).map_err(|e| werr(&dir, e))?;
     let earlier = o.out.join(videos::VIDEOS_DIR);
     let earlier = (o.out.join(EXPORT_MARKER).is_file() && earlier.is_dir()).then_some(earlier);
-    let plan = reuse::plan(srcs, earlier.as_deref()).map_err(|(video, source)| ExportError::Video { video, source })?;
+    let plan = reuse::plan(srcs, earlier.as_deref(), o.verify).map_err(|(video, source)| ExportError::Video { video, source })?;
     let pb = video_progress(&plan, o.progress);
     let tick = || pb.inc(1);
     let mut records = reuse::Records::new();
     let todo = plan.videos.iter().filter(|v| v.3 == reuse::Source::Encode).count();
     for (v, src, identity, how) in &plan.videos {
+        let dest = reuse::video_file(&dir, v).map_err(|e| werr(&dir, e))?;
         let bytes = match how {
-            reuse::Source::Link(from) => reuse::link_into(&dir, v, from).map_err(|e| werr(&dir.join(format!("{v}.mp4")), e))?,
+            reuse::Source::Link(from) => reuse::link_into(&dir, v, from).map_err(|e| werr(&dest, e))?,
             reuse::Source::Same(first) => {
-                reuse::link_into(&dir, v, &dir.join(format!("{first}.mp4"))).map_err(|e| werr(&dir.join(format!("{v}.mp4")), e))?
+                let first = reuse::video_file(&dir, first).map_err(|e| werr(&dir, e))?;
+                reuse::link_into(&dir, v, &first).map_err(|e| werr(&dest, e))?
             }
             reuse::Source::Encode => {
                 report.videos_encoded += 1;
                 pb.set_message(format!("{}/{todo} {v}", report.videos_encoded));
-                let dest = dir.join(format!("{v}.mp4"));
                 videos::export_video(src, &dest, &tick).map_err(|source| ExportError::Video { video: v.clone(), source })?;
                 std::fs::metadata(&dest).map_err(|e| werr(&dest, e))?.len()
             }
@@ -613,6 +640,7 @@ pub fn export_sfhand(o: &ExportOptions) -> Result<ExportReport, ExportError> {
     let srcs = if o.videos { sources(dataset, &vids)? } else { Vec::new() };
     let mano = Mano::load(mano_path)?;
     refuse_datasets(dataset, out)?;
+    refuse_inputs(dataset, out, mano_path)?;
     let parent = crate::util::atomic::parent_dir(out);
     std::fs::create_dir_all(parent).map_err(|e| werr(parent, e))?;
     prepare_target(out, o.force)?;

@@ -30,8 +30,17 @@ pub struct VideoRecord {
 pub type Records = BTreeMap<String, VideoRecord>;
 
 /// An earlier export's record (empty when there is none, or it does not read).
+/// Ids that are not plain names (an edited record) are left out: their files are never touched.
 pub fn load(videos_dir: &Path) -> Records {
-    std::fs::read(videos_dir.join(RECORD)).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_default()
+    let mut r: Records = std::fs::read(videos_dir.join(RECORD)).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_default();
+    r.retain(|v, _| crate::util::ids::check("video_id", v).is_ok());
+    r
+}
+
+/// `{dir}/{video}.mp4`, refused (as an I/O error naming it) when the id is not a plain name or the file
+/// resolves out of `dir`.
+pub fn video_file(dir: &Path, video: &str) -> std::io::Result<PathBuf> {
+    crate::util::ids::file_in("video_id", dir, video, ".mp4").map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidInput, e))
 }
 
 pub fn store(videos_dir: &Path, r: &Records) -> std::io::Result<()> {
@@ -66,22 +75,57 @@ pub struct VideoPlan {
     pub settings: String,
 }
 
+/// One video to export: its id, its source file, and the source's identity when the dataset's build
+/// tracked it (`sources.json`; `None` from an egohafl before identities were recorded there).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SourceVideo {
+    pub video: String,
+    pub path: PathBuf,
+    pub tracked: Option<String>,
+    /// The whole file's sha256 when it was tracked (`None`: not recorded).
+    pub sha256: Option<String>,
+}
+
 /// Decides each video's file: `sources` are the dataset's videos with their source files, `earlier`
-/// the videos folder of the export being replaced (if any).
-pub fn plan(sources: &[(String, PathBuf)], earlier: Option<&Path>) -> Result<VideoPlan, (String, VideoExportError)> {
+/// the videos folder of the export being replaced (if any). A source that is not the video its labels
+/// were made on (its size or sampled content differ from the identity recorded when it was tracked) is
+/// refused, naming it.
+/// With `verify`, each source's whole file is hashed too and must be the one hashed when it was tracked.
+pub fn plan(sources: &[SourceVideo], earlier: Option<&Path>, verify: bool) -> Result<VideoPlan, (String, VideoExportError)> {
     let settings = settings().map_err(|e| (String::new(), e))?;
     let prev = earlier.map(load).unwrap_or_default();
     // Files by (identity): the earlier export's intact ones first, then those this export encodes.
     let mut by_source: HashMap<String, Source> = HashMap::new();
     for (v, r) in &prev {
-        let file = earlier.map(|d| d.join(format!("{v}.mp4")));
+        let file = earlier.and_then(|d| video_file(d, v).ok());
         if let Some(f) = file.filter(|f| r.settings == settings && std::fs::metadata(f).is_ok_and(|m| m.len() == r.bytes)) {
             by_source.entry(r.source.clone()).or_insert(Source::Link(f));
         }
     }
     let mut videos = Vec::new();
-    for (v, src) in sources {
-        let identity = crate::cache::video_identity(src).map_err(|e| (v.clone(), VideoExportError::Io { path: src.clone(), source: e }))?;
+    for SourceVideo { video: v, path: src, tracked, sha256 } in sources {
+        let io = |e| (v.clone(), VideoExportError::Io { path: src.clone(), source: e });
+        let identity = crate::cache::video_identity(src).map_err(io)?;
+        match tracked {
+            Some(t) if crate::cache::same_content(t, &identity) => {}
+            Some(t) => {
+                return Err((v.clone(), VideoExportError::NotTracked { path: src.clone(), tracked: t.clone(), now: identity }));
+            }
+            None => return Err((v.clone(), VideoExportError::Unrecorded { path: src.clone() })),
+        }
+        if verify {
+            let now = crate::cache::file_sha256(src).map_err(io)?;
+            match sha256 {
+                Some(t) if *t == now => {}
+                Some(t) => {
+                    return Err((
+                        v.clone(),
+                        VideoExportError::NotTracked { path: src.clone(), tracked: format!("sha256 {t}"), now: format!("sha256 {now}") },
+                    ))
+                }
+                None => return Err((v.clone(), VideoExportError::Unhashed { path: src.clone() })),
+            }
+        }
         let how = by_source.get(&identity).cloned().unwrap_or(Source::Encode);
         if how == Source::Encode {
             // Later ids of the same source link to this one's file, once made.
@@ -94,7 +138,7 @@ pub fn plan(sources: &[(String, PathBuf)], earlier: Option<&Path>) -> Result<Vid
 
 /// Links a video's file into `dir` from `from` (the earlier export's file, or one already in `dir`).
 pub fn link_into(dir: &Path, video: &str, from: &Path) -> std::io::Result<u64> {
-    let to = dir.join(format!("{video}.mp4"));
+    let to = video_file(dir, video)?;
     link(from, &to)?;
     Ok(std::fs::metadata(&to)?.len())
 }
@@ -106,13 +150,13 @@ pub fn keep_earlier(earlier: &Path, dir: &Path, videos: &std::collections::BTree
     let mut kept = Records::new();
     let mut gone = 0;
     for (v, r) in prev {
-        let f = earlier.join(format!("{v}.mp4"));
-        if !videos.contains(&v) || !f.is_file() {
+        let f = video_file(earlier, &v);
+        let Some(f) = f.ok().filter(|f| videos.contains(&v) && f.is_file()) else {
             gone += 1;
             continue;
-        }
+        };
         std::fs::create_dir_all(dir)?;
-        link(&f, &dir.join(format!("{v}.mp4")))?;
+        link(&f, &video_file(dir, &v)?)?;
         kept.insert(v, r);
     }
     Ok((kept, gone))
@@ -134,15 +178,38 @@ mod tests {
         std::fs::write(earlier.join("a.mp4"), b"encoded a").unwrap();
         let rec = VideoRecord { source: crate::cache::video_identity(&src).unwrap(), settings: settings().unwrap(), bytes: 9 };
         store(&earlier, &[("a".to_owned(), rec.clone())].into()).unwrap();
-        let sources = vec![("a".to_owned(), src.clone()), ("a2".to_owned(), src.clone()), ("b".to_owned(), other.clone())];
-        let p = plan(&sources, Some(&earlier)).unwrap();
+        let sv = |v: &str, p: &Path| SourceVideo {
+            video: v.to_owned(),
+            path: p.to_path_buf(),
+            tracked: crate::cache::video_identity(p).ok(),
+            sha256: crate::cache::file_sha256(p).ok(),
+        };
+        let sources = vec![sv("a", &src), sv("a2", &src), sv("b", &other)];
+        let p = plan(&sources, Some(&earlier), true).unwrap();
         let how: Vec<&Source> = p.videos.iter().map(|v| &v.3).collect();
         assert_eq!(how, [&Source::Link(earlier.join("a.mp4")), &Source::Link(earlier.join("a.mp4")), &Source::Encode]);
         // A changed source, or an earlier file of another size, is encoded again.
         std::fs::write(earlier.join("a.mp4"), b"encoded a, truncated?").unwrap();
-        assert_eq!(plan(&sources[..1], Some(&earlier)).unwrap().videos[0].3, Source::Encode);
+        assert_eq!(plan(&sources[..1], Some(&earlier), false).unwrap().videos[0].3, Source::Encode);
         // Two ids of one new source: the second links to the first's file.
-        let p = plan(&[("x".to_owned(), other.clone()), ("y".to_owned(), other)], None).unwrap();
+        let p = plan(&[sv("x", &other), sv("y", &other)], None, false).unwrap();
         assert_eq!(p.videos[1].3, Source::Same("x".to_owned()));
+        // A source that is not the tracked video, or one with no identity recorded, is refused.
+        let swapped = SourceVideo { tracked: crate::cache::video_identity(&src).ok(), ..sv("b", &other) };
+        assert!(matches!(plan(&[swapped], None, false), Err((v, VideoExportError::NotTracked { .. })) if v == "b"));
+        assert!(matches!(
+            plan(&[SourceVideo { tracked: None, ..sv("b", &other) }], None, false),
+            Err((_, VideoExportError::Unrecorded { .. }))
+        ));
+        // --verify: a whole-file hash that differs (a change the sampled ranges missed), or none recorded.
+        let edited = SourceVideo { sha256: Some("00".repeat(32)), ..sv("b", &other) };
+        assert!(plan(std::slice::from_ref(&edited), None, false).is_ok());
+        assert!(
+            matches!(plan(&[edited], None, true), Err((_, VideoExportError::NotTracked { tracked, .. })) if tracked.starts_with("sha256 "))
+        );
+        assert!(matches!(
+            plan(&[SourceVideo { sha256: None, ..sv("b", &other) }], None, true),
+            Err((_, VideoExportError::Unhashed { .. }))
+        ));
     }
 }

@@ -4,7 +4,10 @@
 //!
 //! Contract: output frame `n` is the source frame nearest in time to `n / 30` s (the source's own clock,
 //! the one the labels' timestamps use; a tie takes the earlier frame), so a frame SFHand reads at index
-//! `k` shows time `k / 30` to within half a source frame. The file is written under a temporary name,
+//! `k` shows time `k / 30` to within half a source frame. An odd side loses its last pixel row or
+//! column (4:2:0 needs even sides; cropped, never resampled, so label pixels stay where they are). The
+//! bytes are reproducible: the same source and settings give the same file (one encoder thread, a
+//! colour conversion of zeroed frames). The file is written under a temporary name,
 //! synced and renamed. Pure apart from reading the source and writing the one file.
 
 use crate::decode::{DecodeError, Decoder, Flow};
@@ -21,7 +24,7 @@ pub const VIDEOS_DIR: &str = "v1/videos_224p";
 const CRF: &str = "18";
 /// Bump when the export's video encoding changes in a way its settings string does not show: every
 /// earlier export's videos are then encoded again.
-const ENCODING_VERSION: u32 = 1;
+const ENCODING_VERSION: u32 = 2;
 
 fn encoder() -> Result<ffmpeg::Codec, VideoExportError> {
     ffmpeg::encoder::find_by_name("libx264").or_else(|| ffmpeg::encoder::find(ffmpeg::codec::Id::MPEG4)).ok_or(VideoExportError::NoEncoder)
@@ -44,6 +47,18 @@ pub enum VideoExportError {
     Encode { path: PathBuf, source: ffmpeg::Error },
     #[error("cannot write {path}: {source}")]
     Io { path: PathBuf, source: std::io::Error },
+    #[error(
+        "{path} is not the video the dataset's labels were made on (tracked: {tracked}; now: {now}); build the dataset again from this video (its labels change with it), or put the tracked video back"
+    )]
+    NotTracked { path: PathBuf, tracked: String, now: String },
+    #[error(
+        "the dataset's sources.json records no identity for {path} (an earlier egohafl wrote it), so it cannot be checked to be the video the labels were made on: run the build (or `egohafl write`) again, which records it (from the cache: no model runs)"
+    )]
+    Unrecorded { path: PathBuf },
+    #[error(
+        "the dataset's sources.json records no whole-file hash for {path} (it was tracked by an earlier egohafl, or was unreadable then), so --verify cannot check it: run the build (or `egohafl write`) again, or export without --verify (the size and sampled ranges are still checked)"
+    )]
+    Unhashed { path: PathBuf },
     #[error("this FFmpeg has no H.264 or MPEG-4 encoder; install FFmpeg with libx264 (Debian's `libavcodec59` has it)")]
     NoEncoder,
 }
@@ -67,7 +82,7 @@ struct Encoder {
 }
 
 impl Encoder {
-    fn new(path: &Path, size: (u32, u32), from: (u32, u32)) -> Result<Self, VideoExportError> {
+    fn new(path: &Path, size: (u32, u32)) -> Result<Self, VideoExportError> {
         let e = |source| VideoExportError::Encode { path: path.to_path_buf(), source };
         let mut octx = ffmpeg::format::output_as(&path, "mp4").map_err(e)?;
         let codec = encoder()?;
@@ -92,28 +107,38 @@ impl Encoder {
         ost.set_time_base((1, SFHAND_FPS));
         octx.write_header().map_err(e)?;
         let ost_tb = octx.stream(0).expect("the stream added above").time_base();
+        // A colour conversion only (an odd side is cropped by one pixel in `push`, never resampled).
+        use ffmpeg::software::scaling::Flags;
         let scaler = ffmpeg::software::scaling::Context::get(
             ffmpeg::format::Pixel::RGB24,
-            from.0,
-            from.1,
+            size.0,
+            size.1,
             ffmpeg::format::Pixel::YUV420P,
             size.0,
             size.1,
-            ffmpeg::software::scaling::Flags::BILINEAR,
+            Flags::BILINEAR,
         )
         .map_err(e)?;
         Ok(Self { path: path.to_path_buf(), octx, enc, scaler, ost_tb, size, written: 0 })
     }
 
+    /// Encodes one frame: `rgb` cropped to the even size (its last column or row dropped when odd).
+    /// The frame's buffer is zeroed first: its row padding is otherwise uninitialised memory, which
+    /// the conversion's SIMD reads, and the bytes written would differ from run to run.
     fn push(&mut self, rgb: &image::RgbImage) -> Result<(), VideoExportError> {
         let e = |source| VideoExportError::Encode { path: self.path.clone(), source };
-        let (w, h) = rgb.dimensions();
+        let (w, h) = self.size;
         let mut src = ffmpeg::frame::Video::new(ffmpeg::format::Pixel::RGB24, w, h);
         let stride = src.stride(0);
-        for (y, row) in rgb.as_raw().chunks_exact(w as usize * 3).enumerate() {
-            src.data_mut(0)[y * stride..y * stride + row.len()].copy_from_slice(row);
+        src.data_mut(0).fill(0);
+        let (row_bytes, n) = (rgb.width() as usize * 3, w.min(rgb.width()) as usize * 3);
+        for (y, row) in rgb.as_raw().chunks_exact(row_bytes.max(1)).take(h as usize).enumerate() {
+            src.data_mut(0)[y * stride..y * stride + n].copy_from_slice(&row[..n]);
         }
         let mut yuv = ffmpeg::frame::Video::new(ffmpeg::format::Pixel::YUV420P, self.size.0, self.size.1);
+        for plane in 0..3 {
+            yuv.data_mut(plane).fill(0);
+        }
         self.scaler.run(&src, &mut yuv).map_err(e)?;
         yuv.set_pts(Some(self.written as i64));
         self.enc.send_frame(&yuv).map_err(e)?;
@@ -146,7 +171,7 @@ pub fn export_video(src: &Path, dest: &Path, tick: &dyn Fn()) -> Result<VideoExp
     let from = dec.out_size();
     let size = ((from.0 & !1).max(2), (from.1 & !1).max(2));
     let tmp = crate::util::atomic::temp_path(dest);
-    let mut enc = Encoder::new(&tmp, size, from)?;
+    let mut enc = Encoder::new(&tmp, size)?;
     let step = 1.0 / SFHAND_FPS as f64;
     let (source_fps, mut frames_in) = (dec.fps(), 0u64);
     // The last frame handed out, kept until the next one shows which is nearer each output time.

@@ -3,12 +3,13 @@
 //! that differ in **one commit**, deleting shards the repo has under `data/` that the folder no longer
 //! has. An unchanged dataset sends nothing; an interrupted upload re-runs from the start and, since a
 //! commit is atomic on the Hub and Xet deduplicates content, duplicates nothing. Transient failures are
-//! retried by `hf-hub`.
+//! retried by `hf-hub`. An upload that would leave a split with fewer rows than the Hub's shards hold
+//! is refused without `--allow-shrink` ([`shrink`]: counted from the Hub's own shards).
 //!
 //! The token comes from `HF_TOKEN`, `HF_TOKEN_PATH` or `$HF_HOME/token` (the standard places); it is
 //! handed to the client and never printed, logged or written anywhere by egohafl.
 
-mod record;
+pub mod shrink;
 
 use hf_hub::repository::{CommitOperation, RepoTreeEntry, RepoTypeDataset};
 use hf_hub::HFClient;
@@ -45,7 +46,8 @@ pub struct UploadOptions {
     pub endpoint: Option<String>,
     /// Publish a dataset with no rows (deleting the Hub's shards).
     pub allow_empty: bool,
-    /// Publish a dataset with fewer rows in a split than the Hub has (or delete shards of unknown rows).
+    /// Publish a dataset with fewer rows in a split than the Hub's shards hold (or replace shards whose
+    /// rows cannot be read).
     pub allow_shrink: bool,
 }
 
@@ -66,9 +68,6 @@ pub struct UploadReport {
     pub unchanged: Vec<String>,
     pub deleted: Vec<String>,
     pub commit: Option<String>,
-    /// Why the upload's record could not be kept (a read-only folder): the next upload cannot tell a
-    /// shrink by rows, only by deleted shards.
-    pub record_lost: Option<String>,
 }
 
 /// The files of a dataset folder that are published: the card and every shard (not the work
@@ -124,32 +123,20 @@ fn hashes(path: &Path) -> std::io::Result<(u64, String, String)> {
     Ok((size, hex::encode(h.finalize()), hex::encode(sha1::Digest::finalize(g))))
 }
 
-/// Whether the Hub already has this content at this path.
+/// Whether a Hub tree entry holds this file's content: its size, and its sha256 (LFS/Xet) or git blob oid.
 fn same(remote: &RepoTreeEntry, f: &LocalFile) -> bool {
-    same_content(remote, f.size, &f.sha256, &f.git_oid)
-}
-
-/// Whether a Hub tree entry holds the file of this size, sha256 (LFS/Xet) or git blob oid.
-fn same_content(remote: &RepoTreeEntry, size: u64, sha256: &str, git_oid: &str) -> bool {
     match remote {
-        RepoTreeEntry::File { oid, size: s, lfs, .. } => {
-            *s == size && (lfs.as_ref().and_then(|l| l.sha256.as_deref()) == Some(sha256) || oid == git_oid)
+        RepoTreeEntry::File { oid, size, lfs, .. } => {
+            *size == f.size && (lfs.as_ref().and_then(|l| l.sha256.as_deref()) == Some(f.sha256.as_str()) || *oid == f.git_oid)
         }
         _ => false,
     }
 }
 
-/// Whether a token is available in one of the standard places (the value is not kept).
+/// Whether a token is available in one of the standard places; each one found is registered with
+/// the redaction layer, so no message can print it, whatever its form (the value is not kept here).
 fn token_available() -> bool {
-    if std::env::var("HF_TOKEN").is_ok_and(|t| !t.trim().is_empty()) {
-        return true;
-    }
-    if let Ok(p) = std::env::var("HF_TOKEN_PATH") {
-        if std::fs::read_to_string(p).is_ok_and(|t| !t.trim().is_empty()) {
-            return true;
-        }
-    }
-    std::fs::read_to_string(hf_hub::hf_home().join("token")).is_ok_and(|t| !t.trim().is_empty())
+    crate::util::secrets::register_hub_tokens(&hf_hub::hf_home())
 }
 
 /// How often `hf-hub` retries a request that failed transiently (a connection error, a timeout, 429 or
@@ -168,24 +155,10 @@ fn is_not_found(e: &hf_hub::HFError) -> bool {
     }
 }
 
-/// Anything that looks like a Hugging Face token (`hf_...`) replaced, so no error message can leak one.
+/// A message with every secret masked ([`crate::util::secrets::redact`]: the registered tokens, any
+/// `Authorization:` value or `Bearer` credential, anything shaped like a Hub token).
 pub fn redact(message: &str) -> String {
-    let mut out = String::with_capacity(message.len());
-    let mut rest = message;
-    while let Some(i) = rest.find("hf_") {
-        out.push_str(&rest[..i]);
-        let tail = &rest[i + 3..];
-        let n = tail.find(|c: char| !c.is_ascii_alphanumeric()).unwrap_or(tail.len());
-        out.push_str(if n >= 8 { "hf_***" } else { &rest[i..i + 3 + n] });
-        rest = &tail[n..];
-    }
-    out.push_str(rest);
-    if let Ok(t) = std::env::var("HF_TOKEN") {
-        if t.len() >= 8 {
-            return out.replace(&t, "***");
-        }
-    }
-    out
+    crate::util::secrets::redact(message)
 }
 
 /// A listing the commit depends on failed (after `hf-hub`'s retries): the upload stops, naming it.
@@ -283,8 +256,9 @@ pub fn upload(opts: &UploadOptions) -> Result<UploadReport, PublishError> {
     if let Some(e) = &opts.endpoint {
         b = b.endpoint(e.clone());
     }
-    let client =
-        b.build().map_err(|e| PublishError::Hub { endpoint: opts.endpoint.clone().unwrap_or_default(), message: e.to_string() })?;
+    let client = b
+        .build()
+        .map_err(|e| PublishError::Hub { endpoint: opts.endpoint.clone().unwrap_or_default(), message: redact(&e.to_string()) })?;
     let endpoint = client.endpoint().to_owned();
     let hub = |e: hf_hub::HFError| PublishError::Hub { endpoint: endpoint.clone(), message: redact(&e.to_string()) };
     let rt = tokio::runtime::Builder::new_current_thread()
@@ -303,22 +277,19 @@ pub fn upload(opts: &UploadOptions) -> Result<UploadReport, PublishError> {
             .map_err(hub)?;
         let repo = client.dataset(owner, name);
         let (ops, report, remote) = plan_commit(&repo, &files, opts.revision.as_ref(), &endpoint).await?;
-        let mut report = report;
-        let rev = opts.revision.clone().unwrap_or_else(|| "main".to_owned());
-        let last = record::load(&opts.dataset, &endpoint, &opts.repo, &rev);
-        if let Some(why) = record::shrink(last.as_ref(), &remote, &rows, &report.deleted).filter(|_| !opts.allow_shrink) {
-            return Err(PublishError::Shrink { repo: opts.repo.clone(), why });
+        if !opts.allow_shrink {
+            if let Some(why) = shrink::check(&repo, opts.revision.as_ref(), &remote, &files, &rows).await {
+                return Err(PublishError::Shrink { repo: opts.repo.clone(), why });
+            }
         }
-        let done = record::of(&opts.repo, &rev, &files, &rows);
+        let mut report = report;
         if ops.is_empty() {
-            report.record_lost = record::store(&opts.dataset, &endpoint, &done).err().map(|e| e.to_string());
             return Ok(report);
         }
         let msg = format!("egohafl: {} file(s) uploaded, {} deleted", report.uploaded.len(), report.deleted.len());
         let info =
             repo.create_commit().operations(ops).commit_message(msg).maybe_revision(opts.revision.clone()).send().await.map_err(hub)?;
         report.commit = info.commit_url.or(info.commit_oid);
-        report.record_lost = record::store(&opts.dataset, &endpoint, &done).err().map(|e| e.to_string());
         Ok(report)
     })
 }

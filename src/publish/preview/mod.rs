@@ -203,10 +203,11 @@ fn tile_label(i: usize, time: f64, hands: &[DrawnHand]) -> String {
     format!("#{:02}  {time:.3} s  {hs}", i + 1)
 }
 
+pub use crate::dataset::sources::{recorded_sources, Recorded};
+
 /// Every video path recorded at build time (`sources.json`), by video id; `None` when it is unreadable.
 pub fn recorded_videos(dataset: &Path) -> Option<std::collections::BTreeMap<String, PathBuf>> {
-    let text = std::fs::read_to_string(dataset.join("sources.json")).ok()?;
-    serde_json::from_str(&text).ok()
+    Some(recorded_sources(dataset)?.into_iter().map(|(k, v)| (k, v.path().to_path_buf())).collect())
 }
 
 /// The video path recorded for a video at build time.

@@ -1,0 +1,249 @@
+//! Untrusted data stays in its folder (issue 28): ids that would be paths are bad rows where they enter
+//! (manifest, captions, clip lists) and are refused where they are used (an edited shard, an edited
+//! record of an export's videos); outputs never land on the inputs, the root or the home folder; a
+//! build writes nothing under `$HOME`. The token's redaction is `publish::no_token_prints_wherever_it_came_from`.
+
+use crate::common::{egohafl, python, text};
+use crate::fixture::Fixture;
+use std::path::Path;
+
+/// A file outside the fixture's folders that a traversal id would reach, and its bytes.
+fn victim(f: &Fixture) -> (std::path::PathBuf, Vec<u8>) {
+    let p = f.path("outside/victim.mp4");
+    std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+    std::fs::write(&p, b"the user's file").unwrap();
+    (p, b"the user's file".to_vec())
+}
+
+fn failures(out: &Path) -> String {
+    std::fs::read_to_string(out.join("failures.jsonl")).unwrap_or_default()
+}
+
+#[test]
+fn traversal_ids_in_the_manifest_captions_and_clip_lists_are_bad_rows() {
+    let f = Fixture::new("");
+    let (victim, bytes) = victim(&f);
+    f.write("manifest.csv", "video_uid,path\npexels,pexels.mp4\ncarphone,carphone.mp4\n../outside/victim,s3://ego4d/x.mp4\n");
+    f.write("captions.csv", &format!("{}../outside/victim,0.0,3.0,C waves.\n\"a/b\",0.0,3.0,C waves.\n", crate::fixture::CAPTIONS));
+    let t = f.build();
+    let fl = failures(&f.out());
+    assert!(fl.contains("bad_manifest_row") && fl.contains("video_uid `../outside/victim` holds a path separator"), "{fl}");
+    assert!(fl.contains("bad_caption_row") && fl.contains("video_id `a/b` holds a path separator"), "{fl}");
+    assert_eq!(crate::common::read_rows(&f.out()).len(), 2, "{t}");
+    assert_eq!(std::fs::read(&victim).unwrap(), bytes);
+    // SFHand's clip lists: the same id is a bad row there too.
+    let g = Fixture::new("");
+    g.write(
+        "train.csv",
+        "uid,video_id,start_second,end_second,caption,fx,fy,cx,cy,vid_w,vid_h\n\
+         pexels_3.0,pexels,3.0,6.0,C raises the hand.,,,,,,\n\
+         x_0.0,../outside/victim,0.0,3.0,C waves.,,,,,,\n\
+         ../y,pexels,6.0,9.0,C waves.,,,,,,\n",
+    );
+    let cfg = std::fs::read_to_string(g.config()).unwrap().replace("captions = \"captions.csv\"", "clips = { train = \"train.csv\" }");
+    g.write("build.toml", &cfg);
+    g.build();
+    let fl = failures(&g.out());
+    assert!(fl.contains("video_id `../outside/victim` holds a path separator"), "{fl}");
+    assert!(fl.contains("uid `../y` holds a path separator"), "{fl}");
+    assert_eq!(crate::common::read_rows(&g.out()).len(), 1);
+}
+
+#[test]
+fn an_edited_shard_or_video_record_cannot_reach_outside_the_export() {
+    let f = Fixture::built("");
+    let (victim, bytes) = victim(&f);
+    let mano = crate::common::mano_npz();
+    let out = f.path("sfhand");
+    let export = |extra: &[&str]| {
+        let mut a = vec!["export".to_owned(), f.out().to_str().unwrap().to_owned(), out.to_str().unwrap().to_owned()];
+        a.extend(["--mano".to_owned(), mano.to_str().unwrap().to_owned()]);
+        a.extend(extra.iter().map(|s| s.to_string()));
+        egohafl(&a.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    // An earlier export's record naming `../../outside/victim`: never linked in, never touched.
+    let o = export(&["--videos"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let rec = out.join("v1/videos_224p/.egohafl-videos.json");
+    let mut r: serde_json::Value = serde_json::from_slice(&std::fs::read(&rec).unwrap()).unwrap();
+    let one = r["pexels"].clone();
+    r["../../../outside/victim"] = one;
+    std::fs::write(&rec, serde_json::to_vec(&r).unwrap()).unwrap();
+    let o = export(&[]);
+    assert!(o.status.success(), "{}", text(&o));
+    let names: Vec<String> =
+        std::fs::read_dir(out.join("v1/videos_224p")).unwrap().flatten().map(|e| e.file_name().into_string().unwrap()).collect();
+    assert!(!names.iter().any(|n| n.contains("victim")), "{names:?}");
+    assert_eq!(std::fs::read(&victim).unwrap(), bytes);
+    // A shard whose video_id was edited into a path: every reader refuses the row, naming it.
+    let shard = crate::common::shard_files(&f.out())[0].clone();
+    python(&[
+        "-c",
+        &format!(
+            "import pyarrow.parquet as pq, pyarrow as pa\n\
+             t = pq.read_table('{s}')\n\
+             ids = t.column('video_id').to_pylist(); ids[0] = '../../outside/victim'\n\
+             t = t.set_column(t.schema.get_field_index('video_id'), t.schema.field('video_id'), pa.array(ids, pa.string()))\n\
+             pq.write_table(t, '{s}')\n",
+            s = shard.display()
+        ),
+    ]);
+    let o = export(&["--videos"]);
+    let t = text(&o);
+    assert!(!o.status.success(), "{t}");
+    assert!(t.contains("video_id `../../outside/victim` holds a path separator") && t.contains("row 0"), "{t}");
+    assert_eq!(std::fs::read(&victim).unwrap(), bytes);
+    let o = egohafl(&["compare", f.out().to_str().unwrap(), f.out().to_str().unwrap()]);
+    assert!(!o.status.success() && text(&o).contains("holds a path separator"), "{}", text(&o));
+}
+
+#[test]
+fn outputs_never_land_on_the_inputs_the_root_or_home() {
+    // A build of its own: its sources.json names this fixture's videos folder.
+    let f = Fixture::new("");
+    f.build();
+    let cfg = f.config();
+    let cfg = cfg.to_str().unwrap();
+    let refused = |args: &[&str], needle: &str| {
+        let o = egohafl(args);
+        let t = text(&o);
+        assert!(!o.status.success(), "{args:?}: {t}");
+        assert!(t.contains(needle), "{args:?}: {t}");
+    };
+    let videos = f.path("videos");
+    let before: Vec<_> = std::fs::read_dir(&videos).unwrap().flatten().map(|e| e.file_name()).collect();
+    refused(&["build", cfg, "-o", "/", "--quiet"], "is the filesystem root");
+    refused(&["build", cfg, "-o", videos.join("out").to_str().unwrap(), "--quiet"], "lies inside the videos' data root");
+    refused(&["build", cfg, "-o", f.dir.path().to_str().unwrap(), "--quiet"], "holds the videos' data root");
+    let home = tempfile::tempdir().unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_egohafl"))
+        .args(["build", cfg, "-o", home.path().to_str().unwrap(), "--quiet"])
+        .env("HOME", home.path())
+        .output()
+        .unwrap();
+    assert!(!o.status.success() && text(&o).contains("the home folder"), "{}", text(&o));
+    let mano = crate::common::mano_npz();
+    let ds = f.out();
+    refused(
+        &["export", ds.to_str().unwrap(), videos.to_str().unwrap(), "--mano", mano.to_str().unwrap(), "--force"],
+        "is a folder of the source videos",
+    );
+    let after: Vec<_> = std::fs::read_dir(&videos).unwrap().flatten().map(|e| e.file_name()).collect();
+    assert_eq!(before, after, "the videos folder is untouched");
+    // A work_dir outside the output holding someone else's files.
+    std::fs::create_dir_all(f.path("theirs")).unwrap();
+    std::fs::write(f.path("theirs/notes.txt"), "mine").unwrap();
+    let c = std::fs::read_to_string(f.config()).unwrap() + "[output]\nwork_dir = \"theirs\"\n";
+    f.write("build.toml", &c);
+    refused(&["build", cfg, "-o", f.path("out2").to_str().unwrap(), "--quiet"], "holds files egohafl did not write");
+    assert_eq!(std::fs::read_to_string(f.path("theirs/notes.txt")).unwrap(), "mine");
+}
+
+/// Another video copied over a source (same name, another size and content): `export --videos` refuses
+/// it, naming the video, instead of encoding it for labels made on the first; the copy of the same file
+/// (another mtime) is the same video.
+#[test]
+fn a_swapped_source_is_refused_by_export_videos() {
+    let f = Fixture::new("");
+    f.build();
+    let mano = crate::common::mano_npz();
+    let export = || {
+        egohafl(&[
+            "export",
+            f.out().to_str().unwrap(),
+            f.path("sfhand").to_str().unwrap(),
+            "--mano",
+            mano.to_str().unwrap(),
+            "--videos",
+            "--force",
+        ])
+    };
+    let pexels = f.path("videos/pexels.mp4");
+    let bytes = std::fs::read(&pexels).unwrap();
+    std::fs::remove_file(&pexels).unwrap();
+    std::fs::write(&pexels, &bytes).unwrap();
+    let o = export();
+    assert!(o.status.success(), "a copy of the same file is the same video: {}", text(&o));
+    std::fs::copy(f.path("videos/carphone.mp4"), &pexels).unwrap();
+    let o = export();
+    let t = text(&o);
+    assert!(!o.status.success(), "{t}");
+    assert!(t.contains("video `pexels`") && t.contains("is not the video the dataset's labels were made on"), "{t}");
+    // One byte changed between the sampled ranges (64 of 4 KiB): the identity holds, so only the
+    // whole-file hash the build took when it tracked the video (`--verify`) can tell.
+    let mut edited = bytes.clone();
+    let step = (edited.len() - 4096) / 63;
+    assert!(step > 8192, "the fixture video is large enough to have unsampled bytes");
+    edited[4096 + (step - 4096) / 2] ^= 0x55;
+    std::fs::write(&pexels, &edited).unwrap();
+    let o = export();
+    assert!(o.status.success(), "the sampled identity cannot see it: {}", text(&o));
+    let (ds, target) = (f.out(), f.path("sfhand"));
+    let verified = |extra: &str| {
+        egohafl(&["export", ds.to_str().unwrap(), target.to_str().unwrap(), "--mano", mano.to_str().unwrap(), "--videos", "--force", extra])
+    };
+    let o = verified("--verify");
+    let t = text(&o);
+    assert!(!o.status.success() && t.contains("video `pexels`") && t.contains("sha256"), "{t}");
+    std::fs::write(&pexels, &bytes).unwrap();
+    let o = verified("--verify");
+    assert!(o.status.success(), "{}", text(&o));
+}
+
+/// Two `--videos` exports of the same dataset are byte-identical, every file of them: bikes.mp4 (an
+/// odd 527-px side at 224 px, cropped to 526, not resampled) differed in every frame before, its
+/// conversion reading uninitialised row padding.
+#[test]
+fn two_video_exports_are_byte_identical() {
+    let s = crate::common::sample_hamer();
+    let mano = crate::common::mano_npz();
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    for out in [&a, &b] {
+        let o = egohafl(&["export", s.out.to_str().unwrap(), out.to_str().unwrap(), "--mano", mano.to_str().unwrap(), "--videos"]);
+        assert!(o.status.success() && text(&o).contains("3 encoded"), "{}", text(&o));
+    }
+    let (fa, fb) = (walk(&a), walk(&b));
+    let rel = |v: &[std::path::PathBuf], root: &Path| v.iter().map(|p| p.strip_prefix(root).unwrap().to_path_buf()).collect::<Vec<_>>();
+    assert_eq!(rel(&fa, &a), rel(&fb, &b));
+    assert!(fa.iter().any(|p| p.ends_with("v1/videos_224p/bikes.mp4")), "{fa:?}");
+    for p in &fa {
+        if p.is_file() {
+            let q = b.join(p.strip_prefix(&a).unwrap());
+            assert!(std::fs::read(p).unwrap() == std::fs::read(&q).unwrap(), "{} differs between two exports", p.display());
+        }
+    }
+    let o = std::process::Command::new("ffprobe")
+        .args(["-v", "error", "-show_entries", "stream=width,height", "-of", "csv=p=0"])
+        .arg(a.join("v1/videos_224p/bikes.mp4"))
+        .output()
+        .unwrap();
+    assert_eq!(String::from_utf8_lossy(&o.stdout).trim(), "526,224");
+}
+
+#[test]
+fn a_build_writes_nothing_under_home() {
+    let f = Fixture::new("");
+    let home = tempfile::tempdir().unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_egohafl"))
+        .args(["build", f.config().to_str().unwrap(), "-o", f.out().to_str().unwrap(), "--quiet"])
+        .env("HOME", home.path())
+        .env_remove("ORT_DISABLE_TELEMETRY")
+        .env_remove("XDG_CACHE_HOME")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let left: Vec<_> = walk(home.path());
+    assert!(left.is_empty(), "written under HOME: {left:?}");
+}
+
+fn walk(d: &Path) -> Vec<std::path::PathBuf> {
+    let mut v = Vec::new();
+    for e in std::fs::read_dir(d).into_iter().flatten().flatten() {
+        v.push(e.path());
+        if e.path().is_dir() {
+            v.extend(walk(&e.path()));
+        }
+    }
+    v
+}

@@ -627,6 +627,11 @@ fn main() -> ExitCode {
     if std::env::var_os("ORT_DISABLE_TELEMETRY").is_none() {
         std::env::set_var("ORT_DISABLE_TELEMETRY", "1");
     }
+    // An upload's memory bounded by its largest shard, not by how many there are (see the constant).
+    use egohafl::publish::hub::{XET_FILE_INGESTION, XET_FILE_INGESTION_ENV};
+    if std::env::var_os(XET_FILE_INGESTION_ENV).is_none() {
+        std::env::set_var(XET_FILE_INGESTION_ENV, XET_FILE_INGESTION);
+    }
     match run() {
         Ok(code) => code,
         Err(e) => {

@@ -139,6 +139,14 @@ fn token_available() -> bool {
     crate::util::secrets::register_hub_tokens(&hf_hub::hf_home())
 }
 
+/// How many files hf-hub's Xet client chunks and hashes at once, set through
+/// [`XET_FILE_INGESTION_ENV`] by `main` unless the user set it. The client's default (8) holds up to
+/// 8 files' buffers at once, so an upload's peak grew with the release (hf-hub 1.0.0 alone, random
+/// data: 16 files of 30 MB, 739 MiB; 4 of 500 MB, 867 MiB). One at a time: 278 and 322 MiB, and
+/// about 340 MiB at most however many files follow (its xorbs of 64 MB in flight are what remain).
+pub const XET_FILE_INGESTION: &str = "1";
+pub const XET_FILE_INGESTION_ENV: &str = "HF_XET_DATA_MAX_CONCURRENT_FILE_INGESTION";
+
 /// How often `hf-hub` retries a request that failed transiently (a connection error, a timeout, 429 or
 /// 5xx), and the base of its exponential backoff (waits of about 2, 4, 8, ... times the base, jittered).
 /// It is the one retry layer: every Hub request goes through it, listings and uploads alike.

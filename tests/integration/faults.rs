@@ -90,7 +90,7 @@ fn on_small_tmpfs(kib: u64, script: &str) -> String {
 
 /// A fresh build on a full disk fails, and leaves no temporary file (a 0-byte cache entry, say) that
 /// later builds would keep; a rebuild that runs out of room leaves the previous dataset whole, card
-/// included (it reads, and `upload` would take it).
+/// included (it reads, and `upload` takes it as far as the Hub).
 #[test]
 fn a_full_tmpfs_leaves_the_previous_dataset_whole_and_no_temporary_file() {
     let f = Fixture::new("");
@@ -134,6 +134,39 @@ fn a_full_tmpfs_leaves_the_previous_dataset_whole_and_no_temporary_file() {
     assert!(t.contains("UPLOAD: error: the Hub (http://127.0.0.1:9") && !t.contains("not a complete dataset"), "{t}");
     f.build();
     f.assert_equals_clean_build();
+}
+
+/// An export that runs out of room (onto a small tmpfs) fails, leaves the export it was replacing whole
+/// and no temporary folder or file beside it.
+#[test]
+fn an_export_that_runs_out_of_room_leaves_the_previous_export_and_no_temporary_folder() {
+    let f = Fixture::built("");
+    let mano = crate::common::mano_npz();
+    let first = f.path("first");
+    let o = crate::common::egohafl(&["export", f.out().to_str().unwrap(), first.to_str().unwrap(), "--mano", mano.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let size_kib = crate::common::python(&[
+        "-c",
+        &format!(
+            "import os\nprint(sum(os.path.getsize(os.path.join(d, n)) for d, _, fs in os.walk('{}') for n in fs) // 1024)",
+            first.display()
+        ),
+    ]);
+    let kib = size_kib.trim().parse::<u64>().unwrap() + 256;
+    let t = on_small_tmpfs(
+        kib,
+        &format!(
+            "cp -a {first} \"$M/sfhand\" || exit 98; before=$(cd \"$M/sfhand\" && find . -type f -exec sha256sum {{}} + | sort | sha256sum); \
+             \"$E\" export {ds} \"$M/sfhand\" --mano {mano} --videos; echo \"EXIT=$?\"; echo LEFT; find \"$M\" -mindepth 1 \\( -name '*.tmp*' -o -name '*.old-*' \\); echo END; \
+             after=$(cd \"$M/sfhand\" && find . -type f -exec sha256sum {{}} + | sort | sha256sum); test \"$before\" = \"$after\" && echo SAME",
+            first = first.display(),
+            ds = f.out().display(),
+            mano = mano.display()
+        ),
+    );
+    assert!(t.contains("EXIT=1"), "{t}");
+    assert!(t.contains("LEFT\nEND"), "temporary files left: {t}");
+    assert!(t.contains("SAME"), "the previous export changed: {t}");
 }
 
 fn sigkill_then_resume(point: &str) {

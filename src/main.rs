@@ -297,8 +297,8 @@ fn print_summary(o: &BuildOutcome) {
         c.videos, c.frames, c.frames_with_hands, c.hands, c.right_hands, c.left_hands
     );
     println!(
-        "  detector: {} frames tracked, {} palm runs, {} landmark runs ({} hands tracked back)",
-        o.detect.frames, o.detect.palm_runs, o.detect.landmark_runs, o.detect.backtracked
+        "  detector: {} frames tracked, {} palm runs, {} landmark runs ({} hands tracked back, {} seen twice dropped)",
+        o.detect.frames, o.detect.palm_runs, o.detect.landmark_runs, o.detect.backtracked, o.detect.duplicates
     );
     println!("  decoder: {} frames decoded, {} corrupt packets skipped", o.decoder.frames, o.decoder.corrupt_packets);
     println!("  shards: {} written, {} unchanged", o.shards_written, o.shards_unchanged);

@@ -291,8 +291,8 @@ impl Pass<'_, '_, '_> {
     }
 
     /// Tracks the hand newly acquired on the current frame backwards over the held frames, newest
-    /// first, adding it to each until the landmark model loses it, it meets a hand already there, or a
-    /// frame holds `max_hands` hands.
+    /// first, adding it to each until the landmark model loses it, it meets a hand already there (by
+    /// ROI overlap, or lying on one of its side), or a frame holds `max_hands` hands.
     fn backtrack(det: &mut HandDetector, held: &mut VecDeque<Held>, frames: &mut [TrackFrame], acquired: &Hand) -> Result<(), ModelError> {
         let mut roi = next_roi(acquired);
         for h in held.iter_mut().rev() {
@@ -304,6 +304,10 @@ impl Pass<'_, '_, '_> {
             let next = next_roi(&hand);
             let there: Vec<_> = hands.iter().map(next_roi).collect();
             if same_hand(&next, &there) {
+                break;
+            }
+            if crate::detect::duplicate_of(&hand, hands) {
+                det.counts.duplicates += 1;
                 break;
             }
             hands.push(hand);

@@ -27,10 +27,16 @@ pub const LANDMARK_MODEL_FILE: &str = "hand_landmark_full.onnx";
 static EMBEDDED_PALM: &[u8] = include_bytes!("../../models/mediapipe-hands/palm_detection_full.onnx");
 static EMBEDDED_LANDMARK: &[u8] = include_bytes!("../../models/mediapipe-hands/hand_landmark_full.onnx");
 /// The tracker's own version in the track key: a change to what it computes from the same models
-/// (v2: MediaPipe's letterbox and uint8 crops, palm stride on every frame, backward tracking).
-pub const TRACKER_VERSION: &str = "mediapipe-video-v2";
+/// (v2: MediaPipe's letterbox and uint8 crops, palm stride on every frame, backward tracking; v3: a
+/// hand lying on another of its side is one hand).
+pub const TRACKER_VERSION: &str = "mediapipe-video-v3";
 /// Two ROIs whose boxes overlap more than this are the same hand.
 const SAME_HAND_IOU: f64 = 0.5;
+/// Two hands of one side whose 21 keypoints lie on average within this fraction of the hand's box of
+/// each other are one hand seen twice (MediaPipe can hold it twice: two ROIs on one hand whose boxes
+/// overlap less than [`SAME_HAND_IOU`]). On the mirrored Pexels clip the pairs found were 0.05-0.08
+/// apart; two hands of two people, or crossing hands, are a box or more apart, or of two sides.
+pub const DUPLICATE_KEYPOINT_FRACTION: f32 = 0.2;
 
 /// A rotated square region in frame pixels.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -131,6 +137,9 @@ pub struct DetectCounts {
     /// Hands found by tracking a newly acquired hand backwards over the frames before it.
     #[serde(default)]
     pub backtracked: u64,
+    /// Hands dropped as another hand of the frame seen twice ([`duplicate_of`]).
+    #[serde(default)]
+    pub duplicates: u64,
 }
 
 impl DetectCounts {
@@ -141,6 +150,7 @@ impl DetectCounts {
             palm_runs: self.palm_runs - before.palm_runs,
             landmark_runs: self.landmark_runs - before.landmark_runs,
             backtracked: self.backtracked - before.backtracked,
+            duplicates: self.duplicates - before.duplicates,
         }
     }
 
@@ -149,6 +159,7 @@ impl DetectCounts {
         self.palm_runs += o.palm_runs;
         self.landmark_runs += o.landmark_runs;
         self.backtracked += o.backtracked;
+        self.duplicates += o.duplicates;
     }
 }
 
@@ -178,6 +189,17 @@ pub struct Tracked {
 /// The next frame's ROI for a hand (MediaPipe's landmarks-to-ROI).
 pub fn next_roi(hand: &Hand) -> Roi {
     landmark::landmarks_to_roi(&hand.keypoints)
+}
+
+/// Whether `hand` is one of `others` seen again: the same side, its keypoints on average within
+/// [`DUPLICATE_KEYPOINT_FRACTION`] of the larger box's side.
+pub fn duplicate_of(hand: &Hand, others: &[Hand]) -> bool {
+    others.iter().any(|o| {
+        let mean =
+            hand.keypoints.iter().zip(&o.keypoints).map(|(a, b)| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()).sum::<f32>()
+                / 21.0;
+        o.is_right == hand.is_right && mean < DUPLICATE_KEYPOINT_FRACTION * hand.box_size.max(o.box_size)
+    })
 }
 
 /// Whether `roi` is a hand already held by one of `rois`.
@@ -293,6 +315,12 @@ impl HandDetector {
             let next = next_roi(&hand);
             if same_hand(&next, &tracker.rois) {
                 continue; // two ROIs converged on one hand
+            }
+            if duplicate_of(&hand, &out.hands) {
+                // Two ROIs on one hand that overlap too little to have converged: the one held
+                // longer (first in order) stays, this track ends.
+                self.counts.duplicates += 1;
+                continue;
             }
             tracker.rois.push(next);
             if i >= held {

@@ -106,3 +106,40 @@ fn an_intact_mpeg_ts_keeps_every_hand_and_a_real_hole_is_still_one() {
         }
     }
 }
+
+/// One hand is one row: on the mirrored Pexels clip MediaPipe's tracking held the (one) left hand
+/// twice on frames 82-90, two ROIs overlapping too little to converge, and backward tracking could add
+/// a third copy. Every frame from 2 to 5 s is sampled (72 a clip), with the default two hands a frame.
+#[test]
+fn a_hand_seen_twice_is_one_hand() {
+    let f = crate::fixture::Fixture::new("");
+    let mir = f.path("videos/mir.mp4");
+    crate::common::ffmpeg(&[
+        "-i",
+        video("WolfgangLanger_Pexels.mp4").to_str().unwrap(),
+        "-t",
+        "8",
+        "-vf",
+        "hflip",
+        "-an",
+        mir.to_str().unwrap(),
+    ]);
+    f.write("manifest.csv", "video_uid,path\nmir,mir.mp4\n");
+    f.write("captions.csv", "video_id,start_second,end_second,text\nmir,2.0,5.0,C a.\n");
+    let base = std::fs::read_to_string(f.config()).unwrap();
+    assert!(base.contains("[detect]\nmax_hands = 1\n") && base.contains("[plan]\n"), "{base}");
+    let cfg = base
+        .replace("[detect]\nmax_hands = 1\n", "[detect]\nmax_hands = 2\nscope = \"video\"\n")
+        .replace("[plan]\n", "[plan]\nframes_per_clip = 72\n");
+    f.write("build.toml", &cfg);
+    let t = f.build();
+    let rows = crate::common::read_rows(&f.out());
+    let frames: Vec<_> = rows.iter().flat_map(|r| &r.frames).collect();
+    assert_eq!(frames.len(), 72);
+    let twice: Vec<i64> = frames.iter().filter(|fr| fr.hands.iter().filter(|h| !h.is_right).count() > 1).map(|fr| fr.frame_index).collect();
+    assert!(twice.is_empty(), "frames holding two left hands: {twice:?}\n{t}");
+    // Every frame that had the hand keeps it (62 of the 72; the duplicates were on frames that have it).
+    let with_hand = frames.iter().filter(|fr| !fr.hands.is_empty()).count();
+    assert_eq!(with_hand, 62, "{t}");
+    assert!(t.contains("seen twice dropped") && !t.contains(" 0 seen twice dropped"), "the duplicates are counted: {t}");
+}

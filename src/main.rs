@@ -20,6 +20,7 @@ struct Cli {
 enum Cmd {
     /// Build the dataset described by CONFIG (Parquet shards + dataset card).
     Build {
+        /// The build config (TOML; docs/format.md lists every key).
         config: PathBuf,
         /// Output folder (default: [output] dir of the config).
         #[arg(long, short)]
@@ -37,6 +38,7 @@ enum Cmd {
     },
     /// Annotate a deterministic 1/N of the videos into the shared work directory (one cluster task).
     Annotate {
+        /// The build config (TOML; docs/format.md lists every key).
         config: PathBuf,
         /// This task's index, 0-based (`$SLURM_ARRAY_TASK_ID`).
         #[arg(long)]
@@ -44,27 +46,37 @@ enum Cmd {
         /// How many annotate tasks there are. Always explicit: a resubmitted array task cannot know it.
         #[arg(long)]
         of: usize,
+        /// Output folder (default: [output] dir of the config).
         #[arg(long, short)]
         output: Option<PathBuf>,
+        /// Worker threads (output does not depend on it).
         #[arg(long, default_value_t = default_threads())]
         threads: usize,
     },
     /// Assemble shards and card from the work directory once every annotate task has finished.
     Write {
+        /// The build config (TOML; docs/format.md lists every key).
         config: PathBuf,
         /// The annotate task count (default: from the tasks' completion markers).
         #[arg(long)]
         of: Option<usize>,
+        /// Output folder (default: [output] dir of the config).
         #[arg(long, short)]
         output: Option<PathBuf>,
+        /// Worker threads (output does not depend on it).
         #[arg(long, default_value_t = default_threads())]
         threads: usize,
     },
     /// Read the inputs and print the plan (clips per split, what would be dropped) without decoding.
-    Plan { config: PathBuf },
+    Plan {
+        /// The build config (TOML; docs/format.md lists every key).
+        config: PathBuf,
+    },
     /// Per video and expensive stage (detect, reconstruct): fresh in the cache, or what would re-run and why.
     Status {
+        /// The build config (TOML; docs/format.md lists every key).
         config: PathBuf,
+        /// Output folder (default: [output] dir of the config).
         #[arg(long, short)]
         output: Option<PathBuf>,
         /// List every video, not only those that would re-run.
@@ -76,7 +88,9 @@ enum Cmd {
     },
     /// Remove cache entries that nothing in CONFIG refers to.
     Gc {
+        /// The build config (TOML; docs/format.md lists every key).
         config: PathBuf,
+        /// Output folder (default: [output] dir of the config).
         #[arg(long, short)]
         output: Option<PathBuf>,
         /// Say what would be removed, and remove nothing.
@@ -86,7 +100,9 @@ enum Cmd {
     /// Compare two datasets clip by clip (what a re-annotation changed): clips in both or one only, hands
     /// matched per frame, per-field differences. Exits 0 when identical, 3 when they differ (1: an error).
     Compare {
+        /// One side: a dataset folder, a folder of Hub-style shards, or SFHand's CSV lists.
         a: PathBuf,
+        /// The other side, in any of the same forms.
         b: PathBuf,
         /// Print the comparison as JSON.
         #[arg(long)]
@@ -99,7 +115,9 @@ enum Cmd {
     Preview {
         /// A dataset folder written by `build`.
         dataset: PathBuf,
+        /// The clip's uid (as in the `uid` column).
         uid: String,
+        /// The PNG to write.
         #[arg(long, short, default_value = "clip.png")]
         output: PathBuf,
         /// The clip's video (default: the path recorded in the dataset's sources.json).
@@ -108,10 +126,12 @@ enum Cmd {
     },
     /// Publish a built dataset to a Hugging Face dataset repo in one commit, sending only what changed.
     Upload {
+        /// A dataset folder written by `build`.
         dataset: PathBuf,
         /// `owner/name`.
         #[arg(long)]
         repo: String,
+        /// The branch to commit to (default: main).
         #[arg(long)]
         revision: Option<String>,
         /// Create the repo private (when it does not exist yet).
@@ -130,9 +150,12 @@ enum Cmd {
     },
     /// Export a built dataset to another layout (`sfhand`: the CSVs + LMDB SFHand's loader reads).
     Export {
+        /// The layout to write.
         #[arg(long, value_enum, default_value = "sfhand")]
         format: ExportFormat,
+        /// A dataset folder written by `build`.
         dataset: PathBuf,
+        /// The export folder (replaced whole when it holds an earlier export).
         out: PathBuf,
         /// MANO `.npz` (docs/models.md): adds `vertices (N,778,3)` to every frame with MANO parameters.
         #[arg(long)]
@@ -169,29 +192,38 @@ enum ExportFormat {
 enum BenchCmd {
     /// Decode+sample wall time against the `ffmpeg` CLI decoding and scaling the same frames.
     Decode {
+        /// The build config (TOML; docs/format.md lists every key).
         config: PathBuf,
+        /// Rounds (alternating; median and spread are reported).
         #[arg(long, default_value_t = 3)]
         repeat: usize,
     },
     /// Crops/s of the reconstruct stage against ONNX Runtime alone on the same batches.
     Infer {
+        /// The build config (TOML; docs/format.md lists every key).
         config: PathBuf,
         /// Repeat the sample's crops this many times.
         #[arg(long, default_value_t = 20)]
         repeat: usize,
     },
     /// Pipeline overhead, peak RSS at 1x and 4x the videos, and 1 vs 2 threads, in one run.
-    Scale { config: PathBuf },
+    Scale {
+        /// The build config (TOML; docs/format.md lists every key).
+        config: PathBuf,
+    },
     /// No-op and intrinsics-only rebuilds as a fraction of a full build.
     Incremental {
+        /// The build config (TOML; docs/format.md lists every key).
         config: PathBuf,
+        /// Worker threads (output does not depend on it).
         #[arg(long, default_value_t = default_threads())]
         threads: usize,
     },
     /// Per-frame detector cost of each tracking scope.
     Detect {
+        /// The build config (TOML; docs/format.md lists every key).
         config: PathBuf,
-        /// Scopes to measure (default: all four).
+        /// Scopes to measure (default: every one).
         #[arg(long, value_enum)]
         scope: Vec<TrackScope>,
     },
@@ -203,14 +235,13 @@ enum BenchCmd {
         /// Videos they spread over (hard links to the sample video).
         #[arg(long, default_value_t = 2000)]
         videos: usize,
+        /// Where the generated inputs and the builds go.
         #[arg(long, default_value = "out/bench-plan")]
         work: PathBuf,
         /// The video every id links to.
         #[arg(long, default_value = ".cache/videos/WolfgangLanger_Pexels.mp4")]
         source: PathBuf,
     },
-    /// Ego4D-shaped work made from the sample: a two-handed 1280x720 video looped to N minutes, each
-    /// setting a child build, against the `video` scope.
     /// Every command at release size: a dataset of SIZES clips (e.g. 50000,247000) built by egohafl
     /// from the two-handed input of `bench long`, then build, status, gc, write, preview, export (with
     /// and without --videos), compare, upload (loopback Hub) and plan as child processes: rows, wall,
@@ -234,6 +265,7 @@ enum BenchCmd {
         /// A MANO `.npz` for the export's vertices (`python3 tests/mano_reference.py DIR 1` makes a synthetic one).
         #[arg(long)]
         mano: PathBuf,
+        /// Worker threads (output does not depend on it).
         #[arg(long, default_value_t = default_threads())]
         threads: usize,
         /// The Python that runs the loopback Hub for the upload (tests/hub/loopback_hub.py).
@@ -243,6 +275,8 @@ enum BenchCmd {
         #[arg(long, value_delimiter = ',')]
         skip: Vec<String>,
     },
+    /// Ego4D-shaped work made from the sample: a two-handed 1280x720 video looped to N minutes, each
+    /// setting a child build, against the `video` scope.
     Long {
         /// Minutes of video.
         #[arg(long, default_value_t = 10.0)]
@@ -263,6 +297,7 @@ enum BenchCmd {
         /// The clip to loop.
         #[arg(long, default_value = ".cache/videos/WolfgangLanger_Pexels.mp4")]
         source: PathBuf,
+        /// Worker threads (output does not depend on it).
         #[arg(long, default_value_t = 1)]
         threads: usize,
         /// A Python with mediapipe==0.10.21 (its own virtual environment): adds MediaPipe's own video

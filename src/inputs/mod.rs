@@ -87,7 +87,15 @@ pub(crate) fn row_subject(path: &Path, rec: &csv::StringRecord) -> String {
 pub fn read_test_list(path: &Path) -> Result<BTreeSet<String>, InputError> {
     let text = std::fs::read_to_string(path).map_err(|source| InputError::Io { path: path.to_path_buf(), source })?;
     let first = text.lines().map(|l| l.trim_start_matches('\u{feff}').trim()).find(|l| !l.is_empty() && !l.starts_with('#'));
-    let is_csv = first.is_some_and(|l| l.split(',').any(|h| h.trim().trim_matches('"') == "video_id"));
+    let header: Vec<String> = first.map(|l| l.split(',').map(|h| h.trim().trim_matches('"').to_owned()).collect()).unwrap_or_default();
+    let is_csv = header.iter().any(|h| h == "video_id");
+    // A CSV without the column (a `.csv`, or a first line of several columns) is refused: read as
+    // plain lines, its header and rows would become ids that match no video.
+    let csv_like = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("csv"))
+        || first.is_some_and(|l| l.split('#').next().unwrap_or("").contains(','));
+    if !is_csv && csv_like && first.is_some() {
+        return Err(InputError::MissingColumn { path: path.to_path_buf(), column: "video_id", found: header.join(", ") });
+    }
     if !is_csv {
         return Ok(text.lines().map(|l| l.split('#').next().unwrap_or("").trim()).filter(|l| !l.is_empty()).map(str::to_owned).collect());
     }
@@ -117,9 +125,21 @@ mod tests {
     fn test_list_ignores_comments_and_blanks() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("t.txt");
-        std::fs::write(&p, "# test videos\nbikes\n\n carphone  # the phone one\n").unwrap();
+        std::fs::write(&p, "# test videos, two\nbikes # the first, of two\n\n carphone  # the phone one\n").unwrap();
         let s = read_test_list(&p).unwrap();
         assert_eq!(s.into_iter().collect::<Vec<_>>(), vec!["bikes", "carphone"]);
+    }
+
+    #[test]
+    fn a_test_list_csv_without_video_id_is_refused_naming_its_columns() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("test.csv");
+        std::fs::write(&p, "video_uid,split\nbikes,test\n").unwrap();
+        let e = read_test_list(&p).unwrap_err().to_string();
+        assert!(e.contains("lacks the column `video_id`") && e.contains("video_uid, split"), "{e}");
+        let q = dir.path().join("ids.txt");
+        std::fs::write(&q, "uid,clip\nbikes\n").unwrap();
+        assert!(read_test_list(&q).is_err(), "a first line of several columns is a CSV header");
     }
 
     #[test]

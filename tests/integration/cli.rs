@@ -90,3 +90,47 @@ fn preview_shows_left_hands_in_their_own_colours() {
     assert_eq!(count(&img, 0..1280, 64..784, orange), 0, "no right hand on the mirrored clip");
     assert!(count(&img, 1280..1640, 64..784, blue) > 20, "the left hand's path");
 }
+
+/// The subcommands a `--help` lists under "Commands:" (the `help` entry left out).
+fn subcommands(help: &str) -> Vec<String> {
+    help.lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next())
+        .filter(|c| *c != "help")
+        .map(str::to_owned)
+        .collect()
+}
+
+/// Every argument and option of every subcommand (bench's included) says what it is in `--help`.
+#[test]
+fn every_help_argument_has_a_description() {
+    let top = text(&egohafl(&["--help"]));
+    let mut commands: Vec<Vec<String>> = subcommands(&top).into_iter().map(|c| vec![c]).collect();
+    let bench = text(&egohafl(&["bench", "--help"]));
+    commands.extend(subcommands(&bench).into_iter().map(|c| vec!["bench".to_owned(), c]));
+    assert!(commands.len() >= 15, "{commands:?}");
+    let mut bare = Vec::new();
+    for c in &commands {
+        let mut args: Vec<&str> = c.iter().map(String::as_str).collect();
+        args.push("--help");
+        let help = text(&egohafl(&args));
+        let lines: Vec<&str> = help.lines().collect();
+        for (i, l) in lines.iter().enumerate() {
+            let entry = l.starts_with("  <") || l.starts_with("  -");
+            if !entry || l.contains("--help") || l.contains("--version") {
+                continue;
+            }
+            // `  <SPEC>  Description` on one line, or the description on the next, indented deeper.
+            let spec_end = l.trim_start().find("  ").map(|p| p + 2);
+            let same_line = spec_end.is_some_and(|p| !l.trim_start()[p..].trim().is_empty());
+            let next = lines.get(i + 1).copied().unwrap_or("");
+            let next_line = next.starts_with("          ") && !next.trim().is_empty();
+            if !same_line && !next_line {
+                bare.push(format!("{}: {}", c.join(" "), l.trim()));
+            }
+        }
+    }
+    assert!(bare.is_empty(), "arguments without a description:\n{}", bare.join("\n"));
+}

@@ -28,6 +28,10 @@ pub struct InputsConfig {
     pub egovid_metadata: Option<PathBuf>,
     /// Leave out EgoVid clips whose `cost.txt` (pose-fit cost; EgoVid's own pipeline drops > 50) is above this.
     pub egovid_max_cost: Option<f64>,
+    /// With `clips`: keep a video whose clips are in both lists (default: refused, naming the videos,
+    /// since its clips would be in both splits and the test split would leak into train).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub allow_split_overlap: bool,
 }
 
 /// One list per split: a CSV in SFHand's layout (`uid, video_id, start_second, end_second, caption, fx,

@@ -73,10 +73,29 @@ pub fn read_inputs(cfg: &LoadedConfig) -> Result<ReadInputs, InputError> {
         problems.extend(captions::for_each_caption(&cfg.resolve(c), &mut push)?);
     }
     if let Some(lists) = &i.clips {
+        // The video ids of each list (one entry a video, not a row): a video in both would put its
+        // clips in both splits.
+        let mut ids: [std::collections::BTreeSet<String>; 2] = Default::default();
         for (list, test) in [(&lists.train, false), (&lists.test, true)] {
             if let Some(l) = list {
-                problems.extend(inputs::clip_list::for_each_listed(&cfg.resolve(l), test, &mut push)?);
+                let seen = &mut ids[test as usize];
+                problems.extend(inputs::clip_list::for_each_listed(&cfg.resolve(l), test, &mut |r| {
+                    if !seen.contains(&*r.video_id) {
+                        seen.insert(r.video_id.to_string());
+                    }
+                    push(r)
+                })?);
             }
+        }
+        let both: Vec<&String> = ids[0].intersection(&ids[1]).collect();
+        if let (false, Some(test)) = (both.is_empty() || i.allow_split_overlap, &lists.test) {
+            let first: Vec<&str> = both.iter().take(5).map(|s| s.as_str()).collect();
+            let message = format!(
+                "{} video(s) have clips in both the train and the test list (first: {}): their clips would be in both splits, and the test split would leak into train; remove them from one list, or set `[inputs] allow_split_overlap = true` to keep them",
+                both.len(),
+                first.join(", ")
+            );
+            return Err(InputError::Invalid { path: cfg.resolve(test), message });
         }
     }
     if let Some(e) = failed {

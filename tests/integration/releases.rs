@@ -322,3 +322,27 @@ fn videos_exported_at_30_fps_give_sfhand_the_labelled_frames() {
     let j = read_from(&d.join("videos"));
     assert!(j["frames"]["max_gap_to_asked_s"].as_f64().unwrap() > 1.0, "{j}");
 }
+
+/// A video with clips in both released lists is refused, naming it (its clips would be in both splits);
+/// `allow_split_overlap = true` keeps it.
+#[test]
+fn a_video_in_both_clip_lists_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    videos(d);
+    clip_lists(d);
+    let test = std::fs::read_to_string(d.join("EgoHaFL_test.csv")).unwrap();
+    let train = std::fs::read_to_string(d.join("EgoHaFL_train.csv")).unwrap();
+    let pexels_row = train.lines().nth(1).unwrap().replace("hafl-0001", "hafl-0009");
+    std::fs::write(d.join("EgoHaFL_test.csv"), format!("{test}{pexels_row}\n")).unwrap();
+    let inputs = "videos_dir = \"videos\"\nclips = { train = \"EgoHaFL_train.csv\", test = \"EgoHaFL_test.csv\" }";
+    let (code, t) = plan(&config(d, inputs, ""));
+    assert_ne!(code, Some(0), "{t}");
+    assert!(
+        t.contains("1 video(s) have clips in both the train and the test list (first: pexels)") && t.contains("allow_split_overlap"),
+        "{t}"
+    );
+    let (code, t) = plan(&config(d, &format!("{inputs}\nallow_split_overlap = true"), ""));
+    assert_eq!(code, Some(0), "{t}");
+    assert!(t.contains("train: 2 clips") && t.contains("test: 2 clips"), "{t}");
+}

@@ -37,14 +37,18 @@ pub fn read_clip_list(path: &Path, test: bool) -> Result<(Vec<CaptionRow>, Vec<P
 }
 
 /// Reads one list, handing each row to `sink` as it is read (a Parquet batch or a CSV record at a
-/// time); returns the bad rows.
+/// time); returns the bad rows. A folder's `train-*` / `test-*` files keep their own split.
 pub fn for_each_listed(path: &Path, test: bool, sink: &mut dyn FnMut(CaptionRow)) -> Result<Vec<Problem>, InputError> {
     let parquet = path.is_dir() || path.extension().is_some_and(|e| e.eq_ignore_ascii_case("parquet"));
     let mut problems = Vec::new();
     if parquet {
         let mut videos = Interner::default();
+        let folder = path.is_dir();
         for file in parquet_files(path)? {
-            read_parquet_file(&file, test, sink, &mut problems, &mut videos)?;
+            // The Hub release's `data/` holds both splits, named as `datasets` reads them: in a
+            // folder, a `train-*` or `test-*` file is that split's, whichever list named the folder.
+            let split = if folder { split_of_name(&file).unwrap_or(test) } else { test };
+            read_parquet_file(&file, split, sink, &mut problems, &mut videos)?;
         }
     } else {
         read_csv(path, test, sink, &mut problems)?;
@@ -137,6 +141,18 @@ fn read_csv(path: &Path, test: bool, sink: &mut dyn FnMut(CaptionRow), problems:
         }
     }
     Ok(())
+}
+
+/// `Some(test)` for a file named as a split's shard (`test-00000-of-00001.parquet`, `train-...`).
+fn split_of_name(file: &Path) -> Option<bool> {
+    let name = file.file_name()?.to_str()?;
+    if name.starts_with("test-") {
+        Some(true)
+    } else if name.starts_with("train-") {
+        Some(false)
+    } else {
+        None
+    }
 }
 
 /// The Parquet files of a list: the file itself, or every `*.parquet` in the folder, sorted.

@@ -78,8 +78,8 @@ pub fn read_inputs(cfg: &LoadedConfig) -> Result<ReadInputs, InputError> {
         let mut ids: [std::collections::BTreeSet<String>; 2] = Default::default();
         for (list, test) in [(&lists.train, false), (&lists.test, true)] {
             if let Some(l) = list {
-                let seen = &mut ids[test as usize];
                 problems.extend(inputs::clip_list::for_each_listed(&cfg.resolve(l), test, &mut |r| {
+                    let seen = &mut ids[r.listed.as_ref().map_or(test, |l| l.test) as usize];
                     if !seen.contains(&*r.video_id) {
                         seen.insert(r.video_id.to_string());
                     }
@@ -88,7 +88,8 @@ pub fn read_inputs(cfg: &LoadedConfig) -> Result<ReadInputs, InputError> {
             }
         }
         let both: Vec<&String> = ids[0].intersection(&ids[1]).collect();
-        if let (false, Some(test)) = (both.is_empty() || i.allow_split_overlap, &lists.test) {
+        let named = lists.test.as_ref().or(lists.train.as_ref());
+        if let (false, Some(test)) = (both.is_empty() || i.allow_split_overlap, named) {
             let first: Vec<&str> = both.iter().take(5).map(|s| s.as_str()).collect();
             let message = format!(
                 "{} video(s) have clips in both the train and the test list (first: {}): their clips would be in both splits, and the test split would leak into train; remove them from one list, or set `[inputs] allow_split_overlap = true` to keep them",

@@ -346,3 +346,26 @@ fn a_video_in_both_clip_lists_is_refused() {
     assert_eq!(code, Some(0), "{t}");
     assert!(t.contains("train: 2 clips") && t.contains("test: 2 clips"), "{t}");
 }
+
+/// The Hub release's `data/` folder (both splits' shards) given as the train list keeps each file's
+/// split from its name: the test clips stay test.
+#[test]
+fn the_hub_data_folder_as_a_list_keeps_its_test_split() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    videos(d);
+    clip_lists(d);
+    python(&["-c", &format!(
+        "import pandas as pd, pyarrow as pa, pyarrow.parquet as pq, os, shutil\n\
+         cols = ['uid', 'video_id', 'start_second', 'end_second', 'caption', 'fx', 'fy', 'cx', 'cy', 'vid_w', 'vid_h']\n\
+         os.makedirs('{0}/hub/data', exist_ok=True)\n\
+         shutil.copy('{0}/release/train/train-00000-of-00001.parquet', '{0}/hub/data/train-00000-of-00001.parquet')\n\
+         t = pa.Table.from_pandas(pd.read_csv('{0}/EgoHaFL_test.csv'), preserve_index=False)\n\
+         t = t.cast(pa.schema([(c, pa.float32() if c in ('start_second','end_second','fx','fy','cx','cy') else (pa.int32() if c in ('vid_w','vid_h') else pa.string())) for c in cols]))\n\
+         pq.write_table(t, '{0}/hub/data/test-00000-of-00001.parquet')\n",
+        d.display()
+    )]);
+    let (code, t) = plan(&config(d, "videos_dir = \"videos\"\nclips = { train = \"hub/data\" }", ""));
+    assert_eq!(code, Some(0), "{t}");
+    assert!(t.contains("train: 2 clips") && t.contains("test: 1 clips"), "{t}");
+}

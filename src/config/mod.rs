@@ -501,7 +501,6 @@ impl LoadedConfig {
 /// Whether a folder directly holds a video file (by extension), read from its listing alone.
 fn holds_videos(dir: &Path) -> bool {
     const VIDEO_EXTENSIONS: [&str; 6] = ["mp4", "mov", "mkv", "ts", "webm", "avi"];
-    let dir = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
     std::fs::read_dir(dir).into_iter().flatten().flatten().any(|e| {
         Path::new(&e.file_name())
             .extension()

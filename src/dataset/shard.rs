@@ -183,14 +183,16 @@ pub fn write_shard(data_dir: &Path, name: &str, rows: &[ClipRow], props: &Writer
     w.finish()
 }
 
+/// Whether `name` is a shard of `split` (`{split}-*-of-*.parquet`) that is not in `keep`.
+fn stale_shard(name: &str, split: &str, keep: &[ShardInfo]) -> bool {
+    let ours = name.starts_with(&format!("{split}-")) && name.ends_with(".parquet") && name.contains("-of-");
+    ours && !keep.iter().any(|s| s.path.ends_with(name))
+}
+
 /// Whether `data/` holds a shard of `split` not in `keep` (that [`remove_stale`] would remove).
 pub fn has_stale(data_dir: &Path, split: &str, keep: &[ShardInfo]) -> bool {
     let Ok(rd) = std::fs::read_dir(data_dir) else { return false };
-    rd.flatten().any(|e| {
-        let name = e.file_name().to_string_lossy().into_owned();
-        let ours = name.starts_with(&format!("{split}-")) && name.ends_with(".parquet") && name.contains("-of-");
-        ours && !keep.iter().any(|s| s.path.ends_with(&name))
-    })
+    rd.flatten().any(|e| stale_shard(&e.file_name().to_string_lossy(), split, keep))
 }
 
 /// Removes `data/{split}-*-of-*.parquet` files not in `keep` (left by a build with another shard count),
@@ -199,9 +201,8 @@ pub fn remove_stale(data_dir: &Path, split: &str, keep: &[ShardInfo]) -> Result<
     let Ok(rd) = std::fs::read_dir(data_dir) else { return Ok(()) };
     for e in rd.flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
-        let ours = name.starts_with(&format!("{split}-")) && name.ends_with(".parquet") && name.contains("-of-");
         let temp = name.starts_with(&format!(".{split}-")) && name.contains(".tmp-");
-        if temp || (ours && !keep.iter().any(|s| s.path.ends_with(&name))) {
+        if temp || stale_shard(&name, split, keep) {
             std::fs::remove_file(e.path()).map_err(|source| WriteError::Io { path: e.path(), source })?;
         }
     }

@@ -169,9 +169,7 @@ pub fn read_videos_dir(dir: &Path) -> Result<VideoList, InputError> {
             problems.push(problem(format!("{e}; rename the file")));
             continue;
         }
-        {
-            videos.insert(stem.to_owned(), VideoEntry::bare(stem.to_owned(), p.clone()));
-        }
+        videos.insert(stem.to_owned(), VideoEntry::bare(stem.to_owned(), p.clone()));
     }
     Ok((videos, problems))
 }

@@ -80,12 +80,11 @@ pub fn write_file(path: &Path, bytes: &[u8]) -> io::Result<()> {
 /// into place and fsyncs the folder.
 /// A failure removes the temporary file.
 pub fn sync_and_rename(temp: &Path, target: &Path) -> io::Result<()> {
-    let placed = File::open(temp).and_then(|f| f.sync_all()).and_then(|()| fs::rename(temp, target));
+    let placed = File::open(temp).and_then(|f| f.sync_all()).and_then(|()| rename(temp, target));
     if placed.is_err() {
         let _ = fs::remove_file(temp);
     }
-    placed?;
-    sync_dir(parent_dir(target))
+    placed
 }
 
 /// Renames `from` to `to` and fsyncs the destination folder.

@@ -585,10 +585,10 @@ fn write_videos(o: &ExportOptions, tmp: &Path, srcs: &[reuse::SourceVideo], repo
     for (v, src, identity, how) in &plan.videos {
         let dest = reuse::video_file(&dir, v).map_err(|e| werr(&dir, e))?;
         let bytes = match how {
-            reuse::Source::Link(from) => reuse::link_into(&dir, v, from).map_err(|e| werr(&dest, e))?,
+            reuse::Source::Link(from) => reuse::link_to(from, &dest).map_err(|e| werr(&dest, e))?,
             reuse::Source::Same(first) => {
                 let first = reuse::video_file(&dir, first).map_err(|e| werr(&dir, e))?;
-                reuse::link_into(&dir, v, &first).map_err(|e| werr(&dest, e))?
+                reuse::link_to(&first, &dest).map_err(|e| werr(&dest, e))?
             }
             reuse::Source::Encode => {
                 report.videos_encoded += 1;

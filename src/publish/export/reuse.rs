@@ -136,11 +136,11 @@ pub fn plan(sources: &[SourceVideo], earlier: Option<&Path>, verify: bool) -> Re
     Ok(VideoPlan { videos, settings })
 }
 
-/// Links a video's file into `dir` from `from` (the earlier export's file, or one already in `dir`).
-pub fn link_into(dir: &Path, video: &str, from: &Path) -> std::io::Result<u64> {
-    let to = video_file(dir, video)?;
-    link(from, &to)?;
-    Ok(std::fs::metadata(&to)?.len())
+/// Links a video's file `to` (its [`video_file`]) from `from` (the earlier export's file, or one
+/// already in the folder); returns its size.
+pub fn link_to(from: &Path, to: &Path) -> std::io::Result<u64> {
+    link(from, to)?;
+    Ok(std::fs::metadata(to)?.len())
 }
 
 /// Without `--videos`: the earlier export's videos of these video ids, linked into `dir` with their

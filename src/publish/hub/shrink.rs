@@ -26,23 +26,32 @@ pub fn split_of(path_in_repo: &str) -> &str {
     stem.split('-').next().unwrap_or(stem)
 }
 
-/// The rows a Parquet file declares, from its footer (`tail` is the file's last bytes, `size` its length):
-/// `Err(Some(n))` asks for the last `n` bytes when the footer is longer than `tail`.
-pub fn footer_rows(tail: &[u8], size: u64) -> Result<u64, Result<u64, String>> {
+/// What a file's last bytes say of its rows.
+#[derive(Debug, PartialEq)]
+pub enum Tail {
+    /// The footer was whole in them: the rows it declares.
+    Rows(u64),
+    /// The footer is longer: the last this many bytes hold it.
+    Needs(u64),
+}
+
+/// The rows a Parquet file declares, from its footer (`tail` is the file's last bytes, `size` its
+/// length); `Err` says why the bytes are no Parquet footer.
+pub fn footer_rows(tail: &[u8], size: u64) -> Result<Tail, String> {
     if tail.len() < 8 || &tail[tail.len() - 4..] != b"PAR1" {
-        return Err(Err("it does not end as a Parquet file does (`PAR1`)".into()));
+        return Err("it does not end as a Parquet file does (`PAR1`)".into());
     }
     let len = u32::from_le_bytes(tail[tail.len() - 8..tail.len() - 4].try_into().expect("4 bytes")) as u64;
     if len + 8 > size {
-        return Err(Err(format!("its footer claims {len} bytes of a {size}-byte file")));
+        return Err(format!("its footer claims {len} bytes of a {size}-byte file"));
     }
     if (len + 8) as usize > tail.len() {
-        return Err(Ok(len + 8));
+        return Ok(Tail::Needs(len + 8));
     }
     let start = tail.len() - 8 - len as usize;
     let meta = parquet::file::metadata::ParquetMetaDataReader::decode_metadata(&tail[start..tail.len() - 8])
-        .map_err(|e| Err(format!("its footer does not decode: {e}")))?;
-    u64::try_from(meta.file_metadata().num_rows()).map_err(|_| Err("its footer declares a negative row count".into()))
+        .map_err(|e| format!("its footer does not decode: {e}"))?;
+    u64::try_from(meta.file_metadata().num_rows()).map(Tail::Rows).map_err(|_| "its footer declares a negative row count".into())
 }
 
 /// The rows of one of our shards, from its footer.
@@ -68,12 +77,13 @@ async fn remote_rows(repo: &HFRepository<RepoTypeDataset>, revision: Option<&Str
         return Err("it is empty".into());
     }
     let tail = fetch(FOOTER_PROBE.min(size)).await?;
-    match footer_rows(&tail, size) {
-        Ok(n) => Ok(n),
-        Err(Ok(longer)) => {
-            footer_rows(&fetch(longer).await?, size).map_err(|e| e.err().unwrap_or_else(|| "its footer did not arrive whole".into()))
-        }
-        Err(Err(why)) => Err(why),
+    let tail = match footer_rows(&tail, size)? {
+        Tail::Rows(n) => return Ok(n),
+        Tail::Needs(longer) => footer_rows(&fetch(longer).await?, size)?,
+    };
+    match tail {
+        Tail::Rows(n) => Ok(n),
+        Tail::Needs(_) => Err("its footer did not arrive whole".into()),
     }
 }
 
@@ -133,16 +143,16 @@ mod tests {
         w.write(&batch).unwrap();
         w.close().unwrap();
         let size = buf.len() as u64;
-        assert_eq!(footer_rows(&buf, size), Ok(3));
+        assert_eq!(footer_rows(&buf, size), Ok(Tail::Rows(3)));
         let needed = match footer_rows(&buf[buf.len() - 12..], size) {
-            Err(Ok(n)) => n,
+            Ok(Tail::Needs(n)) => n,
             other => panic!("a short tail must ask for more: {other:?}"),
         };
-        assert_eq!(footer_rows(&buf[buf.len() - needed as usize..], size), Ok(3));
-        assert!(matches!(footer_rows(b"not parquet at all", 18), Err(Err(_))));
+        assert_eq!(footer_rows(&buf[buf.len() - needed as usize..], size), Ok(Tail::Rows(3)));
+        assert!(footer_rows(b"not parquet at all", 18).is_err());
         let mut lying = buf.clone();
         let n = lying.len();
         lying[n - 8..n - 4].copy_from_slice(&(u32::MAX).to_le_bytes());
-        assert!(matches!(footer_rows(&lying, size), Err(Err(m)) if m.contains("claims")));
+        assert!(matches!(footer_rows(&lying, size), Err(m) if m.contains("claims")));
     }
 }

@@ -22,19 +22,19 @@ pub const SWS_FLAGS: Flags = Flags::BILINEAR;
 
 #[derive(Debug, thiserror::Error)]
 pub enum DecodeError {
-    #[error("cannot open video {path}: {source} (is it a complete video file?)")]
+    #[error("cannot open video {path} (is it a complete video file?)")]
     Open { path: PathBuf, source: ffmpeg::Error },
-    #[error("video {path} cannot be found: {source}")]
+    #[error("video {path} cannot be found")]
     Missing { path: PathBuf, source: std::io::Error },
     #[error("video {path} has no video stream")]
     NoVideoStream { path: PathBuf },
     #[error("video {path}: {message}")]
     Invalid { path: PathBuf, message: String },
-    #[error("cannot set up the decoder for {path}: {source}")]
+    #[error("cannot set up the decoder for {path}")]
     Codec { path: PathBuf, source: ffmpeg::Error },
-    #[error("reading {path} failed at {at:.3} s: {source} (the file may be truncated or unreadable)")]
+    #[error("reading {path} failed at {at:.3} s (the file may be truncated or unreadable)")]
     Read { path: PathBuf, at: f64, source: ffmpeg::Error },
-    #[error("cannot scale frames of {path}: {source}")]
+    #[error("cannot scale frames of {path}")]
     Scale { path: PathBuf, source: ffmpeg::Error },
 }
 

@@ -8,8 +8,10 @@
 //! tracked per unit) -> [`reconstruct`] (HaMeR crops, their batches and the model) -> [`place`] (a
 //! video's picked frames, `camera_t` under each clip's K, the filters, rows) -> [`dataset`] (Parquet
 //! shards + dataset card). [`stage`] names them and holds their contract ([`stage::Stage`]: what one call
-//! takes, gives and counts; [`stage::Cached`]: a cached stage's entries); [`pipeline`] is the local
-//! executor that drives them through it ([`pipeline::drive`]) into one [`report::StageReport`].
+//! takes, gives and counts; [`stage::Cached`]: a cached stage's entries); [`cache::CachedStage`] is a
+//! cached stage's key and freshness, implemented by detect ([`track`]) and [`reconstruct`];
+//! [`pipeline`] is the local executor that lists them once and drives them ([`pipeline::drive`]) into
+//! one [`report::StageReport`].
 //!
 //! Only `main.rs` uses `anyhow`; every boundary here has its own `thiserror` enum.
 

@@ -330,39 +330,9 @@ fn run() -> Result<ExitCode> {
         }
         Cmd::Export { format: ExportFormat::Sfhand, dataset, out, mano, force, videos, verify, drop_videos } => {
             let progress = std::io::stderr().is_terminal();
-            let o =
-                egohafl::publish::export::ExportOptions { dataset, out: out.clone(), mano, force, videos, verify, drop_videos, progress };
-            let r = egohafl::publish::export::export_sfhand(&o)?;
-            for w in &r.warnings {
-                eprintln!("warning: {}", egohafl::util::secrets::redact(w));
-            }
-            let v = match (videos, r.videos) {
-                (true, n) => format!(", {n} videos at 30 fps ({} encoded, {} unchanged or shared)", r.videos_encoded, n - r.videos_encoded),
-                (false, 0) => String::new(),
-                (false, n) => format!(", {n} videos kept from the export replaced"),
-            };
-            println!(
-                "wrote {}: {}, {} ({} without 3D left out){v}",
-                out.display(),
-                count(r.clips as u64, "clip"),
-                count(r.hands as u64, "hand"),
-                count(r.hands_without_3d as u64, "hand")
-            );
+            export(egohafl::publish::export::ExportOptions { dataset, out, mano, force, videos, verify, drop_videos, progress })?
         }
-        Cmd::Compare { a, b, json, uids } => {
-            let c = egohafl::publish::compare::compare_dirs(&a, &b, uids)?;
-            if json {
-                let mut v = serde_json::to_value(&c).expect("json");
-                for (name, f) in &c.fields {
-                    v["fields"][name]["mean_abs"] = serde_json::json!(f.mean_abs());
-                }
-                v["identical"] = serde_json::json!(c.identical());
-                println!("{}", serde_json::to_string_pretty(&v).expect("json"));
-            } else {
-                print!("{}", egohafl::publish::compare::render(&c));
-            }
-            return Ok(if c.identical() { ExitCode::SUCCESS } else { ExitCode::from(3) });
-        }
+        Cmd::Compare { a, b, json, uids } => return compare(&a, &b, json, uids),
         Cmd::Preview { dataset, uid, output, video } => {
             egohafl::publish::preview::preview(&dataset, &uid, video.as_deref(), &output)?;
             println!("wrote {}", output.display());
@@ -371,6 +341,43 @@ fn run() -> Result<ExitCode> {
         Cmd::Bench { what } => egohafl::bench::cli::run(what)?,
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `export`: its warnings and what it wrote.
+fn export(o: egohafl::publish::export::ExportOptions) -> Result<()> {
+    let r = egohafl::publish::export::export_sfhand(&o)?;
+    for w in &r.warnings {
+        eprintln!("warning: {}", egohafl::util::secrets::redact(w));
+    }
+    let v = match (o.videos, r.videos) {
+        (true, n) => format!(", {n} videos at 30 fps ({} encoded, {} unchanged or shared)", r.videos_encoded, n - r.videos_encoded),
+        (false, 0) => String::new(),
+        (false, n) => format!(", {n} videos kept from the export replaced"),
+    };
+    println!(
+        "wrote {}: {}, {} ({} without 3D left out){v}",
+        o.out.display(),
+        count(r.clips as u64, "clip"),
+        count(r.hands as u64, "hand"),
+        count(r.hands_without_3d as u64, "hand")
+    );
+    Ok(())
+}
+
+/// `compare`: the report (text or JSON); exit status 3 when the two differ.
+fn compare(a: &std::path::Path, b: &std::path::Path, json: bool, uids: usize) -> Result<ExitCode> {
+    let c = egohafl::publish::compare::compare_dirs(a, b, uids)?;
+    if json {
+        let mut v = serde_json::to_value(&c).expect("json");
+        for (name, f) in &c.fields {
+            v["fields"][name]["mean_abs"] = serde_json::json!(f.mean_abs());
+        }
+        v["identical"] = serde_json::json!(c.identical());
+        println!("{}", serde_json::to_string_pretty(&v).expect("json"));
+    } else {
+        print!("{}", egohafl::publish::compare::render(&c));
+    }
+    Ok(if c.identical() { ExitCode::SUCCESS } else { ExitCode::from(3) })
 }
 
 /// `build` and `write`: the summary, and exit status 2 when no clip could be annotated.
@@ -530,20 +537,9 @@ fn upload(o: egohafl::publish::hub::UploadOptions) -> Result<()> {
     Ok(())
 }
 
-/// The error and its causes, each said once: a cause whose text its parent's message already holds
-/// (many messages embed their source) is not repeated.
+/// The error and its causes, each once (every error returns its cause rather than print it).
 fn report(e: &anyhow::Error) -> String {
-    let mut out = String::new();
-    for cause in e.chain() {
-        let text = cause.to_string();
-        if !out.contains(&text) {
-            if !out.is_empty() {
-                out.push_str(": ");
-            }
-            out.push_str(&text);
-        }
-    }
-    out
+    e.chain().map(ToString::to_string).collect::<Vec<_>>().join(": ")
 }
 
 fn main() -> ExitCode {

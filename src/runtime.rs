@@ -90,20 +90,20 @@ pub type Cause = Arc<dyn std::error::Error + Send + Sync>;
 pub enum ModelError {
     #[error("ONNX Runtime library not found: {message}. Run `bash .ci/setup.sh` (it places libonnxruntime.so.{ORT_LIBRARY_VERSION} in .cache/onnxruntime/) or set ORT_DYLIB_PATH to that file")]
     Library { message: String },
-    #[error("cannot start the ONNX Runtime library {path}: {source}. Run `bash .ci/setup.sh` (it places libonnxruntime.so.{ORT_LIBRARY_VERSION} in .cache/onnxruntime/) or set ORT_DYLIB_PATH to that file")]
+    #[error("cannot start the ONNX Runtime library {path} (run `bash .ci/setup.sh`, which places libonnxruntime.so.{ORT_LIBRARY_VERSION} in .cache/onnxruntime/, or set ORT_DYLIB_PATH to that file)")]
     Init { path: PathBuf, source: Cause },
-    #[error("cannot load model {model}: {source}")]
+    #[error("cannot load model {model}")]
     Load { model: String, source: Cause },
     /// A model egohafl refuses before ONNX Runtime sees it (no such file, say).
     #[error("cannot load model {model}: {message}")]
     Refused { model: String, message: String },
-    #[error("cannot load model {model}: its external data file {file} ({source}): keep it beside the model, as the export wrote it")]
+    #[error("cannot load model {model}: its external data file {file} cannot be read (keep it beside the model, as the export wrote it)")]
     ExternalData { model: String, file: PathBuf, source: Cause },
-    #[error("cannot load model {model}: the CUDA execution provider is not available ({source}); use an ONNX Runtime GPU build (ORT_DYLIB_PATH) or execution_provider = \"cpu\"")]
+    #[error("cannot load model {model}: the CUDA execution provider is not available (use an ONNX Runtime GPU build, ORT_DYLIB_PATH, or execution_provider = \"cpu\")")]
     Cuda { model: String, source: Cause },
     #[error("model {model} does not match the contract: tensor `{tensor}` {message}")]
     Contract { model: String, tensor: String, message: String },
-    #[error("model {model} failed to run: {source}")]
+    #[error("model {model} failed to run")]
     Run { model: String, source: Cause },
     /// A run whose outputs are not what the contract promised (too few values, a missing output).
     #[error("model {model} failed to run: {message}")]

@@ -1,12 +1,13 @@
 //! The stage contract: every stage of the pipeline by name, the unit each stage's counters count, which
 //! stages the work directory caches, [`Cached`] (the type of a cached stage's entries) and [`Stage`]
-//! (what one call of a stage takes, gives and counts).
+//! (what one call of a stage takes, gives and counts), with the counters and drop reasons it counts in.
 //!
 //! A stage is one module with one small contract (docs/design.md has the table); the executor
 //! ([`crate::pipeline`]) drives every stage through [`Stage`] in [`StageName::ALL`] order and keeps one
-//! [`StageCounters`] per stage. The cache folders (`cache/{name}/`), `gc`, `status` and
-//! the summary table all come from here. Adding a stage means one variant here, one module with its
-//! `Stage` impl, and one driven call in the executor.
+//! [`StageCounters`] per stage. A cached stage also implements `cache::CachedStage` (its key, its
+//! freshness) in its module, and is listed once in the executor's list of cached stages, which keys,
+//! `status`, gc and the annotate markers loop over. Adding a stage means one variant here, one module
+//! with its `Stage` impl (and `CachedStage`, if cached), and its line in the executor.
 
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -42,6 +43,9 @@ pub enum Unit {
 /// work directory's `load` and `store` are typed by it, so an entry is always read as what its stage wrote.
 pub trait Cached: Serialize + serde::de::DeserializeOwned {
     const STAGE: StageName;
+    /// The names of the key parts that are a unit's own (its identity, the key of the entry it was
+    /// made from): the rest is shared by every unit of a video, and compared to say why one re-runs.
+    const OWN_PARTS: &'static [&'static str] = &[];
     /// The annotation frame size the entry was made at, kept in its record (a track's); `None` by default.
     fn frame_size(&self) -> Option<(u32, u32)> {
         None
@@ -224,9 +228,7 @@ mod tests {
     }
 
     #[test]
-    fn each_cached_stage_has_one_entry_type() {
-        assert_eq!([crate::track::Track::STAGE, crate::reconstruct::batch::UnitRecon::STAGE], StageName::CACHED);
-        assert!(StageName::CACHED.iter().all(|s| StageName::ALL.contains(s)));
+    fn index_files_name_stages_as_they_print() {
         // Index files name stages as they print.
         let m: std::collections::BTreeMap<StageName, u8> = [(StageName::Detect, 1)].into();
         assert_eq!(serde_json::to_string(&m).unwrap(), r#"{"detect":1}"#);

@@ -39,25 +39,25 @@ pub enum BenchError {
     Model(#[from] crate::runtime::ModelError),
     #[error("the ffmpeg CLI failed ({0}); install it (apt-get install ffmpeg) to compare against it")]
     Ffmpeg(String),
-    #[error("the ffmpeg CLI cannot be started ({0}); install it (apt-get install ffmpeg) to compare against it")]
+    #[error("the ffmpeg CLI cannot be started (install it, apt-get install ffmpeg, to compare against it)")]
     FfmpegSpawn(#[source] std::io::Error),
     #[error("benchmark set-up: {0}")]
     Setup(String),
-    #[error("benchmark set-up: {0}")]
+    #[error("benchmark set-up")]
     Io(#[from] std::io::Error),
-    #[error("benchmark set-up: cannot read {path}: {source}")]
+    #[error("benchmark set-up: cannot read {path}")]
     Read { path: PathBuf, source: std::io::Error },
-    #[error("benchmark set-up: {0}")]
+    #[error("benchmark set-up")]
     Csv(#[from] csv::Error),
-    #[error("benchmark set-up: {0}")]
+    #[error("benchmark set-up")]
     Toml(#[from] toml::ser::Error),
-    #[error("benchmark set-up: {0}")]
+    #[error("benchmark set-up")]
     Json(#[from] serde_json::Error),
     #[error(transparent)]
     Input(#[from] crate::inputs::InputError),
     #[error(transparent)]
     Dataset(#[from] crate::dataset::read::ReadError),
-    #[error("benchmark set-up: {what}: {source}")]
+    #[error("benchmark set-up: {what}")]
     Context { what: String, source: Box<dyn std::error::Error + Send + Sync> },
 }
 
@@ -193,7 +193,7 @@ pub fn infer(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
     let videos = plan.all().map_err(BuildError::from)?;
     let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
     let pool = DetectorPool::new(files, &cfg.config.detect)?;
-    let Some(mut rec) = crate::pipeline::load_reconstructor(cfg)? else {
+    let Some(mut rec) = crate::reconstruct::Reconstructor::from_config(cfg)? else {
         return Err(BenchError::Setup("bench infer needs a config with [reconstruct] model (HaMeR mode)".into()));
     };
     let mut crops: Vec<(Vec<f32>, bool)> = Vec::new();

@@ -240,6 +240,23 @@ fn s(v: &[&str]) -> Vec<String> {
     v.iter().map(|x| x.to_string()).collect()
 }
 
+/// One size's runs: where its logs go and what each command measured.
+struct Runs<'a> {
+    clips: usize,
+    logs: &'a Path,
+    runs: Vec<Measured>,
+}
+
+impl Runs<'_> {
+    /// Runs one command (its exit status must be one of `ok`) and keeps what it measured.
+    fn run(&mut self, what: &str, args: &[&str], env: &[(&str, String)], ok: &[i32]) -> Result<Measured, BenchError> {
+        let m = must(what, &s(args), env, self.logs, ok)?;
+        eprintln!("  {} clips: {:<22} {:>8.1} s wall {:>8.1} s CPU {:>8.0} MiB", self.clips, m.command, m.wall_s, m.cpu_s, m.peak_rss_mib);
+        self.runs.push(m.clone());
+        Ok(m)
+    }
+}
+
 /// One size: the dataset built, then every command on it.
 fn one_size(o: &ReleaseOptions, video: &Path, clips: usize) -> Result<SizeReport, BenchError> {
     let per = o.clips_per_video.max(1);
@@ -256,91 +273,98 @@ fn one_size(o: &ReleaseOptions, video: &Path, clips: usize) -> Result<SizeReport
     let cfg = write_config(o, &dir, &dir.join("captions.csv"), &videos)?.display().to_string();
     let out = dir.join("a").display().to_string();
     let th = o.threads.to_string();
-    let skip = |c: &str| o.skip.iter().any(|x| x == c);
-    let mut runs = Vec::new();
-    let mut add = |m: Measured| {
-        eprintln!("  {clips} clips: {:<22} {:>8.1} s wall {:>8.1} s CPU {:>8.0} MiB", m.command, m.wall_s, m.cpu_s, m.peak_rss_mib);
-        runs.push(m);
-    };
-    add(must("build", &s(&["build", &cfg, "-o", &out, "--threads", &th, "--quiet"]), &[], &logs, &[0])?);
+    let mut r = Runs { clips, logs: &logs, runs: Vec::new() };
+    r.run("build", &["build", &cfg, "-o", &out, "--threads", &th, "--quiet"], &[], &[0])?;
     let run_json: serde_json::Value = serde_json::from_slice(&std::fs::read(o.work.join("work/last_run.json"))?)?;
     rep.hands = run_json["counts"]["hands"].as_u64().unwrap_or(0);
     rep.frames = run_json["counts"]["frames"].as_u64().unwrap_or(0);
-    let st = must("status", &s(&["status", &cfg, "-o", &out]), &[], &logs, &[0])?;
+    let st = r.run("status", &["status", &cfg, "-o", &out], &[], &[0])?;
     rep.status_bytes = number_after(&st.stdout, "cache read:").unwrap_or(0.0);
     rep.status_entries_loaded = number_after(&st.stdout, "records, ").unwrap_or(0.0);
     rep.status_lookups = 2 * n_videos;
-    add(st);
-    let gc = must("gc --dry-run", &s(&["gc", &cfg, "-o", &out, "--dry-run"]), &[], &logs, &[0])?;
+    let gc = r.run("gc --dry-run", &["gc", &cfg, "-o", &out, "--dry-run"], &[], &[0])?;
     rep.gc_bytes = number_after(&gc.stdout, "cache read:").unwrap_or(f64::NAN);
-    add(gc);
-    add(must("annotate (cached)", &s(&["annotate", &cfg, "-o", &out, "--shard", "0", "--of", "1", "--threads", &th]), &[], &logs, &[0])?);
+    r.run("annotate (cached)", &["annotate", &cfg, "-o", &out, "--shard", "0", "--of", "1", "--threads", &th], &[], &[0])?;
     std::fs::remove_dir_all(dir.join("a/data"))?;
-    add(must("write", &s(&["write", &cfg, "-o", &out, "--of", "1", "--threads", &th]), &[], &logs, &[0])?);
+    r.run("write", &["write", &cfg, "-o", &out, "--of", "1", "--threads", &th], &[], &[0])?;
     // EgoHOD's uid without a uid column: `{video_id}_{start}`, the start as Python prints a float.
     let uid = format!("{}_{:?}", ids[n_videos / 2], clip_start(per / 2, per));
-    add(must("preview", &s(&["preview", &out, &uid, "-o", &dir.join("clip.png").display().to_string()]), &[], &logs, &[0])?);
-    let exp = dir.join("export").display().to_string();
-    let mano = o.mano.display().to_string();
+    r.run("preview", &["preview", &out, &uid, "-o", &dir.join("clip.png").display().to_string()], &[], &[0])?;
+    let skip = |c: &str| o.skip.iter().any(|x| x == c);
     if !skip("export") {
-        add(must("export", &s(&["export", &out, &exp, "--mano", &mano]), &[], &logs, &[0])?);
-        // An export replacing another needs room for both (the new one is whole before the swap).
-        let size = folder_bytes(Path::new(&exp));
-        let room = |need: u64| free_bytes(&dir).is_some_and(|f| f > need + need / 8);
-        if !skip("videos") {
-            if !room(size) {
-                rep.notes.push(format!(
-                    "export --videos ran into an empty folder: replacing the {:.1} GB export needs that much again free ({:.1} GB free)",
-                    size as f64 / 1e9,
-                    free_bytes(&dir).unwrap_or(0) as f64 / 1e9
-                ));
-                std::fs::remove_dir_all(&exp)?;
-            }
-            add(must("export --videos", &s(&["export", &out, &exp, "--mano", &mano, "--videos"]), &[], &logs, &[0])?);
-            if room(size) {
-                add(must("export --videos (again)", &s(&["export", &out, &exp, "--mano", &mano, "--videos"]), &[], &logs, &[0])?);
-            } else {
-                rep.notes.push(format!(
-                    "export --videos (again) not run: replacing the {:.1} GB export needs that much again free ({:.1} GB free); the smaller sizes and the tests show it encodes nothing",
-                    size as f64 / 1e9,
-                    free_bytes(&dir).unwrap_or(0) as f64 / 1e9
-                ));
-            }
-        }
-        std::fs::remove_dir_all(&exp)?;
+        exports(o, &dir, &out, &mut r, &mut rep)?;
     }
     if !skip("compare") {
-        add(must("compare A A", &s(&["compare", &out, &out]), &[], &logs, &[0])?);
+        r.run("compare A A", &["compare", &out, &out], &[], &[0])?;
         write_captions(&dir.join("captions-b.csv"), &ids, per, true)?;
         let bdir = dir.join("b-config");
         std::fs::create_dir_all(&bdir)?;
         let bcfg = write_config(o, &bdir, &dir.join("captions-b.csv"), &videos)?.display().to_string();
         let bout = dir.join("b").display().to_string();
         must("build B", &s(&["build", &bcfg, "-o", &bout, "--threads", &th, "--quiet"]), &[], &logs, &[0])?;
-        add(must("compare A B", &s(&["compare", &out, &bout]), &[], &logs, &[3])?);
+        r.run("compare A B", &["compare", &out, &bout], &[], &[3])?;
         std::fs::remove_dir_all(&bout)?;
     }
     if let (Some((python, script)), false) = (&o.hub, skip("upload")) {
-        let store = dir.join("hub-store");
-        let hub = Hub::start(python, script, &store)?;
-        let home = dir.join("hf-home");
-        let env = [
-            ("HF_TOKEN", "hf_benchbenchbenchbench".to_owned()),
-            ("HF_HOME", home.display().to_string()),
-            ("HF_HUB_DISABLE_TELEMETRY", "1".to_owned()),
-            ("HF_XET_CLIENT_LEGACY_DIRECT_XORB_UPLOAD", "1".to_owned()),
-            ("HF_XET_CLIENT_SHARD_API_VERSION", "1".to_owned()),
-        ];
-        let endpoint = format!("http://127.0.0.1:{}", hub.1);
-        let args = s(&["upload", &out, "--repo", "bench/release", "--endpoint", &endpoint]);
-        add(must("upload", &args, &env, &logs, &[0])?);
-        add(must("upload (again)", &args, &env, &logs, &[0])?);
-        drop(hub);
-        std::fs::remove_dir_all(&store)?;
+        uploads(python, script, &dir, &out, &mut r)?;
     }
-    add(must("plan", &s(&["plan", &cfg]), &[], &logs, &[0])?);
-    rep.runs = runs.into_iter().map(|m| Measured { clips: rep.clips, ..m }).collect();
+    r.run("plan", &["plan", &cfg], &[], &[0])?;
+    rep.runs = r.runs.into_iter().map(|m| Measured { clips: rep.clips, ..m }).collect();
     Ok(rep)
+}
+
+/// `export`, then `export --videos` into it and again (an export replacing another needs room for both:
+/// the new one is whole before the swap; where there is not, the report says what did not run).
+fn exports(o: &ReleaseOptions, dir: &Path, out: &str, r: &mut Runs, rep: &mut SizeReport) -> Result<(), BenchError> {
+    let exp = dir.join("export").display().to_string();
+    let mano = o.mano.display().to_string();
+    r.run("export", &["export", out, &exp, "--mano", &mano], &[], &[0])?;
+    let size = folder_bytes(Path::new(&exp));
+    let room = |need: u64| free_bytes(dir).is_some_and(|f| f > need + need / 8);
+    let gb = |b: u64| b as f64 / 1e9;
+    if !o.skip.iter().any(|x| x == "videos") {
+        if !room(size) {
+            rep.notes.push(format!(
+                "export --videos ran into an empty folder: replacing the {:.1} GB export needs that much again free ({:.1} GB free)",
+                gb(size),
+                gb(free_bytes(dir).unwrap_or(0))
+            ));
+            std::fs::remove_dir_all(&exp)?;
+        }
+        r.run("export --videos", &["export", out, &exp, "--mano", &mano, "--videos"], &[], &[0])?;
+        if room(size) {
+            r.run("export --videos (again)", &["export", out, &exp, "--mano", &mano, "--videos"], &[], &[0])?;
+        } else {
+            rep.notes.push(format!(
+                "export --videos (again) not run: replacing the {:.1} GB export needs that much again free ({:.1} GB free); the smaller sizes and the tests show it encodes nothing",
+                gb(size),
+                gb(free_bytes(dir).unwrap_or(0))
+            ));
+        }
+    }
+    std::fs::remove_dir_all(&exp)?;
+    Ok(())
+}
+
+/// `upload` to the stand-in Hub, then again (nothing to send).
+fn uploads(python: &Path, script: &Path, dir: &Path, out: &str, r: &mut Runs) -> Result<(), BenchError> {
+    let store = dir.join("hub-store");
+    let hub = Hub::start(python, script, &store)?;
+    let home = dir.join("hf-home");
+    let env = [
+        ("HF_TOKEN", "hf_benchbenchbenchbench".to_owned()),
+        ("HF_HOME", home.display().to_string()),
+        ("HF_HUB_DISABLE_TELEMETRY", "1".to_owned()),
+        ("HF_XET_CLIENT_LEGACY_DIRECT_XORB_UPLOAD", "1".to_owned()),
+        ("HF_XET_CLIENT_SHARD_API_VERSION", "1".to_owned()),
+    ];
+    let endpoint = format!("http://127.0.0.1:{}", hub.1);
+    let args = ["upload", out, "--repo", "bench/release", "--endpoint", &endpoint];
+    r.run("upload", &args, &env, &[0])?;
+    r.run("upload (again)", &args, &env, &[0])?;
+    drop(hub);
+    std::fs::remove_dir_all(&store)?;
+    Ok(())
 }
 
 /// One video's build into the shared work directory: the tracks and reconstructions every size reads.

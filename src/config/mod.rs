@@ -45,9 +45,9 @@ pub const DEFAULT_FALLBACK_HFOV_DEG: f64 = 90.0;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("cannot read config {path}: {source}")]
+    #[error("cannot read config {path}")]
     Read { path: PathBuf, source: std::io::Error },
-    #[error("config {path} is not valid: {source}")]
+    #[error("config {path} is not valid")]
     Parse { path: PathBuf, source: Box<toml::de::Error> },
     #[error("config {path}: {message}")]
     Invalid { path: PathBuf, message: String },
@@ -495,8 +495,8 @@ mod tests {
 
     #[test]
     fn unknown_keys_are_rejected() {
-        let e = load_str("[inputs]\nvideos_dir = 'v'\ncaptions = 'c.csv'\n[plan]\nclip_secs = 2\n").unwrap_err();
-        assert!(e.to_string().contains("clip_secs"), "{e}");
+        let e = crate::util::error::chain(&load_str("[inputs]\nvideos_dir = 'v'\ncaptions = 'c.csv'\n[plan]\nclip_secs = 2\n").unwrap_err());
+        assert!(e.contains("clip_secs") && e.contains("is not valid"), "{e}");
     }
 
     #[test]

@@ -77,6 +77,16 @@ impl LoadedConfig {
                 d.video_block_seconds
             )));
         }
+        self.check_license()?;
+        if !(p.min_depth < p.max_depth) {
+            return Err(self.invalid(format!("[place] min_depth ({}) must be below max_depth ({})", p.min_depth, p.max_depth)));
+        }
+        Ok(())
+    }
+
+    /// `[output] license`: a Hub licence id (a guess offered for a name), and `other` with its name.
+    fn check_license(&self) -> Result<(), ConfigError> {
+        let c = &self.config;
         if let Some(l) = &c.output.license {
             let id = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b"-.+".contains(&b));
             if !id(l) {
@@ -94,9 +104,6 @@ impl LoadedConfig {
             if l == "other" && c.output.license_name.is_none() {
                 return Err(self.invalid("[output] license = \"other\" needs `license_name` (a short id of the licence) and, best, `license_link`: the Hub shows them in place of a licence id"));
             }
-        }
-        if !(p.min_depth < p.max_depth) {
-            return Err(self.invalid(format!("[place] min_depth ({}) must be below max_depth ({})", p.min_depth, p.max_depth)));
         }
         Ok(())
     }

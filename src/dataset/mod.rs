@@ -20,9 +20,9 @@ pub use shard::{ShardInfo, ShardWriter};
 
 #[derive(Debug, thiserror::Error)]
 pub enum WriteError {
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {path}")]
     Io { path: std::path::PathBuf, source: std::io::Error },
-    #[error("cannot write Parquet shard {path}: {source} (disk full or a file-size limit? the shard it would replace is untouched; run the build again once there is room)")]
+    #[error("cannot write Parquet shard {path} (disk full or a file-size limit? the shard it would replace is untouched; run the build again once there is room)")]
     Parquet { path: std::path::PathBuf, source: parquet::errors::ParquetError },
     #[error(
         "{path} was not written by egohafl (the folder has no {marker}); refusing to replace it: choose another --output, or move it away (a dataset egohafl wrote before the marker existed: create the empty file {marker} in it)"
@@ -32,8 +32,8 @@ pub enum WriteError {
         "{path} is an egohafl export (it holds {marker}), not a dataset folder: a build there would be replaced by the next export; choose another --output"
     )]
     IsExport { path: std::path::PathBuf, marker: &'static str },
-    #[error("cannot spill the build's rows into {dir} (past [write] spill_memory_bytes they wait there for the write stage): {source}; free room there (about the dataset's size, uncompressed), or point [output] work_dir at a disk with room; nothing of the dataset was changed")]
+    #[error("cannot spill the build's rows into {dir} (past [write] spill_memory_bytes they wait there for the write stage: free room there, about the dataset's size uncompressed, or point [output] work_dir at a disk with room; nothing of the dataset was changed)")]
     Spill { dir: std::path::PathBuf, source: std::io::Error },
-    #[error("cannot build the Arrow batch: {0}")]
+    #[error("cannot build the Arrow batch")]
     Arrow(#[from] arrow::error::ArrowError),
 }

@@ -13,6 +13,8 @@
 
 pub mod landmark;
 pub mod palm;
+mod pool;
+pub use pool::DetectorPool;
 
 use crate::config::DetectConfig;
 use crate::runtime::{check_contract, output_f32, session_from_bytes, ModelError, TensorSpec};

@@ -184,7 +184,7 @@ fn read_poses_tree(dir: &Path) -> Result<(IntrinsicsIndex, Vec<Problem>), InputE
         // The problem report is where the cause becomes text.
         let k = match read_npy(&file) {
             Ok(a) => Intrinsics::from_k(&a.data),
-            Err(e) => Err(e.to_string()),
+            Err(e) => Err(crate::util::error::chain(&e)),
         };
         match k {
             Ok(k) => index.push(video, EgoVidClip { name: name.into(), start_frame: s, end_frame: e, k, fps: None, cost }),

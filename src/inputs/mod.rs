@@ -12,6 +12,7 @@ pub mod intrinsics;
 pub mod manifest;
 pub mod npy;
 pub mod pyliteral;
+mod read;
 pub mod rows;
 
 use std::collections::BTreeSet;
@@ -20,20 +21,21 @@ use std::path::{Path, PathBuf};
 pub use captions::{CaptionRow, Listed, Sentences};
 pub use intrinsics::{EgoVidClip, Intrinsics, IntrinsicsIndex};
 pub use manifest::VideoEntry;
+pub use read::{read_inputs, InputsStage, ReadInputs};
 
 #[derive(Debug, thiserror::Error)]
 pub enum InputError {
-    #[error("cannot read {path}: {source}")]
+    #[error("cannot read {path}")]
     Io { path: PathBuf, source: std::io::Error },
-    #[error("{path} is not a readable CSV: {source}")]
+    #[error("{path} is not a readable CSV")]
     Csv { path: PathBuf, source: csv::Error },
     #[error("{path} lacks the column `{column}` (it has: {found}); see docs/format.md for the input formats")]
     MissingColumn { path: PathBuf, column: &'static str, found: String },
     #[error("{path}: {message}")]
     Invalid { path: PathBuf, message: String },
-    #[error("{path} {what}: {source}")]
+    #[error("{path} {what}")]
     Parquet { path: PathBuf, what: &'static str, source: parquet::errors::ParquetError },
-    #[error("{path} {what}: {source}")]
+    #[error("{path} {what}")]
     Arrow { path: PathBuf, what: String, source: arrow::error::ArrowError },
 }
 

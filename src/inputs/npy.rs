@@ -14,7 +14,7 @@ pub struct NpyArray {
 /// Why an `.npy` file could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum NpyError {
-    #[error("cannot read: {0}")]
+    #[error("cannot read")]
     Read(#[source] std::io::Error),
     #[error("{0}")]
     Format(String),
@@ -105,11 +105,11 @@ fn dict_value<'a>(header: &'a str, key: &str) -> Option<&'a str> {
 /// Why an `.npz` could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum NpzError {
-    #[error("not an .npz (zip) file: {0}")]
+    #[error("not an .npz (zip) file")]
     NotZip(#[source] zip::result::ZipError),
-    #[error("member {index} of the .npz: {source}")]
+    #[error("member {index} of the .npz")]
     Member { index: usize, source: zip::result::ZipError },
-    #[error("{name}: {source}")]
+    #[error("{name}")]
     Read { name: String, source: std::io::Error },
     #[error("{name}: {message}")]
     Array { name: String, message: String },

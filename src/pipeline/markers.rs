@@ -4,11 +4,12 @@
 //! cache keys (video files, models, settings); captions, videos or models that changed since make it stale,
 //! and `write` names the shards to re-run instead of silently dropping their videos.
 
-use super::{keys, BuildError};
+use super::executor::CachedStages;
+use super::BuildError;
+use crate::cache::stage::unit_keys;
 use crate::cache::WorkDir;
 use crate::config::LoadedConfig;
 use crate::dataset::WriteError;
-use crate::detect::ModelFiles;
 use crate::plan::Plan;
 use crate::report::Problem;
 use sha2::{Digest, Sha256};
@@ -30,28 +31,20 @@ pub fn shard_videos(videos: usize, shard: usize, of: usize) -> Vec<usize> {
 }
 
 /// A fingerprint of everything a shard's results depend on: each video's planned timestamps and its
-/// units' track (and reconstruct) keys (the videos read from the plan one at a time).
-pub fn fingerprint(
-    cfg: &LoadedConfig,
-    plan: &Plan,
-    videos: &[usize],
-    files: &ModelFiles,
-    rec: Option<&keys::ReconId>,
-) -> Result<String, BuildError> {
+/// units' key of every cached stage (the videos read from the plan one at a time).
+pub fn fingerprint(cfg: &LoadedConfig, plan: &Plan, videos: &[usize], stages: &CachedStages) -> Result<String, BuildError> {
+    let list = stages.list();
     let mut h = Sha256::new();
     for &i in videos {
         let vp = &plan.video(i)?;
         h.update(vp.entry.uid.as_bytes());
-        for t in crate::track::planned_times(vp) {
+        for t in crate::plan::units::planned_times(vp) {
             h.update(t.to_bits().to_le_bytes());
         }
-        match keys::unit_keys(cfg, vp, files, rec) {
+        match unit_keys(&list, cfg, vp) {
             Ok(units) => {
-                for u in units {
-                    h.update(u.track_key.as_bytes());
-                    if let Some((k, _)) = &u.recon {
-                        h.update(k.as_bytes());
-                    }
+                for key in units.iter().flat_map(|u| u.keys()) {
+                    h.update(key.as_bytes());
                 }
             }
             Err(e) => h.update(format!("unreadable: {e}").as_bytes()),
@@ -95,12 +88,11 @@ pub fn verify(
     of: usize,
     cfg: &LoadedConfig,
     plan: &Plan,
-    files: &ModelFiles,
-    rec: Option<&keys::ReconId>,
+    stages: &CachedStages,
 ) -> Result<BTreeMap<String, Problem>, BuildError> {
     let mut stale = Vec::new();
     for m in &markers {
-        if m.plan != fingerprint(cfg, plan, &shard_videos(plan.videos.len(), m.shard, of), files, rec)? {
+        if m.plan != fingerprint(cfg, plan, &shard_videos(plan.videos.len(), m.shard, of), stages)? {
             stale.push(m.shard);
         }
     }

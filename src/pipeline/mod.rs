@@ -12,32 +12,28 @@
 
 pub mod drive;
 mod executor;
-mod gather;
-pub mod keys;
 mod markers;
 pub mod origin;
-mod pool;
 mod prepare;
 mod shrink;
 mod status;
-mod unit;
 mod write;
 
-pub use keys::{recon_parts_of, unit_keys, video_parts, ReconId};
+pub use crate::detect::DetectorPool;
+pub use executor::{CachedStages, Models};
 pub use markers::AnnotateMarker;
-pub use pool::DetectorPool;
-pub use prepare::{plan_build, provenance, read_inputs, ReadInputs, ReadStage};
-pub use status::{forget_changed, gc, status, status_of, GcReport, StageStatus, StatusReport};
+pub use crate::inputs::{read_inputs, InputsStage, ReadInputs};
+pub use prepare::{plan_build, provenance};
+pub use status::{forget_changed, gc, status, status_of, GcReport, StageStatus, StatusReport, Why, WhyCode};
 pub use write::{WriteOutcome, DATASET_MARKER};
 
 use crate::cache::{CacheError, WorkDir};
-use crate::config::{ConfigError, LoadedConfig, ReconstructMode};
+use crate::config::{ConfigError, LoadedConfig};
 use crate::dataset::card::Counts;
 use crate::dataset::{ShardInfo, WriteError};
 use crate::detect::{DetectCounts, ModelFiles};
 use crate::inputs::InputError;
 use crate::plan::Plan;
-use crate::reconstruct::Reconstructor;
 use crate::report::{Problem, Reason, StageReport};
 use crate::runtime::ModelError;
 use crate::util::failpoint::Point;
@@ -57,7 +53,7 @@ pub enum BuildError {
     #[error(transparent)]
     Write(#[from] WriteError),
     /// One video could not be annotated (reported and skipped by the executor), with the cause.
-    #[error("{source}")]
+    #[error("the video cannot be annotated ({})", reason.as_str())]
     Video { reason: Reason, source: Box<dyn std::error::Error + Send + Sync> },
     #[error(transparent)]
     Cache(#[from] CacheError),
@@ -73,9 +69,9 @@ pub enum BuildError {
     BadShard { shard: usize, of: usize },
     #[error("cannot start {threads} worker threads: --threads must be in 1 ..= {}", crate::config::MAX_THREADS)]
     ThreadCount { threads: usize },
-    #[error("cannot start {threads} worker threads: {source}")]
+    #[error("cannot start {threads} worker threads")]
     Threads { threads: usize, source: rayon::ThreadPoolBuildError },
-    #[error("{which}: {source}")]
+    #[error("{which}")]
     Place { which: &'static str, source: crate::util::places::PlaceError },
     #[error(
         "work_dir {path} holds files egohafl did not write (no `{}/` in it): a work directory lies inside the output, or is a new, empty or earlier egohafl work directory; choose another",
@@ -187,17 +183,6 @@ fn frames_progress(
     Ok(pb)
 }
 
-/// Loads the reconstructor a config asks for (HaMeR mode only), refusing a broken export at start.
-pub fn load_reconstructor(cfg: &LoadedConfig) -> Result<Option<Reconstructor>, ModelError> {
-    let r = &cfg.config.reconstruct;
-    if r.effective_mode() != ReconstructMode::Hamer {
-        return Ok(None);
-    }
-    let model = cfg.resolve(r.model.as_ref().expect("validated: hamer mode has a model"));
-    let mano = r.mano_model.as_ref().map(|m| cfg.resolve(m));
-    Reconstructor::new(r, &model, mano.as_deref()).map(Some)
-}
-
 /// This process's peak resident set size (Linux `VmHWM`), in KiB; 0 where unknown.
 pub fn peak_rss_kib() -> u64 {
     std::fs::read_to_string("/proc/self/status")
@@ -281,19 +266,13 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
     let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
     // `write` runs no model: it loads none (no detector, no HaMeR: a 2.7-GB export on the write node),
     // and takes the reconstructor's identity from its files, as `status` does.
-    let (pool, mut rec, rec_id) = if matches!(opts.run, Run::Write { .. }) {
-        (DetectorPool::lazy(files.clone(), &cfg.config.detect), None, status::hamer_id(cfg)?)
-    } else {
-        let rec = load_reconstructor(cfg)?;
-        let id: Option<ReconId> = rec.as_ref().map(|r| (r.model_sha256.clone(), r.mano_sha256().map(str::to_owned)));
-        (DetectorPool::new(files.clone(), &cfg.config.detect)?, rec, id)
-    };
+    let Models { pool, mut rec, stages: cached } = Models::load(cfg, &files, matches!(opts.run, Run::Write { .. }))?;
     let selected: Vec<usize> = match opts.run {
         Run::Annotate { shard, of } => markers::shard_videos(plan.videos.len(), shard, of),
         _ => (0..plan.videos.len()).collect(),
     };
     let shard_problems = match markers {
-        Some((of, m)) => markers::verify(m, of, cfg, &plan, &files, rec_id.as_ref())?,
+        Some((of, m)) => markers::verify(m, of, cfg, &plan, &cached)?,
         None => BTreeMap::new(),
     };
     let pb = frames_progress(cfg, &plan, &selected, opts.progress, "annotate")?;
@@ -301,11 +280,10 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
         cfg,
         work: &work,
         pool: &pool,
-        files: &files,
+        stages: &cached,
         workers: &workers,
         cache_only: matches!(opts.run, Run::Write { .. }),
         keep_rows: !matches!(opts.run, Run::Annotate { .. }),
-        rec_id: rec_id.as_ref(),
         progress: &pb,
         failpoint: opts.failpoint.as_deref(),
         shard_problems,
@@ -322,12 +300,26 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
     work.note_config(&format!("{}{suffix}", config_id(cfg)), &cfg.path, &a.keys)?;
     if let Run::Annotate { shard, of } = opts.run {
         // The shard's completion marker, written last.
-        let plan_fp = markers::fingerprint(cfg, &plan, &selected, &files, rec_id.as_ref())?;
+        let plan_fp = markers::fingerprint(cfg, &plan, &selected, &cached)?;
         markers::write(&work, &AnnotateMarker { shard, of, plan: plan_fp, problems: a.video_problems })?;
         let decoder = a.decoder;
-        return Ok(BuildOutcome { decoder, ..unwritten(opts, a.counts, problems, stages, pool.counts(), t0, a.warnings) });
+        let counts = card_counts(a.videos, &a.placed, &a.rows, &problems);
+        return Ok(BuildOutcome { decoder, ..unwritten(opts, counts, problems, stages, pool.counts(), t0, a.warnings) });
     }
-    finish(cfg, opts, &Finish { work: &work, plan: &plan, files: &files, rec: rec_id.as_ref(), pool: &pool, t0 }, a, problems, stages)
+    finish(cfg, opts, &Finish { work: &work, plan: &plan, files: &files, stages: &cached, pool: &pool, t0 }, a, problems, stages)
+}
+
+/// The card's counts, made in this one place: the videos annotated, the rows' clips, frames and hands,
+/// the place stage's hands, and the clips dropped, by reason, from the problems.
+fn card_counts(videos: u64, placed: &crate::place::PlacedHands, rows: &write::Rows, problems: &[Problem]) -> Counts {
+    let mut counts = Counts { videos, ..Default::default() };
+    rows.count_into(&mut counts);
+    placed.count_into(&mut counts);
+    for p in problems {
+        *counts.dropped.entry(p.reason.as_str().to_owned()).or_default() += p.clips;
+    }
+    counts.dropped.retain(|_, n| *n > 0);
+    counts
 }
 
 /// A config's id in the work directory's records: of its file's absolute path.
@@ -341,7 +333,7 @@ struct Finish<'a> {
     work: &'a WorkDir,
     plan: &'a Plan,
     files: &'a ModelFiles,
-    rec: Option<&'a ReconId>,
+    stages: &'a CachedStages,
     pool: &'a DetectorPool,
     t0: Instant,
 }
@@ -355,23 +347,19 @@ fn finish(
     problems: Vec<Problem>,
     mut stages: StageReport,
 ) -> Result<BuildOutcome, BuildError> {
-    let executor::Annotated { mut counts, rows, mut warnings, decoder, .. } = done;
+    let executor::Annotated { rows, mut warnings, decoder, videos, placed, .. } = done;
     failpoint(opts, Point::Write);
-    rows.count_into(&mut counts);
-    for p in &problems {
-        *counts.dropped.entry(p.reason.as_str().to_owned()).or_default() += p.clips;
-    }
-    counts.dropped.retain(|_, n| *n > 0);
+    let counts = card_counts(videos, &placed, &rows, &problems);
     let empty = rows.is_empty();
     let Some(rows) = rows.finish()?.filter(|_| !empty) else {
         // Nothing usable (every video missing, say an unmounted disk): the previous output stays whole.
         warnings.push(format!("no clip could be annotated: nothing was written, {} is left as it was", opts.output.display()));
         return Ok(BuildOutcome { decoder, ..unwritten(opts, counts, problems, stages, f.pool.counts(), f.t0, warnings) });
     };
-    let prov = provenance(cfg, f.files, f.rec);
+    let prov = provenance(cfg, f.files, f.stages);
     let about = crate::dataset::card::About::new(&cfg.config.output, f.plan.videos.iter().map(|v| v.entry.uid.as_str()));
     let out = drive::once(
-        write::DatasetWrite {
+        write::WriteStage {
             out_dir: &opts.output,
             work: f.work,
             cfg: &cfg.config.write,

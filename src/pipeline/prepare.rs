@@ -1,130 +1,23 @@
-//! Preparing a build: reading the inputs a config names (video list, captions, intrinsics, test list),
-//! planning (no decoding), and the provenance every output records. Caption rows are not held: they
-//! go from their readers into a sort by video on disk ([`crate::inputs::rows`]), which the plan reads
-//! a video at a time.
+//! Preparing a build: the inputs stage ([`crate::inputs::InputsStage`]) and the plan stage
+//! ([`crate::plan::PlanStage`]) driven once each (no decoding), and the provenance every output records.
 
 use super::drive::once;
 use super::BuildError;
 use crate::config::LoadedConfig;
 use crate::dataset::card::Provenance;
 use crate::detect::ModelFiles;
-use crate::inputs::{self, captions, intrinsics, manifest, InputError, IntrinsicsIndex};
+use crate::inputs::{self, ReadInputs};
 use crate::plan::{self, PlanInputs};
-use crate::report::{Problem, StageCounters, StageReport};
-use crate::stage::StageName;
+use crate::report::StageReport;
 use std::collections::BTreeMap;
-use std::path::Path;
-
-/// The inputs of a build, read.
-pub struct ReadInputs {
-    pub videos: BTreeMap<String, inputs::VideoEntry>,
-    /// The caption rows (captions file and clip lists), sorted by video on disk for the plan.
-    pub captions: inputs::rows::SortedRows,
-    /// How many caption rows were read (`captions` is consumed by the plan).
-    pub caption_rows: usize,
-    pub intrinsics: IntrinsicsIndex,
-    pub test_list: Option<std::collections::BTreeSet<String>>,
-    pub problems: Vec<Problem>,
-}
-
-/// The inputs stage: the files a config names in, their rows out; counts caption rows kept and the
-/// rows (of any input) dropped, by reason.
-pub struct ReadStage<'a>(pub &'a LoadedConfig);
-
-impl crate::stage::Stage for ReadStage<'_> {
-    const NAME: StageName = StageName::Inputs;
-    type Input<'i> = ();
-    type Output<'i> = ReadInputs;
-    type Error = InputError;
-    fn run<'i>(&mut self, _: Self::Input<'i>, counters: &mut StageCounters) -> Result<Self::Output<'i>, InputError> {
-        let inp = read_inputs(self.0)?;
-        counters.kept += inp.caption_rows as u64;
-        for p in &inp.problems {
-            counters.drop(p.reason, p.clips);
-        }
-        Ok(inp)
-    }
-}
-
-/// Reads every input a config names.
-pub fn read_inputs(cfg: &LoadedConfig) -> Result<ReadInputs, InputError> {
-    let i = &cfg.config.inputs;
-    let (videos, mut problems) = match (&i.manifest, &i.videos_dir) {
-        (Some(m), _) => {
-            let m = cfg.resolve(m);
-            let root =
-                i.data_root.as_ref().map(|r| cfg.resolve(r)).unwrap_or_else(|| m.parent().map(Path::to_path_buf).unwrap_or_default());
-            manifest::read_manifest(&m, &root)?
-        }
-        (None, Some(d)) => manifest::read_videos_dir(&cfg.resolve(d))?,
-        (None, None) => unreachable!("validated in LoadedConfig::load"),
-    };
-    let tmp = std::env::temp_dir();
-    let sort_err = |source| InputError::Io { path: tmp.clone(), source };
-    let mut sort = inputs::rows::RowSort::new(&tmp).map_err(sort_err)?;
-    let mut failed = None;
-    let mut push = |r: captions::CaptionRow| {
-        if failed.is_none() {
-            failed = sort.push(&r).err();
-        }
-    };
-    if let Some(c) = &i.captions {
-        problems.extend(captions::for_each_caption(&cfg.resolve(c), &mut push)?);
-    }
-    if let Some(lists) = &i.clips {
-        // The video ids of each list (one entry a video, not a row): a video in both would put its
-        // clips in both splits.
-        let mut ids: [std::collections::BTreeSet<String>; 2] = Default::default();
-        for (list, test) in [(&lists.train, false), (&lists.test, true)] {
-            if let Some(l) = list {
-                problems.extend(inputs::clip_list::for_each_listed(&cfg.resolve(l), test, &mut |r| {
-                    let seen = &mut ids[r.listed.as_ref().map_or(test, |l| l.test) as usize];
-                    if !seen.contains(&*r.video_id) {
-                        seen.insert(r.video_id.to_string());
-                    }
-                    push(r)
-                })?);
-            }
-        }
-        let both: Vec<&String> = ids[0].intersection(&ids[1]).collect();
-        let named = lists.test.as_ref().or(lists.train.as_ref());
-        if let (false, Some(test)) = (both.is_empty() || i.allow_split_overlap, named) {
-            let first: Vec<&str> = both.iter().take(5).map(|s| s.as_str()).collect();
-            let message = format!(
-                "{} video(s) have clips in both the train and the test list (first: {}): their clips would be in both splits, and the test split would leak into train; remove them from one list, or set `[inputs] allow_split_overlap = true` to keep them",
-                both.len(),
-                first.join(", ")
-            );
-            return Err(InputError::Invalid { path: cfg.resolve(test), message });
-        }
-    }
-    if let Some(e) = failed {
-        return Err(sort_err(e));
-    }
-    let caption_rows = sort.len();
-    let captions = sort.finish().map_err(sort_err)?;
-    let intrinsics = match &i.intrinsics {
-        Some(k) => {
-            let (mut idx, p) = intrinsics::read_intrinsics(&cfg.resolve(k), i.egovid_max_cost)?;
-            problems.extend(p);
-            if let Some(m) = &i.egovid_metadata {
-                problems.extend(intrinsics::apply_metadata(&mut idx, &cfg.resolve(m))?);
-            }
-            idx
-        }
-        None => IntrinsicsIndex::default(),
-    };
-    let test_list = i.test_list.as_ref().map(|t| inputs::read_test_list(&cfg.resolve(t))).transpose()?;
-    Ok(ReadInputs { videos, captions, caption_rows, intrinsics, test_list, problems })
-}
 
 /// The inputs and plan stages (no decoding), their counters filed in `stages`.
 pub fn read_and_plan(cfg: &LoadedConfig, stages: &mut StageReport) -> Result<(ReadInputs, plan::Plan), BuildError> {
-    let mut inp = once(ReadStage(cfg), (), stages)?;
+    let mut inp = once(inputs::InputsStage(cfg), (), stages)?;
     let none = inputs::rows::SortedRows::empty(&std::env::temp_dir()).map_err(|e| BuildError::Plan(e.into()))?;
     let captions = std::mem::replace(&mut inp.captions, none);
     let input = PlanInputs { videos: &inp.videos, captions, intrinsics: &inp.intrinsics, test_list: inp.test_list.as_ref() };
-    let p = once(plan::Planner(&cfg.config.plan), input, stages)?;
+    let p = once(plan::PlanStage(&cfg.config.plan), input, stages)?;
     Ok((inp, p))
 }
 
@@ -133,7 +26,7 @@ pub fn plan_build(cfg: &LoadedConfig) -> Result<(ReadInputs, plan::Plan), BuildE
     read_and_plan(cfg, &mut StageReport::default())
 }
 
-pub fn provenance(cfg: &LoadedConfig, models: &ModelFiles, rec: Option<&super::keys::ReconId>) -> Provenance {
+pub fn provenance(cfg: &LoadedConfig, models: &ModelFiles, stages: &super::CachedStages) -> Provenance {
     let mut p = Provenance {
         code_version: crate::CODE_VERSION.to_owned(),
         mode: cfg.config.reconstruct.effective_mode().name().into(),
@@ -147,7 +40,8 @@ pub fn provenance(cfg: &LoadedConfig, models: &ModelFiles, rec: Option<&super::k
         config_sha256: crate::util::hash::sha256_hex(cfg.text.as_bytes()),
         config: cfg.published_text(),
     };
-    if let Some((model_sha256, mano_sha256)) = rec {
+    if let Some(r) = stages.reconstruct() {
+        let (model_sha256, mano_sha256) = (&r.model_sha256, &r.mano_sha256);
         let name =
             cfg.config.reconstruct.model.as_ref().and_then(|m| m.file_name()).map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         p.models.insert(format!("hamer: {name}"), model_sha256.clone());

@@ -148,7 +148,7 @@ impl Rows {
     }
 }
 
-pub struct DatasetWrite<'a> {
+pub struct WriteStage<'a> {
     pub out_dir: &'a Path,
     pub work: &'a WorkDir,
     pub cfg: &'a WriteConfig,
@@ -166,7 +166,7 @@ pub struct DatasetWrite<'a> {
 
 /// The write stage: every split's spilled rows in, the dataset folder written; counts shards written
 /// (kept) and shards left as they were because their rows and settings did not change (cached).
-impl crate::stage::Stage for DatasetWrite<'_> {
+impl crate::stage::Stage for WriteStage<'_> {
     const NAME: crate::stage::StageName = crate::stage::StageName::Write;
     type Input<'i> = Spilled;
     type Output<'i> = WriteOutcome;
@@ -182,7 +182,7 @@ impl crate::stage::Stage for DatasetWrite<'_> {
 /// The output folder made ready to write: checked as egohafl's, its marker written, abandoned temporary
 /// files of killed builds removed, and the card removed first (a folder without it is incomplete).
 /// Returns the card's path.
-fn prepare_folder(w: &DatasetWrite) -> Result<PathBuf, WriteError> {
+fn prepare_folder(w: &WriteStage) -> Result<PathBuf, WriteError> {
     check_output_folder(w.out_dir)?;
     std::fs::create_dir_all(w.out_dir).map_err(io(w.out_dir))?;
     let marker = w.out_dir.join(DATASET_MARKER);
@@ -241,7 +241,7 @@ struct Pending {
 
 /// What the shards of one write share.
 struct ShardCtx<'a> {
-    w: &'a DatasetWrite<'a>,
+    w: &'a WriteStage<'a>,
     data_dir: PathBuf,
     props: parquet::file::properties::WriterProperties,
     settings_key: String,
@@ -283,7 +283,7 @@ fn one_shard(
     Ok(info)
 }
 
-fn write_dataset(w: &DatasetWrite, rows: Spilled) -> Result<WriteOutcome, WriteError> {
+fn write_dataset(w: &WriteStage, rows: Spilled) -> Result<WriteOutcome, WriteError> {
     let card_path = prepare_folder(w)?;
     let shrink = super::shrink::load(w.work).map(|prev| super::shrink::warnings(&prev, &rows.clips)).unwrap_or_default();
     let meta_json = serde_json::to_string(w.provenance).expect("provenance serialises");
@@ -350,8 +350,8 @@ fn write_sources(out_dir: &Path, work: &WorkDir, videos: &[VideoHead]) -> Result
             // its own: its identity is the one its keys were made with in this run, read again now.
             let identity = index
                 .stages
-                .get(&crate::stage::StageName::Detect)
-                .and_then(|k| k.0.get("video").cloned())
+                .values()
+                .find_map(|k| k.0.get(crate::cache::stage::VIDEO_PART).cloned())
                 .or_else(|| crate::cache::video_identity(&v.entry.path).ok());
             // The whole-file hash taken when it was tracked, if it is of that same content.
             let sha256 =

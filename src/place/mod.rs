@@ -4,7 +4,7 @@
 //! and the reprojection error). [`picks`] joins a video's tracks and reconstructions into the frames
 //! its clips take, which is what this stage reads.
 //!
-//! Contract ([`Placer`]'s [`Stage`] impl): a clip's plan and picked frames in, its [`ClipRow`] out. Nothing is lost: a
+//! Contract ([`PlaceStage`]'s [`Stage`] impl): a clip's plan and picked frames in, its [`ClipRow`] out. Nothing is lost: a
 //! hand whose 3D fails a filter (no reconstruction, non-finite output, no placement in front of the
 //! camera, outside the depth window) keeps every 2D field; its 3D fields are null and `rejection` names
 //! the filter. Only `max_hands_per_frame` removes hands (the least confident). Nothing non-finite is
@@ -105,7 +105,7 @@ impl ErrorHistogram {
 pub const HANDS_OVER_CAP: &str = "max_hands";
 
 /// The place stage of one build: the mode and filters it applies, and what it counted.
-pub struct Placer<'a> {
+pub struct PlaceStage<'a> {
     mode: ReconstructMode,
     place: &'a PlaceConfig,
     /// Hands removed because a frame had more than `max_hands_per_frame` (the only reason a hand is removed).
@@ -114,6 +114,26 @@ pub struct Placer<'a> {
     hands_rejected: BTreeMap<Rejection, u64>,
     hands_placed: u64,
     reprojection: ErrorHistogram,
+}
+
+/// What the place stage counted for the card: hands removed over the cap, hands kept with their 3D
+/// rejected (by filter), hands placed, and their reprojection error.
+#[derive(Debug, Default)]
+pub struct PlacedHands {
+    over_cap: u64,
+    rejected: BTreeMap<Rejection, u64>,
+    placed: u64,
+    reprojection: Option<ReprojectionStats>,
+}
+
+impl PlacedHands {
+    /// The card's hand counts.
+    pub fn count_into(&self, counts: &mut Counts) {
+        counts.hands_dropped = (self.over_cap > 0).then(|| (HANDS_OVER_CAP.to_owned(), self.over_cap)).into_iter().collect();
+        counts.hands_rejected = self.rejected.iter().map(|(r, n)| (r.as_str().to_owned(), *n)).collect();
+        counts.hands_placed = self.placed;
+        counts.reprojection = self.reprojection;
+    }
 }
 
 /// One clip as the place stage takes it: its plan, its video's picks and its picked frames.
@@ -125,7 +145,7 @@ pub struct PlaceClip<'i> {
 
 /// The place stage's call: one clip's row. Counts hands placed (kept) and hands kept with their 3D
 /// rejected (dropped as `hand_3d_rejected`; the card names the filter).
-impl Stage for Placer<'_> {
+impl Stage for PlaceStage<'_> {
     const NAME: StageName = StageName::Place;
     type Input<'i> = PlaceClip<'i>;
     type Output<'i> = ClipRow;
@@ -170,7 +190,7 @@ fn finite32(v: &[f64]) -> bool {
     v.iter().all(|x| x.is_finite() && x.abs() < f32::MAX as f64)
 }
 
-impl<'a> Placer<'a> {
+impl<'a> PlaceStage<'a> {
     pub fn new(mode: ReconstructMode, place: &'a PlaceConfig) -> Self {
         Self { mode, place, hands_over_cap: 0, hands_rejected: BTreeMap::new(), hands_placed: 0, reprojection: ErrorHistogram::default() }
     }
@@ -185,19 +205,12 @@ impl<'a> Placer<'a> {
         self.hands_rejected.values().sum()
     }
 
-    /// The dataset card's hand counts: placed, rejected and dropped by reason, and the reprojection error.
-    pub fn count_into(&self, counts: &mut Counts) {
-        counts.hands_dropped = (self.hands_over_cap > 0).then(|| (HANDS_OVER_CAP.to_owned(), self.hands_over_cap)).into_iter().collect();
-        counts.hands_rejected = self.hands_rejected.iter().map(|(r, n)| (r.as_str().to_owned(), *n)).collect();
-        counts.hands_placed = self.hands_placed;
-        counts.reprojection = self.reprojection.stats();
-    }
-
-    /// A warning when every hand's 3D was rejected by the depth window: no hand can pass it.
-    pub fn warning(&self) -> Option<String> {
+    /// The stage done: what it counted for the card, handed on, and a warning when every hand's 3D was
+    /// rejected by the depth window (no hand can pass it).
+    pub fn finish(self) -> (PlacedHands, Option<String>) {
         let window = self.hands_rejected.get(&Rejection::DepthWindow).copied().unwrap_or(0);
         let p = self.place;
-        (self.hands_placed == 0 && window > 0).then(|| {
+        let warning = (self.hands_placed == 0 && window > 0).then(|| {
             format!(
                 "every hand's 3D ({window} hands) lies outside [place] min_depth .. max_depth ({} .. {} m): no hand can pass that window; widen it (the defaults are {} .. {} m)",
                 p.min_depth,
@@ -205,7 +218,14 @@ impl<'a> Placer<'a> {
                 crate::config::DEFAULT_MIN_DEPTH_M,
                 crate::config::DEFAULT_MAX_DEPTH_M
             )
-        })
+        });
+        let placed = PlacedHands {
+            over_cap: self.hands_over_cap,
+            rejected: self.hands_rejected,
+            placed: self.hands_placed,
+            reprojection: self.reprojection.stats(),
+        };
+        (placed, warning)
     }
 
     /// Places one hand: its 3D fields, or why they are rejected.
@@ -288,9 +308,9 @@ impl<'a> Placer<'a> {
                 };
                 (cam, c.intrinsics_source(), row_k(&cam))
             }
-            (None, ReconstructMode::Off) => (fallback_camera(&self.place, w, h).0, c.intrinsics_source(), None),
+            (None, ReconstructMode::Off) => (fallback_camera(self.place, w, h).0, c.intrinsics_source(), None),
             (None, _) => {
-                let (cam, source) = fallback_camera(&self.place, w, h);
+                let (cam, source) = fallback_camera(self.place, w, h);
                 (cam, source, row_k(&cam))
             }
         }
@@ -399,20 +419,20 @@ mod tests {
     #[test]
     fn hands_over_the_cap_are_the_least_confident_and_counted_for_the_card() {
         let place = PlaceConfig { max_hands_per_frame: 2, ..Default::default() };
-        let mut a = Placer::new(ReconstructMode::Off, &place);
+        let mut a = PlaceStage::new(ReconstructMode::Off, &place);
         let hands: Vec<Hand> = [0.5, 0.9, 0.2, 0.7].iter().map(|&score| Hand { score, ..hand_at(1.0) }).collect();
         assert_eq!(a.cap_hands(&hands), vec![1, 3], "the two most confident, in detected order");
         assert_eq!(a.cap_hands(&hands[..2]), vec![0, 1]);
-        let mut counts = Counts::default();
-        a.count_into(&mut counts);
-        assert_eq!(counts.hands_dropped, [(HANDS_OVER_CAP.to_owned(), 2)].into());
         assert!(!a.places(), "off mode places nothing");
+        let mut counts = Counts::default();
+        a.finish().0.count_into(&mut counts);
+        assert_eq!(counts.hands_dropped, [(HANDS_OVER_CAP.to_owned(), 2)].into());
     }
 
     #[test]
     fn a_rejected_3d_keeps_the_2d_and_says_why() {
         let place = PlaceConfig { max_depth: 0.1, ..Default::default() };
-        let mut a = Placer::new(ReconstructMode::WorldLandmarks, &place);
+        let mut a = PlaceStage::new(ReconstructMode::WorldLandmarks, &place);
         let cam = Camera::from_hfov(640, 360, 90.0);
         let h = hand_at(1.0);
         let row = a.hand(&h, None, &cam);
@@ -425,15 +445,15 @@ mod tests {
         assert_eq!(a.hands_rejected.get(&Rejection::DepthWindow), Some(&1));
         assert_eq!(a.hands_rejected.get(&Rejection::NonFinite), Some(&1));
         assert_eq!((a.hands_placed, a.rejected()), (0, 2));
-        assert!(a.warning().is_some_and(|w| w.contains("1 hands")), "no hand placed, one outside the window");
+        assert!(a.finish().1.is_some_and(|w| w.contains("1 hands")), "no hand placed, one outside the window");
         // With the default window the same hand is placed, in front of the camera.
         let place = PlaceConfig::default();
-        let mut a = Placer::new(ReconstructMode::WorldLandmarks, &place);
+        let mut a = PlaceStage::new(ReconstructMode::WorldLandmarks, &place);
         let row = a.hand(&h, None, &cam);
         assert_eq!(row.rejection, None);
         assert!(row.camera_t.unwrap()[2] > 0.0);
-        assert!(a.warning().is_none());
-        let mut hamer = Placer::new(ReconstructMode::Hamer, &place);
+        assert!(a.finish().1.is_none());
+        let mut hamer = PlaceStage::new(ReconstructMode::Hamer, &place);
         assert_eq!(hamer.hand(&h, None, &cam).rejection, Some(Rejection::NotReconstructed));
     }
 }

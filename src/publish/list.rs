@@ -12,7 +12,7 @@ pub enum ListError {
     Read(#[from] ReadError),
     #[error("no clip of video `{video}` in {path}; `egohafl ls {}` lists every clip with its video", path.display())]
     NoSuchVideo { video: String, path: PathBuf },
-    #[error("cannot print: {0}")]
+    #[error("cannot print")]
     Print(#[from] std::io::Error),
 }
 

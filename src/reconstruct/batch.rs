@@ -6,26 +6,23 @@
 //! more waits. What is held is therefore bounded by the configuration, not by the video:
 //! `batch_size x (queue_batches + 1 + workers)` crops of 0.79 MB, whatever the video's length.
 //!
-//! The stage runs through two [`Stage`] impls: [`Infer`] (the batches through the model, on the
-//! reconstructor's thread) and [`KeepEntries`] (each unit's entry settled and stored, in plan order).
+//! The stage runs through two [`Stage`] impls, its two steps: [`ReconstructInfer`] (the batches through
+//! the model, on the reconstructor's thread) and [`ReconstructStore`] (each unit's entry settled and
+//! stored, in plan order). A unit's side of it while its frames are decoded is a [`ReconUnit`].
 
 use super::crop::{hamer_crop_with, CropKernel};
-use super::{Reconstruction, Reconstructor};
-use crate::cache::{CacheError, KeyParts, WorkDir};
+use super::Reconstructor;
+use crate::cache::{CacheError, UnitEntry, WorkDir};
 use crate::decode::Frame;
 use crate::detect::Hand;
+use crate::track::Track;
 use crate::report::StageCounters;
 use crate::runtime::ModelError;
 use crate::stage::{Stage, StageName};
 use std::collections::BTreeMap;
 use std::sync::mpsc::{Receiver, SyncSender};
 
-/// Reconstructions of one unit's hands by `(frame_index, hand)`: the reconstruct stage's cache entry.
-pub type UnitRecon = BTreeMap<(i64, usize), Reconstruction>;
-
-impl crate::stage::Cached for UnitRecon {
-    const STAGE: StageName = StageName::Reconstruct;
-}
+pub use super::cached::UnitRecon;
 
 /// One hand's crop, 3x256x256 CHW.
 pub struct CropItem {
@@ -117,9 +114,9 @@ pub fn reconstruct_batches(rec: &mut Reconstructor, rx: Receiver<CropBatch>) -> 
 /// The reconstruct stage's inference, on its own thread: a chunk's crop batches in, each unit's new
 /// reconstructions out (by job). Its seconds are the model's own time: between batches it waits on the
 /// workers that decode, and that wait is theirs.
-pub struct Infer<'r>(pub &'r mut Reconstructor);
+pub struct ReconstructInfer<'r>(pub &'r mut Reconstructor);
 
-impl Stage for Infer<'_> {
+impl Stage for ReconstructInfer<'_> {
     const NAME: StageName = StageName::Reconstruct;
     const TIMED_BY_DRIVER: bool = false;
     type Input<'i> = Receiver<CropBatch>;
@@ -133,33 +130,80 @@ impl Stage for Infer<'_> {
     }
 }
 
-/// One finished unit, as the reconstruct stage closes it.
-pub struct UnitDone<'i> {
-    pub video: &'i str,
-    /// The unit's reconstruct key and its parts.
-    pub key: &'i str,
-    pub parts: &'i KeyParts,
-    /// The digest of the unit's targets, kept in the entry's record (so `status` needs no load).
-    pub targets: &'i str,
-    /// The entry as loaded (empty when none loaded); once closed, the unit's reconstructions.
-    pub recon: &'i mut UnitRecon,
+/// One unit's reconstructions while its frames go by: the entry loaded (empty when none loaded), and
+/// the crops of the hands on its picked frames cut into batches when the unit's hands are made again.
+pub struct ReconUnit<'a> {
+    have: UnitRecon,
+    loaded: bool,
+    batcher: Option<Batcher<'a>>,
+    kernel: CropKernel,
+}
+
+impl<'a> ReconUnit<'a> {
+    /// A unit's entry as loaded (`None`: missing or damaged, so one is stored once the unit is done).
+    pub fn new(loaded: Option<UnitRecon>, kernel: CropKernel) -> Self {
+        Self { loaded: loaded.is_some(), have: loaded.unwrap_or_default(), batcher: None, kernel }
+    }
+    /// Whether an entry loaded.
+    pub fn loaded(&self) -> bool {
+        self.loaded
+    }
+    /// Whether the entry lacks (or has more than) the hands a cached track's picked frames need: then
+    /// all of them are made again, and the frames must be decoded again for their crops.
+    pub fn lacks(&self, track: &Track, targets: &[f64]) -> bool {
+        super::cached::plan_unit(track, &self.have, targets) != super::cached::ReconPlan::Fresh
+    }
+    /// Sends the crops of the frames that go by to the reconstructor, in `batcher`'s batches.
+    pub fn send_to(&mut self, batcher: Batcher<'a>) {
+        self.batcher = Some(batcher);
+    }
+    /// One picked frame with its hands (the detect stage's `on_pick`): their crops, when sending.
+    pub fn cut(&mut self, frame: &Frame, hands: &[Hand]) {
+        if let Some(b) = self.batcher.as_mut() {
+            b.cut(frame, hands, self.kernel);
+        }
+    }
+    /// The unit's frames have gone by: what it holds and what it sent (the needed hands not sent were
+    /// served from the entry).
+    pub fn finish(self, track: &Track, targets: &[f64]) -> UnitHands {
+        let crops_sent = self.batcher.map(Batcher::finish).unwrap_or(0);
+        let needed = super::cached::needed_hands(track, targets).len() as u64;
+        UnitHands { hands: self.have, loaded: self.loaded, crops_sent, cached: needed.saturating_sub(crops_sent) }
+    }
+}
+
+/// A unit's reconstructions once its frames went by, until the reconstruct stage closes it.
+#[derive(Debug, Default)]
+pub struct UnitHands {
+    /// The entry's hands; once closed, exactly the unit's reconstructions.
+    pub hands: UnitRecon,
     /// Whether an entry loaded (else one is stored, even empty).
     pub loaded: bool,
-    /// This run's reconstructions of the unit when it was decoded: then they are the entry, whole.
-    pub fresh: Option<Option<UnitRecon>>,
     /// Crops the unit sent to inference, and needed hands whose reconstruction was cached.
     pub crops_sent: u64,
     pub cached: u64,
 }
 
+/// One finished unit, as the reconstruct stage closes it.
+pub struct UnitDone<'i> {
+    pub video: &'i str,
+    /// The unit's reconstruct entry (its key and parts).
+    pub entry: &'i UnitEntry,
+    /// The digest of the unit's targets, kept in the entry's record (so `status` needs no load).
+    pub targets: &'i str,
+    pub unit: &'i mut UnitHands,
+    /// This run's reconstructions of the unit when it was decoded: then they are the entry, whole.
+    pub fresh: Option<Option<UnitRecon>>,
+}
+
 /// The reconstruct stage's close of each unit, in plan order once a chunk's inference is done: a decoded
 /// unit's entry becomes exactly the hands just reconstructed (never a mix of two builds' batches), and
 /// an entry that changed or did not load is stored. Counts crops reconstructed and hands served from cache.
-pub struct KeepEntries<'w>(pub &'w WorkDir);
+pub struct ReconstructStore<'w>(pub &'w WorkDir);
 
-impl Stage for KeepEntries<'_> {
+impl Stage for ReconstructStore<'_> {
     const NAME: StageName = StageName::Reconstruct;
-    /// Storing is small beside inference, whose seconds [`Infer`] counts.
+    /// Storing is small beside inference, whose seconds [`ReconstructInfer`] counts.
     const TIMED_BY_DRIVER: bool = false;
     type Input<'i> = UnitDone<'i>;
     type Output<'i> = ();
@@ -167,16 +211,16 @@ impl Stage for KeepEntries<'_> {
     fn run<'i>(&mut self, u: Self::Input<'i>, counters: &mut StageCounters) -> Result<Self::Output<'i>, CacheError> {
         let decoded = u.fresh.is_some();
         if let Some(fresh) = u.fresh {
-            *u.recon = fresh.unwrap_or_default();
+            u.unit.hands = fresh.unwrap_or_default();
         }
-        if decoded || !u.loaded {
-            self.0.store(u.key, u.parts, u.video, &*u.recon, Some(u.targets))?;
+        if decoded || !u.unit.loaded {
+            self.0.store(&u.entry.key, &u.entry.parts, u.video, &u.unit.hands, Some(u.targets))?;
         } else {
             // The same hands serve these targets too: the record says so, for the next `status`.
-            self.0.note_targets::<UnitRecon>(u.key, u.targets)?;
+            self.0.note_targets::<UnitRecon>(&u.entry.key, u.targets)?;
         }
-        counters.kept += u.crops_sent;
-        counters.cached += u.cached;
+        counters.kept += u.unit.crops_sent;
+        counters.cached += u.unit.cached;
         Ok(())
     }
 }

@@ -22,9 +22,9 @@ pub const MANO_TO_OPENPOSE: [usize; 21] = [0, 13, 14, 15, 16, 1, 2, 3, 17, 4, 5,
 
 #[derive(Debug, thiserror::Error)]
 pub enum ManoError {
-    #[error("cannot read MANO model {path}: {source}")]
+    #[error("cannot read MANO model {path}")]
     Read { path: String, source: std::io::Error },
-    #[error("cannot read MANO model {path}: {source}")]
+    #[error("cannot read MANO model {path}")]
     Npz { path: String, source: crate::inputs::npy::NpzError },
     #[error("MANO model {path}: array `{array}` {message} (see docs/models.md for the conversion)")]
     Array { path: String, array: &'static str, message: String },

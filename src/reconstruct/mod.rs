@@ -8,8 +8,10 @@
 //! flagged here; the place stage drops and counts them, so they are never written.
 
 pub mod batch;
+pub mod cached;
 pub mod crop;
 pub mod mano;
+pub use cached::ReconCache;
 
 use crate::config::ReconstructConfig;
 use crate::runtime::{check_contract, fixed_batch, output_f32, output_names, session_from_file, ModelError, TensorSpec};
@@ -92,6 +94,17 @@ pub struct Reconstructor {
 }
 
 impl Reconstructor {
+    /// The reconstructor a config asks for (hamer mode only), refusing a broken export at start.
+    pub fn from_config(cfg: &crate::config::LoadedConfig) -> Result<Option<Self>, ModelError> {
+        let r = &cfg.config.reconstruct;
+        if r.effective_mode() != crate::config::ReconstructMode::Hamer {
+            return Ok(None);
+        }
+        let model = cfg.resolve(r.model.as_ref().expect("validated: hamer mode has a model"));
+        let mano = r.mano_model.as_ref().map(|m| cfg.resolve(m));
+        Self::new(r, &model, mano.as_deref()).map(Some)
+    }
+
     pub fn new(cfg: &ReconstructConfig, model: &Path, mano_model: Option<&Path>) -> Result<Self, ModelError> {
         crate::util::failpoint::hit(crate::util::failpoint::Point::ModelLoad);
         let name = model.display().to_string();

@@ -5,6 +5,7 @@
 //! the one redaction layer for secrets ([`secrets`]) and the folders a command may not write ([`places`]).
 
 pub mod atomic;
+pub mod error;
 pub mod extsort;
 pub mod failpoint;
 pub mod hash;

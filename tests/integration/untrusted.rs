@@ -210,12 +210,16 @@ fn two_video_exports_are_byte_identical() {
     let rel = |v: &[std::path::PathBuf], root: &Path| v.iter().map(|p| p.strip_prefix(root).unwrap().to_path_buf()).collect::<Vec<_>>();
     assert_eq!(rel(&fa, &a), rel(&fb, &b));
     assert!(fa.iter().any(|p| p.ends_with("v1/videos_224p/bikes.mp4")), "{fa:?}");
-    for p in &fa {
-        if p.is_file() {
-            let q = b.join(p.strip_prefix(&a).unwrap());
-            assert!(std::fs::read(p).unwrap() == std::fs::read(&q).unwrap(), "{} differs between two exports", p.display());
-        }
-    }
+    // Every file that differs, with its sizes.
+    let differ: Vec<String> = fa
+        .iter()
+        .filter(|p| p.is_file())
+        .filter_map(|p| {
+            let (x, y) = (std::fs::read(p).unwrap(), std::fs::read(b.join(p.strip_prefix(&a).unwrap())).unwrap());
+            (x != y).then(|| format!("{} ({} vs {} bytes)", p.strip_prefix(&a).unwrap().display(), x.len(), y.len()))
+        })
+        .collect();
+    assert!(differ.is_empty(), "files that differ between two exports: {differ:?}");
     let o = std::process::Command::new("ffprobe")
         .args(["-v", "error", "-show_entries", "stream=width,height", "-of", "csv=p=0"])
         .arg(a.join("v1/videos_224p/bikes.mp4"))

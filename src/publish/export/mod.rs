@@ -27,7 +27,10 @@
 
 mod lmdb;
 pub mod reuse;
+mod target;
 pub mod videos;
+
+use target::{prepare_target, refuse_datasets, refuse_inputs, sibling, swap_into_place};
 
 use crate::dataset::read::ReadClip;
 use crate::dataset::schema::{ClipRow, HandRow};
@@ -64,10 +67,10 @@ pub enum ExportError {
     NotSfhand { dataset: PathBuf, why: String },
     #[error(transparent)]
     Read(#[from] crate::dataset::read::ReadError),
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {path}")]
     Write { path: PathBuf, source: Box<dyn std::error::Error + Send + Sync> },
     #[error(
-        "cannot write the LMDB {path}: {source} ({free} free there; LMDB reports a full disk as an I/O error, and an export of EgoHaFL's 247K clips takes about 45 GB, a replaced export's room included twice): free room there or export elsewhere; the export it would replace is untouched"
+        "cannot write the LMDB {path} ({free} free there; LMDB reports a full disk as an I/O error, and an export of EgoHaFL's 247K clips takes about 45 GB, a replaced export's room included twice: free room there or export elsewhere; the export it would replace is untouched)"
     )]
     Lmdb { path: PathBuf, source: heed::Error, free: String },
     #[error(transparent)]
@@ -82,25 +85,10 @@ pub enum ExportError {
     IsDataset { out: PathBuf, marker: &'static str },
     #[error("{out} {why}: an export is a folder of its own, replaced whole by the next export; choose another")]
     BadTarget { out: PathBuf, why: &'static str },
-    #[error("video `{video}`: {source}")]
+    #[error("video `{video}`")]
     Video { video: String, source: videos::VideoExportError },
-    #[error("the export target: {0}")]
+    #[error("the export target")]
     Place(#[from] crate::util::places::PlaceError),
-}
-
-/// Refuses a target that is, holds or lies in a folder of the dataset's source videos (as its
-/// `sources.json` records them), or is or holds the MANO file (the dataset itself is
-/// [`refuse_datasets`]'s).
-fn refuse_inputs(dataset: &Path, out: &Path, mano: &Path) -> Result<(), ExportError> {
-    use crate::util::places::Input;
-    let folders: BTreeSet<PathBuf> = crate::publish::preview::recorded_videos(dataset)
-        .unwrap_or_default()
-        .into_values()
-        .filter_map(|p| p.parent().map(Path::to_path_buf))
-        .collect();
-    let mut inputs: Vec<Input> = folders.into_iter().map(|f| Input::dir("a folder of the source videos", f)).collect();
-    inputs.push(Input::file("the MANO file", mano));
-    Ok(crate::util::places::check_target(out, &inputs)?)
 }
 
 fn werr(path: &Path, e: impl std::error::Error + Send + Sync + 'static) -> ExportError {
@@ -290,113 +278,6 @@ fn csv_field(s: &str) -> String {
 
 fn opt(v: Option<f32>) -> String {
     v.map(|x| x.to_string()).unwrap_or_default()
-}
-
-/// `.{name}.{tag}-{pid}`: a sibling of `out` used while exporting.
-fn sibling(out: &Path, tag: &str, pid: u32) -> PathBuf {
-    let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    out.with_file_name(format!(".{name}.{tag}-{pid}"))
-}
-
-/// Siblings of `out` left by killed exports: `(path, tag)` for `.{name}.tmp-PID` and `.{name}.old-PID`
-/// whose process is gone.
-fn abandoned(out: &Path) -> Vec<(PathBuf, &'static str)> {
-    let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let mut found = Vec::new();
-    for e in std::fs::read_dir(crate::util::atomic::parent_dir(out)).into_iter().flatten().flatten() {
-        let n = e.file_name().to_string_lossy().into_owned();
-        for tag in ["tmp", "old"] {
-            if crate::util::atomic::left_by(&n, &format!(".{name}.{tag}-"))
-                .is_some_and(|pid| pid == std::process::id() || crate::util::atomic::process_gone(pid))
-            {
-                found.push((e.path(), tag));
-            }
-        }
-    }
-    found.sort();
-    found
-}
-
-/// Before an export: puts back an export a killed run had set aside, removes abandoned temporary
-/// folders, and refuses to replace a folder egohafl did not write.
-/// Refuses an export target that is a dataset, holds one, or lies inside one: `--force` replaces an old
-/// export or a user's folder, never a dataset and its cache.
-fn refuse_datasets(dataset: &Path, out: &Path) -> Result<(), ExportError> {
-    use crate::dataset::DATASET_MARKER;
-    let refuse = || Err(ExportError::IsDataset { out: out.to_path_buf(), marker: DATASET_MARKER });
-    let real = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
-    let (ds, target) = (real(dataset), real(out));
-    if ds.starts_with(&target) || target.starts_with(&ds) {
-        return refuse();
-    }
-    if out.join(DATASET_MARKER).exists() || out.join(".egohafl").exists() {
-        return refuse();
-    }
-    // A target below some dataset folder (its `data/`, say).
-    if target.ancestors().skip(1).any(|a| a.join(DATASET_MARKER).is_file()) {
-        return refuse();
-    }
-    Ok(())
-}
-
-/// Refuses a target that cannot be replaced whole: a file (even with `--force`: it is the user's), or the
-/// current folder or one that holds it (a rename cannot move it; the process works there).
-fn refuse_target(out: &Path) -> Result<(), ExportError> {
-    let bad = |why| Err(ExportError::BadTarget { out: out.to_path_buf(), why });
-    if out.exists() && !out.is_dir() {
-        return bad("is a file, not a folder");
-    }
-    let real = std::fs::canonicalize(out).unwrap_or_else(|_| out.to_path_buf());
-    if real.parent().is_none() || std::env::current_dir().is_ok_and(|cwd| cwd.starts_with(&real)) {
-        return bad("is the current folder, or holds it");
-    }
-    Ok(())
-}
-
-fn prepare_target(out: &Path, force: bool) -> Result<(), ExportError> {
-    refuse_target(out)?;
-    for (p, tag) in abandoned(out) {
-        if tag == "old" && !out.exists() {
-            std::fs::rename(&p, out).map_err(|e| werr(&p, e))?;
-        } else if p.join(EXPORT_MARKER).is_file() || tag == "tmp" {
-            std::fs::remove_dir_all(&p).map_err(|e| werr(&p, e))?;
-        }
-    }
-    if out.exists() && !force && !out.join(EXPORT_MARKER).is_file() {
-        return Err(ExportError::Foreign { path: out.to_path_buf() });
-    }
-    Ok(())
-}
-
-/// Exchanges two paths atomically (Linux `renameat2(RENAME_EXCHANGE)`).
-fn exchange(a: &Path, b: &Path) -> std::io::Result<()> {
-    use std::os::unix::ffi::OsStrExt;
-    let ca = std::ffi::CString::new(a.as_os_str().as_bytes())?;
-    let cb = std::ffi::CString::new(b.as_os_str().as_bytes())?;
-    // SAFETY: two valid NUL-terminated paths; the call reads them and touches no memory of ours.
-    let r = unsafe { libc::renameat2(libc::AT_FDCWD, ca.as_ptr(), libc::AT_FDCWD, cb.as_ptr(), libc::RENAME_EXCHANGE) };
-    if r == 0 {
-        Ok(())
-    } else {
-        Err(std::io::Error::last_os_error())
-    }
-}
-
-/// Swaps the finished `tmp` into `out`: one atomic exchange where the file system has it (at every
-/// moment `out` is one whole export), else rename aside, rename in, remove (see the module doc).
-fn swap_into_place(tmp: &Path, out: &Path) -> Result<(), ExportError> {
-    if !out.exists() {
-        return crate::util::atomic::rename(tmp, out).map_err(|e| werr(out, e));
-    }
-    if exchange(tmp, out).is_ok() {
-        crate::util::failpoint::hit(crate::util::failpoint::Point::ExportSwap);
-        return std::fs::remove_dir_all(tmp).map_err(|e| werr(tmp, e));
-    }
-    let old = sibling(out, "old", std::process::id());
-    crate::util::atomic::rename(out, &old).map_err(|e| werr(out, e))?;
-    crate::util::failpoint::hit(crate::util::failpoint::Point::ExportSwap);
-    crate::util::atomic::rename(tmp, out).map_err(|e| werr(out, e))?;
-    std::fs::remove_dir_all(&old).map_err(|e| werr(&old, e))
 }
 
 /// A Python `repr` of a string (what `ast.literal_eval` reads back).

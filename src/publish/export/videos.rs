@@ -43,9 +43,9 @@ pub fn settings() -> Result<String, VideoExportError> {
 pub enum VideoExportError {
     #[error(transparent)]
     Decode(#[from] DecodeError),
-    #[error("cannot encode {path}: {source}")]
+    #[error("cannot encode {path}")]
     Encode { path: PathBuf, source: ffmpeg::Error },
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {path}")]
     Io { path: PathBuf, source: std::io::Error },
     #[error(
         "{path} is not the video the dataset's labels were made on (tracked: {tracked}; now: {now}); build the dataset again from this video (its labels change with it), or put the tracked video back"
@@ -167,7 +167,11 @@ impl Encoder {
 /// Re-encodes `src` into `dest` at 30 fps and a 224-px short side (even sides, for 4:2:0); `tick` is
 /// called once per frame written (for a progress bar).
 pub fn export_video(src: &Path, dest: &Path, tick: &dyn Fn()) -> Result<VideoExport, VideoExportError> {
-    let mut dec = Decoder::open(src, SFHAND_SHORT_SIDE, 2)?;
+    // One decoder thread: with frame threading, which pooled buffer a frame lands in depends on the
+    // threads' timing, and swscale's SIMD reads a few bytes of its padding, so a loaded machine gave
+    // other bytes (measured: carphone's export, 3 sizes in 5 runs of the suite). Videos are exported
+    // side by side, so the cores stay busy.
+    let mut dec = Decoder::open(src, SFHAND_SHORT_SIDE, 1)?;
     let from = dec.out_size();
     let size = ((from.0 & !1).max(2), (from.1 & !1).max(2));
     let tmp = crate::util::atomic::temp_path(dest);

@@ -20,13 +20,13 @@ use std::path::{Path, PathBuf};
 pub enum PublishError {
     #[error("{path} is not a complete dataset (no README.md card): build it first, or let the build finish")]
     Incomplete { path: PathBuf },
-    #[error("cannot read {path}: {source}")]
+    #[error("cannot read {path}")]
     Io { path: PathBuf, source: std::io::Error },
     #[error("{path} holds no rows (an empty or failed build); refusing to publish it, since the commit would delete the shards on the Hub: fix the build, or pass --allow-empty")]
     Empty { path: PathBuf },
     #[error("repo `{repo}` is not a Hub repo id: it must be `owner/name`, each of letters, digits, `-`, `_` and `.`, starting and ending with a letter or digit, without `--` or `..`, the name at most 96 characters")]
     BadRepo { repo: String },
-    #[error("refusing to publish a shard egohafl cannot read back: {0}")]
+    #[error("refusing to publish a shard egohafl cannot read back")]
     Shard(#[from] crate::dataset::read::ReadError),
     #[error("refusing to upload to {repo}: {why}; check that every video was built (the build warns of lost clips by video), or pass --allow-shrink to publish the smaller dataset")]
     Shrink { repo: String, why: String },

@@ -67,7 +67,7 @@ pub enum PreviewError {
     WrongVideo { video: PathBuf, uid: String, video_id: String, why: String },
     #[error(transparent)]
     Decode(#[from] crate::decode::DecodeError),
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {path}")]
     Write { path: PathBuf, source: Box<dyn std::error::Error + Send + Sync> },
 }
 

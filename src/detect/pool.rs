@@ -1,8 +1,8 @@
-//! A pool of hand detectors shared by the worker threads: an ONNX session runs on one thread at a
+//! pool: a pool of hand detectors shared by the worker threads: an ONNX session runs on one thread at a
 //! time, so each worker takes a detector, uses it for one video and gives it back. Model calls are
 //! summed over the pool for the closing summary.
 
-use crate::detect::{DetectCounts, HandDetector, ModelFiles};
+use super::{DetectCounts, HandDetector, ModelFiles};
 use crate::runtime::ModelError;
 use std::sync::Mutex;
 

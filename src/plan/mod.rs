@@ -24,6 +24,9 @@ use sha2::{Digest, Sha256};
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 
+pub mod units;
+pub use units::TrackUnit;
+
 /// Slack when comparing a window's end with the video's duration (container durations are rounded).
 const END_SLACK_SECONDS: f64 = 1e-3;
 
@@ -144,7 +147,7 @@ pub struct VideoHead {
 
 #[derive(Debug, thiserror::Error)]
 pub enum PlanError {
-    #[error("cannot hold the plan: its temporary file or the caption rows' sort failed ({0}); check the free space of the temporary folder ($TMPDIR)")]
+    #[error("cannot hold the plan: its temporary file or the caption rows' sort failed (check the free space of the temporary folder, $TMPDIR)")]
     Store(#[from] std::io::Error),
 }
 
@@ -153,7 +156,7 @@ pub struct Plan {
     pub videos: Vec<VideoHead>,
     store: crate::util::spool::Spool,
     pub problems: Vec<Problem>,
-    /// What planning counted, handed on to the plan stage's counters by [`Planner`] (then empty).
+    /// What planning counted, handed on to the plan stage's counters by [`PlanStage`] (then empty).
     pub counters: StageCounters,
     /// What planning looked for, to say why a plan is empty.
     pub looked_for: LookedFor,
@@ -445,9 +448,9 @@ fn plan_batch(cfg: &PlanConfig, refs: &PlanRefs, batch: Vec<(String, Vec<Caption
 }
 
 /// The plan stage: the read inputs in, the plan out; counts clips planned and dropped by reason.
-pub struct Planner<'a>(pub &'a PlanConfig);
+pub struct PlanStage<'a>(pub &'a PlanConfig);
 
-impl crate::stage::Stage for Planner<'_> {
+impl crate::stage::Stage for PlanStage<'_> {
     const NAME: crate::stage::StageName = crate::stage::StageName::Plan;
     type Input<'i> = PlanInputs<'i>;
     type Output<'i> = Plan;
@@ -478,7 +481,7 @@ fn plan_video(
                 // Videos are planned in order: the first one set is the first missing.
                 out.looked_for.first_missing.get_or_insert_with(|| entry.path.clone());
             }
-            out.problem(reason, format!("video {vid}"), e.to_string(), rows.len() as u64);
+            out.problem(reason, format!("video {vid}"), crate::util::error::chain(&e), rows.len() as u64);
             return None;
         }
     };

@@ -1,4 +1,4 @@
-//! gather: the decode stage's close of each video, in plan order once its units are done. Joins the
+//! join: the decode stage's close of each video (the join of its units' results), in plan order once its units are done. Joins the
 //! units' tracks and reconstructions into the video's picks ([`VideoPicks`]) and gives each clip its
 //! picked frames, or drops it as `frames_missing` when the decoder gave no frame within half a frame
 //! interval of one of its timestamps. Decode counts clips: kept (served from cache when no unit of the
@@ -37,9 +37,9 @@ pub struct Gathered<'i> {
 }
 
 /// The decode stage's per-video close.
-pub struct Gather;
+pub struct DecodeJoin;
 
-impl Stage for Gather {
+impl Stage for DecodeJoin {
     const NAME: StageName = StageName::Decode;
     /// Decoding is timed inside the tracker's pass.
     const TIMED_BY_DRIVER: bool = false;
@@ -56,7 +56,7 @@ impl Stage for Gather {
         };
         let decoded = units.iter().any(|(_, u)| u.decode.is_some());
         counters.seconds += units.iter().map(|(_, u)| u.track.decode_seconds).sum::<f64>();
-        let joined: Vec<_> = units.iter().map(|(unit, u)| (*unit, &u.track, u.recon.as_ref())).collect();
+        let joined: Vec<_> = units.iter().map(|(unit, u)| (*unit, &u.track, u.recon.as_ref().map(|r| &r.hands))).collect();
         let picks = VideoPicks::gather(&vp.entry.uid, &joined);
         let mut out =
             Gathered { picks, clips: Vec::new(), problems: Vec::new(), warnings: warnings(vp, units), decoder: DecodeCounts::default() };

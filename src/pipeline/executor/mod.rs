@@ -3,28 +3,35 @@
 //! video), while one thread runs the reconstructor on the crop batches they send through a bounded
 //! channel. Once a chunk's units and batches are done, each video is closed in plan order by the stages
 //! driven on this thread: reconstruct stores its units' entries ([`KeepEntries`]), decode gathers its
-//! picks and drops clips that lack frames ([`Gather`]), and place ([`Placer`], made here) turns each
+//! picks and drops clips that lack frames ([`Gather`]), and place ([`PlaceStage`], made here) turns each
 //! clip into its row. Every stage is driven through [`Driven`]; the detect counters of the units that
 //! ran on the workers are merged in plan order. Every batch is cut within one unit, so nothing depends
 //! on the thread count or on timing.
 
+mod join;
+mod stages;
+mod unit;
+
+pub use stages::{CachedStages, Models};
+
 use super::drive::{Driven, Tally};
-use super::gather::{Gather, VideoDone};
-use super::keys::{unit_keys, ReconId, UnitKeys};
-use super::unit::{run_job, TrackStage, UnitCtx, UnitOutcome};
-use super::{BuildError, DetectorPool};
-use crate::cache::WorkDir;
+use join::{DecodeJoin, VideoDone};
+use super::BuildError;
+use crate::cache::stage::unit_keys;
+use crate::cache::{UnitKeys, WorkDir};
 use crate::config::LoadedConfig;
-use crate::dataset::card::Counts;
-use crate::detect::ModelFiles;
+use crate::detect::DetectorPool;
 use crate::inputs::InputError;
-use crate::place::{PlaceClip, Placer};
+use crate::place::{PlaceClip, PlaceStage, PlacedHands};
 use crate::plan::{Plan, VideoPlan};
-use crate::reconstruct::batch::{CropBatch, Infer, KeepEntries, UnitDone, UnitRecon};
+use crate::reconstruct::batch::{CropBatch, ReconstructInfer, ReconstructStore, UnitDone, UnitRecon};
+use crate::reconstruct::cached::targets_digest;
 use crate::reconstruct::Reconstructor;
 use crate::report::{Problem, Reason, StageCounters, StageReport};
 use crate::stage::StageName;
-use crate::track::TrackUnit;
+use crate::stage::Cached;
+use crate::track::{DetectStage, TrackUnit};
+use unit::{run_job, UnitCtx, UnitOutcome};
 use crate::util::failpoint::Point;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -34,12 +41,12 @@ pub struct Annotate<'a> {
     pub cfg: &'a LoadedConfig,
     pub work: &'a WorkDir,
     pub pool: &'a DetectorPool,
-    pub files: &'a ModelFiles,
+    /// The cached stages, their keys and identities.
+    pub stages: &'a CachedStages,
     pub workers: &'a rayon::ThreadPool,
     pub cache_only: bool,
     /// Whether the placed rows are kept for a write (an annotate shard only counts them).
     pub keep_rows: bool,
-    pub rec_id: Option<&'a ReconId>,
     pub progress: &'a indicatif::ProgressBar,
     /// The fault tests' failpoint spec ([`crate::util::failpoint`]).
     pub failpoint: Option<&'a str>,
@@ -51,7 +58,10 @@ pub struct Annotate<'a> {
 pub struct Annotated {
     /// Every placed clip's row, counted and (when the run writes a dataset) spilled.
     pub rows: super::write::Rows,
-    pub counts: Counts,
+    /// Videos annotated (their units done, their clips joined).
+    pub videos: u64,
+    /// What the place stage counted for the card.
+    pub placed: PlacedHands,
     pub problems: Vec<Problem>,
     /// Problems of whole videos (an annotate shard's marker carries them).
     pub video_problems: Vec<Problem>,
@@ -66,10 +76,10 @@ pub struct Annotated {
 /// The stages driven on the executor's thread, in plan order, and the detect counters the workers'
 /// units hand back (merged in the same order).
 struct Stages<'a> {
-    detect: Tally<TrackStage<'a>>,
-    keep: Driven<KeepEntries<'a>>,
-    gather: Driven<Gather>,
-    place: Driven<Placer<'a>>,
+    detect: Tally<DetectStage<'a>>,
+    keep: Driven<ReconstructStore<'a>>,
+    gather: Driven<DecodeJoin>,
+    place: Driven<PlaceStage<'a>>,
 }
 
 impl Annotate<'_> {
@@ -78,13 +88,14 @@ impl Annotate<'_> {
         let cfg = self.cfg;
         let mut st = Stages {
             detect: Tally::default(),
-            keep: Driven::new(KeepEntries(self.work)),
-            gather: Driven::new(Gather),
-            place: Driven::new(Placer::new(cfg.config.reconstruct.effective_mode(), &cfg.config.place)),
+            keep: Driven::new(ReconstructStore(self.work)),
+            gather: Driven::new(DecodeJoin),
+            place: Driven::new(PlaceStage::new(cfg.config.reconstruct.effective_mode(), &cfg.config.place)),
         };
         let mut out = Annotated {
             rows: super::write::Rows::new(self.work, self.keep_rows, cfg.config.write.spill_memory_bytes)?,
-            counts: Default::default(),
+            videos: 0,
+            placed: Default::default(),
             problems: Vec::new(),
             video_problems: Vec::new(),
             warnings: Vec::new(),
@@ -99,7 +110,7 @@ impl Annotate<'_> {
             let keys: Vec<Result<Vec<UnitKeys>, InputError>> = chunk
                 .iter()
                 .map(|vp| {
-                    unit_keys(cfg, vp, self.files, self.rec_id).map_err(|source| InputError::Io { path: vp.entry.path.clone(), source })
+                    unit_keys(&self.stages.list(), cfg, vp).map_err(|source| InputError::Io { path: vp.entry.path.clone(), source })
                 })
                 .collect();
             let jobs: Vec<(usize, &UnitKeys)> = keys
@@ -125,13 +136,14 @@ impl Annotate<'_> {
         }
         st.detect.record(&mut out.stages);
         st.gather.record(&mut out.stages);
-        if self.rec_id.is_some() {
+        if self.stages.reconstruct().is_some() {
             st.keep.record(&mut out.stages);
         }
         // The place stage's results travel on with the rows: its counters, the card's hand counts, a warning.
-        let placer = if st.place.stage().places() { st.place.record(&mut out.stages) } else { st.place.into_stage() };
-        placer.count_into(&mut out.counts);
-        out.warnings.extend(placer.warning());
+        let place = if st.place.stage().places() { st.place.record(&mut out.stages) } else { st.place.into_stage() };
+        let (placed, warning) = place.finish();
+        out.placed = placed;
+        out.warnings.extend(warning);
         Ok(out)
     }
 
@@ -159,7 +171,7 @@ impl Annotate<'_> {
             let handle = rec.map(|r| {
                 s.spawn(move || {
                     self.failpoint(Point::Inference);
-                    let mut infer = Driven::new(Infer(r));
+                    let mut infer = Driven::new(ReconstructInfer(r));
                     let fresh = infer.run(rx);
                     fresh.map(|f| (f, infer.into_counters()))
                 })
@@ -169,6 +181,7 @@ impl Annotate<'_> {
                     cfg: self.cfg,
                     work: self.work,
                     pool: self.pool,
+                    stages: self.stages,
                     cache_only: self.cache_only,
                     crops: has_rec.then_some(&tx),
                     tick: &tick,
@@ -215,7 +228,7 @@ impl Annotate<'_> {
             Ok(v) => v,
             Err(BuildError::Video { reason, source }) => {
                 // The report is where the cause becomes text: failures.jsonl and the summary.
-                let p = self.video_failed(vp, source.to_string(), reason);
+                let p = self.video_failed(vp, crate::util::error::chain(&*source), reason);
                 let Ok(_) = st.gather.run(VideoDone::Failed(&p));
                 out.video_problems.push(p.clone());
                 out.problems.push(p);
@@ -229,7 +242,7 @@ impl Annotate<'_> {
         }
         let units: Vec<(&TrackUnit, &UnitOutcome)> = keys.iter().zip(&done).map(|(k, (_, u))| (&k.unit, u)).collect();
         let Ok(Some(g)) = st.gather.run(VideoDone::Units { vp, units: &units }) else { return Ok(()) };
-        out.counts.videos += 1;
+        out.videos += 1;
         out.decoder.add(g.decoder);
         out.warnings.extend(g.warnings);
         out.problems.extend(g.problems);
@@ -252,14 +265,12 @@ impl Annotate<'_> {
         out: &mut Annotated,
     ) -> Result<(), BuildError> {
         for ((j, u), k) in done.iter_mut().zip(keys) {
-            out.keys.insert(k.track_key.clone());
-            out.keys.extend(k.recon.as_ref().map(|r| r.0.clone()));
+            out.keys.extend(k.keys().map(str::to_owned));
             st.detect.absorb(&u.detect);
-            if let (Some(recon), Some((key, parts))) = (u.recon.as_mut(), k.recon.as_ref()) {
+            if let (Some(unit), Some(entry)) = (u.recon.as_mut(), k.entry(UnitRecon::STAGE)) {
                 let fresh = u.decode.is_some().then(|| fresh.remove(j));
-                let (crops_sent, cached, loaded) = (u.crops_sent, u.recon_cached, u.recon_loaded);
-                let targets = &super::keys::targets_digest(&k.unit);
-                st.keep.run(UnitDone { video: &vp.entry.uid, key, parts, targets, recon, loaded, fresh, crops_sent, cached })?;
+                let targets = &targets_digest(&k.unit);
+                st.keep.run(UnitDone { video: &vp.entry.uid, entry, targets, unit, fresh })?;
             }
         }
         Ok(())
@@ -268,7 +279,7 @@ impl Annotate<'_> {
     /// Records the whole file's sha256 of a video just tracked, for `--verify` (one sequential read,
     /// small beside decoding it).
     fn note_content(&self, vp: &VideoPlan, keys: &[UnitKeys]) -> Result<(), BuildError> {
-        let Some(identity) = keys.first().and_then(|k| k.track_parts.0.get("video")) else { return Ok(()) };
+        let Some(identity) = keys.first().and_then(|k| k.video_identity()) else { return Ok(()) };
         match crate::util::hash::file_sha256(&vp.entry.path) {
             Ok(sha256) => Ok(self.work.note_content(&vp.entry.uid, crate::cache::ContentRecord { identity: identity.clone(), sha256 })?),
             // Unreadable now: nothing recorded, and `--verify` says so.

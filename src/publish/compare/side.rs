@@ -1,0 +1,173 @@
+//! side: one side of a comparison, read into a sort by uid. A side is a dataset (its shards, every
+//! field) or a clip list (the Hub release's Parquet, in `data/` or in the folder itself, or SFHand's
+//! `EgoHaFL_{train,test}.csv`, the split from each file's name), whose rows become clips without
+//! annotation; [`next_group`] gives the sorted clips back a uid at a time.
+
+use super::{CompareError, SORT_BUDGET};
+use crate::dataset::read::ReadClip;
+use crate::dataset::schema::ClipRow;
+use crate::util::extsort::{Merged, Sorter};
+use std::path::{Path, PathBuf};
+
+/// What a side is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum Kind {
+    Dataset,
+    /// A clip list (the Hub release's Parquet, SFHand's CSVs); `export`: an egohafl export's CSVs,
+    /// whose times are SFHand's window of each clip.
+    List {
+        export: bool,
+    },
+}
+
+/// One side's clips, sorted by uid.
+pub(super) struct Side {
+    pub(super) kind: Kind,
+    pub(super) clips: usize,
+    pub(super) sorted: Merged,
+}
+
+pub(super) fn pushed(sorter: &mut Sorter, c: &ReadClip) -> std::io::Result<()> {
+    let value = postcard::to_stdvec(c).map_err(std::io::Error::other)?;
+    sorter.push(c.row.uid.as_bytes().to_vec(), value)
+}
+
+/// Streams a side into a sort by uid.
+pub(super) fn read_side(path: &Path, tmp: &Path) -> Result<Side, CompareError> {
+    let sort_err = |source| CompareError::Sort { dir: tmp.to_path_buf(), source };
+    let mut sorter = Sorter::new(tmp, SORT_BUDGET).map_err(sort_err)?;
+    let mut clips = 0usize;
+    let kind = side_kind(path)?;
+    match &kind {
+        (Kind::Dataset, _) => {
+            crate::dataset::read::for_each_clip::<CompareError>(path, &mut |c| {
+                clips += 1;
+                pushed(&mut sorter, &c).map_err(sort_err)
+            })?;
+        }
+        (Kind::List { export }, files) => {
+            for (split, f) in files {
+                let mut failed = None;
+                crate::inputs::clip_list::for_each_listed(f, split == "test", &mut |r| {
+                    clips += 1;
+                    let c = ReadClip { split: split.clone(), row: listed_row(&r, *export) };
+                    if failed.is_none() {
+                        failed = pushed(&mut sorter, &c).err();
+                    }
+                })?;
+                if let Some(e) = failed {
+                    return Err(sort_err(e));
+                }
+            }
+        }
+    }
+    Ok(Side { kind: kind.0, clips, sorted: sorter.finish().map_err(sort_err)? })
+}
+
+/// Parquet or CSV files directly in `dir`, sorted.
+fn files_with(dir: &Path, ext: &str) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.is_file() && p.extension().is_some_and(|x| x.eq_ignore_ascii_case(ext)))
+        .filter(|p| !p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.')))
+        .collect();
+    v.sort();
+    v
+}
+
+/// The split a list file's name gives (`test-00000-of-00001.parquet`, `EgoHaFL_test.csv`: test).
+fn split_of_name(f: &Path) -> String {
+    let name = f.file_name().map(|n| n.to_string_lossy().to_lowercase()).unwrap_or_default();
+    let stem = name.strip_prefix("egohafl_").unwrap_or(&name);
+    if stem.starts_with("test") {
+        "test".into()
+    } else {
+        "train".into()
+    }
+}
+
+/// What a side is, and for a list its files with their splits.
+fn side_kind(path: &Path) -> Result<(Kind, Vec<(String, PathBuf)>), CompareError> {
+    let not = |found: String| CompareError::NotASide { path: path.to_path_buf(), found };
+    if path.is_file() {
+        let csv = path.extension().is_some_and(|x| x.eq_ignore_ascii_case("csv"));
+        let pq = path.extension().is_some_and(|x| x.eq_ignore_ascii_case("parquet"));
+        if csv || pq {
+            return Ok((Kind::List { export: false }, vec![(split_of_name(path), path.to_path_buf())]));
+        }
+        return Err(not(" (it is a file, neither .csv nor .parquet)".into()));
+    }
+    if !path.is_dir() {
+        return Err(not(" (it does not exist)".into()));
+    }
+    let data = path.join("data");
+    let parquet = if data.is_dir() { files_with(&data, "parquet") } else { files_with(path, "parquet") };
+    if let Some(first) = parquet.first() {
+        if is_dataset_shard(first) {
+            return Ok((Kind::Dataset, Vec::new()));
+        }
+        return Ok((Kind::List { export: false }, parquet.into_iter().map(|f| (split_of_name(&f), f)).collect()));
+    }
+    let csvs: Vec<PathBuf> = files_with(path, "csv")
+        .into_iter()
+        .filter(|f| f.file_name().is_some_and(|n| n.to_string_lossy().to_lowercase().starts_with("egohafl_")))
+        .collect();
+    if !csvs.is_empty() {
+        let export = path.join(crate::publish::export::EXPORT_MARKER).is_file();
+        return Ok((Kind::List { export }, csvs.into_iter().map(|f| (split_of_name(&f), f)).collect()));
+    }
+    let entries: Vec<String> =
+        std::fs::read_dir(path).into_iter().flatten().flatten().take(8).map(|e| e.file_name().to_string_lossy().into_owned()).collect();
+    Err(not(if entries.is_empty() { " (the folder is empty)".into() } else { format!(" (it holds: {})", entries.join(", ")) }))
+}
+
+/// Whether a Parquet file has egohafl's schema (its footer only is read).
+fn is_dataset_shard(f: &Path) -> bool {
+    let Ok(file) = std::fs::File::open(f) else { return false };
+    parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
+        .is_ok_and(|b| crate::dataset::schema::check_schema(b.schema()).is_ok())
+}
+
+/// A list row as a clip without annotation.
+fn listed_row(r: &crate::inputs::CaptionRow, export: bool) -> ClipRow {
+    let l = r.listed.as_deref();
+    let (k, w, h) = match l.and_then(|l| l.k) {
+        Some((k, w, h)) => (Some([k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32]), w as i32, h as i32),
+        None => (None, 0, 0),
+    };
+    let end = l.map_or(r.end_second, |l| l.window_end);
+    // An egohafl export's CSV holds `sfhand_window(clip_start, clip_end)`.
+    let window = if export { (r.start_second, end - crate::publish::export::SFHAND_END_PAD) } else { (r.start_second, end) };
+    ClipRow {
+        uid: r.uid.to_string(),
+        video_id: r.video_id.to_string(),
+        start_second: r.start_second,
+        end_second: r.end_second,
+        clip_start: window.0,
+        clip_end: window.1,
+        caption: r.caption(),
+        sentences: r.sentences.to_vec(),
+        k,
+        vid_w: w,
+        vid_h: h,
+        // Not compared: a clip list says only the K.
+        intrinsics_source: "list".into(),
+        intrinsics_cost: None,
+        frames: Vec::new(),
+    }
+}
+
+/// The next uid's clips of a side (more than one: a duplicated uid).
+pub(super) fn next_group(side: &mut Side) -> std::io::Result<Option<(Vec<u8>, Vec<ReadClip>)>> {
+    let Some(first) = side.sorted.next().transpose()? else { return Ok(None) };
+    let decode = |v: &[u8]| postcard::from_bytes::<ReadClip>(v).map_err(std::io::Error::other);
+    let mut group = vec![decode(&first.1)?];
+    while side.sorted.peek_key() == Some(first.0.as_slice()) {
+        let (_, v) = side.sorted.next().transpose()?.expect("peeked");
+        group.push(decode(&v)?);
+    }
+    Ok(Some((first.0, group)))
+}

@@ -122,7 +122,7 @@ if [ "$TEST_DEPS" = 1 ]; then
 fi
 # 5. with --test: a single-node Slurm for the cluster test (daemons are started by the test itself)
 if [ "$TEST_DEPS" = 1 ]; then
-  apt_install slurm-wlm munge || log "slurm-wlm could not be installed: the Slurm test will say it skipped"
+  apt_install slurm-wlm munge || log "slurm-wlm could not be installed: the Slurm test fails (set EGOHAFL_SKIP_SLURM=1 to skip it outside CI)"
 fi
 
 # 6. with --test: numpy 1.23 beside the current numpy, to check the SFHand export's pickles load there too

@@ -66,17 +66,18 @@ fn a_slurm_array_with_a_killed_task_resubmitted_equals_a_local_build() {
         .filter(|t| Command::new("sh").args(["-c", &format!("command -v {t}")]).output().map(|o| !o.status.success()).unwrap_or(true))
         .collect();
     if !missing.is_empty() {
-        // Under CI `.ci/setup.sh --test` has installed Slurm, so a missing tool is a failure there.
+        // Not run is never `ok` by default: `.ci/setup.sh --test` installs Slurm, as it installs the
+        // videos and models every other test needs. Only an explicit EGOHAFL_SKIP_SLURM=1 (outside CI)
+        // skips it, and says so past the harness's capture.
+        let allowed = std::env::var("EGOHAFL_SKIP_SLURM").as_deref() == Ok("1") && std::env::var("CI").as_deref() != Ok("true");
         assert!(
-            std::env::var("CI").as_deref() != Ok("true"),
-            "CI=true but {missing:?} are not installed: .ci/setup.sh --test installs slurm-wlm and munge"
+            allowed,
+            "{missing:?} not installed: run `bash .ci/setup.sh --test` (it installs slurm-wlm and munge), or set EGOHAFL_SKIP_SLURM=1 to skip this test outside CI"
         );
-        // The only allowed skip: slurm-wlm could not be installed on this machine (.ci/setup.sh --test installs it).
-        // Written to the process's stderr itself, past the test harness's capture: a skip is loud.
         use std::io::Write;
         let _ = writeln!(
             std::io::stderr(),
-            "\n*** SKIPPED slurm::a_slurm_array_with_a_killed_task_resubmitted_equals_a_local_build: {missing:?} not installed (apt-get install slurm-wlm munge) ***\n"
+            "\n*** SKIPPED slurm::a_slurm_array_with_a_killed_task_resubmitted_equals_a_local_build: {missing:?} not installed, EGOHAFL_SKIP_SLURM=1 ***\n"
         );
         return;
     }

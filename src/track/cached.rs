@@ -11,14 +11,29 @@ use crate::config::LoadedConfig;
 use crate::detect::ModelFiles;
 use crate::plan::{TrackUnit, VideoPlan};
 
-/// The detect stage as the cache sees it: the detector's identity (its two models' sha256s).
+/// The detect stage as the cache sees it: the detector's identity (its two models' sha256s), and each
+/// video file's identity as first read in this run. A run reads a video's identity once (its sampled
+/// ranges: 64 reads of 4 KiB, which on a network file system cost more than the rest of the key), so
+/// an annotate shard's marker fingerprint and `write`'s check of it use the identity the keys were
+/// made with; about 200 bytes a video.
 pub struct TrackCache {
     models: String,
+    identities: std::sync::Mutex<std::collections::HashMap<std::path::PathBuf, String>>,
 }
 
 impl TrackCache {
     pub fn new(files: &ModelFiles) -> Self {
-        Self { models: format!("{} {}", files.palm_sha256, files.landmark_sha256) }
+        Self { models: format!("{} {}", files.palm_sha256, files.landmark_sha256), identities: Default::default() }
+    }
+
+    /// The video's identity, read once per run.
+    fn identity(&self, path: &std::path::Path) -> std::io::Result<String> {
+        if let Some(id) = self.identities.lock().expect("identity memo lock").get(path) {
+            return Ok(id.clone());
+        }
+        let id = video_identity(path)?;
+        self.identities.lock().expect("identity memo lock").insert(path.to_path_buf(), id.clone());
+        Ok(id)
     }
 }
 
@@ -38,7 +53,7 @@ impl CachedStage for TrackCache {
         let d = &cfg.config.detect;
         Ok(KeyParts::default()
             .with("format", CACHE_FORMAT.to_string())
-            .with(VIDEO_PART, video_identity(&vp.entry.path)?)
+            .with(VIDEO_PART, self.identity(&vp.entry.path)?)
             .with("detector models", self.models.as_str())
             .with("tracker", crate::detect::TRACKER_VERSION)
             .with("annotation size", format!("short side {}", cfg.config.decode.short_side))

@@ -497,6 +497,4 @@ mod tests {
         let other = KeyParts::default().with("video", "v2").key();
         assert!(decode_entry::<Vec<f32>>(&other, &bytes).unwrap_err().to_string().contains("moved or swapped"));
     }
-
-
 }

@@ -78,7 +78,10 @@ pub enum Verdict {
     Damaged(String),
     /// There, but holding other items than the unit's targets need: all `items` are computed again
     /// together (so an incremental build equals a clean one), `new` of them not held.
-    Redo { items: usize, new: usize },
+    Redo {
+        items: usize,
+        new: usize,
+    },
     /// The stage it reads could not give its input (its entry did not load): it runs again with it.
     InputReruns,
 }
@@ -268,7 +271,9 @@ pub fn why_missing(index: &IndexEntry, stage: StageName, own: &[&str], parts: &K
         (Some(u), Some(stored)) if !stored.contains(u) => {
             Why::new(WhyCode::NewBlock, format!("new caption rows reach a part of the video not tracked yet ({u})"))
         }
-        (Some(_), None) => Why::new(WhyCode::EntryMissing, "not tracked yet (new caption rows reach a new block), or its cache entry is gone"),
+        (Some(_), None) => {
+            Why::new(WhyCode::EntryMissing, "not tracked yet (new caption rows reach a new block), or its cache entry is gone")
+        }
         _ => Why::new(WhyCode::EntryGone, "its cache entry is gone (removed, or its build was stopped before storing it): computed again"),
     }
 }
@@ -418,8 +423,11 @@ mod tests {
         assert_eq!((why[0].code, why[0].parts.clone()), (WhyCode::Changed, vec!["model".to_owned()]));
 
         // gc's keep-set is the keys of the units the config has: block 1's entry goes, block 0's stays.
-        let keep: std::collections::BTreeSet<String> =
-            keys_of(&stages, &cfg, &vp, vec![unit(0, 2)]).unwrap().iter().flat_map(|u| u.keys().map(str::to_owned).collect::<Vec<_>>()).collect();
+        let keep: std::collections::BTreeSet<String> = keys_of(&stages, &cfg, &vp, vec![unit(0, 2)])
+            .unwrap()
+            .iter()
+            .flat_map(|u| u.keys().map(str::to_owned).collect::<Vec<_>>())
+            .collect();
         assert_eq!(work.gc(&keep, true).unwrap().0, 1);
         assert_eq!(work.gc(&keep, false).unwrap().0, 1);
         assert_eq!(codes(&judge(&built, false).1), vec![WhyCode::EntryGone], "block 1 was stored, then removed");

@@ -495,7 +495,8 @@ mod tests {
 
     #[test]
     fn unknown_keys_are_rejected() {
-        let e = crate::util::error::chain(&load_str("[inputs]\nvideos_dir = 'v'\ncaptions = 'c.csv'\n[plan]\nclip_secs = 2\n").unwrap_err());
+        let e =
+            crate::util::error::chain(&load_str("[inputs]\nvideos_dir = 'v'\ncaptions = 'c.csv'\n[plan]\nclip_secs = 2\n").unwrap_err());
         assert!(e.contains("clip_secs") && e.contains("is not valid"), "{e}");
     }
 

@@ -20,9 +20,9 @@ mod status;
 mod write;
 
 pub use crate::detect::DetectorPool;
+pub use crate::inputs::{read_inputs, InputsStage, ReadInputs};
 pub use executor::{CachedStages, Models};
 pub use markers::AnnotateMarker;
-pub use crate::inputs::{read_inputs, InputsStage, ReadInputs};
 pub use prepare::{plan_build, provenance};
 pub use status::{forget_changed, gc, status, status_of, GcReport, StageStatus, StatusReport, Why, WhyCode};
 pub use write::{WriteOutcome, DATASET_MARKER};

@@ -147,7 +147,9 @@ pub struct VideoHead {
 
 #[derive(Debug, thiserror::Error)]
 pub enum PlanError {
-    #[error("cannot hold the plan: its temporary file or the caption rows' sort failed (check the free space of the temporary folder, $TMPDIR)")]
+    #[error(
+        "cannot hold the plan: its temporary file or the caption rows' sort failed (check the free space of the temporary folder, $TMPDIR)"
+    )]
     Store(#[from] std::io::Error),
 }
 

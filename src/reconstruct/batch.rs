@@ -15,10 +15,10 @@ use super::Reconstructor;
 use crate::cache::{CacheError, UnitEntry, WorkDir};
 use crate::decode::Frame;
 use crate::detect::Hand;
-use crate::track::Track;
 use crate::report::StageCounters;
 use crate::runtime::ModelError;
 use crate::stage::{Stage, StageName};
+use crate::track::Track;
 use std::collections::BTreeMap;
 use std::sync::mpsc::{Receiver, SyncSender};
 

@@ -12,8 +12,8 @@ use crate::cache::{CachedStage, Indexed, KeyParts, Loaded, CACHE_FORMAT};
 use crate::config::{CropKernel, LoadedConfig, ReconstructMode};
 use crate::plan::{TrackUnit, VideoPlan};
 use crate::runtime::ModelError;
-use crate::track::Track;
 use crate::stage::StageName;
+use crate::track::Track;
 use std::collections::{BTreeMap, BTreeSet};
 
 /// The key part of a unit's reconstructions that is its own: the key of the track it crops.
@@ -138,7 +138,10 @@ impl CachedStage for ReconCache {
     }
 
     fn redo(&self, items: usize, new: usize) -> Why {
-        Why::new(WhyCode::NewRows, format!("caption rows changed in tracked blocks: {items} hand(s) to reconstruct together ({new} new), no detector"))
+        Why::new(
+            WhyCode::NewRows,
+            format!("caption rows changed in tracked blocks: {items} hand(s) to reconstruct together ({new} new), no detector"),
+        )
     }
 }
 

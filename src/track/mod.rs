@@ -97,8 +97,8 @@ mod cached;
 mod pass;
 mod stage;
 pub use cached::TrackCache;
-pub use stage::{DetectError, DetectStage, DetectUnit, Detected};
 pub use pass::{run_unit, Hands};
+pub use stage::{DetectError, DetectStage, DetectUnit, Detected};
 
 #[cfg(test)]
 mod tests {

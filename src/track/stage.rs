@@ -70,7 +70,10 @@ impl Stage for DetectStage<'_> {
             Some(track) => Detected { track, tracked: false, decode: None },
             None => {
                 let on_pick = u.on_pick;
-                let track = self.pool.with(|det| run_unit(path, u.unit, self.io, Hands::Detect(det), on_pick, self.tick)).map_err(TrackError::from)??;
+                let track = self
+                    .pool
+                    .with(|det| run_unit(path, u.unit, self.io, Hands::Detect(det), on_pick, self.tick))
+                    .map_err(TrackError::from)??;
                 self.work.store(&u.entry.key, &u.entry.parts, &u.vp.entry.uid, &track, None)?;
                 Detected { decode: counts(&track), track, tracked: true }
             }

@@ -15,7 +15,6 @@ mod unit;
 pub use stages::{CachedStages, Models};
 
 use super::drive::{Driven, Tally};
-use join::{DecodeJoin, VideoDone};
 use super::BuildError;
 use crate::cache::stage::unit_keys;
 use crate::cache::{UnitKeys, WorkDir};
@@ -28,13 +27,14 @@ use crate::reconstruct::batch::{CropBatch, ReconstructInfer, ReconstructStore, U
 use crate::reconstruct::cached::targets_digest;
 use crate::reconstruct::Reconstructor;
 use crate::report::{Problem, Reason, StageCounters, StageReport};
-use crate::stage::StageName;
 use crate::stage::Cached;
+use crate::stage::StageName;
 use crate::track::{DetectStage, TrackUnit};
-use unit::{run_job, UnitCtx, UnitOutcome};
 use crate::util::failpoint::Point;
+use join::{DecodeJoin, VideoDone};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
+use unit::{run_job, UnitCtx, UnitOutcome};
 
 /// What the annotate loop needs.
 pub struct Annotate<'a> {
@@ -109,9 +109,7 @@ impl Annotate<'_> {
             self.failpoint(Point::Decode);
             let keys: Vec<Result<Vec<UnitKeys>, InputError>> = chunk
                 .iter()
-                .map(|vp| {
-                    unit_keys(&self.stages.list(), cfg, vp).map_err(|source| InputError::Io { path: vp.entry.path.clone(), source })
-                })
+                .map(|vp| unit_keys(&self.stages.list(), cfg, vp).map_err(|source| InputError::Io { path: vp.entry.path.clone(), source }))
                 .collect();
             let jobs: Vec<(usize, &UnitKeys)> = keys
                 .iter()

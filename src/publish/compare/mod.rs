@@ -419,8 +419,8 @@ pub fn render(c: &Comparison) -> String {
 mod tests {
     use super::side::pushed;
     use super::*;
-    use crate::util::extsort::Sorter;
     use crate::dataset::schema::FrameRow;
+    use crate::util::extsort::Sorter;
 
     fn hand(right: bool, x: f32, t: Option<f32>) -> HandRow {
         HandRow {

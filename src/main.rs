@@ -539,7 +539,7 @@ fn upload(o: egohafl::publish::hub::UploadOptions) -> Result<()> {
 
 /// The error and its causes, each once (every error returns its cause rather than print it).
 fn report(e: &anyhow::Error) -> String {
-    e.chain().map(ToString::to_string).collect::<Vec<_>>().join(": ")
+    egohafl::util::error::chain(e.as_ref())
 }
 
 fn main() -> ExitCode {

@@ -1,4 +1,4 @@
-//! join: the decode stage's close of each video (the join of its units' results), in plan order once its units are done. Joins the
+//! join: the decode stage's close of each video, in plan order once its units are done. Joins the
 //! units' tracks and reconstructions into the video's picks ([`VideoPicks`]) and gives each clip its
 //! picked frames, or drops it as `frames_missing` when the decoder gave no frame within half a frame
 //! interval of one of its timestamps. Decode counts clips: kept (served from cache when no unit of the
@@ -24,7 +24,7 @@ pub enum VideoDone<'i> {
 }
 
 /// A video's picks and the clips that have all their frames.
-pub struct Gathered<'i> {
+pub struct Joined<'i> {
     pub picks: VideoPicks,
     /// Each kept clip, in plan order, with its picks ([`VideoPicks::clip_picks`]).
     pub clips: Vec<(&'i ClipPlan, Vec<usize>)>,
@@ -44,7 +44,7 @@ impl Stage for DecodeJoin {
     /// Decoding is timed inside the tracker's pass.
     const TIMED_BY_DRIVER: bool = false;
     type Input<'i> = VideoDone<'i>;
-    type Output<'i> = Option<Gathered<'i>>;
+    type Output<'i> = Option<Joined<'i>>;
     type Error = std::convert::Infallible;
     fn run<'i>(&mut self, input: Self::Input<'i>, counters: &mut StageCounters) -> Result<Self::Output<'i>, Self::Error> {
         let (vp, units) = match input {
@@ -59,7 +59,7 @@ impl Stage for DecodeJoin {
         let joined: Vec<_> = units.iter().map(|(unit, u)| (*unit, &u.track, u.recon.as_ref().map(|r| &r.hands))).collect();
         let picks = VideoPicks::gather(&vp.entry.uid, &joined);
         let mut out =
-            Gathered { picks, clips: Vec::new(), problems: Vec::new(), warnings: warnings(vp, units), decoder: DecodeCounts::default() };
+            Joined { picks, clips: Vec::new(), problems: Vec::new(), warnings: warnings(vp, units), decoder: DecodeCounts::default() };
         for (_, u) in units {
             out.decoder.add(u.decode.unwrap_or_default());
         }

@@ -2,9 +2,9 @@
 //! tracking unit of every video runs on the rayon workers (so spare threads work on the same long
 //! video), while one thread runs the reconstructor on the crop batches they send through a bounded
 //! channel. Once a chunk's units and batches are done, each video is closed in plan order by the stages
-//! driven on this thread: reconstruct stores its units' entries ([`KeepEntries`]), decode gathers its
-//! picks and drops clips that lack frames ([`Gather`]), and place ([`PlaceStage`], made here) turns each
-//! clip into its row. Every stage is driven through [`Driven`]; the detect counters of the units that
+//! driven on this thread: reconstruct stores its units' entries ([`ReconstructStore`]), decode joins its
+//! units into each clip's picks and drops clips that lack frames ([`DecodeJoin`]), and place
+//! ([`PlaceStage`]) turns each clip into its row, handing its counts on when the run is done. Every stage is driven through [`Driven`]; the detect counters of the units that
 //! ran on the workers are merged in plan order. Every batch is cut within one unit, so nothing depends
 //! on the thread count or on timing.
 
@@ -78,7 +78,7 @@ pub struct Annotated {
 struct Stages<'a> {
     detect: Tally<DetectStage<'a>>,
     keep: Driven<ReconstructStore<'a>>,
-    gather: Driven<DecodeJoin>,
+    join: Driven<DecodeJoin>,
     place: Driven<PlaceStage<'a>>,
 }
 
@@ -89,7 +89,7 @@ impl Annotate<'_> {
         let mut st = Stages {
             detect: Tally::default(),
             keep: Driven::new(ReconstructStore(self.work)),
-            gather: Driven::new(DecodeJoin),
+            join: Driven::new(DecodeJoin),
             place: Driven::new(PlaceStage::new(cfg.config.reconstruct.effective_mode(), &cfg.config.place)),
         };
         let mut out = Annotated {
@@ -133,7 +133,7 @@ impl Annotate<'_> {
             }
         }
         st.detect.record(&mut out.stages);
-        st.gather.record(&mut out.stages);
+        st.join.record(&mut out.stages);
         if self.stages.reconstruct().is_some() {
             st.keep.record(&mut out.stages);
         }
@@ -205,7 +205,7 @@ impl Annotate<'_> {
     }
 
     /// A video whose units are done, in plan order: its units closed by reconstruct, then decode's
-    /// gather and place's rows; or, when it failed, its problem.
+    /// join and place's rows; or, when it failed, its problem.
     fn finish_video(
         &mut self,
         vp: &VideoPlan,
@@ -227,7 +227,7 @@ impl Annotate<'_> {
             Err(BuildError::Video { reason, source }) => {
                 // The report is where the cause becomes text: failures.jsonl and the summary.
                 let p = self.video_failed(vp, crate::util::error::chain(&*source), reason);
-                let Ok(_) = st.gather.run(VideoDone::Failed(&p));
+                let Ok(_) = st.join.run(VideoDone::Failed(&p));
                 out.video_problems.push(p.clone());
                 out.problems.push(p);
                 return Ok(());
@@ -239,7 +239,7 @@ impl Annotate<'_> {
             self.note_content(vp, &keys)?;
         }
         let units: Vec<(&TrackUnit, &UnitOutcome)> = keys.iter().zip(&done).map(|(k, (_, u))| (&k.unit, u)).collect();
-        let Ok(Some(g)) = st.gather.run(VideoDone::Units { vp, units: &units }) else { return Ok(()) };
+        let Ok(Some(g)) = st.join.run(VideoDone::Units { vp, units: &units }) else { return Ok(()) };
         out.videos += 1;
         out.decoder.add(g.decoder);
         out.warnings.extend(g.warnings);

@@ -96,9 +96,11 @@ pub fn run_job(ctx: &UnitCtx, job: usize, vp: &VideoPlan, k: &UnitKeys) -> Resul
     let mut corrupt = Vec::new();
     let entry = k.entry(Track::STAGE).expect("detect is the first cached stage");
     let cached = fresh_or_note(ctx.stages.detect().load(ctx.work, &entry.key, ctx.cfg, vp), &mut corrupt);
-    let kernel = ctx.cfg.config.reconstruct.crop;
-    let mut recon =
-        k.entry(UnitRecon::STAGE).map(|e| ReconUnit::new(fresh_or_note(ctx.work.load::<UnitRecon>(&e.key), &mut corrupt), kernel));
+    let mut recon = ctx
+        .stages
+        .reconstruct()
+        .zip(k.entry(UnitRecon::STAGE))
+        .map(|(stage, e)| ReconUnit::new(fresh_or_note(stage.load(ctx.work, &e.key, ctx.cfg, vp), &mut corrupt), stage.crop));
     let replay = cached.as_ref().is_some_and(|t| recon.as_ref().is_some_and(|r| r.lacks(t, &k.unit.targets)));
     if ctx.cache_only && (cached.is_none() || replay || recon.as_ref().is_some_and(|r| !r.loaded())) {
         return Err(missing_from_cache(&corrupt));

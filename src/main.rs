@@ -97,6 +97,15 @@ enum Cmd {
         /// Print JSON (every video and stage, each reason as a code and a sentence) for scripts.
         #[arg(long)]
         json: bool,
+        /// Also tell which of the dataset's files the Hub repo `owner/name` lacks or holds otherwise (what an upload would send).
+        #[arg(long)]
+        hub: Option<String>,
+        /// With --hub: the branch or revision to compare with (default: main).
+        #[arg(long, requires = "hub")]
+        revision: Option<String>,
+        /// With --hub: the Hub's address (default: HF_ENDPOINT, else the public Hub).
+        #[arg(long, requires = "hub")]
+        endpoint: Option<String>,
     },
     /// Remove cache entries that nothing in CONFIG refers to.
     Gc {
@@ -322,7 +331,10 @@ fn run() -> Result<ExitCode> {
         }
         Cmd::Annotate { config, shard, of, output, threads, force } => annotate(&config, (shard, of), output, (threads, force), failpoint)?,
         Cmd::Plan { config } => return print_plan(&config),
-        Cmd::Status { config, output, all, verify, json } => print_status(&config, output, (all, verify, json))?,
+        Cmd::Status { config, output, all, verify, json, hub, revision, endpoint } => {
+            let hub = hub.map(|repo| HubSide { repo, revision, endpoint });
+            print_status(&config, output, (all, verify, json), hub.as_ref())?
+        }
         Cmd::Gc { config, output, dry_run } => gc(&config, output, dry_run)?,
         Cmd::Upload { dataset, repo, revision, private, endpoint, allow_empty, allow_shrink } => {
             let endpoint = endpoint.or_else(|| std::env::var("HF_ENDPOINT").ok());
@@ -462,12 +474,32 @@ fn gc(config: &std::path::Path, output: Option<PathBuf>, dry_run: bool) -> Resul
     Ok(())
 }
 
-fn print_status(config: &std::path::Path, output: Option<PathBuf>, (all, verify, json): (bool, bool, bool)) -> Result<()> {
+/// `status --hub`: the repo to compare the dataset folder with.
+struct HubSide {
+    repo: String,
+    revision: Option<String>,
+    endpoint: Option<String>,
+}
+
+fn print_status(
+    config: &std::path::Path,
+    output: Option<PathBuf>,
+    (all, verify, json): (bool, bool, bool),
+    hub: Option<&HubSide>,
+) -> Result<()> {
     let cfg = LoadedConfig::load(config)?;
     let out = cfg.output_dir(output.as_deref());
     let rep = egohafl::pipeline::status_of(&cfg, &out, verify)?;
+    let behind = match hub {
+        Some(h) => Some(egohafl::publish::hub::behind(&out, &h.repo, h.revision.as_ref(), h.endpoint.as_ref())?),
+        None => None,
+    };
     if json {
-        println!("{}", serde_json::to_string_pretty(&rep.to_json(&cfg.work_dir(&out), verify))?);
+        let mut j = rep.to_json(&cfg.work_dir(&out), verify);
+        if let (Some(b), Some(h)) = (&behind, hub) {
+            j["hub"] = serde_json::json!({ "repo": h.repo, "lacks": b.uploaded, "unchanged": b.unchanged, "stale": b.deleted });
+        }
+        println!("{}", serde_json::to_string_pretty(&j)?);
         return Ok(());
     }
     if verify {
@@ -487,6 +519,21 @@ fn print_status(config: &std::path::Path, output: Option<PathBuf>, (all, verify,
         println!("  {:<11} {:<7} {}{why}", e.stage, if e.fresh { "fresh" } else { "re-run" }, e.video);
     }
     println!("place, write: re-run from the cache on every build (cheap)");
+    print!("{}", egohafl::pipeline::freshness::render(&rep.dataset));
+    if let (Some(b), Some(h)) = (&behind, hub) {
+        match b.uploaded.len() + b.deleted.len() {
+            0 => println!("hub {}: up to date with {} ({} files)", h.repo, out.display(), b.unchanged.len()),
+            n => {
+                println!("hub {}: behind by {n} file(s) ({} unchanged)", h.repo, b.unchanged.len());
+                for f in &b.uploaded {
+                    println!("  lacks    {f}");
+                }
+                for f in &b.deleted {
+                    println!("  stale    {f} (the dataset no longer has it)");
+                }
+            }
+        }
+    }
     let r = &rep.reads;
     println!("cache read: {} bytes ({} records, {} entries loaded) for {} keys", r.bytes, r.records, r.entries, rep.keys.len());
     Ok(())

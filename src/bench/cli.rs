@@ -90,7 +90,7 @@ pub enum BenchCmd {
         /// The Python that runs the loopback Hub for the upload (tests/hub/loopback_hub.py).
         #[arg(long, default_value = "python3")]
         python: PathBuf,
-        /// Commands to leave out: export, videos, compare, upload.
+        /// Commands to leave out: export, videos, compare, upload, edits (the re-annotation loop after the uploads).
         #[arg(long, value_delimiter = ',')]
         skip: Vec<String>,
     },

@@ -16,9 +16,12 @@
 //! dataset's `data/` is removed first), `preview`, `export` without and with `--videos` (twice: the
 //! second encodes nothing), `compare A A` and `compare A B` (B built from the same captions with every
 //! 13th video left out and every 10th caption changed), `upload` to the loopback Hub (twice: the second
-//! sends nothing) and `plan`. It prints rows, wall, CPU and peak RSS per command and size, the growth
-//! of peak RSS and of CPU per clip from the first size to the last, and what status read of the cache.
-//! Reported, never asserted.
+//! sends nothing) and `plan`. With the Hub, the re-annotation loop follows the uploads: one caption edited,
+//! one video's clips removed, one new video's clips added, each rebuilt from the cache and uploaded, with
+//! the shards each rebuild wrote and the files each upload sent (only the shards holding those clips,
+//! and the card). It prints rows, wall, CPU and peak RSS per command and size, the growth of peak RSS and
+//! of CPU per clip from the first size to the last, and what status read of the cache. Reported, never
+//! asserted.
 
 use super::BenchError;
 use std::path::{Path, PathBuf};
@@ -234,6 +237,20 @@ pub struct SizeReport {
     pub gc_bytes: f64,
     /// What was not run, and why (disk space).
     pub notes: Vec<String>,
+    /// The re-annotation loop: each edit's rebuild and upload.
+    pub edits: Vec<EditReport>,
+}
+
+/// One edit of the re-annotation loop: what its rebuild wrote and its upload sent.
+#[derive(Debug, Default, serde::Serialize)]
+pub struct EditReport {
+    pub edit: String,
+    pub shards_written: u64,
+    pub shards_unchanged: u64,
+    /// The files the upload committed (`data/...` and `README.md`).
+    pub uploaded: Vec<String>,
+    pub build_wall_s: f64,
+    pub upload_wall_s: f64,
 }
 
 fn s(v: &[&str]) -> Vec<String> {
@@ -306,7 +323,8 @@ fn one_size(o: &ReleaseOptions, video: &Path, clips: usize) -> Result<SizeReport
         std::fs::remove_dir_all(&bout)?;
     }
     if let (Some((python, script)), false) = (&o.hub, skip("upload")) {
-        uploads(python, script, &dir, &out, &mut r)?;
+        let edit = Edits { o, video, ids: &ids, per, cfg: &cfg, captions: &dir.join("captions.csv") };
+        rep.edits = uploads(python, script, &dir, &out, &mut r, (!skip("edits")).then_some(&edit))?;
     }
     r.run("plan", &["plan", &cfg], &[], &[0])?;
     rep.runs = r.runs.into_iter().map(|m| Measured { clips: rep.clips, ..m }).collect();
@@ -346,8 +364,64 @@ fn exports(o: &ReleaseOptions, dir: &Path, out: &str, r: &mut Runs, rep: &mut Si
     Ok(())
 }
 
-/// `upload` to the stand-in Hub, then again (nothing to send).
-fn uploads(python: &Path, script: &Path, dir: &Path, out: &str, r: &mut Runs) -> Result<(), BenchError> {
+/// What the re-annotation loop edits: a size's captions, over its videos.
+struct Edits<'a> {
+    o: &'a ReleaseOptions,
+    video: &'a Path,
+    ids: &'a [String],
+    per: usize,
+    cfg: &'a str,
+    captions: &'a Path,
+}
+
+impl Edits<'_> {
+    /// The three edits in turn, each applied to the captions as the last one left them.
+    fn all(&self) -> [(&'static str, Box<dyn Fn(&str) -> Result<String, BenchError> + '_>); 3] {
+        let mid = &self.ids[self.ids.len() / 2];
+        let gone = &self.ids[self.ids.len() / 3];
+        let new_id = super::plan::video_id(self.ids.len());
+        [
+            (
+                "1 caption edited",
+                Box::new(move |csv: &str| {
+                    let at = csv.find(&format!("\n{mid},")).ok_or_else(|| BenchError::Setup(format!("no caption of {mid}")))?;
+                    let end = at + 1 + csv[at + 1..].find('\n').unwrap_or(csv.len() - at - 1);
+                    let line = csv[at + 1..end].replace("moves the hands over", "lifts the hands off");
+                    Ok(format!("{}{line}{}", &csv[..=at], &csv[end..]))
+                }),
+            ),
+            (
+                "1 video's clips removed",
+                Box::new(move |csv: &str| {
+                    Ok(csv.lines().filter(|l| !l.starts_with(&format!("{gone},"))).map(|l| format!("{l}\n")).collect())
+                }),
+            ),
+            (
+                "1 video's clips added",
+                Box::new(move |csv: &str| {
+                    link_videos(self.video, &self.o.work.join("videos"), std::slice::from_ref(&new_id))?;
+                    let mut out = csv.to_owned();
+                    for j in 0..self.per {
+                        let start = clip_start(j, self.per);
+                        out += &format!("{new_id},{start:.1},{:.1},\"['#C C moves the hands over the table.']\"\n", start + 3.0);
+                    }
+                    Ok(out)
+                }),
+            ),
+        ]
+    }
+}
+
+/// `upload` to the stand-in Hub, then again (nothing to send); then, with `edits`, the re-annotation
+/// loop: each edit rebuilt and uploaded.
+fn uploads(
+    python: &Path,
+    script: &Path,
+    dir: &Path,
+    out: &str,
+    r: &mut Runs,
+    edits: Option<&Edits>,
+) -> Result<Vec<EditReport>, BenchError> {
     let store = dir.join("hub-store");
     let hub = Hub::start(python, script, &store)?;
     let home = dir.join("hf-home");
@@ -362,9 +436,28 @@ fn uploads(python: &Path, script: &Path, dir: &Path, out: &str, r: &mut Runs) ->
     let args = ["upload", out, "--repo", "bench/release", "--endpoint", &endpoint];
     r.run("upload", &args, &env, &[0])?;
     r.run("upload (again)", &args, &env, &[0])?;
+    let mut reports = Vec::new();
+    for (what, edit) in edits.map(Edits::all).into_iter().flatten() {
+        let e = edits.expect("edits given");
+        let csv = std::fs::read_to_string(e.captions)?;
+        std::fs::write(e.captions, edit(&csv)?)?;
+        let th = e.o.threads.to_string();
+        let b = r.run(&format!("build ({what})"), &["build", e.cfg, "-o", out, "--threads", &th], &[], &[0])?;
+        let u = r.run(&format!("upload ({what})"), &args, &env, &[0])?;
+        // `  shards: 1 written, 15 unchanged`
+        let shards = |key: &str| number_after(&b.stdout, key).unwrap_or(0.0) as u64;
+        reports.push(EditReport {
+            edit: what.to_owned(),
+            shards_written: shards("shards:"),
+            shards_unchanged: shards("written,"),
+            uploaded: u.stdout.lines().filter_map(|l| l.trim().strip_prefix("upload ").map(|f| f.trim().to_owned())).collect(),
+            build_wall_s: b.wall_s,
+            upload_wall_s: u.wall_s,
+        });
+    }
     drop(hub);
     std::fs::remove_dir_all(&store)?;
-    Ok(())
+    Ok(reports)
 }
 
 /// One video's build into the shared work directory: the tracks and reconstructions every size reads.
@@ -426,6 +519,26 @@ fn print_tables(sizes: &[SizeReport]) {
     for r in sizes {
         for n in &r.notes {
             println!("{} clips: {n}", r.clips);
+        }
+    }
+    if sizes.iter().any(|r| !r.edits.is_empty()) {
+        println!(
+            "\n| clips | edit | shards written / unchanged | files uploaded | build wall s | upload wall s |\n|---|---|---|---|---|---|"
+        );
+        for r in sizes {
+            for e in &r.edits {
+                println!(
+                    "| {} | {} | {} / {} | {} ({}) | {:.1} | {:.1} |",
+                    r.clips,
+                    e.edit,
+                    e.shards_written,
+                    e.shards_unchanged,
+                    e.uploaded.len(),
+                    e.uploaded.join(", "),
+                    e.build_wall_s,
+                    e.upload_wall_s
+                );
+            }
         }
     }
     println!();

@@ -347,17 +347,16 @@ impl LoadedConfig {
         Ok(loaded)
     }
 
-    /// Resolves a path from the config against the config file's folder.
-    /// The config as published (card and Parquet metadata): every path relative to the config file's
-    /// folder where it is inside it, else reduced to `<outside>/NAME`, so that nothing of the builder's
-    /// file system layout leaves the machine. Relative paths are kept as written.
+    /// The config as published (the card): every path relative to the config file's folder where it
+    /// lies inside it (both resolved: symlinks, `..` and the working directory followed, so a config
+    /// named by its bare file name, by a relative path or through a symlinked project folder publishes
+    /// the same text), else reduced to `<outside>/NAME`, so that nothing of the builder's file system
+    /// layout leaves the machine.
     pub fn published_text(&self) -> String {
-        let base = std::fs::canonicalize(&self.base_dir).unwrap_or_else(|_| self.base_dir.clone());
+        let base = crate::util::places::resolved(&self.base_dir);
         let publish = |p: &PathBuf| -> PathBuf {
-            if !p.is_absolute() {
-                return p.clone();
-            }
-            match p.strip_prefix(&base).or_else(|_| p.strip_prefix(&self.base_dir)) {
+            match crate::util::places::resolved(&self.resolve(p)).strip_prefix(&base) {
+                Ok(rel) if rel.as_os_str().is_empty() => PathBuf::from("."),
                 Ok(rel) => rel.to_path_buf(),
                 Err(_) => PathBuf::from("<outside>").join(p.file_name().unwrap_or_default()),
             }
@@ -380,11 +379,25 @@ impl LoadedConfig {
         toml::to_string(&c).expect("the config serialises to TOML")
     }
 
+    /// Resolves a path from the config against the config file's folder.
     pub fn resolve(&self, p: &Path) -> PathBuf {
         if p.is_absolute() {
             p.to_path_buf()
         } else {
             self.base_dir.join(p)
+        }
+    }
+
+    /// The folder the videos' paths are relative to: the manifest's data root (`[inputs] data_root`,
+    /// else the manifest's folder), or `[inputs] videos_dir`.
+    pub fn videos_root(&self) -> Option<PathBuf> {
+        let i = &self.config.inputs;
+        match (&i.manifest, &i.videos_dir) {
+            (Some(m), _) => Some(match &i.data_root {
+                Some(r) => self.resolve(r),
+                None => self.resolve(m).parent().map(Path::to_path_buf).unwrap_or_default(),
+            }),
+            (None, d) => d.as_ref().map(|d| self.resolve(d)),
         }
     }
 

@@ -14,8 +14,9 @@ pub use schema::{ClipRow, HandRow};
 
 /// The marker of a dataset folder egohafl wrote (the claim; it records the config it was built from).
 pub const DATASET_MARKER: &str = ".egohafl-dataset";
-/// The marker of a folder `egohafl export` wrote.
-pub const EXPORT_MARKER: &str = ".egohafl-export";
+/// The marker of a folder `egohafl export` wrote (defined with the clip lists, which read an export's
+/// lists as the export wrote them).
+pub use crate::inputs::clip_list::EXPORT_MARKER;
 pub use shard::{ShardInfo, ShardWriter};
 
 #[derive(Debug, thiserror::Error)]

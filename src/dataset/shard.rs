@@ -13,7 +13,6 @@ use super::WriteError;
 use crate::config::WriteConfig;
 use parquet::arrow::ArrowWriter;
 use parquet::basic::{Compression, ZstdLevel};
-use parquet::file::metadata::KeyValue;
 use parquet::file::properties::{CdcOptions, EnabledStatistics, WriterProperties};
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
@@ -31,14 +30,15 @@ pub struct ShardInfo {
     pub sha256: String,
 }
 
-pub fn writer_properties(cfg: &WriteConfig, metadata: Vec<KeyValue>) -> Result<WriterProperties, WriteError> {
+/// The writer settings of every shard. No key-value metadata: a shard holds its rows and the schema
+/// (the provenance is the card's), so its bytes change only when its rows or these settings do.
+pub fn writer_properties(cfg: &WriteConfig) -> Result<WriterProperties, WriteError> {
     let level = ZstdLevel::try_new(cfg.zstd_level).map_err(|source| WriteError::Parquet { path: PathBuf::new(), source })?;
     let mut b = WriterProperties::builder()
         .set_compression(Compression::ZSTD(level))
         .set_statistics_enabled(EnabledStatistics::Page)
         .set_max_row_group_row_count(Some(cfg.max_row_group_rows))
-        .set_max_row_group_bytes(Some(cfg.max_row_group_bytes))
-        .set_key_value_metadata(Some(metadata));
+        .set_max_row_group_bytes(Some(cfg.max_row_group_bytes));
     if cfg.content_defined_chunking {
         b = b.set_content_defined_chunking(Some(CdcOptions::default()));
     }
@@ -232,7 +232,7 @@ mod tests {
         std::fs::create_dir_all(&data).unwrap();
         std::fs::write(data.join("train-00000-of-00009.parquet"), b"old").unwrap();
         std::fs::write(data.join(".train-00001-of-00002.parquet.tmp-123"), b"half").unwrap();
-        let props = writer_properties(&WriteConfig::default(), vec![]).unwrap();
+        let props = writer_properties(&WriteConfig::default()).unwrap();
         let (a, b) = (sample_row("a", 1), sample_row("b", 0));
         let info = write_shard(&data, &shard_name("train", 0, 1), &[a, b], &props).unwrap();
         assert_eq!(info.rows, 2);

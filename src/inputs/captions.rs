@@ -38,7 +38,9 @@ pub struct CaptionRow {
 /// What a released clip list fixes beyond a caption row.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Listed {
-    /// The window is `[start_second, window_end)`.
+    /// The window is `[window_start, window_end)` (SFHand's lists: the row's `start_second ..
+    /// end_second`; egohafl's own shards: their `clip_start .. clip_end`).
+    pub window_start: f64,
     pub window_end: f64,
     /// In the test list (else the train list).
     pub test: bool,

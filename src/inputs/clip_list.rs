@@ -2,11 +2,21 @@
 //! video_id, start_second, end_second, caption, fx, fy, cx, cy, vid_w, vid_h`, written by pandas) or the
 //! Hub release's Parquet (a file, or a folder of `*.parquet`, with the same columns; others are ignored).
 //!
-//! Contract: each list row becomes a [`CaptionRow`] whose [`Listed`] fixes its window (`start_second ..
-//! end_second`, as SFHand decodes it), its split (which list it is in) and, when `fx..cy` and `vid_w,
-//! vid_h` are all given, the list's K in that frame. A row that cannot be a clip (no uid, a window that
-//! does not run forwards, a caption `ast.literal_eval` refuses) is a bad row naming its line or its
-//! Parquet row; a file that cannot be read at all, or lacks a column, is an [`InputError`].
+//! Contract: each list row becomes a [`CaptionRow`] whose [`Listed`] fixes its window, its split (which
+//! list it is in) and, when `fx..cy` and `vid_w, vid_h` are all given, the list's K in that frame. The
+//! window is read as the list's writer meant it, so that a list made from egohafl's own output plans the
+//! clips that output holds:
+//! - SFHand's lists and the Hub release: `start_second .. end_second`, as SFHand decodes them;
+//! - egohafl's own shards (or a Parquet list that kept their `clip_start`, `clip_end`): those columns,
+//!   with `start_second`, `end_second` the caption row's own times (an EgoHOD end may precede its start),
+//!   `sentences` the caption's sentences, and a K that was a fallback (`intrinsics_source` other than
+//!   `egovid:*` or `clip_list`) not taken as the list's;
+//! - an egohafl export's CSVs (the folder holds [`EXPORT_MARKER`]): `start_second .. end_second -`
+//!   [`SFHAND_END_PAD`], undoing what the export added for SFHand's frame sampling.
+//!
+//! A row that cannot be a clip (no uid, a window that does not run forwards, a caption
+//! `ast.literal_eval` refuses) is a bad row naming its line or its Parquet row; a file that cannot be
+//! read at all, or lacks a column, is an [`InputError`].
 
 use super::captions::{parse_text, CaptionRow, Interner, Listed, Sentences, MAX_SECONDS};
 use super::csv_rows::Item;
@@ -14,6 +24,14 @@ use super::{column, open_strict, require_column, InputError, Intrinsics};
 use crate::report::{Problem, Reason};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+
+/// The marker of a folder `egohafl export` wrote: its lists hold SFHand's window of each clip.
+pub const EXPORT_MARKER: &str = ".egohafl-export";
+/// How much later than the annotated window's end an egohafl export's lists end: one and a half frames at
+/// SFHand's 30 fps (docs/format.md, "SFHand export").
+pub const SFHAND_END_PAD: f64 = 1.5 / 30.0;
+/// The columns of egohafl's own shards a Parquet list may also hold (see the module doc).
+const OWN_COLUMNS: [&str; 4] = ["clip_start", "clip_end", "sentences", "intrinsics_source"];
 
 /// The columns SFHand's loader reads from a clip list, in its order.
 pub const LIST_COLUMNS: [&str; 11] = ["uid", "video_id", "start_second", "end_second", "caption", "fx", "fy", "cx", "cy", "vid_w", "vid_h"];
@@ -27,6 +45,10 @@ struct ListValues<'a> {
     caption: &'a str,
     /// `fx, fy, cx, cy, vid_w, vid_h`; absent or empty is `None`.
     k: [Option<f64>; 6],
+    /// The annotated window when the list says it apart from the row's times (see the module doc).
+    window: Option<(Option<f64>, Option<f64>)>,
+    /// The caption's sentences, when the list holds them as such (egohafl's `sentences`).
+    sentences: Option<Vec<String>>,
 }
 
 /// Reads one list (`test`: it is the test split's).
@@ -74,10 +96,24 @@ fn row(v: ListValues, test: bool, at: At) -> Result<CaptionRow, String> {
     let (Some(s), Some(e)) = (v.start, v.end) else {
         return Err("start_second and end_second must be numbers".into());
     };
-    if !(s.is_finite() && e.is_finite() && s >= 0.0 && e > s && e <= MAX_SECONDS) {
-        return Err(format!("window {s}..{e} does not run forwards within 0..{MAX_SECONDS} s"));
-    }
-    let sentences = parse_text(v.caption)?;
+    let forwards = |a: f64, b: f64| a.is_finite() && b.is_finite() && a >= 0.0 && b > a && b <= MAX_SECONDS;
+    let (ws, we) = match v.window {
+        None if !forwards(s, e) => return Err(format!("window {s}..{e} does not run forwards within 0..{MAX_SECONDS} s")),
+        None => (s, e),
+        Some((Some(ws), Some(we))) if forwards(ws, we) => {
+            // The row's own times, as the captions reader keeps them: an end before the start is kept.
+            if !(s.is_finite() && e.is_finite() && s >= 0.0 && e >= 0.0 && s.max(e) <= MAX_SECONDS) {
+                return Err(format!("times {s}..{e} are not seconds within 0..{MAX_SECONDS}"));
+            }
+            (ws, we)
+        }
+        Some((ws, we)) => return Err(format!("window {ws:?}..{we:?} does not run forwards within 0..{MAX_SECONDS} s")),
+    };
+    let sentences = match v.sentences {
+        Some(list) if !list.is_empty() && list.iter().all(|s| !s.trim().is_empty()) => list,
+        Some(_) => return Err("`sentences` is empty or holds an empty sentence".into()),
+        None => parse_text(v.caption)?,
+    };
     let k = match v.k {
         [Some(fx), Some(fy), Some(cx), Some(cy), Some(w), Some(h)] => {
             let k = Intrinsics { fx, fy, cx, cy };
@@ -97,7 +133,7 @@ fn row(v: ListValues, test: bool, at: At) -> Result<CaptionRow, String> {
         sentences: Sentences::new(&sentences),
         source: at.source.clone(),
         line: at.line,
-        listed: Some(Box::new(Listed { window_end: e, test, k })),
+        listed: Some(Box::new(Listed { window_start: ws, window_end: we, test, k })),
     })
 }
 
@@ -114,6 +150,8 @@ fn read_csv(path: &Path, test: bool, sink: &mut dyn FnMut(CaptionRow), problems:
     let opt: Vec<Option<usize>> = LIST_COLUMNS[5..].iter().map(|c| column(&headers, c)).collect();
     let source: Arc<str> = Arc::from(format!("{name}:"));
     let mut videos = Interner::default();
+    // An egohafl export's list: its end is the window's plus SFHand's pad.
+    let export = path.parent().is_some_and(|d| d.join(EXPORT_MARKER).is_file());
     while let Some(item) = rdr.next_item().map_err(io)? {
         let r = match item {
             Item::Bad { line, message } => {
@@ -127,13 +165,18 @@ fn read_csv(path: &Path, test: bool, sink: &mut dyn FnMut(CaptionRow), problems:
         for (j, c) in opt.iter().enumerate() {
             k[j] = c.and_then(|c| number(r.fields.get(c)));
         }
+        // An export's end is the window's plus SFHand's pad: the window is both its times and its
+        // window (the export keeps no other times).
+        let end = number(r.fields.get(req[3])).map(|e| if export { e - SFHAND_END_PAD } else { e });
         let v = ListValues {
             uid: f(0),
             video_id: f(1),
             start: number(r.fields.get(req[2])),
-            end: number(r.fields.get(req[3])),
+            end,
             caption: f(4),
             k,
+            window: None,
+            sentences: None,
         };
         match row(v, test, At { source: &source, line: r.line as u32, videos: &mut videos }) {
             Ok(c) => sink(c),
@@ -189,7 +232,9 @@ fn read_parquet_file(
         source,
     })?;
     let schema = builder.schema().clone();
-    let present: Vec<&str> = LIST_COLUMNS.iter().copied().filter(|c| schema.index_of(c).is_ok()).collect();
+    let present: Vec<&str> = LIST_COLUMNS.iter().chain(&OWN_COLUMNS).copied().filter(|c| schema.index_of(c).is_ok()).collect();
+    // The window from egohafl's columns only when both are there.
+    let own_window = present.contains(&"clip_start") && present.contains(&"clip_end");
     if let Some(missing) = LIST_COLUMNS[..5].iter().find(|c| !present.contains(c)) {
         let found: Vec<&str> = schema.fields().iter().map(|f| f.name().as_str()).collect();
         return Err(invalid(format!(
@@ -223,6 +268,16 @@ fn read_parquet_file(
         let (uid, vid, cap) = (text("uid")?.unwrap(), text("video_id")?.unwrap(), text("caption")?.unwrap());
         let (start, end) = (num("start_second")?.unwrap(), num("end_second")?.unwrap());
         let ks: Vec<Option<arrow::array::Float64Array>> = LIST_COLUMNS[5..].iter().map(|c| num(c)).collect::<Result<_, _>>()?;
+        let (clip_start, clip_end) = if own_window { (num("clip_start")?, num("clip_end")?) } else { (None, None) };
+        let k_source = text("intrinsics_source")?;
+        let sentences = match batch.column_by_name("sentences") {
+            Some(a) => Some(
+                a.as_list_opt::<i32>()
+                    .ok_or_else(|| invalid(format!("column `sentences` is {}, not a list of strings", a.data_type())))?
+                    .clone(),
+            ),
+            None => None,
+        };
         for i in 0..batch.num_rows() {
             fn s(a: &arrow::array::StringArray, i: usize) -> &str {
                 if a.is_valid(i) {
@@ -236,7 +291,32 @@ fn read_parquet_file(
             for (j, a) in ks.iter().enumerate() {
                 k[j] = a.as_ref().and_then(f);
             }
-            let v = ListValues { uid: s(&uid, i), video_id: s(&vid, i), start: f(&start), end: f(&end), caption: s(&cap, i), k };
+            // A fallback K (egohafl's, not the clip's) is no K of the list's.
+            let fallback = k_source.as_ref().is_some_and(|a| {
+                let src = s(a, i);
+                !(src.starts_with("egovid:") || src == "clip_list")
+            });
+            if fallback {
+                k = [None; 6];
+            }
+            let window = clip_start.as_ref().zip(clip_end.as_ref()).map(|(a, b)| (f(a), f(b)));
+            let sentences = match sentences.as_ref().map(|l| list_strings(l, i)).transpose() {
+                Ok(list) => list,
+                Err(m) => {
+                    problems.push(problem(format!("{source}{}", at + i), m));
+                    continue;
+                }
+            };
+            let v = ListValues {
+                uid: s(&uid, i),
+                video_id: s(&vid, i),
+                start: f(&start),
+                end: f(&end),
+                caption: s(&cap, i),
+                k,
+                window,
+                sentences,
+            };
             match row(v, test, At { source: &source, line: (at + i) as u32, videos: &mut *videos }) {
                 Ok(c) => sink(c),
                 Err(m) => problems.push(problem(format!("{source}{}", at + i), m)),
@@ -245,6 +325,17 @@ fn read_parquet_file(
         at += batch.num_rows();
     }
     Ok(())
+}
+
+/// Row `i` of a list<string> column as strings (a null row: none).
+fn list_strings(a: &arrow::array::ListArray, i: usize) -> Result<Vec<String>, String> {
+    use arrow::array::{Array, AsArray};
+    if a.is_null(i) {
+        return Ok(Vec::new());
+    }
+    let v = a.value(i);
+    let v = v.as_string_opt::<i32>().ok_or_else(|| format!("column `sentences` holds {}, not strings", v.data_type()))?;
+    Ok((0..v.len()).map(|j| if v.is_valid(j) { v.value(j).to_owned() } else { String::new() }).collect())
 }
 
 #[cfg(test)]

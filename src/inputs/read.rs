@@ -8,7 +8,6 @@ use crate::config::LoadedConfig;
 use crate::report::Problem;
 use crate::stage::{StageCounters, StageName};
 use std::collections::BTreeMap;
-use std::path::Path;
 
 /// The inputs of a build, read.
 pub struct ReadInputs {
@@ -44,15 +43,10 @@ impl crate::stage::Stage for InputsStage<'_> {
 /// Reads every input a config names.
 pub fn read_inputs(cfg: &LoadedConfig) -> Result<ReadInputs, InputError> {
     let i = &cfg.config.inputs;
-    let (videos, mut problems) = match (&i.manifest, &i.videos_dir) {
-        (Some(m), _) => {
-            let m = cfg.resolve(m);
-            let root =
-                i.data_root.as_ref().map(|r| cfg.resolve(r)).unwrap_or_else(|| m.parent().map(Path::to_path_buf).unwrap_or_default());
-            manifest::read_manifest(&m, &root)?
-        }
-        (None, Some(d)) => manifest::read_videos_dir(&cfg.resolve(d))?,
-        (None, None) => unreachable!("validated in LoadedConfig::load"),
+    let (videos, mut problems) = match (&i.manifest, cfg.videos_root()) {
+        (Some(m), Some(root)) => manifest::read_manifest(&cfg.resolve(m), &root)?,
+        (None, Some(d)) => manifest::read_videos_dir(&d)?,
+        (_, None) => unreachable!("validated in LoadedConfig::load"),
     };
     let tmp = std::env::temp_dir();
     let sort_err = |source| InputError::Io { path: tmp.clone(), source };

@@ -12,6 +12,7 @@
 
 pub mod drive;
 mod executor;
+pub mod freshness;
 mod markers;
 pub mod origin;
 mod prepare;
@@ -80,6 +81,8 @@ pub enum BuildError {
     ForeignWorkDir { path: PathBuf },
     #[error(transparent)]
     Origin(#[from] origin::OriginError),
+    #[error("cannot compare the plan with the last build's ({path}; the plan is sorted in the system's temporary folder)")]
+    Freshness { path: PathBuf, source: std::io::Error },
 }
 
 /// Refuses an output or work directory that is, holds or lies in an input (or is the root or the home
@@ -375,6 +378,10 @@ fn finish(
         rows,
         &mut stages,
     )?;
+    // After the dataset: the plan it was built from, for `status` to tell what a caption edit changes.
+    let written = out.shards.iter().map(|(s, infos)| (s.clone(), (infos.len(), infos.iter().map(|i| i.rows).sum()))).collect();
+    freshness::record(&f.work.file(freshness::RECORD), f.plan, written, cfg.config.write.rows_per_shard)
+        .map_err(|source| WriteError::Io { path: f.work.file(freshness::RECORD), source })?;
     let outcome = BuildOutcome {
         output: opts.output.clone(),
         shards: out.shards,

@@ -21,6 +21,10 @@ pub struct BuiltFrom {
     pub config_from_output: PathBuf,
     /// The sha256 of its text when it was last used.
     pub config_sha256: String,
+    /// The folder the videos' paths are relative to, resolved: `sources.json` names each video under
+    /// it (see `dataset::sources`), so that no published file holds it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub videos_root: Option<PathBuf>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -39,6 +43,7 @@ impl BuiltFrom {
             config_from_output: relative(&crate::util::places::resolved(output), &config),
             config,
             config_sha256: crate::util::hash::sha256_hex(cfg.text.as_bytes()),
+            videos_root: cfg.videos_root().map(|r| crate::util::places::resolved(&r)),
         }
     }
 

@@ -7,7 +7,9 @@
 //! `--verify`; place and write always re-run from the cache. An entry damaged in place at its
 //! recorded size reads as fresh until `--verify` (or the build) loads it. Status creates and writes
 //! nothing. gc removes the entries no unit of the config's videos has a key for (its keep-set is
-//! those keys, made by the same loop); it reads no entry.
+//! those keys, made by the same loop); it reads no entry. Status also tells the dataset's own freshness
+//! ([`super::freshness`]): the caption rows added, changed and removed since the last build and the
+//! shards a build would rewrite.
 
 use super::executor::CachedStages;
 use super::{plan_build, BuildError};
@@ -51,6 +53,8 @@ pub struct StatusReport {
     pub unverified: usize,
     /// What status read of the cache: records (and the per-video index) and the entries it loaded.
     pub reads: crate::cache::CacheReads,
+    /// The dataset's own freshness: the caption rows changed since the last build, the shards they touch.
+    pub dataset: super::freshness::Freshness,
 }
 
 impl StatusReport {
@@ -69,6 +73,7 @@ impl StatusReport {
             "videos": self.entries,
             "verified": verify.then(|| serde_json::json!({ "changed": self.changed, "unverified": self.unverified })),
             "cache_read": { "bytes": self.reads.bytes, "records": self.reads.records, "entries": self.reads.entries, "keys": self.keys.len() },
+            "dataset": self.dataset,
         })
     }
 
@@ -134,6 +139,8 @@ pub fn status_of(cfg: &LoadedConfig, output: &Path, verify: bool) -> Result<Stat
         records: after.records - before.records,
         entries: after.entries - before.entries,
     };
+    let record = work.file(super::freshness::RECORD);
+    rep.dataset = super::freshness::compare(&record, &plan).map_err(|source| BuildError::Freshness { path: record, source })?;
     Ok(rep)
 }
 

@@ -3,7 +3,7 @@
 //! kept as they come, so no stage holds the dataset. The stage lays each split out in stable shards
 //! (see `dataset::shard`), reading back one shard's rows at a time in their final order; writes only
 //! the shards whose rows changed (a shard's content key, kept in the work directory, is the sha256 of
-//! its rows' bytes and the writer settings); removes shards no longer produced; and writes
+//! its rows' bytes and the writer settings: nothing else, as a shard holds nothing else); removes shards no longer produced; and writes
 //! `failures.jsonl`, `sources.json` and, last, the card. Changed shards are written whole under
 //! temporary names first; only then is the existing card removed (a folder with a card is a complete
 //! dataset) and the shards renamed into place, so a write that fails on the way (a full disk) leaves
@@ -18,7 +18,6 @@ use crate::dataset::spill::{RowSpill, SpilledSplit};
 use crate::dataset::{ShardInfo, WriteError};
 use crate::plan::{Split, VideoHead};
 use crate::report::Problem;
-use parquet::file::metadata::KeyValue;
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -286,9 +285,11 @@ fn one_shard(
 fn write_dataset(w: &WriteStage, rows: Spilled) -> Result<WriteOutcome, WriteError> {
     let card_path = prepare_folder(w)?;
     let shrink = super::shrink::load(w.work).map(|prev| super::shrink::warnings(&prev, &rows.clips)).unwrap_or_default();
-    let meta_json = serde_json::to_string(w.provenance).expect("provenance serialises");
-    let props = writer_properties(w.cfg, vec![KeyValue::new("egohafl".to_owned(), meta_json.clone())])?;
-    let settings_key = format!("{meta_json}|{}", w.cfg.shard_settings());
+    // A shard's bytes are a function of its rows and of the writer's settings alone: the provenance
+    // (config text, its sha256, the code version, the models) is the card's, so a comment in the
+    // config, another output folder or a newer egohafl with the same rows rewrites no shard.
+    let props = writer_properties(w.cfg)?;
+    let settings_key = format!("{}|{}", w.cfg.shard_settings(), parquet::file::properties::DEFAULT_CREATED_BY);
     let c = ShardCtx { w, data_dir: w.out_dir.join("data"), props, settings_key };
     let mut out = WriteOutcome { warnings: shrink, ..Default::default() };
     // Every changed shard is written whole before anything in the folder changes: a write that fails
@@ -329,17 +330,18 @@ fn write_dataset(w: &WriteStage, rows: Spilled) -> Result<WriteOutcome, WriteErr
         &schema(),
     );
     write_failures(w.out_dir, w.problems)?;
-    write_sources(w.out_dir, w.work, w.videos)?;
+    write_sources(w.out_dir, w.work, w.videos, w.built_from.videos_root.as_deref())?;
     crate::util::atomic::write_file(&card_path, text.as_bytes()).map_err(io(&card_path))?;
     // After the card: the next build compares with what this one wrote.
     super::shrink::store(w.work, &rows.clips).map_err(io(&w.work.file("clips.json")))?;
     Ok(out)
 }
 
-/// `sources.json`: where each annotated video was read from, and its identity when it was tracked (from
-/// the work directory's index), for `preview` and `export --videos` (which refuses a source that is
-/// no longer that video). Not part of the data.
-fn write_sources(out_dir: &Path, work: &WorkDir, videos: &[VideoHead]) -> Result<(), WriteError> {
+/// `sources.json`: where each annotated video was read from (its path under the videos' root, which
+/// the marker keeps), and its identity when it was tracked (from the work directory's index), for
+/// `preview` and `export --videos` (which refuses a source that is no longer that video). Not part of
+/// the data, and holds no local path.
+fn write_sources(out_dir: &Path, work: &WorkDir, videos: &[VideoHead], root: Option<&Path>) -> Result<(), WriteError> {
     let path = out_dir.join("sources.json");
     let map: BTreeMap<&str, crate::dataset::sources::Recorded> = videos
         .iter()
@@ -356,7 +358,7 @@ fn write_sources(out_dir: &Path, work: &WorkDir, videos: &[VideoHead]) -> Result
             // The whole-file hash taken when it was tracked, if it is of that same content.
             let sha256 =
                 index.content.filter(|c| identity.as_deref().is_some_and(|i| crate::cache::same_content(&c.identity, i))).map(|c| c.sha256);
-            let path = std::fs::canonicalize(&v.entry.path).unwrap_or_else(|_| v.entry.path.clone());
+            let path = crate::dataset::sources::published_path(root, &v.entry.path);
             (v.entry.uid.as_str(), crate::dataset::sources::Recorded::With { path, identity, sha256 })
         })
         .collect();
@@ -373,4 +375,82 @@ fn write_failures(out_dir: &Path, problems: &[Problem]) -> Result<(), WriteError
         s.push('\n');
     }
     crate::util::atomic::write_file(&path, s.as_bytes()).map_err(|source| WriteError::Io { path, source })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dataset::schema::tests::sample_row;
+
+    fn provenance(code_version: &str, config: &str) -> Provenance {
+        Provenance {
+            code_version: code_version.into(),
+            mode: "hamer".into(),
+            detector: "MediaPipe Hands".into(),
+            models: BTreeMap::new(),
+            track_scope: "auto".into(),
+            config_file: "build.toml".into(),
+            config_sha256: crate::util::hash::sha256_hex(config.as_bytes()),
+            config: config.into(),
+        }
+    }
+
+    /// Writes two rows with this provenance; returns the outcome and every shard's bytes.
+    fn write_with(dir: &Path, prov: &Provenance) -> (WriteOutcome, Vec<(String, Vec<u8>)>) {
+        let work = WorkDir::open(&dir.join("work")).unwrap();
+        let mut rows = Rows::new(&work, true, 1 << 20).unwrap();
+        rows.push(Split::Train, sample_row("a", 1)).unwrap();
+        rows.push(Split::Test, sample_row("b", 2)).unwrap();
+        let out = dir.join("out");
+        let built_from = super::super::origin::BuiltFrom {
+            written_by: "test".into(),
+            config: dir.join("build.toml"),
+            config_from_output: "../build.toml".into(),
+            config_sha256: prov.config_sha256.clone(),
+            videos_root: None,
+        };
+        let cfg = WriteConfig::default();
+        let about = card::About::new(&Default::default(), std::iter::empty());
+        let stage = WriteStage {
+            out_dir: &out,
+            work: &work,
+            cfg: &cfg,
+            name: "t",
+            about: &about,
+            provenance: prov,
+            counts: &Counts::default(),
+            problems: &[],
+            videos: &[],
+            built_from: &built_from,
+            failpoint: &|_| {},
+        };
+        let o = write_dataset(&stage, rows.finish().unwrap().unwrap()).unwrap();
+        let mut shards: Vec<(String, Vec<u8>)> = std::fs::read_dir(out.join("data"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .map(|p| (p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap()))
+            .collect();
+        shards.sort();
+        (o, shards)
+    }
+
+    #[test]
+    fn a_shard_holds_its_rows_and_no_provenance() {
+        let dir = tempfile::tempdir().unwrap();
+        let (first, a) = write_with(dir.path(), &provenance("0.1.0", "[inputs]\n"));
+        assert_eq!((first.written, first.unchanged), (2, 0));
+        // A newer egohafl, another config text (a comment, another output folder): the same rows.
+        let (second, b) = write_with(dir.path(), &provenance("9.9.9", "# a comment\n[inputs]\n[output]\ndir = \"x\"\n"));
+        assert_eq!((second.written, second.unchanged), (0, 2), "no shard is rewritten for provenance alone");
+        assert_eq!(a, b, "the same bytes");
+        let card = std::fs::read_to_string(dir.path().join("out/README.md")).unwrap();
+        assert!(card.contains("9.9.9"), "the card carries the provenance");
+        for (name, bytes) in &a {
+            let file = std::fs::File::open(dir.path().join("out/data").join(name)).unwrap();
+            let f = parquet::file::reader::SerializedFileReader::new(file).unwrap();
+            let kv = parquet::file::reader::FileReader::metadata(&f).file_metadata().key_value_metadata().cloned().unwrap_or_default();
+            assert!(kv.iter().all(|k| k.key == "ARROW:schema"), "{name}: only the Arrow schema in the footer: {kv:?}");
+            assert!(!bytes.windows(5).any(|w| w == b"0.1.0"), "{name}: no code version in the shard");
+        }
+    }
 }

@@ -287,6 +287,21 @@ pub fn match_intrinsics(clips: &[&EgoVidClip], fps: f64, start: f64, end: f64) -
     }
 }
 
+/// A window's end and length: a listed window `clip_seconds` long to within [`SAME_WINDOW_SECONDS`] (a
+/// list holds its times as text or float32) is the config's window exactly, `ws + clip_seconds`, as the
+/// build that wrote the list made it, so a list made from a build plans that build's frame times.
+fn window_of(ws: f64, we: f64, clip_seconds: f64) -> (f64, f64) {
+    if (we - ws - clip_seconds).abs() <= SAME_WINDOW_SECONDS {
+        (ws + clip_seconds, clip_seconds)
+    } else {
+        (we, we - ws)
+    }
+}
+
+/// How far a listed window's length may be from `clip_seconds` and still be that window (1 µs: far
+/// below a frame, above float32's rounding of times up to hours).
+const SAME_WINDOW_SECONDS: f64 = 1e-6;
+
 /// The EgoVid clips of a video whose K can describe its frames: a principal point outside the
 /// video's frame at a 540-px short side is a K for another aspect, reported once and not used.
 fn usable_egovid<'a>(index: &'a IntrinsicsIndex, vid: &str, info: &VideoInfo, out: &mut Plan) -> Vec<&'a EgoVidClip> {
@@ -362,8 +377,8 @@ fn video_clips(
     let mut clips = Vec::with_capacity(rows.len());
     for row in rows {
         let listed = row.listed.as_deref();
-        let len = listed.map_or(cfg.clip_seconds, |l| l.window_end - row.start_second);
-        let (ws, we) = (row.start_second, listed.map_or(row.start_second + cfg.clip_seconds, |l| l.window_end));
+        let (ws, we) = listed.map_or((row.start_second, row.start_second + cfg.clip_seconds), |l| (l.window_start, l.window_end));
+        let (we, len) = window_of(ws, we, cfg.clip_seconds);
         if we > duration + END_SLACK_SECONDS {
             let message = format!("window {ws:.3}-{we:.3} s runs past the end of video {vid} ({duration:.3} s)");
             out.problem(Reason::PastVideoEnd, format!("clip {}", row.uid), message, 1);

@@ -1,5 +1,5 @@
 //! `egohafl ls`: a dataset's clips, so a user can find what to preview or export. One summary per clip
-//! (uid, split, video, caption times, frames with hands, hands, hands with 3D, rejected 3D by reason),
+//! (uid, split, video, the annotated window, frames with hands, hands, hands with 3D, rejected 3D by reason),
 //! streamed shard by shard in the dataset's order (memory: one batch), optionally of one video only.
 
 use crate::dataset::read::{for_each_clip, ReadClip, ReadError};
@@ -22,8 +22,12 @@ pub struct ClipLine {
     pub uid: String,
     pub split: String,
     pub video_id: String,
+    /// The caption row's own times (an EgoHOD row's end may precede its start).
     pub start_second: f64,
     pub end_second: f64,
+    /// The annotated window, what `seconds` shows.
+    pub clip_start: f64,
+    pub clip_end: f64,
     pub frames: usize,
     pub frames_with_hands: usize,
     pub hands: usize,
@@ -49,6 +53,8 @@ impl ClipLine {
             video_id: r.video_id.clone(),
             start_second: r.start_second,
             end_second: r.end_second,
+            clip_start: r.clip_start,
+            clip_end: r.clip_end,
             frames: r.frames.len(),
             frames_with_hands: r.frames.iter().filter(|f| !f.hands.is_empty()).count(),
             hands: hands.clone().count(),
@@ -66,8 +72,8 @@ impl ClipLine {
             self.uid,
             self.split,
             self.video_id,
-            self.start_second,
-            self.end_second,
+            self.clip_start,
+            self.clip_end,
             self.frames_with_hands,
             self.frames,
             self.hands,
@@ -78,6 +84,7 @@ impl ClipLine {
     }
 }
 
+/// The table's header; `seconds` is the annotated window (`clip_start-clip_end`), not the caption row's times.
 pub const HEADER: &str = "uid\tsplit\tvideo\tseconds\tframes with hands\thands\t3D\trejected 3D\tcaption";
 
 /// Hands every clip (of `video`, when given) to `sink` in the dataset's order; returns how many. A
@@ -114,6 +121,7 @@ mod tests {
         assert_eq!(l.hands_3d, row.frames.iter().flat_map(|f| &f.hands).filter(|h| h.camera_t.is_some()).count());
         let t = l.text();
         assert!(t.starts_with("a\ttest\t") && t.contains("depth_window:1"), "{t}");
+        assert!(t.contains("\t0.000-3.000\t"), "the annotated window, not the caption row's 0-2.5: {t}");
         assert_eq!(t.split('\t').count(), HEADER.split('\t').count());
     }
 }

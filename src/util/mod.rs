@@ -2,12 +2,14 @@
 //! ([`atomic`]), an external sort of byte records ([`extsort`]), Python pickles for SFHand's exports ([`pickle`]), MediaPipe's and OpenCV's image warps
 //! ([`image_ops`]), the fault tests' stopping points ([`failpoint`]) and what an id read from data may be
 //! and the path it may name ([`ids`]),
-//! the one redaction layer for secrets ([`secrets`]) and the folders a command may not write ([`places`]).
+//! the one redaction layer for secrets ([`secrets`]), the folders a command may not write ([`places`]) and bounded
+//! reads of small files ([`fs`]).
 
 pub mod atomic;
 pub mod error;
 pub mod extsort;
 pub mod failpoint;
+pub mod fs;
 pub mod hash;
 pub mod ids;
 pub mod image_ops;

@@ -2,12 +2,17 @@
 unreachable here. Extends shared/hub/loopback_hub.py with what an incremental uploader needs, each route
 checked against the real `huggingface_hub` client too: repository creation, a persistent file tree per
 repo and revision (filled by commits), `paths-info` and `tree` listings, `repo_info`, and ranged downloads
-(`resolve`, with `Range: bytes=a-b | a- | -n`) of the files whose bytes it holds: those sent inline
-(`MODE=regular`). It accepts what it is sent and does not decode xorbs, so in `xet` and `basic` modes a
-file's bytes are not held and `resolve` answers 404: tests check the commits (paths, sizes, sha256s).
+(`resolve`, with `Range: bytes=a-b | a- | -n`, answering `X-Repo-Commit` and `ETag` as the Hub does) of
+the files whose bytes it holds: those sent inline (`MODE=regular`) and, in `MODE=xet`, those the client
+uploaded as xorbs: each shard it is sent names files by the xorb chunks they are made of, and the stand-in
+rebuilds each file from its xorbs (chunks LZ4 or byte-grouped LZ4, as xet-core writes them) and keeps
+it under its sha256, so `resolve` serves a Xet-backed file as the real Hub does (through its CAS bridge).
+In `basic` mode bytes are not held and `resolve` answers 404.
 
 Faults for the tests: while STORE/fail-ROUTE exists (ROUTE = tree or paths-info), that route answers
-500 with a body that echoes the request's Authorization header, as a careless proxy might.
+500 with a body that echoes the request's Authorization header, as a careless proxy might; while
+STORE/garble-resolve exists, `resolve` serves every file's bytes reversed (a Hub file whose rows cannot
+be read).
 Env: PORT (default 18080), MODE = xet | basic | regular, LOG (request log), STORE (bodies and tree.json),
 SLOW_XORB (seconds to wait before answering each xorb upload, so a test can kill a client mid-upload).
 Binds 127.0.0.1 only.
@@ -38,6 +43,86 @@ def save():
     with open(tmp, "w") as f:
         json.dump(TREE, f, indent=1, sort_keys=True)
     os.replace(tmp, TREE_PATH)
+
+
+def keep_blob(raw):
+    """Keeps a file's bytes under their sha256; returns it."""
+    sha = hashlib.sha256(raw).hexdigest()
+    os.makedirs(os.path.join(STORE, "blobs"), exist_ok=True)
+    path = os.path.join(STORE, "blobs", sha)
+    if not os.path.exists(path):
+        with open(path + ".tmp", "wb") as out:
+            out.write(raw)
+        os.replace(path + ".tmp", path)
+    return sha
+
+
+def xet_hex(raw32):
+    """A Xet hash as xet-core prints it: each of its four little-endian u64s as 16 hex digits."""
+    return "".join("%016x" % int.from_bytes(raw32[i : i + 8], "little") for i in range(0, 32, 8))
+
+
+def xorb_chunks(data):
+    """The chunks of a serialized xorb, decompressed: 8-byte headers (version, compressed length (3 bytes
+    LE), scheme, uncompressed length (3 bytes LE)), up to the `XETBLOB` footer."""
+    import lz4.frame
+
+    chunks, at = [], 0
+    while at + 8 <= len(data) and data[at : at + 7] != b"XETBLOB":
+        clen = int.from_bytes(data[at + 1 : at + 4], "little")
+        scheme = data[at + 4]
+        ulen = int.from_bytes(data[at + 5 : at + 8], "little")
+        body = data[at + 8 : at + 8 + clen]
+        at += 8 + clen
+        if scheme == 0:
+            raw = body
+        elif scheme in (1, 2):
+            raw = lz4.frame.decompress(body)
+            if scheme == 2:  # byte grouping: 4 groups, byte j of every 4 in group j
+                n, out, off = len(raw), bytearray(len(raw)), 0
+                for j in range(4):
+                    size = n // 4 + (1 if n % 4 > j else 0)
+                    out[j::4] = raw[off : off + size]
+                    off += size
+                raw = bytes(out)
+        else:
+            raise ValueError(f"chunk compression scheme {scheme}")
+        if len(raw) != ulen:
+            raise ValueError("chunk length mismatch")
+        chunks.append(raw)
+    return chunks
+
+
+def shard_files(data):
+    """The files a Xet shard describes: [(segments)], each segment (xorb hex, chunk start, chunk end)."""
+    footer_size = int.from_bytes(data[40:48], "little")
+    footer = data[len(data) - footer_size :]
+    at = int.from_bytes(footer[8:16], "little")  # file_info_offset, after the footer's version
+    files = []
+    while at + 48 <= len(data):
+        file_hash, flags, n = data[at : at + 32], int.from_bytes(data[at + 32 : at + 36], "little"), int.from_bytes(data[at + 36 : at + 40], "little")
+        at += 48
+        if file_hash == b"\xff" * 32:
+            break
+        segs = []
+        for _ in range(n):
+            e = data[at : at + 48]
+            segs.append((xet_hex(e[:32]), int.from_bytes(e[40:44], "little"), int.from_bytes(e[44:48], "little")))
+            at += 48
+        at += 48 * n * (1 if flags & (1 << 31) else 0) + (48 if flags & (1 << 30) else 0)
+        files.append(segs)
+    return files
+
+
+def keep_shard_files(data):
+    """Rebuilds and keeps every file of a shard whose xorbs the stand-in holds."""
+    for segs in shard_files(data):
+        try:
+            raw = b"".join(b"".join(xorb_chunks(open(f"{STORE}/xorb_{x}", "rb").read())[a:b]) for x, a, b in segs)
+        except (OSError, ValueError) as e:
+            LOG.write(f"  XET file not rebuilt: {e}\n")
+            continue
+        keep_blob(raw)
 
 
 def git_oid(raw):
@@ -73,11 +158,13 @@ class H(BaseHTTPRequestHandler):
             return out
         return b""
 
-    def _send(self, code, obj=None, ctype="application/json"):
+    def _send(self, code, obj=None, ctype="application/json", extra=None, length=None):
         data = b"" if obj is None else (obj if isinstance(obj, bytes) else json.dumps(obj).encode())
         self.send_response(code)
+        for k, v in (extra or {}).items():
+            self.send_header(k, v)
         self.send_header("Content-Type", ctype)
-        self.send_header("Content-Length", str(len(data)))
+        self.send_header("Content-Length", str(len(data) if length is None else length))
         self.end_headers()
         self.wfile.write(data)
 
@@ -88,20 +175,30 @@ class H(BaseHTTPRequestHandler):
             rev = "main"
         return revs.get(rev, {})
 
-    def resolve(self, f, method):
+    @staticmethod
+    def commit_of(fs):
+        """The revision's commit id: a function of its files (the stand-in keeps no history)."""
+        return hashlib.sha1(json.dumps(sorted(fs.items())).encode()).hexdigest()
+
+    def resolve(self, f, method, commit):
         blob = f and os.path.join(STORE, "blobs", f["sha256"])
         if not blob or not os.path.exists(blob):
             return self._send(404, {"error": "Entry not found"})
         raw = open(blob, "rb").read()
+        if os.path.exists(os.path.join(STORE, "garble-resolve")):
+            raw = raw[::-1]
+        extra = {"X-Repo-Commit": commit, "ETag": f'"{f["sha256"] if f.get("lfs") else f["oid"]}"', "Accept-Ranges": "bytes"}
         rng = re.match(r"^bytes=(\d*)-(\d*)$", self.headers.get("Range", ""))
         if not rng or rng.groups() == ("", ""):
-            return self._send(200, b"" if method == "HEAD" else raw, "application/octet-stream")
+            return self._send(200, b"" if method == "HEAD" else raw, "application/octet-stream", extra, len(raw))
         a, b = rng.groups()
         start, end = (max(len(raw) - int(b), 0), len(raw) - 1) if a == "" else (int(a), min(int(b or len(raw) - 1), len(raw) - 1))
         if start >= len(raw) or start > end:
             return self._send(416, {"error": "Range not satisfiable"})
         part = raw[start : end + 1]
         self.send_response(206)
+        for k, v in extra.items():
+            self.send_header(k, v)
         self.send_header("Content-Type", "application/octet-stream")
         self.send_header("Content-Range", f"bytes {start}-{end}/{len(raw)}")
         self.send_header("Content-Length", str(len(part)))
@@ -147,11 +244,12 @@ class H(BaseHTTPRequestHandler):
             if m.group(2) not in TREE["repos"]:
                 return self._send(404, {"error": "Repository not found"})
             fs = self.files(m.group(2), urllib.parse.unquote(m.group(4) or "main"))
-            sha = hashlib.sha1(json.dumps(sorted(fs.items())).encode()).hexdigest()
+            sha = self.commit_of(fs)
             return self._send(200, {"id": m.group(2), "sha": sha, "private": TREE["repos"][m.group(2)].get("private", False), "siblings": [{"rfilename": q} for q in sorted(fs)]})
         m = re.match(r"^/(datasets/|spaces/)?([^/]+/[^/]+)/resolve/([^/]+)/(.+)$", p)
         if m and method in ("GET", "HEAD"):
-            return self.resolve(self.files(m.group(2), urllib.parse.unquote(m.group(3))).get(urllib.parse.unquote(m.group(4))), method)
+            fs = self.files(m.group(2), urllib.parse.unquote(m.group(3)))
+            return self.resolve(fs.get(urllib.parse.unquote(m.group(4))), method, self.commit_of(fs))
         m = re.match(r"^/api/(models|datasets|spaces)/([^/]+/[^/]+)/preupload/([^/]+)$", p)
         if m and method == "POST":
             files = json.loads(body)["files"]
@@ -178,6 +276,7 @@ class H(BaseHTTPRequestHandler):
         if p == "/v1/shards" and method == "POST":
             h = hashlib.sha256(body).hexdigest()
             open(f"{STORE}/shard_{h}", "wb").write(body)
+            keep_shard_files(body)
             return self._send(200, {"result": 1})
         if p.startswith("/v1/chunks/"):
             return self._send(404, {"error": "not found"})
@@ -194,11 +293,8 @@ class H(BaseHTTPRequestHandler):
                     v = l["value"]
                     if l["key"] == "file":
                         raw = base64.b64decode(v["content"])
-                        sha = hashlib.sha256(raw).hexdigest()
+                        sha = keep_blob(raw)
                         fs[v["path"]] = {"size": len(raw), "sha256": sha, "oid": git_oid(raw), "lfs": False}
-                        os.makedirs(os.path.join(STORE, "blobs"), exist_ok=True)
-                        with open(os.path.join(STORE, "blobs", sha), "wb") as out:
-                            out.write(raw)
                         summ.append({"op": "file", "path": v["path"], "size": len(raw), "sha256": sha})
                     elif l["key"] == "lfsFile":
                         fs[v["path"]] = {"size": v["size"], "sha256": v["oid"], "oid": hashlib.sha1(v["oid"].encode()).hexdigest(), "lfs": True}

@@ -21,6 +21,7 @@ mod publish;
 mod readers;
 mod reconstruct;
 mod releases;
+mod republish;
 mod slurm;
 mod streaming;
 mod tracking;

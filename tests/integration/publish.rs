@@ -8,17 +8,17 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-const TOKEN: &str = "hf_egohafl_test_SECRET_7f3a9c";
+pub(crate) const TOKEN: &str = "hf_egohafl_test_SECRET_7f3a9c";
 
-struct Hub {
+pub(crate) struct Hub {
     child: Child,
     port: u16,
-    store: PathBuf,
+    pub(crate) store: PathBuf,
     _dir: tempfile::TempDir,
 }
 
 impl Hub {
-    fn start(mode: &str, slow_xorb: &str) -> Hub {
+    pub(crate) fn start(mode: &str, slow_xorb: &str) -> Hub {
         let dir = tempfile::tempdir().unwrap();
         let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
         let store = dir.path().join("store");
@@ -40,11 +40,11 @@ impl Hub {
         Hub { child, port, store, _dir: dir }
     }
 
-    fn endpoint(&self) -> String {
+    pub(crate) fn endpoint(&self) -> String {
         format!("http://127.0.0.1:{}", self.port)
     }
 
-    fn tree(&self) -> serde_json::Value {
+    pub(crate) fn tree(&self) -> serde_json::Value {
         serde_json::from_slice(&std::fs::read(self.store.join("tree.json")).unwrap_or_else(|_| b"{\"repos\":{},\"commits\":[]}".to_vec()))
             .unwrap()
     }
@@ -61,7 +61,7 @@ impl Drop for Hub {
     }
 }
 
-fn upload_cmd(hub: &Hub, dataset: &Path, repo: &str, hf_home: &Path) -> Command {
+pub(crate) fn upload_cmd(hub: &Hub, dataset: &Path, repo: &str, hf_home: &Path) -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_egohafl"));
     c.args(["upload", dataset.to_str().unwrap(), "--repo", repo, "--endpoint", &hub.endpoint()])
         .env("HF_TOKEN", TOKEN)
@@ -184,23 +184,26 @@ fn the_stand_in_hub_accepts_the_real_python_client() {
         let tree = hub.tree();
         let f = &tree["repos"]["lab/py"]["revs"]["main"]["data/train-00000-of-00001.parquet"];
         assert_eq!(f["sha256"], sha256_file(&s.out.join("data/train-00000-of-00001.parquet")), "{mode}");
-        if mode == "regular" {
-            // The ranged reads `upload` makes of the Hub's footers, as the real client (and pyarrow
-            // through it, as `datasets` does) makes them.
-            let script = format!(
-                "import os\nos.environ['HF_HOME'] = {home:?}\nos.environ['HF_HUB_DISABLE_TELEMETRY'] = '1'\n\
-                 from huggingface_hub import HfFileSystem\nimport pyarrow.parquet as pq\n\
-                 fs = HfFileSystem(endpoint={ep:?}, token='hf_python_client')\n\
-                 with fs.open('datasets/lab/py/data/train-00000-of-00001.parquet', 'rb', block_size=4096) as f:\n    \
-                 print('rows', pq.ParquetFile(f).metadata.num_rows)\n",
-                home = home.path().display().to_string(),
-                ep = hub.endpoint(),
-            );
-            let out = python(&["-c", &script]);
-            let local = egohafl::dataset::read::check_dataset(&s.out).unwrap()["train"];
-            assert!(out.contains(&format!("rows {local}")), "{out}");
-            assert!(hub.log().contains("GET /datasets/lab/py/resolve/main/data/train-00000-of-00001.parquet"), "{}", hub.log());
-        }
+        // The ranged reads `upload` makes of the Hub's footers, as the real client (and pyarrow
+        // through it, as `datasets` does) makes them, and a whole download, in both modes: in Xet mode
+        // the stand-in keeps each file rebuilt from the xorbs it was sent, as the Hub serves it.
+        let script = format!(
+            "import hashlib, os\nos.environ['HF_HOME'] = {home:?}\nos.environ['HF_HUB_DISABLE_TELEMETRY'] = '1'\n\
+             from huggingface_hub import HfFileSystem, hf_hub_download\nimport pyarrow.parquet as pq\n\
+             fs = HfFileSystem(endpoint={ep:?}, token='hf_python_client')\n\
+             with fs.open('datasets/lab/py/data/train-00000-of-00001.parquet', 'rb', block_size=4096) as f:\n    \
+             print('rows', pq.ParquetFile(f).metadata.num_rows)\n\
+             p = hf_hub_download('lab/py', 'data/train-00000-of-00001.parquet', repo_type='dataset', endpoint={ep:?}, token='hf_python_client', cache_dir={cache:?})\n\
+             print('sha256', hashlib.sha256(open(p, 'rb').read()).hexdigest())\n",
+            home = home.path().display().to_string(),
+            ep = hub.endpoint(),
+            cache = home.path().join("dl").display().to_string(),
+        );
+        let out = python(&["-c", &script]);
+        let local = egohafl::dataset::read::check_dataset(&s.out).unwrap()["train"];
+        assert!(out.contains(&format!("rows {local}")), "{mode}: {out}");
+        assert!(out.contains(&format!("sha256 {}", sha256_file(&s.out.join("data/train-00000-of-00001.parquet")))), "{mode}: {out}");
+        assert!(hub.log().contains("GET /datasets/lab/py/resolve/main/data/train-00000-of-00001.parquet"), "{}", hub.log());
     }
 }
 
@@ -277,7 +280,7 @@ fn an_empty_dataset_is_not_published() {
 #[test]
 fn a_shrunk_dataset_is_named_at_build_and_refused_at_upload() {
     let f = crate::fixture::Fixture::built("");
-    let hub = Hub::start("regular", "0");
+    let hub = Hub::start("xet", "0");
     let home = tempfile::tempdir().unwrap();
     let o = upload_cmd(&hub, &f.out(), "lab/shrink", home.path()).output().unwrap();
     assert!(o.status.success(), "{}", text(&o));
@@ -321,8 +324,10 @@ fn a_shrunk_dataset_is_named_at_build_and_refused_at_upload() {
     assert!(o.status.success() && text(&o).contains("in one commit"), "{}", text(&o));
 }
 
-/// A Hub shard whose rows cannot be read (here: the stand-in keeps no bytes of Xet uploads) is a
-/// possible shrink: replacing it is refused, naming it, unless `--allow-shrink`.
+/// A Hub shard whose rows cannot be read (here: the stand-in serves garbled bytes) is a possible
+/// shrink: replacing it is refused, naming it and saying the Hub's rows are unknown (not that the
+/// dataset is smaller), unless `--allow-shrink`. A Hub that serves its bytes (Xet mode) is read: a
+/// second upload after an edit goes through.
 #[test]
 fn a_hub_shard_of_unknown_rows_is_not_replaced_without_allow_shrink() {
     let f = crate::fixture::Fixture::built("");
@@ -330,11 +335,24 @@ fn a_hub_shard_of_unknown_rows_is_not_replaced_without_allow_shrink() {
     let home = tempfile::tempdir().unwrap();
     let o = upload_cmd(&hub, &f.out(), "lab/unknown", home.path()).output().unwrap();
     assert!(o.status.success(), "{}", text(&o));
-    std::fs::remove_file(f.path("videos/carphone.mp4")).unwrap();
+    let captions = std::fs::read_to_string(f.path("captions.csv")).unwrap();
+    f.write("captions.csv", &captions.replace("C raises the hand.", "C lifts the hand."));
+    f.build();
+    let o = upload_cmd(&hub, &f.out(), "lab/unknown", home.path()).output().unwrap();
+    assert!(o.status.success(), "the Hub's shard is read in Xet mode: {}", text(&o));
+    assert!(hub.log().contains("GET /datasets/lab/unknown/resolve/main/data/train-"), "{}", hub.log());
+    std::fs::write(hub.store.join("garble-resolve"), "").unwrap();
+    f.write("captions.csv", &captions);
     f.build();
     let o = upload_cmd(&hub, &f.out(), "lab/unknown", home.path()).output().unwrap();
     let t = text(&o);
-    assert!(o.status.code() == Some(1) && t.contains("the rows of the Hub's data/train-") && t.contains("cannot be read"), "{t}");
+    assert!(
+        o.status.code() == Some(1)
+            && t.contains("the Hub's rows are unknown: the rows of the Hub's data/train-")
+            && t.contains("cannot be read"),
+        "{t}"
+    );
+    assert!(!t.contains("smaller dataset"), "{t}");
     assert!(!t.contains(TOKEN), "{t}");
     let o = upload_cmd(&hub, &f.out(), "lab/unknown", home.path()).arg("--allow-shrink").output().unwrap();
     assert!(o.status.success(), "{}", text(&o));

@@ -331,7 +331,7 @@ mod tests {
     fn write(dir: &Path, rows: &[ClipRow]) {
         let data = dir.join("data");
         std::fs::create_dir_all(&data).unwrap();
-        let props = writer_properties(&Default::default(), Vec::new()).unwrap();
+        let props = writer_properties(&Default::default()).unwrap();
         write_shard(&data, "train-00000-of-00001.parquet", rows, &props).unwrap();
     }
 
@@ -349,7 +349,7 @@ mod tests {
         let mut rows: Vec<ClipRow> = (0..50).map(|i| sample_row(&format!("u{i:03}"), i % 3)).collect();
         rows[37].caption = "the one".into();
         let cfg = crate::config::WriteConfig { max_row_group_rows: 8, ..Default::default() };
-        let props = writer_properties(&cfg, Vec::new()).unwrap();
+        let props = writer_properties(&cfg).unwrap();
         write_shard(&data, "test-00000-of-00001.parquet", &rows, &props).unwrap();
         let f = std::fs::File::open(data.join("test-00000-of-00001.parquet")).unwrap();
         assert_eq!(ParquetRecordBatchReaderBuilder::try_new(f).unwrap().metadata().num_row_groups(), 7);

@@ -9,10 +9,12 @@
 //! the release's float32 precision. A uid present more than once on a side is a difference, named. A
 //! hand whose 3D one side has and the other lacks is counted apart. A side that is not an egohafl
 //! dataset but a clip list (the Hub release's Parquet, in `data/` or in the folder itself, or SFHand's
-//! `EgoHaFL_{train,test}.csv`, the split from each file's name) is compared clip by clip only: its
-//! times (`start_second, end_second`; an egohafl export's CSV holds SFHand's window of each clip, which
-//! is compared with the other side's annotated window), caption and K; the report says its hands were
-//! not compared.
+//! `EgoHaFL_{train,test}.csv`, the split from each file's name) is read as the build reads it
+//! (`inputs::clip_list`: an export's CSV holds SFHand's window of each clip, egohafl's own Parquet its
+//! `clip_start`, `clip_end`) and compared clip by clip only: its window against the other side's
+//! annotated window, caption and K; the report says its hands were not compared. A row a side's reader refuses (a clip list's bad row) is counted and named on its
+//! side (`refused_a` / `refused_b`), and makes the two differ: a comparison never says `identical`
+//! while a side lost a row.
 //!
 //! Neither side is held: each is streamed into an external sort by uid (`util::extsort`, runs in
 //! anonymous files of the system's temporary folder) and the two sorted streams are merged. Memory: the sort
@@ -137,6 +139,12 @@ pub struct Comparison {
     /// Per [`HAND_SETS`] entry: the clips holding such hands.
     pub hand_clips: BTreeMap<&'static str, Clips>,
     pub fields: BTreeMap<&'static str, FieldDiff>,
+    /// Rows of a side that its reader refused (a clip list's bad rows: no uid, a bad id, a caption that
+    /// does not parse, ...): counted, the first named (`subject: message`). Any makes the two differ.
+    pub refused_a: usize,
+    pub refused_b: usize,
+    pub refused_a_rows: Vec<String>,
+    pub refused_b_rows: Vec<String>,
     /// False when a side is a clip list without egohafl's annotation: hands were not compared.
     pub hands_compared: bool,
     /// How many uids each list holds at most.
@@ -156,6 +164,8 @@ impl Comparison {
     pub fn identical(&self) -> bool {
         self.only_a == 0
             && self.only_b == 0
+            && self.refused_a == 0
+            && self.refused_b == 0
             && self.duplicates_a == 0
             && self.duplicates_b == 0
             && self.clips_meta_differ == 0
@@ -178,6 +188,10 @@ fn merge(mut a: Side, mut b: Side, listed: usize) -> std::io::Result<Comparison>
     let mut r = Comparison {
         clips_a: a.clips,
         clips_b: b.clips,
+        refused_a: a.refused.len(),
+        refused_b: b.refused.len(),
+        refused_a_rows: std::mem::take(&mut a.refused).into_iter().take(listed).collect(),
+        refused_b_rows: std::mem::take(&mut b.refused).into_iter().take(listed).collect(),
         hands_compared: a.kind == Kind::Dataset && b.kind == Kind::Dataset,
         listed,
         ..Default::default()
@@ -212,33 +226,37 @@ fn merge(mut a: Side, mut b: Side, listed: usize) -> std::io::Result<Comparison>
     Ok(r)
 }
 
-/// Which times two sides are compared on (at float32, the release's precision).
+/// Which times two sides are compared on (at float32, the release's precision, or within
+/// [`SAME_SECONDS`]: a list holds its times as text or float32).
 #[derive(Debug, Clone, Copy)]
 enum Times {
     /// Both datasets: the caption's times and the annotated window.
     All,
-    /// A clip list: its `start_second, end_second`.
-    Listed,
-    /// An egohafl export: the annotated window.
+    /// A clip list: the annotated window, read as the build reads the list.
     Window,
 }
+
+/// How far two times may be apart and be the same time (1 µs, as the plan's listed windows).
+const SAME_SECONDS: f64 = 1e-6;
 
 impl Times {
     fn of(a: Kind, b: Kind) -> Times {
         match (a, b) {
             (Kind::Dataset, Kind::Dataset) => Times::All,
-            (Kind::List { export: true }, _) | (_, Kind::List { export: true }) => Times::Window,
-            _ => Times::Listed,
+            _ => Times::Window,
         }
     }
 
-    fn of_clip(self, c: &ClipRow) -> Vec<u32> {
-        let t = match self {
+    fn of_clip(self, c: &ClipRow) -> Vec<f64> {
+        match self {
             Times::All => vec![c.start_second, c.end_second, c.clip_start, c.clip_end],
-            Times::Listed => vec![c.start_second, c.end_second],
             Times::Window => vec![c.clip_start, c.clip_end],
-        };
-        t.into_iter().map(|x| (x as f32).to_bits()).collect()
+        }
+    }
+
+    fn same(self, a: &ClipRow, b: &ClipRow) -> bool {
+        let same = |x: f64, y: f64| (x as f32).to_bits() == (y as f32).to_bits() || (x - y).abs() <= SAME_SECONDS;
+        self.of_clip(a).into_iter().zip(self.of_clip(b)).all(|(x, y)| same(x, y))
     }
 }
 
@@ -248,7 +266,7 @@ fn clip_fields_differing(a: &ReadClip, b: &ReadClip, times: Times) -> Vec<&'stat
     let same = [
         a.split == b.split,
         a.row.video_id == b.row.video_id,
-        times.of_clip(&a.row) == times.of_clip(&b.row),
+        times.same(&a.row, &b.row),
         a.row.sentences == b.row.sentences,
         k(&a.row) == k(&b.row),
         (a.row.vid_w, a.row.vid_h) == (b.row.vid_w, b.row.vid_h),
@@ -374,7 +392,12 @@ pub fn render(c: &Comparison) -> String {
             *s += &format!("  {what} ({n}): {}\n", uid_list(n, uids));
         }
     };
-    s += &format!("clips: A {}  B {}  both {}  only A {}  only B {}\n", c.clips_a, c.clips_b, c.clips_both, c.only_a, c.only_b);
+    s += &format!(
+        "clips: A {}  B {}  both {}  only A {}  only B {}  refused rows A {}  B {}\n",
+        c.clips_a, c.clips_b, c.clips_both, c.only_a, c.only_b, c.refused_a, c.refused_b
+    );
+    line(&mut s, "rows of A its reader refused (not compared)", c.refused_a as u64, &c.refused_a_rows);
+    line(&mut s, "rows of B its reader refused (not compared)", c.refused_b as u64, &c.refused_b_rows);
     line(&mut s, "only in A", c.only_a as u64, &c.only_a_uids);
     line(&mut s, "only in B", c.only_b as u64, &c.only_b_uids);
     line(&mut s, "uids more than once in A", c.duplicates_a as u64, &c.duplicates_a_uids);
@@ -464,12 +487,27 @@ mod tests {
         for c in clips {
             pushed(&mut s, c).unwrap();
         }
-        Side { kind: Kind::Dataset, clips: clips.len(), sorted: s.finish().unwrap() }
+        Side { kind: Kind::Dataset, clips: clips.len(), refused: Vec::new(), sorted: s.finish().unwrap() }
     }
 
     fn compare(a: &[ReadClip], b: &[ReadClip]) -> Comparison {
         let dir = tempfile::tempdir().unwrap();
         merge(side(a, &dir.path().join("a")), side(b, &dir.path().join("b")), LISTED_UIDS).unwrap()
+    }
+
+    #[test]
+    fn a_row_a_reader_refused_makes_the_sides_differ_and_is_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let a = vec![clip("x", vec![])];
+        let mut b = side(&a, &dir.path().join("b"));
+        b.refused.push("list.csv:3: window 15.2..14.2 does not run forwards".into());
+        let c = merge(side(&a, &dir.path().join("a")), b, LISTED_UIDS).unwrap();
+        assert_eq!((c.clips_both, c.only_a, c.only_b), (1, 0, 0), "every row read is in both");
+        assert_eq!((c.refused_a, c.refused_b), (0, 1));
+        assert!(!c.identical(), "a refused row is a difference");
+        let text = render(&c);
+        assert!(text.contains("rows of B its reader refused (not compared) (1): list.csv:3: window"), "{text}");
+        assert!(text.ends_with("different\n"), "{text}");
     }
 
     #[test]

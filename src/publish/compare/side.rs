@@ -13,17 +13,17 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) enum Kind {
     Dataset,
-    /// A clip list (the Hub release's Parquet, SFHand's CSVs); `export`: an egohafl export's CSVs,
-    /// whose times are SFHand's window of each clip.
-    List {
-        export: bool,
-    },
+    /// A clip list (the Hub release's Parquet, SFHand's CSVs, an egohafl export's CSVs), read as the
+    /// build reads it: its window of each clip is the build's (`inputs::clip_list`).
+    List,
 }
 
 /// One side's clips, sorted by uid.
 pub(super) struct Side {
     pub(super) kind: Kind,
     pub(super) clips: usize,
+    /// The rows its reader refused (a clip list's bad rows), each `subject: message`, in file order.
+    pub(super) refused: Vec<String>,
     pub(super) sorted: Merged,
 }
 
@@ -37,6 +37,7 @@ pub(super) fn read_side(path: &Path, tmp: &Path) -> Result<Side, CompareError> {
     let sort_err = |source| CompareError::Sort { dir: tmp.to_path_buf(), source };
     let mut sorter = Sorter::new(tmp, SORT_BUDGET).map_err(sort_err)?;
     let mut clips = 0usize;
+    let mut refused = Vec::new();
     let kind = side_kind(path)?;
     match &kind {
         (Kind::Dataset, _) => {
@@ -45,23 +46,26 @@ pub(super) fn read_side(path: &Path, tmp: &Path) -> Result<Side, CompareError> {
                 pushed(&mut sorter, &c).map_err(sort_err)
             })?;
         }
-        (Kind::List { export }, files) => {
+        (Kind::List, files) => {
             for (split, f) in files {
                 let mut failed = None;
-                crate::inputs::clip_list::for_each_listed(f, split == "test", &mut |r| {
+                let bad = crate::inputs::clip_list::for_each_listed(f, split == "test", &mut |r| {
                     clips += 1;
-                    let c = ReadClip { split: split.clone(), row: listed_row(&r, *export) };
+                    let c = ReadClip { split: split.clone(), row: listed_row(&r) };
                     if failed.is_none() {
                         failed = pushed(&mut sorter, &c).err();
                     }
                 })?;
+                // A row the reader refuses is a row of this side all the same: counted and named, so
+                // that a comparison never calls two sides identical while one lost a row.
+                refused.extend(bad.into_iter().map(|p| format!("{}: {}", p.subject, p.message)));
                 if let Some(e) = failed {
                     return Err(sort_err(e));
                 }
             }
         }
     }
-    Ok(Side { kind: kind.0, clips, sorted: sorter.finish().map_err(sort_err)? })
+    Ok(Side { kind: kind.0, clips, refused, sorted: sorter.finish().map_err(sort_err)? })
 }
 
 /// Parquet or CSV files directly in `dir`, sorted.
@@ -96,7 +100,7 @@ fn side_kind(path: &Path) -> Result<(Kind, Vec<(String, PathBuf)>), CompareError
         let csv = path.extension().is_some_and(|x| x.eq_ignore_ascii_case("csv"));
         let pq = path.extension().is_some_and(|x| x.eq_ignore_ascii_case("parquet"));
         if csv || pq {
-            return Ok((Kind::List { export: false }, vec![(split_of_name(path), path.to_path_buf())]));
+            return Ok((Kind::List, vec![(split_of_name(path), path.to_path_buf())]));
         }
         return Err(not(" (it is a file, neither .csv nor .parquet)".into()));
     }
@@ -109,15 +113,14 @@ fn side_kind(path: &Path) -> Result<(Kind, Vec<(String, PathBuf)>), CompareError
         if is_dataset_shard(first) {
             return Ok((Kind::Dataset, Vec::new()));
         }
-        return Ok((Kind::List { export: false }, parquet.into_iter().map(|f| (split_of_name(&f), f)).collect()));
+        return Ok((Kind::List, parquet.into_iter().map(|f| (split_of_name(&f), f)).collect()));
     }
     let csvs: Vec<PathBuf> = files_with(path, "csv")
         .into_iter()
         .filter(|f| f.file_name().is_some_and(|n| n.to_string_lossy().to_lowercase().starts_with("egohafl_")))
         .collect();
     if !csvs.is_empty() {
-        let export = path.join(crate::publish::export::EXPORT_MARKER).is_file();
-        return Ok((Kind::List { export }, csvs.into_iter().map(|f| (split_of_name(&f), f)).collect()));
+        return Ok((Kind::List, csvs.into_iter().map(|f| (split_of_name(&f), f)).collect()));
     }
     let entries: Vec<String> =
         std::fs::read_dir(path).into_iter().flatten().flatten().take(8).map(|e| e.file_name().to_string_lossy().into_owned()).collect();
@@ -131,16 +134,14 @@ fn is_dataset_shard(f: &Path) -> bool {
         .is_ok_and(|b| crate::dataset::schema::check_schema(b.schema()).is_ok())
 }
 
-/// A list row as a clip without annotation.
-fn listed_row(r: &crate::inputs::CaptionRow, export: bool) -> ClipRow {
+/// A list row as a clip without annotation, its window the one the build would plan.
+fn listed_row(r: &crate::inputs::CaptionRow) -> ClipRow {
     let l = r.listed.as_deref();
     let (k, w, h) = match l.and_then(|l| l.k) {
         Some((k, w, h)) => (Some([k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32]), w as i32, h as i32),
         None => (None, 0, 0),
     };
-    let end = l.map_or(r.end_second, |l| l.window_end);
-    // An egohafl export's CSV holds `sfhand_window(clip_start, clip_end)`.
-    let window = if export { (r.start_second, end - crate::publish::export::SFHAND_END_PAD) } else { (r.start_second, end) };
+    let window = l.map_or((r.start_second, r.end_second), |l| (l.window_start, l.window_end));
     ClipRow {
         uid: r.uid.to_string(),
         video_id: r.video_id.to_string(),

@@ -50,8 +50,8 @@ const LMDB_MAX_KEY: usize = 511;
 pub const CHUNK: usize = 256;
 /// Videos named in a warning that lists videos (the rest are counted).
 const NAMED_VIDEOS: usize = 5;
-/// What [`sfhand_window`] adds to a window's end.
-pub const SFHAND_END_PAD: f64 = 1.5 / videos::SFHAND_FPS as f64;
+/// What [`sfhand_window`] adds to a window's end (the clip lists take it off again, reading an export).
+pub use crate::inputs::clip_list::SFHAND_END_PAD;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ExportError {

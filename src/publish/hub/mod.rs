@@ -30,6 +30,8 @@ pub enum PublishError {
     Shard(#[from] crate::dataset::read::ReadError),
     #[error("refusing to upload to {repo}: {why}; check that every video was built (the build warns of lost clips by video), or pass --allow-shrink to publish the smaller dataset")]
     Shrink { repo: String, why: String },
+    #[error("refusing to upload to {repo}: the Hub's rows are unknown: {why}, so whether this upload deletes rows cannot be told; try again later, or pass --allow-shrink to replace those shards whatever they hold")]
+    RowsUnknown { repo: String, why: String },
     #[error("no Hugging Face token: set HF_TOKEN, or log in so that $HF_HOME/token exists")]
     NoToken,
     #[error("the Hub ({endpoint}) refused or failed: {message}")]
@@ -249,6 +251,42 @@ fn repo_parts(repo: &str) -> Option<(&str, &str)> {
     repo.split_once('/').filter(|(o, n)| part(o) && part(n))
 }
 
+/// A client for `endpoint` (default: `HF_ENDPOINT`, else the public Hub), with the one retry layer.
+fn client(endpoint: Option<&String>) -> Result<HFClient, PublishError> {
+    let mut b = HFClient::builder().retry_max_attempts(HUB_RETRIES).retry_base_delay(HUB_RETRY_BASE_DELAY);
+    if let Some(e) = endpoint {
+        b = b.endpoint(e.clone());
+    }
+    b.build().map_err(|e| PublishError::Hub { endpoint: endpoint.cloned().unwrap_or_default(), message: redact(&e.to_string()) })
+}
+
+fn runtime() -> Result<tokio::runtime::Runtime, PublishError> {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(|source| PublishError::Io { path: PathBuf::from("tokio runtime"), source })
+}
+
+/// What an upload of the dataset folder would send, without sending anything (`status --hub`): the
+/// files the Hub lacks or holds otherwise (`uploaded`), those it has as they are (`unchanged`) and its
+/// shards the folder no longer has (`deleted`). A repo that does not exist yet lacks every file.
+pub fn behind(dataset: &Path, repo: &str, revision: Option<&String>, endpoint: Option<&String>) -> Result<UploadReport, PublishError> {
+    let (owner, name) = repo_parts(repo).ok_or_else(|| PublishError::BadRepo { repo: repo.to_owned() })?;
+    let files = dataset_files(dataset)?;
+    // Registers any token with the redaction layer; a public repo needs none.
+    let _ = token_available();
+    let client = client(endpoint)?;
+    let endpoint = client.endpoint().to_owned();
+    runtime()?.block_on(async {
+        let repo = client.dataset(owner, name);
+        let exists = repo.exists().send().await.map_err(|e| listing_failed("ask the Hub whether the repo exists", &endpoint, e))?;
+        if !exists {
+            return Ok(UploadReport { uploaded: files.iter().map(|f| f.path_in_repo.clone()).collect(), ..Default::default() });
+        }
+        Ok(plan_commit(&repo, &files, revision, &endpoint).await?.1)
+    })
+}
+
 pub fn upload(opts: &UploadOptions) -> Result<UploadReport, PublishError> {
     let (owner, name) = repo_parts(&opts.repo).ok_or_else(|| PublishError::BadRepo { repo: opts.repo.clone() })?;
     let files = dataset_files(&opts.dataset)?;
@@ -260,20 +298,10 @@ pub fn upload(opts: &UploadOptions) -> Result<UploadReport, PublishError> {
     if !token_available() {
         return Err(PublishError::NoToken);
     }
-    let mut b = HFClient::builder().retry_max_attempts(HUB_RETRIES).retry_base_delay(HUB_RETRY_BASE_DELAY);
-    if let Some(e) = &opts.endpoint {
-        b = b.endpoint(e.clone());
-    }
-    let client = b
-        .build()
-        .map_err(|e| PublishError::Hub { endpoint: opts.endpoint.clone().unwrap_or_default(), message: redact(&e.to_string()) })?;
+    let client = client(opts.endpoint.as_ref())?;
     let endpoint = client.endpoint().to_owned();
     let hub = |e: hf_hub::HFError| PublishError::Hub { endpoint: endpoint.clone(), message: redact(&e.to_string()) };
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .map_err(|source| PublishError::Io { path: PathBuf::from("tokio runtime"), source })?;
-    rt.block_on(async {
+    runtime()?.block_on(async {
         client
             .create_repository()
             .repo_id(&opts.repo)
@@ -286,8 +314,10 @@ pub fn upload(opts: &UploadOptions) -> Result<UploadReport, PublishError> {
         let repo = client.dataset(owner, name);
         let (ops, report, remote) = plan_commit(&repo, &files, opts.revision.as_ref(), &endpoint).await?;
         if !opts.allow_shrink {
-            if let Some(why) = shrink::check(&repo, opts.revision.as_ref(), &remote, &files, &rows).await {
-                return Err(PublishError::Shrink { repo: opts.repo.clone(), why });
+            match shrink::check(&repo, opts.revision.as_ref(), &remote, &files, &rows).await {
+                Some(shrink::Held::Fewer(why)) => return Err(PublishError::Shrink { repo: opts.repo.clone(), why }),
+                Some(shrink::Held::Unknown(why)) => return Err(PublishError::RowsUnknown { repo: opts.repo.clone(), why }),
+                None => {}
             }
         }
         let mut report = report;

@@ -87,15 +87,24 @@ async fn remote_rows(repo: &HFRepository<RepoTypeDataset>, revision: Option<&Str
     }
 }
 
-/// Why this upload leaves a split with fewer rows than the Hub's `data/` holds, if it does: `remote`
-/// is the Hub's listing of `data/`, `rows` this dataset's rows per split.
+/// Why an upload is held back: it would delete rows, or the Hub's rows cannot be counted.
+#[derive(Debug, PartialEq)]
+pub enum Held {
+    /// A split would hold fewer rows than the Hub's shards hold.
+    Fewer(String),
+    /// A Hub shard's rows cannot be read, so whether rows are deleted is unknown (not "smaller").
+    Unknown(String),
+}
+
+/// Why this upload leaves a split with fewer rows than the Hub's `data/` holds, if it does, or cannot
+/// tell: `remote` is the Hub's listing of `data/`, `rows` this dataset's rows per split.
 pub async fn check(
     repo: &HFRepository<RepoTypeDataset>,
     revision: Option<&String>,
     remote: &[RepoTreeEntry],
     files: &[LocalFile],
     rows: &BTreeMap<String, u64>,
-) -> Option<String> {
+) -> Option<Held> {
     let mut hub: BTreeMap<String, u64> = BTreeMap::new();
     for e in remote {
         let RepoTreeEntry::File { path, size, .. } = e else { continue };
@@ -108,9 +117,7 @@ pub async fn check(
         };
         match n {
             Ok(n) => *hub.entry(split_of(path).to_owned()).or_default() += n,
-            Err(why) => {
-                return Some(format!("the rows of the Hub's {path} cannot be read ({why}), so whether this upload deletes rows is unknown"))
-            }
+            Err(why) => return Some(Held::Unknown(format!("the rows of the Hub's {path} cannot be read ({why})"))),
         }
     }
     let lost: Vec<String> = hub
@@ -118,8 +125,9 @@ pub async fn check(
         .filter(|(s, n)| rows.get(*s).copied().unwrap_or(0) < **n)
         .map(|(s, n)| format!("{s} {n} -> {}", rows.get(s).copied().unwrap_or(0)))
         .collect();
-    (!lost.is_empty())
-        .then(|| format!("it would leave fewer rows than the Hub has ({}, counted from the Hub's own shards)", lost.join(", ")))
+    (!lost.is_empty()).then(|| {
+        Held::Fewer(format!("it would leave fewer rows than the Hub has ({}, counted from the Hub's own shards)", lost.join(", ")))
+    })
 }
 
 #[cfg(test)]

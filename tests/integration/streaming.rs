@@ -112,8 +112,13 @@ fn compare_names_what_differs_counts_duplicates_and_reads_hub_and_sfhand_lists()
     export(&ds, &exp, &[]);
     let (code, c) = compare(&ds, &exp, &[]);
     assert_eq!((code, &c["identical"], &c["clips_both"]), (Some(0), &serde_json::json!(true), &serde_json::json!(2)), "{c}");
+    // The export's CSV named alone is still the export's (its folder holds the marker), read as the
+    // build reads it; a copy elsewhere is a plain SFHand list, whose window ends 1.5 frames later.
     let (code, c) = compare(&exp.join("EgoHaFL_train.csv"), &ds, &[]);
-    assert_eq!(code, Some(3), "a plain CSV's times are the caption's, shifted by SFHand's window: {c}");
+    assert_eq!((code, &c["identical"]), (Some(0), &serde_json::json!(true)), "{c}");
+    std::fs::copy(exp.join("EgoHaFL_train.csv"), f.path("EgoHaFL_train.csv")).unwrap();
+    let (code, c) = compare(&f.path("EgoHaFL_train.csv"), &ds, &[]);
+    assert_eq!(code, Some(3), "a plain CSV's window is SFHand's, 1.5 frames longer: {c}");
     assert_eq!(c["clip_fields"]["times"]["clips"], 2, "{c}");
     // A uid twice, the copy with another caption: a difference, named.
     let dup = f.path("dup");

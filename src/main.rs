@@ -117,6 +117,9 @@ enum Cmd {
         /// Say what would be removed, and remove nothing.
         #[arg(long)]
         dry_run: bool,
+        /// Also remove the entries of the videos the config lists but that cannot be read now (kept otherwise).
+        #[arg(long)]
+        forget_unreadable: bool,
     },
     /// Compare two datasets clip by clip (what a re-annotation changed): clips in both or one only, hands
     /// matched per frame, per-field differences. Exits 0 when identical, 3 when they differ (1: an error).
@@ -335,7 +338,7 @@ fn run() -> Result<ExitCode> {
             let hub = hub.map(|repo| HubSide { repo, revision, endpoint });
             print_status(&config, output, (all, verify, json), hub.as_ref())?
         }
-        Cmd::Gc { config, output, dry_run } => gc(&config, output, dry_run)?,
+        Cmd::Gc { config, output, dry_run, forget_unreadable } => gc(&config, output, dry_run, forget_unreadable)?,
         Cmd::Upload { dataset, repo, revision, private, endpoint, allow_empty, allow_shrink } => {
             let endpoint = endpoint.or_else(|| std::env::var("HF_ENDPOINT").ok());
             upload(egohafl::publish::hub::UploadOptions { dataset, repo, revision, private, endpoint, allow_empty, allow_shrink })?
@@ -454,13 +457,33 @@ fn print_plan(config: &std::path::Path) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn gc(config: &std::path::Path, output: Option<PathBuf>, dry_run: bool) -> Result<()> {
+fn gc(config: &std::path::Path, output: Option<PathBuf>, dry_run: bool, forget_unreadable: bool) -> Result<()> {
     let cfg = LoadedConfig::load(config)?;
     let out = cfg.output_dir(output.as_deref());
-    let Some(r) = egohafl::pipeline::gc(&cfg, &out, dry_run)? else {
+    let Some(r) = egohafl::pipeline::gc(&cfg, &out, dry_run, forget_unreadable)? else {
         println!("no build has used {} yet: nothing to remove", cfg.work_dir(&out).display());
         return Ok(());
     };
+    let named = |v: &[String]| {
+        let first: Vec<&str> = v.iter().take(5).map(String::as_str).collect();
+        format!("{}{}", first.join(", "), if v.len() > 5 { format!(" and {} more", v.len() - 5) } else { String::new() })
+    };
+    if !r.unknown.is_empty() {
+        println!(
+            "{} cannot be read now, and the cache does not say which entries are theirs (an earlier egohafl stored them): nothing removed; make them readable and build once, or pass --forget-unreadable",
+            count(r.unknown.len() as u64, "video")
+        );
+        println!("  {}", named(&r.unknown));
+        return Ok(());
+    }
+    if !r.unreadable.is_empty() {
+        println!(
+            "{} not readable now ({}): their {} entries are kept; `gc --forget-unreadable` removes them",
+            count(r.unreadable.len() as u64, "video"),
+            named(&r.unreadable),
+            r.unreadable_entries
+        );
+    }
     let (n, bytes) = (r.removed, r.bytes);
     match dry_run {
         true => println!("would remove {n} cache entries ({bytes} bytes); nothing removed"),

@@ -7,6 +7,24 @@ pub use crate::stage::{Reason, StageCounters};
 use serde::Serialize;
 use std::collections::BTreeMap;
 
+/// Some clips: how many, and the first uids (in the order they were counted, uid order where the
+/// counting walks uids) - what `compare` and `status` name of each kind of difference.
+#[derive(Debug, Default, Clone, PartialEq, Serialize)]
+pub struct Clips {
+    pub clips: u64,
+    pub uids: Vec<String>,
+}
+
+impl Clips {
+    /// Counts one clip, naming it while fewer than `listed` are named.
+    pub fn add(&mut self, uid: &str, listed: usize) {
+        self.clips += 1;
+        if self.uids.len() < listed {
+            self.uids.push(uid.to_owned());
+        }
+    }
+}
+
 /// One reported problem: which stage met it, about what (a file and row, a video, a clip), and why.
 #[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Problem {

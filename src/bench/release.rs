@@ -443,7 +443,12 @@ fn uploads(
         std::fs::write(e.captions, edit(&csv)?)?;
         let th = e.o.threads.to_string();
         let b = r.run(&format!("build ({what})"), &["build", e.cfg, "-o", out, "--threads", &th], &[], &[0])?;
-        let u = r.run(&format!("upload ({what})"), &args, &env, &[0])?;
+        // Clips removed on purpose: the upload says the Hub would lose rows and needs to be told.
+        let mut up = args.to_vec();
+        if what.contains("removed") {
+            up.push("--allow-shrink");
+        }
+        let u = r.run(&format!("upload ({what})"), &up, &env, &[0])?;
         // `  shards: 1 written, 15 unchanged`
         let shards = |key: &str| number_after(&b.stdout, key).unwrap_or(0.0) as u64;
         reports.push(EditReport {

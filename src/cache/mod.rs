@@ -64,6 +64,27 @@ pub struct IndexEntry {
     /// entry of one of them is gone, of another one new (`status` tells the two apart).
     #[serde(default)]
     pub units: BTreeMap<StageName, std::collections::BTreeSet<String>>,
+    /// Per stage, the keys of the entries stored under the stage's last parts: what `gc` keeps of a
+    /// video it cannot read now (its keys cannot be made without reading it). A stage with units and no
+    /// list was stored by an egohafl before the lists: its keys are unknown ([`IndexEntry::kept_keys`]).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub keys: BTreeMap<StageName, std::collections::BTreeSet<String>>,
+}
+
+impl IndexEntry {
+    /// The keys of this video's entries, for a `gc` that cannot read the video: `None` when a stage's
+    /// are unknown (stored by an egohafl before the lists), so nothing of the cache may be removed.
+    pub fn kept_keys(&self) -> Option<std::collections::BTreeSet<String>> {
+        let mut out = std::collections::BTreeSet::new();
+        for (stage, units) in &self.units {
+            match self.keys.get(stage) {
+                Some(k) => out.extend(k.iter().cloned()),
+                None if units.is_empty() => {}
+                None => return None,
+            }
+        }
+        Some(out)
+    }
 }
 
 /// A video's whole-file sha256, recorded when a build tracked it (what `--verify` compares against).
@@ -362,7 +383,7 @@ impl WorkDir {
         let bytes = encode_entry(key, value);
         crate::util::atomic::write_file(&p, &bytes).map_err(io(&p))?;
         self.store_record(T::STAGE, key, &record_of(&bytes, value, targets))?;
-        self.note(video_id, T::STAGE, T::OWN_PARTS, parts)
+        self.note(video_id, T::STAGE, T::OWN_PARTS, parts, key)
     }
 
     pub fn index(&self, video_id: &str) -> IndexEntry {
@@ -389,14 +410,20 @@ impl WorkDir {
         }
     }
 
-    fn note(&self, video_id: &str, stage: StageName, own: &[&str], parts: &KeyParts) -> Result<(), CacheError> {
+    fn note(&self, video_id: &str, stage: StageName, own: &[&str], parts: &KeyParts, key: &str) -> Result<(), CacheError> {
         self.update_index(video_id, |e| {
             let same = e.stages.get(&stage).is_some_and(|old| old.without(own) == parts.without(own));
             let units = e.units.entry(stage).or_default();
+            // Units an earlier egohafl stored (no list): their keys stay unknown until the parts change.
+            let unlisted = same && !units.is_empty() && !e.keys.contains_key(&stage);
             if !same {
                 units.clear();
+                e.keys.insert(stage, Default::default());
             }
             units.extend(parts.0.get(stage::UNIT_PART).cloned());
+            if !unlisted {
+                e.keys.entry(stage).or_default().insert(key.to_owned());
+            }
             e.stages.insert(stage, parts.clone());
         })
     }

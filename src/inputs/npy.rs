@@ -48,17 +48,19 @@ pub fn parse_npy(b: &[u8]) -> Result<NpyArray, String> {
         .filter(|s| !s.is_empty())
         .map(|s| s.parse::<usize>().map_err(|_| format!("bad shape {shape_s}")))
         .collect::<Result<_, _>>()?;
-    let n: usize = shape.iter().product();
+    // Checked: a crafted shape (2^63 + 1, 2) must not wrap to a small count and pass the length check.
+    let n = shape.iter().try_fold(1usize, |n, &d| n.checked_mul(d)).ok_or_else(|| format!("shape {shape_s} holds more values than memory can"))?;
     // (bytes, big-endian, kind): f = float, i = signed, u = unsigned integer (index tables).
     let (width, big, kind) = match descr.as_bytes() {
         [o @ (b'<' | b'>' | b'|' | b'='), k @ (b'f' | b'i' | b'u'), w @ (b'4' | b'8')] => ((*w - b'0') as usize, *o == b'>', *k),
         _ => return Err(format!("dtype {descr} is not a 4- or 8-byte float or integer")),
     };
     let body = &b[hstart + hlen..];
-    if body.len() < n * width {
+    let bytes = n.checked_mul(width).ok_or_else(|| format!("shape {shape_s} holds more bytes than memory can"))?;
+    if body.len() < bytes {
         return Err(format!("data is truncated: {} bytes for {n} values of {width} bytes", body.len()));
     }
-    let mut data: Vec<f64> = body[..n * width]
+    let mut data: Vec<f64> = body[..bytes]
         .chunks_exact(width)
         .map(|c| {
             let mut a = [0u8; 8];
@@ -135,7 +137,14 @@ pub fn read_npz(bytes: &[u8]) -> Result<std::collections::BTreeMap<String, NpyAr
 pub fn to_npy_f64(shape: &[usize], data: &[f64]) -> Vec<u8> {
     let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
     let shape_s = if dims.len() == 1 { format!("({},)", dims[0]) } else { format!("({})", dims.join(", ")) };
-    let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape_s}, }}");
+    let body: Vec<u8> = data.iter().flat_map(|v| v.to_le_bytes()).collect();
+    npy_with_header(&format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape_s}, }}"), &body)
+}
+
+/// A .npy version 1 file of this header dict (padded as numpy pads it) and data bytes, as they are
+/// given: tests make damaged and hostile files with it.
+pub fn npy_with_header(header: &str, body: &[u8]) -> Vec<u8> {
+    let mut header = header.to_string();
     while (10 + header.len() + 1) % 64 != 0 {
         header.push(' ');
     }
@@ -143,9 +152,7 @@ pub fn to_npy_f64(shape: &[usize], data: &[f64]) -> Vec<u8> {
     let mut out = b"\x93NUMPY\x01\x00".to_vec();
     out.extend_from_slice(&(header.len() as u16).to_le_bytes());
     out.extend_from_slice(header.as_bytes());
-    for v in data {
-        out.extend_from_slice(&v.to_le_bytes());
-    }
+    out.extend_from_slice(body);
     out
 }
 
@@ -163,20 +170,23 @@ mod tests {
 
     #[test]
     fn float32_and_fortran_order() {
-        let mut header = "{'descr': '<f4', 'fortran_order': True, 'shape': (2, 3), }".to_string();
-        while (10 + header.len() + 1) % 64 != 0 {
-            header.push(' ');
-        }
-        header.push('\n');
-        let mut b = b"\x93NUMPY\x01\x00".to_vec();
-        b.extend_from_slice(&(header.len() as u16).to_le_bytes());
-        b.extend_from_slice(header.as_bytes());
         // column-major [[1,2,3],[4,5,6]] = 1,4,2,5,3,6
-        for v in [1f32, 4., 2., 5., 3., 6.] {
-            b.extend_from_slice(&v.to_le_bytes());
-        }
+        let body: Vec<u8> = [1f32, 4., 2., 5., 3., 6.].iter().flat_map(|v| v.to_le_bytes()).collect();
+        let b = npy_with_header("{'descr': '<f4', 'fortran_order': True, 'shape': (2, 3), }", &body);
         let a = parse_npy(&b).unwrap();
         assert_eq!(a.data, vec![1., 2., 3., 4., 5., 6.]);
+    }
+
+    #[test]
+    fn a_shape_whose_count_overflows_is_refused_not_wrapped() {
+        // (2^63 + 1) x 2 wraps to 2 values in unchecked arithmetic: 16 bytes would pass the length
+        // check, and the Fortran transpose would index past them.
+        let big = (1u64 << 63) + 1;
+        let b = npy_with_header(&format!("{{'descr': '<f8', 'fortran_order': True, 'shape': ({big}, 2), }}"), &[0u8; 16]);
+        assert!(parse_npy(&b).unwrap_err().contains("more values than memory can"));
+        // A count that fits but whose bytes do not.
+        let b = npy_with_header(&format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({}, ), }}", usize::MAX / 4), &[0u8; 16]);
+        assert!(parse_npy(&b).unwrap_err().contains("more bytes than memory can"));
     }
 
     #[test]

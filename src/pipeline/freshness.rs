@@ -24,20 +24,7 @@ const SORT_BUDGET: usize = 32 << 20;
 pub const NAMED: usize = 10;
 
 /// A kind of change: how many clips, and the first uids (uid order).
-#[derive(Debug, Default, Clone, PartialEq, serde::Serialize)]
-pub struct Changed {
-    pub clips: u64,
-    pub uids: Vec<String>,
-}
-
-impl Changed {
-    fn add(&mut self, uid: &[u8]) {
-        self.clips += 1;
-        if self.uids.len() < NAMED {
-            self.uids.push(String::from_utf8_lossy(uid).into_owned());
-        }
-    }
-}
+pub use crate::report::Clips as Changed;
 
 /// What changed in the plan since the last build that wrote the dataset.
 #[derive(Debug, Default, Clone, PartialEq, serde::Serialize)]
@@ -167,11 +154,11 @@ pub fn compare(path: &Path, plan: &Plan) -> std::io::Result<Freshness> {
             _ => true,
         };
         if differs {
-            let uid = &was.as_ref().or(now.as_ref()).expect("one side").0;
+            let uid = &String::from_utf8_lossy(&was.as_ref().or(now.as_ref()).expect("one side").0).into_owned();
             match order {
-                Less => out.removed.add(uid),
-                Greater => out.added.add(uid),
-                Equal => out.changed.add(uid),
+                Less => out.removed.add(uid, NAMED),
+                Greater => out.added.add(uid, NAMED),
+                Equal => out.changed.add(uid, NAMED),
             }
             for (sign, (_, (video, split, _))) in [(-1, &was), (1, &now)].into_iter().filter_map(|(s, c)| c.as_ref().map(|c| (s, c))) {
                 out.shards.insert(shard(video, split));

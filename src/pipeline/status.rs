@@ -7,7 +7,8 @@
 //! `--verify`; place and write always re-run from the cache. An entry damaged in place at its
 //! recorded size reads as fresh until `--verify` (or the build) loads it. Status creates and writes
 //! nothing. gc removes the entries no unit of the config's videos has a key for (its keep-set is
-//! those keys, made by the same loop); it reads no entry. Status also tells the dataset's own freshness
+//! those keys, made by the same loop, and the keys the index names for each listed video that cannot
+//! be read now); it reads no entry. Status also tells the dataset's own freshness
 //! ([`super::freshness`]): the caption rows added, changed and removed since the last build and the
 //! shards a build would rewrite.
 
@@ -145,17 +146,22 @@ pub fn status_of(cfg: &LoadedConfig, output: &Path, verify: bool) -> Result<Stat
 }
 
 /// Every cache key the config's videos refer to (their units' track and reconstruct keys), computed
-/// from the inputs and the models; no entry is read.
-pub fn config_keys(cfg: &LoadedConfig) -> Result<BTreeSet<String>, BuildError> {
+/// from the inputs and the models; no entry is read. Also the videos whose keys cannot be made now
+/// (missing, or unreadable: the plan drops them, or their identity cannot be read).
+pub fn config_keys(cfg: &LoadedConfig) -> Result<(BTreeSet<String>, Vec<String>), BuildError> {
     let (_, plan) = plan_build(cfg)?;
     let stages = CachedStages::of_config(cfg)?;
     let list = stages.list();
     let mut keys = BTreeSet::new();
+    let mut unreadable = plan.unreadable.clone();
     for i in 0..plan.videos.len() {
-        let Ok(units) = unit_keys(&list, cfg, &plan.video(i)?) else { continue };
-        keys.extend(units.iter().flat_map(|u| u.keys().map(str::to_owned)));
+        let vp = plan.video(i)?;
+        match unit_keys(&list, cfg, &vp) {
+            Ok(units) => keys.extend(units.iter().flat_map(|u| u.keys().map(str::to_owned))),
+            Err(_) => unreadable.push(vp.entry.uid.clone()),
+        }
     }
-    Ok(keys)
+    Ok((keys, unreadable))
 }
 
 /// What gc did (or, with `dry_run`, would do).
@@ -165,24 +171,51 @@ pub struct GcReport {
     pub bytes: u64,
     /// Other configs whose last run's entries in this work directory were kept.
     pub kept_for: Vec<String>,
+    /// Videos the config lists that cannot be read now (missing, unreadable), whose entries were kept,
+    /// and how many entries those are.
+    pub unreadable: Vec<String>,
+    pub unreadable_entries: u64,
+    /// Of those, the videos whose entries cannot be told apart (stored by an egohafl before the index
+    /// named its keys): gc then removed nothing at all.
+    pub unknown: Vec<String>,
 }
 
 /// Removes cache entries neither the config nor the last run of another config sharing the work
-/// directory refers to (with `dry_run`, only counts them); `None` (and nothing created) where no build ran.
-pub fn gc(cfg: &LoadedConfig, output: &Path, dry_run: bool) -> Result<Option<GcReport>, BuildError> {
+/// directory refers to (with `dry_run`, only counts them); `None` (and nothing created) where no build
+/// ran. The entries of a video the config lists but cannot read now (an unmounted disk, a permissions
+/// change) are kept, from the keys its index names, unless `forget_unreadable`: they cost hours to make
+/// again, and the video may be back tomorrow. Where a video's index names no keys, nothing is removed.
+pub fn gc(cfg: &LoadedConfig, output: &Path, dry_run: bool, forget_unreadable: bool) -> Result<Option<GcReport>, BuildError> {
     let read = WorkDir::open_readonly(&cfg.work_dir(output));
     if !read.exists() {
         return Ok(None);
     }
     let (mut keep, kept_for) = read.other_configs(&super::config_id(cfg));
-    keep.extend(config_keys(cfg)?);
+    let (mine, unreadable) = config_keys(cfg)?;
+    keep.extend(mine);
+    let mut rep = GcReport { kept_for, ..Default::default() };
+    if !forget_unreadable {
+        for v in &unreadable {
+            match read.index(v).kept_keys() {
+                Some(k) => {
+                    rep.unreadable_entries += k.len() as u64;
+                    keep.extend(k);
+                }
+                None => rep.unknown.push(v.clone()),
+            }
+        }
+        rep.unreadable = unreadable;
+        if !rep.unknown.is_empty() {
+            return Ok(Some(rep));
+        }
+    }
     let (removed, bytes) = read.gc(&keep, true)?;
     // Nothing to remove: done without the lock, so gc works on a read-only output.
     if dry_run || removed == 0 {
-        return Ok(Some(GcReport { removed, bytes, kept_for }));
+        return Ok(Some(GcReport { removed, bytes, ..rep }));
     }
     let (removed, bytes) = WorkDir::open(&cfg.work_dir(output))?.gc(&keep, false)?;
-    Ok(Some(GcReport { removed, bytes, kept_for }))
+    Ok(Some(GcReport { removed, bytes, ..rep }))
 }
 
 /// `build --verify`'s first step: hashes every video's whole file and removes the cache entries of those

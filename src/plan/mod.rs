@@ -158,6 +158,9 @@ pub struct Plan {
     pub videos: Vec<VideoHead>,
     store: crate::util::spool::Spool,
     pub problems: Vec<Problem>,
+    /// The videos dropped because their file is missing or cannot be read now (in plan order): the
+    /// config lists them, so their cache entries are kept (`gc`).
+    pub unreadable: Vec<String>,
     /// What planning counted, handed on to the plan stage's counters by [`PlanStage`] (then empty).
     pub counters: StageCounters,
     /// What planning looked for, to say why a plan is empty.
@@ -499,6 +502,7 @@ fn plan_video(
                 out.looked_for.first_missing.get_or_insert_with(|| entry.path.clone());
             }
             out.problem(reason, format!("video {vid}"), crate::util::error::chain(&e), rows.len() as u64);
+            out.unreadable.push(vid.to_owned());
             return None;
         }
     };

@@ -55,6 +55,9 @@ headless,0,3,index cut off\n",
     let poses = d.join("poses");
     write(&poses.join("good_0_119/intri.npy"), &to_npy_f64(&[3, 3], &[300.0, 0.0, 88.0, 0.0, 300.0, 72.0, 0.0, 0.0, 1.0]));
     write(&poses.join("truncated_0_100/intri.npy"), b"\x93NUMPY broken");
+    // A shape whose value count overflows (2^63 + 1) x 2, Fortran order, 16 data bytes: refused, not a panic.
+    let overflow = format!("{{'descr': '<f8', 'fortran_order': True, 'shape': ({}, 2), }}", (1u64 << 63) + 1);
+    write(&poses.join("good_120_200/intri.npy"), &egohafl::inputs::npy::npy_with_header(&overflow, &[0u8; 16]));
     let config = d.join("build.toml");
     write(
         &config,
@@ -103,6 +106,7 @@ fn bad_inputs_are_named_counted_and_skipped() {
     has("unreadable_video", "video headless", "headless.mp4");
     has("frames_missing", "clip truncated_15.0", "ends early");
     has("bad_intrinsics", "truncated_0_100/intri.npy", "npy");
+    has("bad_intrinsics", "good_120_200/intri.npy", "more values than memory can");
     has("bad_manifest_row", "manifest.csv:8", "leaves the data root");
 
     // The card counts the drops by reason.

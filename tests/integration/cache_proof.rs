@@ -134,3 +134,38 @@ fn gc_dry_run_removes_nothing() {
     assert!(gc(false).contains(&format!("removed {old} cache entries")));
     assert_eq!(entries(&f, "detect").len() + entries(&f, "reconstruct").len(), before - old);
 }
+
+/// The videos' disk unmounted (the folder moved away), then a manifest row's file gone: `gc` keeps the
+/// entries of every video the config lists but cannot read now, naming them, and removes them only with
+/// `--forget-unreadable`; the videos back, a rebuild runs no model.
+#[test]
+fn gc_keeps_the_entries_of_videos_it_cannot_read_now() {
+    let f = Fixture::built("");
+    let all = entries(&f, "detect").len() + entries(&f, "reconstruct").len();
+    let (cfg, out) = (f.config(), f.out());
+    let gc = |more: &[&str]| {
+        let mut a = vec!["gc", cfg.to_str().unwrap(), "--output", out.to_str().unwrap()];
+        a.extend(more);
+        let o = egohafl(&a);
+        assert!(o.status.success(), "{}", text(&o));
+        text(&o)
+    };
+    std::fs::rename(f.path("videos"), f.path("videos.away")).unwrap();
+    let t = gc(&["--dry-run"]);
+    assert!(t.contains("would remove 0 cache entries"), "{t}");
+    assert!(t.contains(&format!("2 videos not readable now (carphone, pexels): their {all} entries are kept")), "{t}");
+    assert!(gc(&[]).contains("removed 0 cache entries"));
+    assert_eq!(entries(&f, "detect").len() + entries(&f, "reconstruct").len(), all, "nothing removed");
+    std::fs::rename(f.path("videos.away"), f.path("videos")).unwrap();
+    f.build();
+    assert_eq!(f.counters("detect"), (0, crate::fixture::BLOCKS), "no detector ran");
+    assert_eq!(f.counters("reconstruct").0, 0, "no HaMeR ran");
+    // One file gone (a manifest row whose video was deleted): its entries stay until told.
+    let carphone = entries(&f, "detect").len() + entries(&f, "reconstruct").len();
+    std::fs::remove_file(f.path("videos/carphone.mp4")).unwrap();
+    let t = gc(&[]);
+    assert!(t.contains("1 video not readable now (carphone)") && t.contains("removed 0 cache entries"), "{t}");
+    let t = gc(&["--forget-unreadable"]);
+    assert!(t.contains("removed 2 cache entries"), "carphone's track and reconstruction: {t}");
+    assert_eq!(entries(&f, "detect").len() + entries(&f, "reconstruct").len(), carphone - 2);
+}

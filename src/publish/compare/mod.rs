@@ -48,20 +48,7 @@ pub enum CompareError {
 }
 
 /// The clips of one difference: how many, and the first uids (uid order).
-#[derive(Debug, Default, Clone, PartialEq, serde::Serialize)]
-pub struct Clips {
-    pub clips: u64,
-    pub uids: Vec<String>,
-}
-
-impl Clips {
-    fn add(&mut self, uid: &str, listed: usize) {
-        self.clips += 1;
-        if self.uids.len() < listed {
-            self.uids.push(uid.to_owned());
-        }
-    }
-}
+pub use crate::report::Clips;
 
 /// The differences of one field over every matched hand.
 #[derive(Debug, Default, Clone, PartialEq, serde::Serialize)]

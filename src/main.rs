@@ -230,6 +230,13 @@ fn count(n: impl Into<u64>, what: &str) -> String {
     format!("{n} {what}{}", if n == 1 { "" } else { "s" })
 }
 
+/// The first five names, and how many more: `a, b, c, d, e and 7 more`.
+fn first_few(v: &[String]) -> String {
+    let first: Vec<&str> = v.iter().take(5).map(String::as_str).collect();
+    let more = if v.len() > 5 { format!(" and {} more", v.len() - 5) } else { String::new() };
+    format!("{}{more}", first.join(", "))
+}
+
 fn default_threads() -> usize {
     std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
 }
@@ -464,23 +471,19 @@ fn gc(config: &std::path::Path, output: Option<PathBuf>, dry_run: bool, forget_u
         println!("no build has used {} yet: nothing to remove", cfg.work_dir(&out).display());
         return Ok(());
     };
-    let named = |v: &[String]| {
-        let first: Vec<&str> = v.iter().take(5).map(String::as_str).collect();
-        format!("{}{}", first.join(", "), if v.len() > 5 { format!(" and {} more", v.len() - 5) } else { String::new() })
-    };
     if !r.unknown.is_empty() {
         println!(
             "{} cannot be read now, and the cache does not say which entries are theirs (an earlier egohafl stored them): nothing removed; make them readable and build once, or pass --forget-unreadable",
             count(r.unknown.len() as u64, "video")
         );
-        println!("  {}", named(&r.unknown));
+        println!("  {}", first_few(&r.unknown));
         return Ok(());
     }
     if !r.unreadable.is_empty() {
         println!(
             "{} not readable now ({}): their {} entries are kept; `gc --forget-unreadable` removes them",
             count(r.unreadable.len() as u64, "video"),
-            named(&r.unreadable),
+            first_few(&r.unreadable),
             r.unreadable_entries
         );
     }
@@ -540,6 +543,13 @@ fn print_status(
     for e in rep.entries.iter().filter(|e| all || !e.fresh) {
         let why = if e.fresh { String::new() } else { format!(" ({})", e.sentence()) };
         println!("  {:<11} {:<7} {}{why}", e.stage, if e.fresh { "fresh" } else { "re-run" }, e.video);
+    }
+    if !rep.unreadable.is_empty() {
+        println!(
+            "{} cannot be read now ({}): not judged; their cache entries are kept (`gc` keeps them too)",
+            count(rep.unreadable.len() as u64, "video"),
+            first_few(&rep.unreadable)
+        );
     }
     println!("place, write: re-run from the cache on every build (cheap)");
     print!("{}", egohafl::pipeline::freshness::render(&rep.dataset));

@@ -47,7 +47,9 @@ pub fn fingerprint(cfg: &LoadedConfig, plan: &Plan, videos: &[usize], stages: &C
                     h.update(key.as_bytes());
                 }
             }
-            Err(e) => h.update(format!("unreadable: {e}").as_bytes()),
+            // One fixed word, never the error's text: another OS message on the write node (another
+            // errno wording, another path) must not make a shard stale.
+            Err(_) => h.update(b"unreadable"),
         }
         h.update(b"\n");
     }

@@ -56,6 +56,9 @@ pub struct StatusReport {
     pub reads: crate::cache::CacheReads,
     /// The dataset's own freshness: the caption rows changed since the last build, the shards they touch.
     pub dataset: super::freshness::Freshness,
+    /// The videos the config lists that cannot be read now (missing, unreadable): not judged (their
+    /// keys need the file), and their cache entries are kept (`gc`).
+    pub unreadable: Vec<String>,
 }
 
 impl StatusReport {
@@ -75,6 +78,7 @@ impl StatusReport {
             "verified": verify.then(|| serde_json::json!({ "changed": self.changed, "unverified": self.unverified })),
             "cache_read": { "bytes": self.reads.bytes, "records": self.reads.records, "entries": self.reads.entries, "keys": self.keys.len() },
             "dataset": self.dataset,
+            "unreadable": self.unreadable,
         })
     }
 
@@ -110,12 +114,15 @@ pub fn status_of(cfg: &LoadedConfig, output: &Path, verify: bool) -> Result<Stat
     let work = WorkDir::open_readonly(&cfg.work_dir(output));
     let stages = CachedStages::of_config(cfg)?;
     let list = stages.list();
-    let mut rep = StatusReport { built: work.exists(), ..Default::default() };
+    let mut rep = StatusReport { built: work.exists(), unreadable: plan.unreadable.clone(), ..Default::default() };
     let with = JudgeVideo { work: &work, cfg, verify };
     let before = crate::cache::cache_reads();
     for i in 0..plan.videos.len() {
         let vp = &plan.video(i)?;
-        let Ok(units) = unit_keys(&list, cfg, vp) else { continue };
+        let Ok(units) = unit_keys(&list, cfg, vp) else {
+            rep.unreadable.push(vp.entry.uid.clone());
+            continue;
+        };
         let index = work.index(&vp.entry.uid);
         let mut first = None;
         if verify {

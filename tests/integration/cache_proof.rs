@@ -155,6 +155,12 @@ fn gc_keeps_the_entries_of_videos_it_cannot_read_now() {
     assert!(t.contains("would remove 0 cache entries"), "{t}");
     assert!(t.contains(&format!("2 videos not readable now (carphone, pexels): their {all} entries are kept")), "{t}");
     assert!(gc(&[]).contains("removed 0 cache entries"));
+    // status says the same of them, in text and JSON, and judges nothing it cannot read.
+    let o = egohafl(&["status", cfg.to_str().unwrap(), "--output", out.to_str().unwrap(), "--json"]);
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_else(|_| panic!("{}", text(&o)));
+    assert_eq!(j["unreadable"], serde_json::json!(["carphone", "pexels"]), "{j}");
+    let t = text(&egohafl(&["status", cfg.to_str().unwrap(), "--output", out.to_str().unwrap()]));
+    assert!(t.contains("2 videos cannot be read now (carphone, pexels): not judged"), "{t}");
     assert_eq!(entries(&f, "detect").len() + entries(&f, "reconstruct").len(), all, "nothing removed");
     std::fs::rename(f.path("videos.away"), f.path("videos")).unwrap();
     f.build();

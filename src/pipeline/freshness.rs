@@ -36,14 +36,15 @@ pub struct Freshness {
     pub removed: Changed,
     /// The shards (`data/...`) a build would rewrite, add or remove for those clips.
     pub shards: BTreeSet<String>,
-    /// Splits whose shard count the change moves (`train: 16 -> 32`): every shard of it is rewritten.
+    /// Splits whose shard count the change (or a new `[write] rows_per_shard`) moves (`train: 16 -> 32
+    /// shards`): every shard of it is rewritten.
     pub resharded: Vec<String>,
 }
 
 impl Freshness {
     /// Whether the plan is the one the dataset was built from.
     pub fn fresh(&self) -> bool {
-        self.recorded && self.added.clips + self.changed.clips + self.removed.clips == 0
+        self.recorded && self.added.clips + self.changed.clips + self.removed.clips == 0 && self.resharded.is_empty()
     }
 }
 
@@ -111,9 +112,10 @@ fn parse(line: &[u8]) -> Option<(Vec<u8>, Fields)> {
     Some((line[..tab].to_vec(), fields(&line[tab + 1..])?))
 }
 
-/// The plan now against the last build's record at `path` (see the module doc). A record that cannot
-/// be read is no record: `recorded` false.
-pub fn compare(path: &Path, plan: &Plan) -> std::io::Result<Freshness> {
+/// The plan now against the last build's record at `path` (see the module doc), with the shard size
+/// the next build uses (`[write] rows_per_shard`). A record that cannot be read is no record:
+/// `recorded` false.
+pub fn compare(path: &Path, plan: &Plan, rows_per_shard: usize) -> std::io::Result<Freshness> {
     let mut out = Freshness::default();
     let Ok(file) = std::fs::File::open(path) else { return Ok(out) };
     let mut lines = std::io::BufReader::new(file).split(b'\n');
@@ -177,7 +179,7 @@ pub fn compare(path: &Path, plan: &Plan) -> std::io::Result<Freshness> {
     for split in Split::ALL.map(Split::name) {
         let was = header.shards.get(split).map_or(0, |s| s.0);
         let planned = rows.get(split).copied().unwrap_or(0).max(0) as usize;
-        let now = if planned == 0 { 0 } else { shard_count(planned, header.rows_per_shard) };
+        let now = if planned == 0 { 0 } else { shard_count(planned, rows_per_shard) };
         if was != now {
             out.resharded.push(format!("{split}: {was} -> {now} shards"));
         }

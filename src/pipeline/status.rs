@@ -148,7 +148,7 @@ pub fn status_of(cfg: &LoadedConfig, output: &Path, verify: bool) -> Result<Stat
         entries: after.entries - before.entries,
     };
     let record = work.file(super::freshness::RECORD);
-    rep.dataset = super::freshness::compare(&record, &plan).map_err(|source| BuildError::Freshness { path: record, source })?;
+    rep.dataset = super::freshness::compare(&record, &plan, cfg.config.write.rows_per_shard).map_err(|source| BuildError::Freshness { path: record, source })?;
     Ok(rep)
 }
 

@@ -5,6 +5,7 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use egohafl::config::LoadedConfig;
 use egohafl::pipeline::{build, plan_build, BuildOptions, BuildOutcome, Run};
+use egohafl::report::count;
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -225,17 +226,6 @@ enum ExportFormat {
 }
 
 /// `1 clip`, `2 clips`.
-fn count(n: impl Into<u64>, what: &str) -> String {
-    let n = n.into();
-    format!("{n} {what}{}", if n == 1 { "" } else { "s" })
-}
-
-/// The first five names, and how many more: `a, b, c, d, e and 7 more`.
-fn first_few(v: &[String]) -> String {
-    let first: Vec<&str> = v.iter().take(5).map(String::as_str).collect();
-    let more = if v.len() > 5 { format!(" and {} more", v.len() - 5) } else { String::new() };
-    format!("{}{more}", first.join(", "))
-}
 
 fn default_threads() -> usize {
     std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
@@ -471,30 +461,7 @@ fn gc(config: &std::path::Path, output: Option<PathBuf>, dry_run: bool, forget_u
         println!("no build has used {} yet: nothing to remove", cfg.work_dir(&out).display());
         return Ok(());
     };
-    if !r.unknown.is_empty() {
-        println!(
-            "{} cannot be read now, and the cache does not say which entries are theirs (an earlier egohafl stored them): nothing removed; make them readable and build once, or pass --forget-unreadable",
-            count(r.unknown.len() as u64, "video")
-        );
-        println!("  {}", first_few(&r.unknown));
-        return Ok(());
-    }
-    if !r.unreadable.is_empty() {
-        println!(
-            "{} not readable now ({}): their {} entries are kept; `gc --forget-unreadable` removes them",
-            count(r.unreadable.len() as u64, "video"),
-            first_few(&r.unreadable),
-            r.unreadable_entries
-        );
-    }
-    let (n, bytes) = (r.removed, r.bytes);
-    match dry_run {
-        true => println!("would remove {n} cache entries ({bytes} bytes); nothing removed"),
-        false => println!("removed {n} cache entries ({bytes} bytes)"),
-    }
-    if !r.kept_for.is_empty() {
-        println!("kept the entries the last runs of these configs on the same work directory use: {}", r.kept_for.join(", "));
-    }
+    print!("{}", r.render(dry_run));
     let c = egohafl::cache::cache_reads();
     println!("cache read: {} bytes ({} records, {} entries loaded): gc needs only the keys", c.bytes, c.records, c.entries);
     Ok(())
@@ -528,44 +495,9 @@ fn print_status(
         println!("{}", serde_json::to_string_pretty(&j)?);
         return Ok(());
     }
-    if verify {
-        println!("verified: {} video(s) changed unseen, {} without a whole-file record to compare", rep.changed.len(), rep.unverified);
-    }
-    if !rep.built {
-        println!("no build has used {} yet: every stage would run", cfg.work_dir(&out).display());
-    }
-    for stage in egohafl::stage::StageName::CACHED {
-        let (f, s) = (rep.fresh(stage), rep.stale(stage));
-        if f + s > 0 {
-            println!("{stage}: {f} video(s) fresh, {s} would re-run");
-        }
-    }
-    for e in rep.entries.iter().filter(|e| all || !e.fresh) {
-        let why = if e.fresh { String::new() } else { format!(" ({})", e.sentence()) };
-        println!("  {:<11} {:<7} {}{why}", e.stage, if e.fresh { "fresh" } else { "re-run" }, e.video);
-    }
-    if !rep.unreadable.is_empty() {
-        println!(
-            "{} cannot be read now ({}): not judged; their cache entries are kept (`gc` keeps them too)",
-            count(rep.unreadable.len() as u64, "video"),
-            first_few(&rep.unreadable)
-        );
-    }
-    println!("place, write: re-run from the cache on every build (cheap)");
-    print!("{}", egohafl::pipeline::freshness::render(&rep.dataset));
+    print!("{}", rep.render(&cfg.work_dir(&out), all, verify));
     if let (Some(b), Some(h)) = (&behind, hub) {
-        match b.uploaded.len() + b.deleted.len() {
-            0 => println!("hub {}: up to date with {} ({} files)", h.repo, out.display(), b.unchanged.len()),
-            n => {
-                println!("hub {}: behind by {n} file(s) ({} unchanged)", h.repo, b.unchanged.len());
-                for f in &b.uploaded {
-                    println!("  lacks    {f}");
-                }
-                for f in &b.deleted {
-                    println!("  stale    {f} (the dataset no longer has it)");
-                }
-            }
-        }
+        print!("{}", b.render_behind(&h.repo));
     }
     let r = &rep.reads;
     println!("cache read: {} bytes ({} records, {} entries loaded) for {} keys", r.bytes, r.records, r.entries, rep.keys.len());

@@ -25,6 +25,19 @@ impl Clips {
     }
 }
 
+/// `n` things, in the plural where it is not one: `1 video`, `2 videos`.
+pub fn count(n: impl Into<u64>, what: &str) -> String {
+    let n = n.into();
+    format!("{n} {what}{}", if n == 1 { "" } else { "s" })
+}
+
+/// The first five names, and how many more: `a, b, c, d, e and 7 more`.
+pub fn first_few(names: &[String]) -> String {
+    let first: Vec<&str> = names.iter().take(5).map(String::as_str).collect();
+    let more = if names.len() > 5 { format!(" and {} more", names.len() - 5) } else { String::new() };
+    format!("{}{more}", first.join(", "))
+}
+
 /// One reported problem: which stage met it, about what (a file and row, a video, a clip), and why.
 #[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Problem {

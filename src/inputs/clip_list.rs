@@ -220,8 +220,6 @@ fn read_parquet_file(
     problems: &mut Vec<Problem>,
     videos: &mut Interner,
 ) -> Result<(), InputError> {
-    use arrow::array::{Array, AsArray};
-    use arrow::datatypes::{DataType, Float64Type};
     use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
     use parquet::arrow::ProjectionMask;
     let invalid = |message: String| InputError::Invalid { path: path.to_path_buf(), message };
@@ -253,8 +251,40 @@ fn read_parquet_file(
     let source: Arc<str> = Arc::from(format!("{name} row "));
     let mut at = 0usize;
     for batch in reader {
+        let batch = batch.map_err(|source| InputError::Arrow { path: path.to_path_buf(), what: "cannot be read".into(), source })?;
+        let cols = ListBatch::of(&batch, path, own_window)?;
+        for i in 0..batch.num_rows() {
+            let row = cols.values(i).and_then(|v| row(v, test, At { source: &source, line: (at + i) as u32, videos: &mut *videos }));
+            match row {
+                Ok(c) => sink(c),
+                Err(m) => problems.push(problem(format!("{source}{}", at + i), m)),
+            }
+        }
+        at += batch.num_rows();
+    }
+    Ok(())
+}
+
+/// One record batch of a Parquet list, its columns typed (text as strings, numbers as float64).
+struct ListBatch {
+    uid: arrow::array::StringArray,
+    video_id: arrow::array::StringArray,
+    caption: arrow::array::StringArray,
+    start: arrow::array::Float64Array,
+    end: arrow::array::Float64Array,
+    /// `fx, fy, cx, cy, vid_w, vid_h`, where present.
+    k: Vec<Option<arrow::array::Float64Array>>,
+    /// egohafl's own columns, where present (see the module doc).
+    window: Option<(arrow::array::Float64Array, arrow::array::Float64Array)>,
+    k_source: Option<arrow::array::StringArray>,
+    sentences: Option<arrow::array::ListArray>,
+}
+
+impl ListBatch {
+    fn of(batch: &arrow::array::RecordBatch, path: &Path, own_window: bool) -> Result<Self, InputError> {
+        use arrow::array::{Array, AsArray};
+        use arrow::datatypes::{DataType, Float64Type};
         let arrow_err = |what: String| move |source: arrow::error::ArrowError| InputError::Arrow { path: path.to_path_buf(), what, source };
-        let batch = batch.map_err(arrow_err("cannot be read".into()))?;
         let text = |c: &str| -> Result<Option<arrow::array::StringArray>, InputError> {
             let Some(a) = batch.column_by_name(c) else { return Ok(None) };
             let a = arrow::compute::cast(a, &DataType::Utf8).map_err(arrow_err(format!("column `{c}`")))?;
@@ -265,66 +295,69 @@ fn read_parquet_file(
             let a = arrow::compute::cast(a, &DataType::Float64).map_err(arrow_err(format!("column `{c}` is not numeric")))?;
             Ok(Some(a.as_primitive::<Float64Type>().clone()))
         };
-        let (uid, vid, cap) = (text("uid")?.unwrap(), text("video_id")?.unwrap(), text("caption")?.unwrap());
-        let (start, end) = (num("start_second")?.unwrap(), num("end_second")?.unwrap());
-        let ks: Vec<Option<arrow::array::Float64Array>> = LIST_COLUMNS[5..].iter().map(|c| num(c)).collect::<Result<_, _>>()?;
-        let (clip_start, clip_end) = if own_window { (num("clip_start")?, num("clip_end")?) } else { (None, None) };
-        let k_source = text("intrinsics_source")?;
+        // The five required columns were checked against the schema before reading.
+        fn required<T>(c: Option<T>, path: &Path, name: &str) -> Result<T, InputError> {
+            c.ok_or_else(|| InputError::Invalid { path: path.to_path_buf(), message: format!("lacks the column `{name}`") })
+        }
         let sentences = match batch.column_by_name("sentences") {
             Some(a) => Some(
                 a.as_list_opt::<i32>()
-                    .ok_or_else(|| invalid(format!("column `sentences` is {}, not a list of strings", a.data_type())))?
+                    .ok_or_else(|| InputError::Invalid {
+                        path: path.to_path_buf(),
+                        message: format!("column `sentences` is {}, not a list of strings", a.data_type()),
+                    })?
                     .clone(),
             ),
             None => None,
         };
-        for i in 0..batch.num_rows() {
-            fn s(a: &arrow::array::StringArray, i: usize) -> &str {
-                if a.is_valid(i) {
-                    a.value(i)
-                } else {
-                    ""
-                }
-            }
-            let f = |a: &arrow::array::Float64Array| (a.is_valid(i) && !a.value(i).is_nan()).then(|| a.value(i));
-            let mut k = [None; 6];
-            for (j, a) in ks.iter().enumerate() {
-                k[j] = a.as_ref().and_then(f);
-            }
-            // A fallback K (egohafl's, not the clip's) is no K of the list's.
-            let fallback = k_source.as_ref().is_some_and(|a| {
-                let src = s(a, i);
-                !(src.starts_with("egovid:") || src == "clip_list")
-            });
-            if fallback {
-                k = [None; 6];
-            }
-            let window = clip_start.as_ref().zip(clip_end.as_ref()).map(|(a, b)| (f(a), f(b)));
-            let sentences = match sentences.as_ref().map(|l| list_strings(l, i)).transpose() {
-                Ok(list) => list,
-                Err(m) => {
-                    problems.push(problem(format!("{source}{}", at + i), m));
-                    continue;
-                }
-            };
-            let v = ListValues {
-                uid: s(&uid, i),
-                video_id: s(&vid, i),
-                start: f(&start),
-                end: f(&end),
-                caption: s(&cap, i),
-                k,
-                window,
-                sentences,
-            };
-            match row(v, test, At { source: &source, line: (at + i) as u32, videos: &mut *videos }) {
-                Ok(c) => sink(c),
-                Err(m) => problems.push(problem(format!("{source}{}", at + i), m)),
+        let window = match own_window {
+            true => num("clip_start")?.zip(num("clip_end")?),
+            false => None,
+        };
+        Ok(ListBatch {
+            uid: required(text("uid")?, path, "uid")?,
+            video_id: required(text("video_id")?, path, "video_id")?,
+            caption: required(text("caption")?, path, "caption")?,
+            start: required(num("start_second")?, path, "start_second")?,
+            end: required(num("end_second")?, path, "end_second")?,
+            k: LIST_COLUMNS[5..].iter().map(|c| num(c)).collect::<Result<_, _>>()?,
+            window,
+            k_source: text("intrinsics_source")?,
+            sentences,
+        })
+    }
+
+    /// Row `i`'s values, or why they cannot be a row's (a `sentences` cell that is not strings).
+    fn values(&self, i: usize) -> Result<ListValues<'_>, String> {
+        use arrow::array::Array;
+        fn cell(a: &arrow::array::StringArray, i: usize) -> &str {
+            if a.is_valid(i) {
+                a.value(i)
+            } else {
+                ""
             }
         }
-        at += batch.num_rows();
+        let s = |a| cell(a, i);
+        let f = |a: &arrow::array::Float64Array| (a.is_valid(i) && !a.value(i).is_nan()).then(|| a.value(i));
+        // A fallback K (egohafl's, not the clip's) is no K of the list's.
+        let fallback = self.k_source.as_ref().is_some_and(|a| !(s(a).starts_with("egovid:") || s(a) == "clip_list"));
+        let mut k = [None; 6];
+        if !fallback {
+            for (j, a) in self.k.iter().enumerate() {
+                k[j] = a.as_ref().and_then(f);
+            }
+        }
+        Ok(ListValues {
+            uid: s(&self.uid),
+            video_id: s(&self.video_id),
+            start: f(&self.start),
+            end: f(&self.end),
+            caption: s(&self.caption),
+            k,
+            window: self.window.as_ref().map(|(a, b)| (f(a), f(b))),
+            sentences: self.sentences.as_ref().map(|l| list_strings(l, i)).transpose()?,
+        })
     }
-    Ok(())
 }
 
 /// Row `i` of a list<string> column as strings (a null row: none).

@@ -49,7 +49,10 @@ pub fn parse_npy(b: &[u8]) -> Result<NpyArray, String> {
         .map(|s| s.parse::<usize>().map_err(|_| format!("bad shape {shape_s}")))
         .collect::<Result<_, _>>()?;
     // Checked: a crafted shape (2^63 + 1, 2) must not wrap to a small count and pass the length check.
-    let n = shape.iter().try_fold(1usize, |n, &d| n.checked_mul(d)).ok_or_else(|| format!("shape {shape_s} holds more values than memory can"))?;
+    let n = shape
+        .iter()
+        .try_fold(1usize, |n, &d| n.checked_mul(d))
+        .ok_or_else(|| format!("shape {shape_s} holds more values than memory can"))?;
     // (bytes, big-endian, kind): f = float, i = signed, u = unsigned integer (index tables).
     let (width, big, kind) = match descr.as_bytes() {
         [o @ (b'<' | b'>' | b'|' | b'='), k @ (b'f' | b'i' | b'u'), w @ (b'4' | b'8')] => ((*w - b'0') as usize, *o == b'>', *k),

@@ -82,6 +82,42 @@ impl StatusReport {
         })
     }
 
+    /// The report as a person reads it (`all`: every video, not only those that would re-run).
+    pub fn render(&self, work_dir: &Path, all: bool, verify: bool) -> String {
+        use crate::report::{count, first_few};
+        let mut s = String::new();
+        if verify {
+            s += &format!(
+                "verified: {} video(s) changed unseen, {} without a whole-file record to compare\n",
+                self.changed.len(),
+                self.unverified
+            );
+        }
+        if !self.built {
+            s += &format!("no build has used {} yet: every stage would run\n", work_dir.display());
+        }
+        for stage in StageName::CACHED {
+            let (f, r) = (self.fresh(stage), self.stale(stage));
+            if f + r > 0 {
+                s += &format!("{stage}: {f} video(s) fresh, {r} would re-run\n");
+            }
+        }
+        for e in self.entries.iter().filter(|e| all || !e.fresh) {
+            let why = if e.fresh { String::new() } else { format!(" ({})", e.sentence()) };
+            s += &format!("  {:<11} {:<7} {}{why}\n", e.stage, if e.fresh { "fresh" } else { "re-run" }, e.video);
+        }
+        if !self.unreadable.is_empty() {
+            s += &format!(
+                "{} cannot be read now ({}): not judged; their cache entries are kept (`gc` keeps them too)\n",
+                count(self.unreadable.len() as u64, "video"),
+                first_few(&self.unreadable)
+            );
+        }
+        s += "place, write: re-run from the cache on every build (cheap)\n";
+        s += &super::freshness::render(&self.dataset);
+        s
+    }
+
     pub fn fresh(&self, stage: StageName) -> usize {
         self.entries.iter().filter(|e| e.stage == stage && e.fresh).count()
     }
@@ -148,7 +184,8 @@ pub fn status_of(cfg: &LoadedConfig, output: &Path, verify: bool) -> Result<Stat
         entries: after.entries - before.entries,
     };
     let record = work.file(super::freshness::RECORD);
-    rep.dataset = super::freshness::compare(&record, &plan, cfg.config.write.rows_per_shard).map_err(|source| BuildError::Freshness { path: record, source })?;
+    rep.dataset = super::freshness::compare(&record, &plan, cfg.config.write.rows_per_shard)
+        .map_err(|source| BuildError::Freshness { path: record, source })?;
     Ok(rep)
 }
 
@@ -185,6 +222,38 @@ pub struct GcReport {
     /// Of those, the videos whose entries cannot be told apart (stored by an egohafl before the index
     /// named its keys): gc then removed nothing at all.
     pub unknown: Vec<String>,
+}
+
+impl GcReport {
+    /// What gc did, as a person reads it (`dry_run`: what it would do).
+    pub fn render(&self, dry_run: bool) -> String {
+        use crate::report::{count, first_few};
+        if !self.unknown.is_empty() {
+            return format!(
+                "{} cannot be read now, and the cache does not say which entries are theirs (an earlier egohafl stored them): nothing removed; make them readable and build once, or pass --forget-unreadable\n  {}\n",
+                count(self.unknown.len() as u64, "video"),
+                first_few(&self.unknown)
+            );
+        }
+        let mut s = String::new();
+        if !self.unreadable.is_empty() {
+            s += &format!(
+                "{} not readable now ({}): their {} entries are kept; `gc --forget-unreadable` removes them\n",
+                count(self.unreadable.len() as u64, "video"),
+                first_few(&self.unreadable),
+                self.unreadable_entries
+            );
+        }
+        let (n, bytes) = (self.removed, self.bytes);
+        s += &match dry_run {
+            true => format!("would remove {n} cache entries ({bytes} bytes); nothing removed\n"),
+            false => format!("removed {n} cache entries ({bytes} bytes)\n"),
+        };
+        if !self.kept_for.is_empty() {
+            s += &format!("kept the entries the last runs of these configs on the same work directory use: {}\n", self.kept_for.join(", "));
+        }
+        s
+    }
 }
 
 /// Removes cache entries neither the config nor the last run of another config sharing the work

@@ -26,6 +26,9 @@ use std::sync::Arc;
 
 pub mod units;
 pub use units::TrackUnit;
+mod window;
+pub use window::frame_times;
+use window::window_of;
 
 /// Slack when comparing a window's end with the video's duration (container durations are rounded).
 const END_SLACK_SECONDS: f64 = 1e-3;
@@ -244,11 +247,6 @@ impl Plan {
     }
 }
 
-/// Centres of `n` equal segments of `[start, start + len)`.
-pub fn frame_times(start: f64, len: f64, n: usize) -> Vec<f64> {
-    (0..n).map(|k| start + (k as f64 + 0.5) * len / n as f64).collect()
-}
-
 /// The split of a video: the test list when given, else a stable hash of its id.
 pub fn split_of(video_id: &str, test_list: Option<&BTreeSet<String>>, test_fraction: f64) -> Split {
     if let Some(list) = test_list {
@@ -289,21 +287,6 @@ pub fn match_intrinsics(clips: &[&EgoVidClip], fps: f64, start: f64, end: f64) -
         _ => None,
     }
 }
-
-/// A window's end and length: a listed window `clip_seconds` long to within [`SAME_WINDOW_SECONDS`] (a
-/// list holds its times as text or float32) is the config's window exactly, `ws + clip_seconds`, as the
-/// build that wrote the list made it, so a list made from a build plans that build's frame times.
-fn window_of(ws: f64, we: f64, clip_seconds: f64) -> (f64, f64) {
-    if (we - ws - clip_seconds).abs() <= SAME_WINDOW_SECONDS {
-        (ws + clip_seconds, clip_seconds)
-    } else {
-        (we, we - ws)
-    }
-}
-
-/// How far a listed window's length may be from `clip_seconds` and still be that window (1 µs: far
-/// below a frame, above float32's rounding of times up to hours).
-const SAME_WINDOW_SECONDS: f64 = 1e-6;
 
 /// The EgoVid clips of a video whose K can describe its frames: a principal point outside the
 /// video's frame at a 540-px short side is a K for another aspect, reported once and not used.

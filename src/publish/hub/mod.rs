@@ -72,6 +72,25 @@ pub struct UploadReport {
     pub commit: Option<String>,
 }
 
+impl UploadReport {
+    /// What [`behind`] found, as `status --hub` prints it.
+    pub fn render_behind(&self, repo: &str) -> String {
+        match self.uploaded.len() + self.deleted.len() {
+            0 => format!("hub {repo}: up to date ({} files)\n", self.unchanged.len()),
+            n => {
+                let mut s = format!("hub {repo}: behind by {n} file(s) ({} unchanged)\n", self.unchanged.len());
+                for f in &self.uploaded {
+                    s += &format!("  lacks    {f}\n");
+                }
+                for f in &self.deleted {
+                    s += &format!("  stale    {f} (the dataset no longer has it)\n");
+                }
+                s
+            }
+        }
+    }
+}
+
 /// The files of a dataset folder that are published: the card and every shard (not the work
 /// directory, `failures.jsonl` or `sources.json`, which hold local paths).
 pub fn dataset_files(dir: &Path) -> Result<Vec<LocalFile>, PublishError> {

@@ -167,7 +167,7 @@ pub struct Frame {
     /// Presentation time in seconds from the stream's start.
     pub time: f64,
     /// Shared, not copied: the sampler's one-frame look-ahead and the tracker's backward-tracking hold
-    /// keep the decoded image itself (about 1.2 MB at 960x540), so it is copied once, out of swscale.
+    /// keep the decoded image itself (about 1.55 MB at 960x540 RGB24), so it is copied once, out of swscale.
     pub image: std::sync::Arc<image::RgbImage>,
 }
 

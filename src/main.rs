@@ -1,5 +1,6 @@
-//! The `egohafl` command line: `build`, `plan`, `preview` and `bench`. Parses arguments (clap derive),
-//! runs the library, prints the closing summary; the only place `anyhow` is used.
+//! The `egohafl` command line: `build`, `plan`, `annotate`, `write`, `status`, `gc`, `compare`, `upload`,
+//! `export`, `ls`, `preview` and `bench`. Parses arguments (clap derive), runs the library, prints what
+//! each command reports; the only place `anyhow` is used.
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};

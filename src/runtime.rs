@@ -24,8 +24,14 @@ const MAX_LOCATION_BYTES: usize = 4096;
 /// weights beside an unchanged graph are a new model. Every file is hashed streamed, once. A model
 /// without external data keeps the plain sha256 of its file.
 pub fn model_identity(path: &Path) -> Result<String, ModelError> {
+    model_identity_with(path, &ModelMemo::none())
+}
+
+/// [`model_identity`], each file's hash taken from `memo` where its stat data are the ones it was
+/// hashed with.
+pub fn model_identity_with(path: &Path, memo: &ModelMemo) -> Result<String, ModelError> {
     use sha2::{Digest, Sha256};
-    let (sha, names) = hash_and_scan(path).map_err(|e| ModelError::load(path.display(), e))?;
+    let (sha, names) = memo.file_hash(path).map_err(|e| ModelError::load(path.display(), e))?;
     if names.is_empty() {
         return Ok(sha);
     }
@@ -34,7 +40,7 @@ pub fn model_identity(path: &Path) -> Result<String, ModelError> {
     id.update(format!("onnx:{sha}\n"));
     for name in names {
         let p = dir.join(&name);
-        let (s, _) = hash_and_scan(&p).map_err(|e| ModelError::ExternalData {
+        let (s, _) = memo.file_hash(&p).map_err(|e| ModelError::ExternalData {
             model: path.display().to_string(),
             file: p.clone(),
             source: Arc::new(e),
@@ -43,6 +49,109 @@ pub fn model_identity(path: &Path) -> Result<String, ModelError> {
     }
     Ok(hex::encode(id.finalize()))
 }
+
+/// Bytes of model files hashed by this process (what a remembered identity saves; `status --json`
+/// reports it).
+static MODEL_BYTES_HASHED: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+pub fn model_bytes_hashed() -> u64 {
+    MODEL_BYTES_HASHED.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// A file's stat data: what says, as in git's index, that it is the file that was hashed. A write
+/// changes its ctime (which no user can set back), a swapped file its inode.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+struct Stamp {
+    size: u64,
+    mtime_ns: i128,
+    ctime_ns: i128,
+    ino: u64,
+    dev: u64,
+}
+
+impl Stamp {
+    fn of(path: &Path) -> std::io::Result<Stamp> {
+        use std::os::unix::fs::MetadataExt;
+        let m = std::fs::metadata(path)?;
+        let ns = |s: i64, n: i64| s as i128 * 1_000_000_000 + n as i128;
+        Ok(Stamp {
+            size: m.len(),
+            mtime_ns: ns(m.mtime(), m.mtime_nsec()),
+            ctime_ns: ns(m.ctime(), m.ctime_nsec()),
+            ino: m.ino(),
+            dev: m.dev(),
+        })
+    }
+}
+
+/// One file's remembered hash.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+struct Remembered {
+    stamp: Stamp,
+    sha256: String,
+    /// The external data files a graph names.
+    names: std::collections::BTreeSet<String>,
+}
+
+/// Model files' hashes remembered by their stat data (`models.json` in the work directory), so that
+/// `status`, `gc`, `write` and the annotate tasks of a cluster do not read a 2.7-GB export each: a file
+/// is hashed again only when its size, mtime, ctime, inode or device changed, or with `verify`. Reading
+/// commands use it as it is; the commands that hold the work directory's lock [`ModelMemo::save`] it.
+pub struct ModelMemo {
+    path: Option<PathBuf>,
+    verify: bool,
+    files: std::sync::Mutex<std::collections::BTreeMap<PathBuf, Remembered>>,
+}
+
+/// The largest `models.json` read (a few hundred bytes a file).
+const MEMO_MAX_BYTES: u64 = 1 << 20;
+
+impl ModelMemo {
+    /// No memo: every file is hashed.
+    pub fn none() -> Self {
+        Self { path: None, verify: true, files: Default::default() }
+    }
+
+    /// The memo at `path` (absent or unreadable: empty); with `verify`, every file is hashed again.
+    pub fn open(path: &Path, verify: bool) -> Self {
+        let files =
+            crate::util::fs::read_bounded(path, MEMO_MAX_BYTES).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_default();
+        Self { path: Some(path.to_path_buf()), verify, files: std::sync::Mutex::new(files) }
+    }
+
+    /// A file's sha256 and the external data names it holds: remembered, or hashed (and remembered).
+    fn file_hash(&self, path: &Path) -> std::io::Result<(String, std::collections::BTreeSet<String>)> {
+        let key = std::fs::canonicalize(path)?;
+        let stamp = Stamp::of(&key)?;
+        if !self.verify {
+            if let Some(r) = self.files.lock().expect("memo lock").get(&key).filter(|r| r.stamp == stamp) {
+                return Ok((r.sha256.clone(), r.names.clone()));
+            }
+        }
+        let (sha256, names) = hash_and_scan(&key)?;
+        MODEL_BYTES_HASHED.fetch_add(stamp.size, std::sync::atomic::Ordering::Relaxed);
+        // Remembered only if the file did not change while it was read.
+        if Stamp::of(&key)? == stamp {
+            self.files.lock().expect("memo lock").insert(key, Remembered { stamp, sha256: sha256.clone(), names: names.clone() });
+        }
+        Ok((sha256, names))
+    }
+
+    /// Writes the memo back (atomically), keeping only files that still exist.
+    pub fn save(&self) -> std::io::Result<()> {
+        let Some(path) = &self.path else { return Ok(()) };
+        let mut files = self.files.lock().expect("memo lock").clone();
+        files.retain(|p, _| p.is_file());
+        let bytes = serde_json::to_vec_pretty(&files).expect("a memo serialises");
+        if std::fs::read(path).ok().as_deref() == Some(&bytes[..]) {
+            return Ok(());
+        }
+        crate::util::atomic::write_file(path, &bytes)
+    }
+}
+
+/// The memo's file in a work directory.
+pub const MODEL_MEMO: &str = "models.json";
 
 /// The sha256 of a file and the external data file names it holds, in one streamed read.
 fn hash_and_scan(path: &Path) -> std::io::Result<(String, std::collections::BTreeSet<String>)> {
@@ -282,7 +391,27 @@ mod tests {
         assert_ne!(a, b, "new weights beside the same graph are a new model");
         std::fs::remove_file(dir.path().join("m.onnx.data")).unwrap();
         let e = model_identity(&model).unwrap_err().to_string();
+        std::fs::write(dir.path().join("m.onnx.data"), b"weights one").unwrap();
         assert!(e.contains("external data file") && e.contains("m.onnx.data"), "{e}");
+        // Remembered by stat data: a second identity reads no byte; a write (ctime) hashes again.
+        let memo_path = dir.path().join("models.json");
+        let memo = ModelMemo::open(&memo_path, false);
+        std::fs::write(dir.path().join("m.onnx.data"), b"weights one").unwrap();
+        let before = model_bytes_hashed();
+        assert_eq!(model_identity_with(&model, &memo).unwrap(), a);
+        let once = model_bytes_hashed() - before;
+        assert!(once >= bytes.len() as u64, "hashed the first time");
+        memo.save().unwrap();
+        let memo = ModelMemo::open(&memo_path, false);
+        let before = model_bytes_hashed();
+        assert_eq!(model_identity_with(&model, &memo).unwrap(), a);
+        assert_eq!(model_bytes_hashed() - before, 0, "a remembered model reads nothing");
+        std::fs::write(dir.path().join("m.onnx.data"), b"weights two").unwrap();
+        assert_eq!(model_identity_with(&model, &memo).unwrap(), b, "new weights of the same size are noticed");
+        let verify = ModelMemo::open(&memo_path, true);
+        let before = model_bytes_hashed();
+        model_identity_with(&model, &verify).unwrap();
+        assert!(model_bytes_hashed() - before >= bytes.len() as u64, "verify hashes again");
         // Without external data: the file's plain sha256.
         let plain = dir.path().join("p.onnx");
         std::fs::write(&plain, b"graph").unwrap();

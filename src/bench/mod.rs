@@ -193,7 +193,7 @@ pub fn infer(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
     let videos = plan.all().map_err(BuildError::from)?;
     let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
     let pool = DetectorPool::new(files, &cfg.config.detect)?;
-    let Some(mut rec) = crate::reconstruct::Reconstructor::from_config(cfg)? else {
+    let Some(mut rec) = crate::reconstruct::Reconstructor::from_config(cfg, &crate::runtime::ModelMemo::none())? else {
         return Err(BenchError::Setup("bench infer needs a config with [reconstruct] model (HaMeR mode)".into()));
     };
     let mut crops: Vec<(Vec<f32>, bool)> = Vec::new();

@@ -43,7 +43,7 @@ pub struct ReprojectionStats {
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Provenance {
     pub code_version: String,
-    /// `detect-only` until a reconstruct stage fills the HaMeR columns.
+    /// The reconstruct mode that made the 3D columns: `hamer`, `world-landmarks` or `off`.
     pub mode: String,
     pub detector: String,
     pub models: BTreeMap<String, String>,

@@ -1,6 +1,7 @@
 //! The row schema (one row per clip) and its Arrow encoding. Fixed-size arrays are
-//! `FixedSizeList<Float32>`; the HaMeR columns (`camera_t`, `mano_params`, `keypoints_3d`) are
-//! present and null until a reconstruct stage fills them. See `docs/format.md` for units and frames.
+//! `FixedSizeList<Float32>`; the 3D columns (`camera_t`, `mano_params`, `keypoints_3d`) are always
+//! present, null where a mode does not fill them (`off`: all; `world-landmarks`: `mano_params`) and
+//! where a hand's 3D is rejected. See `docs/format.md` for units and frames.
 
 use arrow::array::{
     ArrayRef, BooleanArray, FixedSizeListArray, Float32Array, Float64Array, Int32Array, Int64Array, ListArray, RecordBatch, StringArray,

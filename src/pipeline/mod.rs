@@ -269,7 +269,10 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
     let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
     // `write` runs no model: it loads none (no detector, no HaMeR: a 2.7-GB export on the write node),
     // and takes the reconstructor's identity from its files, as `status` does.
-    let Models { pool, mut rec, stages: cached } = Models::load(cfg, &files, matches!(opts.run, Run::Write { .. }))?;
+    // The HaMeR export's hashes remembered by their stat data: a cluster's tasks do not each read it.
+    let memo = crate::runtime::ModelMemo::open(&work.file(crate::runtime::MODEL_MEMO), false);
+    let Models { pool, mut rec, stages: cached } = Models::load(cfg, &files, matches!(opts.run, Run::Write { .. }), &memo)?;
+    memo.save().map_err(|source| WriteError::Io { path: work.file(crate::runtime::MODEL_MEMO), source })?;
     let selected: Vec<usize> = match opts.run {
         Run::Annotate { shard, of } => markers::shard_videos(plan.videos.len(), shard, of),
         _ => (0..plan.videos.len()).collect(),

@@ -59,6 +59,8 @@ pub struct StatusReport {
     /// The videos the config lists that cannot be read now (missing, unreadable): not judged (their
     /// keys need the file), and their cache entries are kept (`gc`).
     pub unreadable: Vec<String>,
+    /// Bytes of model files status hashed (none where their hashes are remembered: `models.json`).
+    pub models_hashed_bytes: u64,
 }
 
 impl StatusReport {
@@ -79,6 +81,7 @@ impl StatusReport {
             "cache_read": { "bytes": self.reads.bytes, "records": self.reads.records, "entries": self.reads.entries, "keys": self.keys.len() },
             "dataset": self.dataset,
             "unreadable": self.unreadable,
+            "models_hashed_bytes": self.models_hashed_bytes,
         })
     }
 
@@ -148,7 +151,9 @@ pub fn status(cfg: &LoadedConfig, output: &Path) -> Result<StatusReport, BuildEr
 pub fn status_of(cfg: &LoadedConfig, output: &Path, verify: bool) -> Result<StatusReport, BuildError> {
     let (_, plan) = plan_build(cfg)?;
     let work = WorkDir::open_readonly(&cfg.work_dir(output));
-    let stages = CachedStages::of_config(cfg)?;
+    // Read only: status writes nothing; `--verify` hashes every model file again.
+    let memo = crate::runtime::ModelMemo::open(&work.file(crate::runtime::MODEL_MEMO), verify);
+    let stages = CachedStages::of_config(cfg, &memo)?;
     let list = stages.list();
     let mut rep = StatusReport { built: work.exists(), unreadable: plan.unreadable.clone(), ..Default::default() };
     let with = JudgeVideo { work: &work, cfg, verify };
@@ -183,6 +188,7 @@ pub fn status_of(cfg: &LoadedConfig, output: &Path, verify: bool) -> Result<Stat
         records: after.records - before.records,
         entries: after.entries - before.entries,
     };
+    rep.models_hashed_bytes = crate::runtime::model_bytes_hashed();
     let record = work.file(super::freshness::RECORD);
     rep.dataset = super::freshness::compare(&record, &plan, cfg.config.write.rows_per_shard)
         .map_err(|source| BuildError::Freshness { path: record, source })?;
@@ -192,9 +198,9 @@ pub fn status_of(cfg: &LoadedConfig, output: &Path, verify: bool) -> Result<Stat
 /// Every cache key the config's videos refer to (their units' track and reconstruct keys), computed
 /// from the inputs and the models; no entry is read. Also the videos whose keys cannot be made now
 /// (missing, or unreadable: the plan drops them, or their identity cannot be read).
-pub fn config_keys(cfg: &LoadedConfig) -> Result<(BTreeSet<String>, Vec<String>), BuildError> {
+pub fn config_keys(cfg: &LoadedConfig, memo: &crate::runtime::ModelMemo) -> Result<(BTreeSet<String>, Vec<String>), BuildError> {
     let (_, plan) = plan_build(cfg)?;
-    let stages = CachedStages::of_config(cfg)?;
+    let stages = CachedStages::of_config(cfg, memo)?;
     let list = stages.list();
     let mut keys = BTreeSet::new();
     let mut unreadable = plan.unreadable.clone();
@@ -267,7 +273,7 @@ pub fn gc(cfg: &LoadedConfig, output: &Path, dry_run: bool, forget_unreadable: b
         return Ok(None);
     }
     let (mut keep, kept_for) = read.other_configs(&super::config_id(cfg));
-    let (mine, unreadable) = config_keys(cfg)?;
+    let (mine, unreadable) = config_keys(cfg, &crate::runtime::ModelMemo::open(&read.file(crate::runtime::MODEL_MEMO), false))?;
     keep.extend(mine);
     let mut rep = GcReport { kept_for, ..Default::default() };
     if !forget_unreadable {

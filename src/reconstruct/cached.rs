@@ -43,18 +43,16 @@ impl ReconCache {
     }
 
     /// The identity in a config's hamer mode, read from the files without loading the model (`status`,
-    /// `gc`, `write`); `None` in a mode that reconstructs nothing.
-    pub fn of_config(cfg: &LoadedConfig) -> Result<Option<Self>, ModelError> {
+    /// `gc`, `write`), each file's hash from `memo` where it is remembered; `None` in a mode that
+    /// reconstructs nothing.
+    pub fn of_config(cfg: &LoadedConfig, memo: &crate::runtime::ModelMemo) -> Result<Option<Self>, ModelError> {
         let r = &cfg.config.reconstruct;
         if r.effective_mode() != ReconstructMode::Hamer {
             return Ok(None);
         }
-        let model = crate::runtime::model_identity(&cfg.resolve(r.model.as_ref().expect("validated: hamer mode has a model")))?;
+        let model = crate::runtime::model_identity_with(&cfg.resolve(r.model.as_ref().expect("validated: hamer mode has a model")), memo)?;
         let mano = match &r.mano_model {
-            Some(m) => {
-                let p = cfg.resolve(m);
-                Some(crate::util::hash::file_sha256(&p).map_err(|e| ModelError::load(p.display(), e))?)
-            }
+            Some(m) => Some(crate::runtime::model_identity_with(&cfg.resolve(m), memo)?),
             None => None,
         };
         Ok(Some(Self { model_sha256: model, mano_sha256: mano, crop: r.crop }))

@@ -94,22 +94,32 @@ pub struct Reconstructor {
 }
 
 impl Reconstructor {
-    /// The reconstructor a config asks for (hamer mode only), refusing a broken export at start.
-    pub fn from_config(cfg: &crate::config::LoadedConfig) -> Result<Option<Self>, ModelError> {
+    /// The reconstructor a config asks for (hamer mode only), refusing a broken export at start; its
+    /// identity's hashes from `memo` where they are remembered.
+    pub fn from_config(cfg: &crate::config::LoadedConfig, memo: &crate::runtime::ModelMemo) -> Result<Option<Self>, ModelError> {
         let r = &cfg.config.reconstruct;
         if r.effective_mode() != crate::config::ReconstructMode::Hamer {
             return Ok(None);
         }
         let model = cfg.resolve(r.model.as_ref().expect("validated: hamer mode has a model"));
         let mano = r.mano_model.as_ref().map(|m| cfg.resolve(m));
-        Self::new(r, &model, mano.as_deref()).map(Some)
+        Self::new_with(r, &model, mano.as_deref(), memo).map(Some)
     }
 
     pub fn new(cfg: &ReconstructConfig, model: &Path, mano_model: Option<&Path>) -> Result<Self, ModelError> {
+        Self::new_with(cfg, model, mano_model, &crate::runtime::ModelMemo::none())
+    }
+
+    fn new_with(
+        cfg: &ReconstructConfig,
+        model: &Path,
+        mano_model: Option<&Path>,
+        memo: &crate::runtime::ModelMemo,
+    ) -> Result<Self, ModelError> {
         crate::util::failpoint::hit(crate::util::failpoint::Point::ModelLoad);
         let name = model.display().to_string();
         // The graph and every external data file it names: new weights are a new model.
-        let identity = crate::runtime::model_identity(model)?;
+        let identity = crate::runtime::model_identity_with(model, memo)?;
         let session = session_from_file(model, cfg.intra_threads(), cfg.execution_provider)?;
         let (ins, outs) = contract();
         check_contract(&name, &session, &ins, &outs)?;

@@ -250,3 +250,46 @@ fn the_crop_kernel_is_a_new_reconstruction_and_is_recorded() {
     assert!(card.contains("crop = \"opencv5\""), "the card's config names the kernel");
     f.assert_equals_clean_build();
 }
+
+/// A large export's identity is remembered by its files' stat data (`models.json` in the work
+/// directory): `status` hashes none of its bytes while the files are the ones hashed, hashes the data
+/// file again once it is touched (the same model: still fresh), and notices new weights of the same
+/// size; `--verify` hashes everything again.
+#[test]
+fn a_large_exports_identity_is_remembered_by_its_stat_data() {
+    let f = Fixture::built("");
+    external_model(&f, 1.0);
+    // 512 MiB of external data (sparse past the real weights, which ONNX Runtime reads by offset).
+    let data = f.path("hamer.onnx.data");
+    let big = 512u64 << 20;
+    std::fs::OpenOptions::new().write(true).open(&data).unwrap().set_len(big).unwrap();
+    f.build();
+    assert!(f.out().join(".egohafl/models.json").is_file());
+    let hashed = |more: &[&str]| {
+        let s = f.status_with(more);
+        (s.0["models_hashed_bytes"].as_u64().unwrap(), s)
+    };
+    let (n, s) = hashed(&[]);
+    assert_eq!(n, 0, "a remembered export is not read: {s}");
+    assert_eq!(s.counts("reconstruct"), (2, 0), "{s}");
+    // Touched (a copy with its times changed, say): hashed again, the same model.
+    let o = std::process::Command::new("touch").arg(&data).output().unwrap();
+    assert!(o.status.success());
+    let (n, s) = hashed(&[]);
+    assert!(n >= big, "the touched data file is hashed again: {n}");
+    assert_eq!(s.counts("reconstruct"), (2, 0), "its content is the same model: {s}");
+    let (n, _) = hashed(&["--verify"]);
+    assert!(n >= big, "--verify hashes every model file: {n}");
+    // New weights of the same size, the mtime set back: the ctime (and content) tell.
+    let mtime = std::fs::metadata(&data).unwrap().modified().unwrap();
+    {
+        use std::io::{Seek, Write};
+        let mut file = std::fs::File::options().write(true).open(&data).unwrap();
+        file.seek(std::io::SeekFrom::Start(big - 1)).unwrap();
+        file.write_all(&[1]).unwrap();
+        file.set_modified(mtime).unwrap();
+    }
+    assert_eq!(std::fs::metadata(&data).unwrap().len(), big, "the same size");
+    let s = f.status();
+    assert!(s.has("reconstruct", "changed", "changed: hamer model"), "{s}");
+}

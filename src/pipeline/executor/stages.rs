@@ -10,6 +10,7 @@ use crate::cache::stage::AnyCachedStage;
 use crate::config::LoadedConfig;
 use crate::detect::{DetectorPool, ModelFiles};
 use crate::reconstruct::{ReconCache, Reconstructor};
+use crate::runtime::ModelMemo;
 use crate::track::TrackCache;
 
 /// The cached stages of a config, in pipeline order: detect, then (hamer mode) reconstruct.
@@ -23,10 +24,11 @@ impl CachedStages {
         Self { detect: TrackCache::new(files), reconstruct }
     }
 
-    /// A config's cached stages, their identities read from the model files (no model loaded).
-    pub fn of_config(cfg: &LoadedConfig) -> Result<Self, BuildError> {
+    /// A config's cached stages, their identities read from the model files (no model loaded; the
+    /// HaMeR export's hashes from `memo` where they are remembered).
+    pub fn of_config(cfg: &LoadedConfig, memo: &ModelMemo) -> Result<Self, BuildError> {
         let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
-        Ok(Self::new(&files, ReconCache::of_config(cfg)?))
+        Ok(Self::new(&files, ReconCache::of_config(cfg, memo)?))
     }
 
     /// The stages in pipeline order, each stage's key built on the one before it.
@@ -57,12 +59,12 @@ pub struct Models {
 impl Models {
     /// Loads what the run needs up front (so a broken model is refused before any work); with
     /// `cache_only` (`write`, which runs no model) nothing is loaded, the identities read from the files.
-    pub fn load(cfg: &LoadedConfig, files: &ModelFiles, cache_only: bool) -> Result<Self, BuildError> {
+    pub fn load(cfg: &LoadedConfig, files: &ModelFiles, cache_only: bool, memo: &ModelMemo) -> Result<Self, BuildError> {
         if cache_only {
             let pool = DetectorPool::lazy(files.clone(), &cfg.config.detect);
-            return Ok(Self { pool, rec: None, stages: CachedStages::new(files, ReconCache::of_config(cfg)?) });
+            return Ok(Self { pool, rec: None, stages: CachedStages::new(files, ReconCache::of_config(cfg, memo)?) });
         }
-        let rec = Reconstructor::from_config(cfg)?;
+        let rec = Reconstructor::from_config(cfg, memo)?;
         let id = rec.as_ref().map(|r| ReconCache::of(r, cfg.config.reconstruct.crop));
         Ok(Self { pool: DetectorPool::new(files.clone(), &cfg.config.detect)?, rec, stages: CachedStages::new(files, id) })
     }

@@ -59,11 +59,9 @@ pub fn bucket(video_id: &str, n: usize) -> usize {
     (bucket_hash(video_id) % n.max(1) as u64) as usize
 }
 
-/// The first 8 bytes (big-endian) of `sha256(video_id)`: a video's place in every shard count.
-pub fn bucket_hash(video_id: &str) -> u64 {
-    let h = Sha256::digest(video_id.as_bytes());
-    u64::from_be_bytes(h[..8].try_into().expect("8 bytes"))
-}
+/// The first 8 bytes (big-endian) of `sha256(video_id)`: a video's place in every shard count (and, as a
+/// fraction, its split without a test list).
+pub use crate::util::hash::bucket_hash;
 
 /// A file that hashes and counts what is written to it, so a finished shard's size and sha256 are known
 /// without reading it back.

@@ -20,7 +20,6 @@ use crate::inputs::{CaptionRow, EgoVidClip, Intrinsics, IntrinsicsIndex, Sentenc
 use crate::report::{Problem, Reason, StageCounters};
 use crate::stage::StageName;
 use rayon::prelude::*;
-use sha2::{Digest, Sha256};
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 
@@ -161,8 +160,7 @@ pub struct Plan {
     pub videos: Vec<VideoHead>,
     store: crate::util::spool::Spool,
     pub problems: Vec<Problem>,
-    /// The videos dropped because their file is missing or cannot be read now (in plan order): the
-    /// config lists them, so their cache entries are kept (`gc`).
+    /// Videos dropped as missing or unreadable now (plan order): listed, so `gc` keeps their entries.
     pub unreadable: Vec<String>,
     /// What planning counted, handed on to the plan stage's counters by [`PlanStage`] (then empty).
     pub counters: StageCounters,
@@ -252,8 +250,7 @@ pub fn split_of(video_id: &str, test_list: Option<&BTreeSet<String>>, test_fract
     if let Some(list) = test_list {
         return if list.contains(video_id) { Split::Test } else { Split::Train };
     }
-    let h = Sha256::digest(video_id.as_bytes());
-    let x = u64::from_be_bytes(h[..8].try_into().unwrap()) as f64 / 18446744073709551616.0;
+    let x = crate::util::hash::bucket_hash(video_id) as f64 / 18446744073709551616.0;
     if x < test_fraction {
         Split::Test
     } else {

@@ -9,6 +9,14 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
 }
 
 /// The sha256 of a file's content, read in blocks.
+/// The first 8 bytes (big-endian) of `sha256(video_id)`: where a video goes, the same on every machine
+/// (its shard, `dataset::shard::bucket`; its split without a test list, `plan::split_of`).
+pub fn bucket_hash(video_id: &str) -> u64 {
+    use sha2::Digest;
+    let h = sha2::Sha256::digest(video_id.as_bytes());
+    u64::from_be_bytes(h[..8].try_into().expect("8 bytes"))
+}
+
 pub fn file_sha256(path: &Path) -> std::io::Result<String> {
     use std::io::Read;
     let mut f = std::fs::File::open(path)?;

@@ -374,41 +374,52 @@ struct Edits<'a> {
     captions: &'a Path,
 }
 
-impl Edits<'_> {
-    /// The three edits in turn, each applied to the captions as the last one left them.
-    fn all(&self) -> [(&'static str, Box<dyn Fn(&str) -> Result<String, BenchError> + '_>); 3] {
-        let mid = &self.ids[self.ids.len() / 2];
-        let gone = &self.ids[self.ids.len() / 3];
-        let new_id = super::plan::video_id(self.ids.len());
-        [
-            (
-                "1 caption edited",
-                Box::new(move |csv: &str| {
-                    let at = csv.find(&format!("\n{mid},")).ok_or_else(|| BenchError::Setup(format!("no caption of {mid}")))?;
-                    let end = at + 1 + csv[at + 1..].find('\n').unwrap_or(csv.len() - at - 1);
-                    let line = csv[at + 1..end].replace("moves the hands over", "lifts the hands off");
-                    Ok(format!("{}{line}{}", &csv[..=at], &csv[end..]))
-                }),
-            ),
-            (
-                "1 video's clips removed",
-                Box::new(move |csv: &str| {
-                    Ok(csv.lines().filter(|l| !l.starts_with(&format!("{gone},"))).map(|l| format!("{l}\n")).collect())
-                }),
-            ),
-            (
-                "1 video's clips added",
-                Box::new(move |csv: &str| {
-                    link_videos(self.video, &self.o.work.join("videos"), std::slice::from_ref(&new_id))?;
-                    let mut out = csv.to_owned();
-                    for j in 0..self.per {
-                        let start = clip_start(j, self.per);
-                        out += &format!("{new_id},{start:.1},{:.1},\"['#C C moves the hands over the table.']\"\n", start + 3.0);
-                    }
-                    Ok(out)
-                }),
-            ),
-        ]
+/// One edit of the loop, applied to the captions as the last one left them.
+#[derive(Debug, Clone, Copy)]
+enum Edit {
+    /// The first caption of the middle video gets another text.
+    Caption,
+    /// Every clip of the video a third of the way through the list goes.
+    RemoveVideo,
+    /// A new video (one more hard link) gets `per` clips.
+    AddVideo,
+}
+
+impl Edit {
+    const ALL: [Edit; 3] = [Edit::Caption, Edit::RemoveVideo, Edit::AddVideo];
+
+    fn name(self) -> &'static str {
+        match self {
+            Edit::Caption => "1 caption edited",
+            Edit::RemoveVideo => "1 video's clips removed",
+            Edit::AddVideo => "1 video's clips added",
+        }
+    }
+
+    fn apply(self, e: &Edits, csv: &str) -> Result<String, BenchError> {
+        match self {
+            Edit::Caption => {
+                let mid = &e.ids[e.ids.len() / 2];
+                let at = csv.find(&format!("\n{mid},")).ok_or_else(|| BenchError::Setup(format!("no caption of {mid}")))?;
+                let end = at + 1 + csv[at + 1..].find('\n').unwrap_or(csv.len() - at - 1);
+                let line = csv[at + 1..end].replace("moves the hands over", "lifts the hands off");
+                Ok(format!("{}{line}{}", &csv[..=at], &csv[end..]))
+            }
+            Edit::RemoveVideo => {
+                let gone = format!("{},", e.ids[e.ids.len() / 3]);
+                Ok(csv.lines().filter(|l| !l.starts_with(&gone)).map(|l| format!("{l}\n")).collect())
+            }
+            Edit::AddVideo => {
+                let new_id = super::plan::video_id(e.ids.len());
+                link_videos(e.video, &e.o.work.join("videos"), std::slice::from_ref(&new_id))?;
+                let mut out = csv.to_owned();
+                for j in 0..e.per {
+                    let start = clip_start(j, e.per);
+                    out += &format!("{new_id},{start:.1},{:.1},\"['#C C moves the hands over the table.']\"\n", start + 3.0);
+                }
+                Ok(out)
+            }
+        }
     }
 }
 
@@ -437,15 +448,15 @@ fn uploads(
     r.run("upload", &args, &env, &[0])?;
     r.run("upload (again)", &args, &env, &[0])?;
     let mut reports = Vec::new();
-    for (what, edit) in edits.map(Edits::all).into_iter().flatten() {
-        let e = edits.expect("edits given");
+    for (e, edit) in edits.into_iter().flat_map(|e| Edit::ALL.map(|x| (e, x))) {
+        let what = edit.name();
         let csv = std::fs::read_to_string(e.captions)?;
-        std::fs::write(e.captions, edit(&csv)?)?;
+        std::fs::write(e.captions, edit.apply(e, &csv)?)?;
         let th = e.o.threads.to_string();
         let b = r.run(&format!("build ({what})"), &["build", e.cfg, "-o", out, "--threads", &th], &[], &[0])?;
         // Clips removed on purpose: the upload says the Hub would lose rows and needs to be told.
         let mut up = args.to_vec();
-        if what.contains("removed") {
+        if matches!(edit, Edit::RemoveVideo) {
             up.push("--allow-shrink");
         }
         let u = r.run(&format!("upload ({what})"), &up, &env, &[0])?;

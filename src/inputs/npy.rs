@@ -148,7 +148,7 @@ pub fn to_npy_f64(shape: &[usize], data: &[f64]) -> Vec<u8> {
 /// given: tests make damaged and hostile files with it.
 pub fn npy_with_header(header: &str, body: &[u8]) -> Vec<u8> {
     let mut header = header.to_string();
-    while (10 + header.len() + 1) % 64 != 0 {
+    while !(10 + header.len() + 1).is_multiple_of(64) {
         header.push(' ');
     }
     header.push('\n');

@@ -23,6 +23,17 @@ impl Clips {
             self.uids.push(uid.to_owned());
         }
     }
+
+    /// The named uids as a person reads them: `a, b, c ...` when more were counted than named.
+    pub fn named(&self) -> String {
+        uid_list(self.clips, &self.uids)
+    }
+}
+
+/// A list of uids as a person reads it: `a, b, c ...` when there are more than listed (`n` in all).
+pub fn uid_list(n: u64, uids: &[String]) -> String {
+    let more = if n as usize > uids.len() { " ..." } else { "" };
+    format!("{}{more}", uids.join(", "))
 }
 
 /// `n` things, in the plural where it is not one: `1 video`, `2 videos`.

@@ -143,7 +143,7 @@ impl ModelMemo {
         let mut files = self.files.lock().expect("memo lock").clone();
         files.retain(|p, _| p.is_file());
         let bytes = serde_json::to_vec_pretty(&files).expect("a memo serialises");
-        if std::fs::read(path).ok().as_deref() == Some(&bytes[..]) {
+        if crate::util::fs::read_bounded(path, MEMO_MAX_BYTES).ok().as_deref() == Some(&bytes[..]) {
             return Ok(());
         }
         crate::util::atomic::write_file(path, &bytes)
@@ -391,7 +391,6 @@ mod tests {
         assert_ne!(a, b, "new weights beside the same graph are a new model");
         std::fs::remove_file(dir.path().join("m.onnx.data")).unwrap();
         let e = model_identity(&model).unwrap_err().to_string();
-        std::fs::write(dir.path().join("m.onnx.data"), b"weights one").unwrap();
         assert!(e.contains("external data file") && e.contains("m.onnx.data"), "{e}");
         // Remembered by stat data: a second identity reads no byte; a write (ctime) hashes again.
         let memo_path = dir.path().join("models.json");

@@ -16,7 +16,7 @@
 //! dataset's `data/` is removed first), `preview`, `export` without and with `--videos` (twice: the
 //! second encodes nothing), `compare A A` and `compare A B` (B built from the same captions with every
 //! 13th video left out and every 10th caption changed), `upload` to the loopback Hub (twice: the second
-//! sends nothing) and `plan`. With the Hub, the re-annotation loop follows the uploads: one caption edited,
+//! sends nothing) and `plan`. With the Hub, the re-annotation loop ([`edits`]) follows the uploads: one caption edited,
 //! one video's clips removed, one new video's clips added, each rebuilt from the cache and uploaded, with
 //! the shards each rebuild wrote and the files each upload sent (only the shards holding those clips,
 //! and the card). It prints rows, wall, CPU and peak RSS per command and size, the growth of peak RSS and
@@ -24,9 +24,12 @@
 //! asserted.
 
 use super::BenchError;
+use edits::{EditReport, Edits};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Instant;
+
+mod edits;
 
 pub struct ReleaseOptions {
     /// Clip counts to build and measure, smallest first.
@@ -241,18 +244,6 @@ pub struct SizeReport {
     pub edits: Vec<EditReport>,
 }
 
-/// One edit of the re-annotation loop: what its rebuild wrote and its upload sent.
-#[derive(Debug, Default, serde::Serialize)]
-pub struct EditReport {
-    pub edit: String,
-    pub shards_written: u64,
-    pub shards_unchanged: u64,
-    /// The files the upload committed (`data/...` and `README.md`).
-    pub uploaded: Vec<String>,
-    pub build_wall_s: f64,
-    pub upload_wall_s: f64,
-}
-
 fn s(v: &[&str]) -> Vec<String> {
     v.iter().map(|x| x.to_string()).collect()
 }
@@ -364,65 +355,6 @@ fn exports(o: &ReleaseOptions, dir: &Path, out: &str, r: &mut Runs, rep: &mut Si
     Ok(())
 }
 
-/// What the re-annotation loop edits: a size's captions, over its videos.
-struct Edits<'a> {
-    o: &'a ReleaseOptions,
-    video: &'a Path,
-    ids: &'a [String],
-    per: usize,
-    cfg: &'a str,
-    captions: &'a Path,
-}
-
-/// One edit of the loop, applied to the captions as the last one left them.
-#[derive(Debug, Clone, Copy)]
-enum Edit {
-    /// The first caption of the middle video gets another text.
-    Caption,
-    /// Every clip of the video a third of the way through the list goes.
-    RemoveVideo,
-    /// A new video (one more hard link) gets `per` clips.
-    AddVideo,
-}
-
-impl Edit {
-    const ALL: [Edit; 3] = [Edit::Caption, Edit::RemoveVideo, Edit::AddVideo];
-
-    fn name(self) -> &'static str {
-        match self {
-            Edit::Caption => "1 caption edited",
-            Edit::RemoveVideo => "1 video's clips removed",
-            Edit::AddVideo => "1 video's clips added",
-        }
-    }
-
-    fn apply(self, e: &Edits, csv: &str) -> Result<String, BenchError> {
-        match self {
-            Edit::Caption => {
-                let mid = &e.ids[e.ids.len() / 2];
-                let at = csv.find(&format!("\n{mid},")).ok_or_else(|| BenchError::Setup(format!("no caption of {mid}")))?;
-                let end = at + 1 + csv[at + 1..].find('\n').unwrap_or(csv.len() - at - 1);
-                let line = csv[at + 1..end].replace("moves the hands over", "lifts the hands off");
-                Ok(format!("{}{line}{}", &csv[..=at], &csv[end..]))
-            }
-            Edit::RemoveVideo => {
-                let gone = format!("{},", e.ids[e.ids.len() / 3]);
-                Ok(csv.lines().filter(|l| !l.starts_with(&gone)).map(|l| format!("{l}\n")).collect())
-            }
-            Edit::AddVideo => {
-                let new_id = super::plan::video_id(e.ids.len());
-                link_videos(e.video, &e.o.work.join("videos"), std::slice::from_ref(&new_id))?;
-                let mut out = csv.to_owned();
-                for j in 0..e.per {
-                    let start = clip_start(j, e.per);
-                    out += &format!("{new_id},{start:.1},{:.1},\"['#C C moves the hands over the table.']\"\n", start + 3.0);
-                }
-                Ok(out)
-            }
-        }
-    }
-}
-
 /// `upload` to the stand-in Hub, then again (nothing to send); then, with `edits`, the re-annotation
 /// loop: each edit rebuilt and uploaded.
 fn uploads(
@@ -447,30 +379,10 @@ fn uploads(
     let args = ["upload", out, "--repo", "bench/release", "--endpoint", &endpoint];
     r.run("upload", &args, &env, &[0])?;
     r.run("upload (again)", &args, &env, &[0])?;
-    let mut reports = Vec::new();
-    for (e, edit) in edits.into_iter().flat_map(|e| Edit::ALL.map(|x| (e, x))) {
-        let what = edit.name();
-        let csv = std::fs::read_to_string(e.captions)?;
-        std::fs::write(e.captions, edit.apply(e, &csv)?)?;
-        let th = e.o.threads.to_string();
-        let b = r.run(&format!("build ({what})"), &["build", e.cfg, "-o", out, "--threads", &th], &[], &[0])?;
-        // Clips removed on purpose: the upload says the Hub would lose rows and needs to be told.
-        let mut up = args.to_vec();
-        if matches!(edit, Edit::RemoveVideo) {
-            up.push("--allow-shrink");
-        }
-        let u = r.run(&format!("upload ({what})"), &up, &env, &[0])?;
-        // `  shards: 1 written, 15 unchanged`
-        let shards = |key: &str| number_after(&b.stdout, key).unwrap_or(0.0) as u64;
-        reports.push(EditReport {
-            edit: what.to_owned(),
-            shards_written: shards("shards:"),
-            shards_unchanged: shards("written,"),
-            uploaded: u.stdout.lines().filter_map(|l| l.trim().strip_prefix("upload ").map(|f| f.trim().to_owned())).collect(),
-            build_wall_s: b.wall_s,
-            upload_wall_s: u.wall_s,
-        });
-    }
+    let reports = match edits {
+        Some(e) => edits::run(e, r, out, &args, &env)?,
+        None => Vec::new(),
+    };
     drop(hub);
     std::fs::remove_dir_all(&store)?;
     Ok(reports)
@@ -537,26 +449,7 @@ fn print_tables(sizes: &[SizeReport]) {
             println!("{} clips: {n}", r.clips);
         }
     }
-    if sizes.iter().any(|r| !r.edits.is_empty()) {
-        println!(
-            "\n| clips | edit | shards written / unchanged | files uploaded | build wall s | upload wall s |\n|---|---|---|---|---|---|"
-        );
-        for r in sizes {
-            for e in &r.edits {
-                println!(
-                    "| {} | {} | {} / {} | {} ({}) | {:.1} | {:.1} |",
-                    r.clips,
-                    e.edit,
-                    e.shards_written,
-                    e.shards_unchanged,
-                    e.uploaded.len(),
-                    e.uploaded.join(", "),
-                    e.build_wall_s,
-                    e.upload_wall_s
-                );
-            }
-        }
-    }
+    edits::print_table(sizes);
     println!();
     let Some((last, earlier)) = sizes.split_last() else { return };
     let head: Vec<String> = sizes.iter().map(|r| format!("{} clips: wall s / CPU s / peak MiB", r.clips)).collect();

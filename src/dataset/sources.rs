@@ -34,6 +34,12 @@ impl Recorded {
         }
     }
 
+    fn path_mut(&mut self) -> &mut PathBuf {
+        match self {
+            Recorded::Path(p) | Recorded::With { path: p, .. } => p,
+        }
+    }
+
     pub fn identity(&self) -> Option<&str> {
         match self {
             Recorded::Path(_) => None,
@@ -45,14 +51,6 @@ impl Recorded {
         match self {
             Recorded::Path(_) => None,
             Recorded::With { sha256, .. } => sha256.as_deref(),
-        }
-    }
-}
-
-impl Recorded {
-    fn path_mut(&mut self) -> &mut PathBuf {
-        match self {
-            Recorded::Path(p) | Recorded::With { path: p, .. } => p,
         }
     }
 }

@@ -231,8 +231,6 @@ fn read_parquet_file(
     })?;
     let schema = builder.schema().clone();
     let present: Vec<&str> = LIST_COLUMNS.iter().chain(&OWN_COLUMNS).copied().filter(|c| schema.index_of(c).is_ok()).collect();
-    // The window from egohafl's columns only when both are there.
-    let own_window = present.contains(&"clip_start") && present.contains(&"clip_end");
     if let Some(missing) = LIST_COLUMNS[..5].iter().find(|c| !present.contains(c)) {
         let found: Vec<&str> = schema.fields().iter().map(|f| f.name().as_str()).collect();
         return Err(invalid(format!(
@@ -252,7 +250,7 @@ fn read_parquet_file(
     let mut at = 0usize;
     for batch in reader {
         let batch = batch.map_err(|source| InputError::Arrow { path: path.to_path_buf(), what: "cannot be read".into(), source })?;
-        let cols = ListBatch::of(&batch, path, own_window)?;
+        let cols = ListBatch::of(&batch, path)?;
         for i in 0..batch.num_rows() {
             let row = cols.values(i).and_then(|v| row(v, test, At { source: &source, line: (at + i) as u32, videos: &mut *videos }));
             match row {
@@ -281,7 +279,7 @@ struct ListBatch {
 }
 
 impl ListBatch {
-    fn of(batch: &arrow::array::RecordBatch, path: &Path, own_window: bool) -> Result<Self, InputError> {
+    fn of(batch: &arrow::array::RecordBatch, path: &Path) -> Result<Self, InputError> {
         use arrow::array::{Array, AsArray};
         use arrow::datatypes::{DataType, Float64Type};
         let arrow_err = |what: String| move |source: arrow::error::ArrowError| InputError::Arrow { path: path.to_path_buf(), what, source };
@@ -310,10 +308,8 @@ impl ListBatch {
             ),
             None => None,
         };
-        let window = match own_window {
-            true => num("clip_start")?.zip(num("clip_end")?),
-            false => None,
-        };
+        // The window from egohafl's columns only when both are there.
+        let window = num("clip_start")?.zip(num("clip_end")?);
         Ok(ListBatch {
             uid: required(text("uid")?, path, "uid")?,
             video_id: required(text("video_id")?, path, "video_id")?,

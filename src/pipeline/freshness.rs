@@ -204,8 +204,7 @@ pub fn render(f: &Freshness) -> String {
     );
     for (what, c) in [("added", &f.added), ("changed", &f.changed), ("removed", &f.removed)] {
         if c.clips > 0 {
-            let more = if c.clips as usize > c.uids.len() { " ..." } else { "" };
-            s += &format!("  {what} ({}): {}{more}\n", c.clips, c.uids.join(", "));
+            s += &format!("  {what} ({}): {}\n", c.clips, c.named());
         }
     }
     for sh in &f.shards {

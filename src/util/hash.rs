@@ -8,7 +8,6 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
     hex::encode(Sha256::digest(bytes))
 }
 
-/// The sha256 of a file's content, read in blocks.
 /// The first 8 bytes (big-endian) of `sha256(video_id)`: where a video goes, the same on every machine
 /// (its shard, `dataset::shard::bucket`; its split without a test list, `plan::split_of`).
 pub fn bucket_hash(video_id: &str) -> u64 {
@@ -17,6 +16,7 @@ pub fn bucket_hash(video_id: &str) -> u64 {
     u64::from_be_bytes(h[..8].try_into().expect("8 bytes"))
 }
 
+/// The sha256 of a file's content, read in blocks.
 pub fn file_sha256(path: &Path) -> std::io::Result<String> {
     use std::io::Read;
     let mut f = std::fs::File::open(path)?;

@@ -22,6 +22,7 @@
 
 use crate::dataset::read::{ReadClip, ReadError};
 use crate::dataset::schema::{ClipRow, HandRow};
+use crate::report::uid_list;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -365,12 +366,6 @@ fn dist(a: &HandRow, b: &HandRow) -> f64 {
     dx * dx + dy * dy
 }
 
-/// A list of uids as a person reads it: `a, b, c ...` when there are more than listed.
-fn uid_list(n: u64, uids: &[String]) -> String {
-    let more = if n as usize > uids.len() { " ..." } else { "" };
-    format!("{}{more}", uids.join(", "))
-}
-
 /// The comparison as a person reads it.
 pub fn render(c: &Comparison) -> String {
     let mut s = String::new();
@@ -418,7 +413,7 @@ pub fn render(c: &Comparison) -> String {
             f.max_abs,
             f.mean_abs(),
             f.differing_clips.clips,
-            uid_list(f.differing_clips.clips, &f.differing_clips.uids)
+            f.differing_clips.named()
         );
     }
     s += if c.identical() { "identical\n" } else { "different\n" };

@@ -82,6 +82,10 @@ enum Cmd {
     Plan {
         /// The build config (TOML; docs/format.md lists every key).
         config: PathBuf,
+        /// Output folder (default: [output] dir of the config): its work directory's records of the
+        /// videos' probes are read (a build's), so an unchanged video is not opened again.
+        #[arg(long, short)]
+        output: Option<PathBuf>,
     },
     /// Per video and expensive stage (detect, reconstruct): fresh in the cache, or what would re-run and why.
     Status {
@@ -331,7 +335,7 @@ fn run() -> Result<ExitCode> {
             );
         }
         Cmd::Annotate { config, shard, of, output, threads, force } => annotate(&config, (shard, of), output, (threads, force), failpoint)?,
-        Cmd::Plan { config } => return print_plan(&config),
+        Cmd::Plan { config, output } => return print_plan(&config, output),
         Cmd::Status { config, output, all, verify, json, hub, revision, endpoint } => {
             let hub = hub.map(|repo| HubSide { repo, revision, endpoint });
             print_status(&config, output, (all, verify, json), hub.as_ref())?
@@ -433,9 +437,10 @@ fn annotate(
     Ok(())
 }
 
-fn print_plan(config: &std::path::Path) -> Result<ExitCode> {
+fn print_plan(config: &std::path::Path, output: Option<PathBuf>) -> Result<ExitCode> {
     let cfg = LoadedConfig::load(config)?;
-    let (inp, plan) = plan_build(&cfg)?;
+    let work = egohafl::cache::WorkDir::open_readonly(&cfg.work_dir(&cfg.output_dir(output.as_deref())));
+    let (inp, plan) = plan_build(&cfg, &work.file_memo(false))?;
     println!("videos listed: {}  caption rows read: {}  EgoVid clips with K: {}", inp.videos.len(), inp.caption_rows, inp.intrinsics.len());
     println!("videos planned: {}  clips planned: {}", plan.videos.len(), plan.clip_count());
     for split in egohafl::plan::Split::ALL {

@@ -6,6 +6,7 @@
 //! copy `.ci/setup.sh` takes out of the PyPI wheel), else `libonnxruntime.so*` beside the executable.
 
 use crate::config::ExecutionProvider;
+use crate::util::fileid::Stamp;
 use ort::session::Session;
 use ort::value::TensorElementType;
 use std::path::{Path, PathBuf};
@@ -58,32 +59,6 @@ pub fn model_bytes_hashed() -> u64 {
     MODEL_BYTES_HASHED.load(std::sync::atomic::Ordering::Relaxed)
 }
 
-/// A file's stat data: what says, as in git's index, that it is the file that was hashed. A write
-/// changes its ctime (which no user can set back), a swapped file its inode.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-struct Stamp {
-    size: u64,
-    mtime_ns: i128,
-    ctime_ns: i128,
-    ino: u64,
-    dev: u64,
-}
-
-impl Stamp {
-    fn of(path: &Path) -> std::io::Result<Stamp> {
-        use std::os::unix::fs::MetadataExt;
-        let m = std::fs::metadata(path)?;
-        let ns = |s: i64, n: i64| s as i128 * 1_000_000_000 + n as i128;
-        Ok(Stamp {
-            size: m.len(),
-            mtime_ns: ns(m.mtime(), m.mtime_nsec()),
-            ctime_ns: ns(m.ctime(), m.ctime_nsec()),
-            ino: m.ino(),
-            dev: m.dev(),
-        })
-    }
-}
-
 /// One file's remembered hash.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 struct Remembered {
@@ -117,6 +92,11 @@ impl ModelMemo {
         let files =
             crate::util::fs::read_bounded(path, MEMO_MAX_BYTES).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_default();
         Self { path: Some(path.to_path_buf()), verify, files: std::sync::Mutex::new(files) }
+    }
+
+    /// The memo's file (`None`: no memo).
+    pub fn path(&self) -> Option<&Path> {
+        self.path.as_deref()
     }
 
     /// A file's sha256 and the external data names it holds: remembered, or hashed (and remembered).

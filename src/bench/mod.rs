@@ -120,7 +120,7 @@ fn time_ffmpeg(args: &[String]) -> Result<f64, BenchError> {
 }
 
 pub fn decode(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
-    let (_, plan) = plan_build(cfg)?;
+    let (_, plan) = plan_build(cfg, &crate::util::fileid::FileMemo::none())?;
     let videos = plan.all().map_err(BuildError::from)?;
     let threads = cfg.config.decode.decoder_threads.max(1);
     println!("| video | mode | frames decoded | egohafl s | ffmpeg CLI s | ratio |");
@@ -189,7 +189,7 @@ pub fn decode(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
 /// Crops/s of the reconstruct stage (batching, ONNX Runtime, MANO, un-flip) against ONNX Runtime alone
 /// on the same batches. The sample's crops are repeated `repeat` times to make the run long enough.
 pub fn infer(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
-    let (_, plan) = plan_build(cfg)?;
+    let (_, plan) = plan_build(cfg, &crate::util::fileid::FileMemo::none())?;
     let videos = plan.all().map_err(BuildError::from)?;
     let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
     let pool = DetectorPool::new(files, &cfg.config.detect)?;
@@ -488,7 +488,7 @@ pub fn scale(cfg: &LoadedConfig) -> Result<(), BenchError> {
     let one = replicate_config(cfg, 1, &mkdir(tmp.path().join("x1"))?)?;
     let four = replicate_config(cfg, 4, &mkdir(tmp.path().join("x4"))?)?;
     // Decode alone, one thread, the same segments as the pipeline's.
-    let (_, plan) = plan_build(cfg)?;
+    let (_, plan) = plan_build(cfg, &crate::util::fileid::FileMemo::none())?;
     let videos = plan.all().map_err(BuildError::from)?;
     let t = Instant::now();
     for vp in &videos {
@@ -527,7 +527,7 @@ fn mkdir(p: std::path::PathBuf) -> Result<std::path::PathBuf, BenchError> {
 }
 
 pub fn detect(cfg: &LoadedConfig, scopes: &[TrackScope]) -> Result<(), BenchError> {
-    let (_, plan) = plan_build(cfg)?;
+    let (_, plan) = plan_build(cfg, &crate::util::fileid::FileMemo::none())?;
     let videos = plan.all().map_err(BuildError::from)?;
     let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
     let pool = DetectorPool::new(files, &cfg.config.detect)?;

@@ -46,7 +46,7 @@ fn plan_video(video: &Path, dir: &Path) -> Result<(LoadedConfig, VideoPlan), Ben
     );
     std::fs::write(dir.join("build.toml"), cfg)?;
     let cfg = LoadedConfig::load(&dir.join("build.toml"))?;
-    let (_, plan) = plan_build(&cfg)?;
+    let (_, plan) = plan_build(&cfg, &crate::util::fileid::FileMemo::none())?;
     let vp = plan.all().map_err(BuildError::from)?.into_iter().next();
     let vp = vp.ok_or_else(|| BenchError::Setup(format!("{}: no clip planned", video.display())))?;
     Ok((cfg, vp))
@@ -97,7 +97,7 @@ fn per_block(hands: &[(f64, usize)], block: f64) -> Vec<u64> {
 
 /// The video files a config's inputs list, in id order.
 pub fn config_videos(cfg: &LoadedConfig) -> Result<Vec<PathBuf>, BenchError> {
-    let (_, plan) = plan_build(cfg)?;
+    let (_, plan) = plan_build(cfg, &crate::util::fileid::FileMemo::none())?;
     Ok(plan.all().map_err(BuildError::from)?.into_iter().map(|vp| vp.entry.path).collect())
 }
 

@@ -231,6 +231,8 @@ pub const SHARDS_DIR: &str = "shards";
 pub const SPILL_DIR: &str = "spill";
 /// The annotate shards' own locks (`locks/annotate-I-of-N`).
 pub const LOCKS_DIR: &str = "locks";
+/// The folder of the inputs' file records ([`WorkDir::file_memo`]: videos' probes and identities).
+pub const FILES_DIR: &str = "files";
 /// The annotate shards' completion markers (`annotate/I-of-N.json`).
 pub const MARKERS_DIR: &str = "annotate";
 
@@ -491,6 +493,13 @@ impl WorkDir {
     /// A sidecar file of the work directory (shard keys, the last build's counters).
     pub fn file(&self, rel: &str) -> PathBuf {
         self.root.join(rel)
+    }
+
+    /// What was read of the inputs' files (a video's probe and identity), remembered by their stat
+    /// data: recorded through a writing work directory, read through any; with `verify`, nothing
+    /// remembered is trusted.
+    pub fn file_memo(&self, verify: bool) -> crate::util::fileid::FileMemo {
+        crate::util::fileid::FileMemo::open(&self.root.join(FILES_DIR), self._lock.is_some(), verify)
     }
 }
 

@@ -1,16 +1,19 @@
 //! stage: the cached-stage contract. A stage whose results the work directory caches, one entry per
 //! tracking unit (detect's track, reconstruct's hands), implements [`CachedStage`] in its own module;
-//! the executor lists the cached stages once, in pipeline order, and everything that needs their keys
-//! or their freshness loops over that list as [`AnyCachedStage`]s: the keys of a video's units
-//! ([`unit_keys`], which the build, the annotate markers' fingerprint and gc's keep-set read) and
-//! `status`'s verdicts ([`judge_video`]).
+//! the executor lists the cached stages once, and everything that needs their keys or their freshness
+//! loops over that list as [`AnyCachedStage`]s: the keys of a video's units ([`unit_keys`], which the
+//! build, the annotate markers' fingerprint and gc's keep-set read) and what a unit needs
+//! ([`plan_unit`], the one planner: the build acts on its verdicts and the entries it loaded, `status`
+//! explains them, [`judge_video`]).
 //!
-//! Contract: a stage's key is its parts by name, those every unit of a video shares
-//! ([`CachedStage::video_parts`]: the file, the models, the settings) and the unit's own
-//! ([`CachedStage::unit_parts`]: the unit, or the key of the stage it reads, the one listed before
-//! it). Its verdict on a unit's entry ([`CachedStage::judge`]) is decided from the entry's record where
-//! the record can tell, else by loading it; a stage whose input re-runs re-runs with it, and a missing
-//! entry is explained from the video's index the same way for every stage ([`why_missing`]).
+//! Contract: a stage names the stage whose output it consumes ([`CachedStage::READS`]; `None`: it
+//! reads the video) and is listed after it. Its key is its parts by name: those every unit of a video
+//! shares ([`CachedStage::video_parts`]: the file's identity, the models, the settings) and the unit's
+//! own ([`CachedStage::unit_parts`]: the unit, or the key of the stage it reads), so a stage added to
+//! the list changes no other stage's key, and a stage re-runs only with the stage it reads. Its
+//! verdict on a unit's entry ([`CachedStage::judge`]) is decided from the entry's record where the
+//! record can tell, else (and whenever the entries are loaded: the build, `--verify`) by loading it;
+//! a missing entry is explained from the video's index the same way for every stage ([`why_missing`]).
 
 use super::{IndexEntry, Indexed, KeyParts, Loaded, WorkDir};
 use crate::config::LoadedConfig;
@@ -121,11 +124,16 @@ impl UnitKeys {
 pub trait CachedStage: Sync {
     /// What one unit's entry holds; its [`Cached::STAGE`] is the stage's name and cache folder.
     type Entry: Cached + 'static;
-    /// The parts every unit's key of this video shares (the video file, the models, the settings).
-    fn video_parts(&self, cfg: &LoadedConfig, vp: &VideoPlan) -> std::io::Result<KeyParts>;
-    /// One unit's parts: `video`'s with the unit's own ([`Cached::OWN_PARTS`]: the unit, or
-    /// `upstream`, the key of the stage listed before this one).
-    fn unit_parts(&self, video: &KeyParts, cfg: &LoadedConfig, unit: &TrackUnit, upstream: Option<&str>) -> KeyParts;
+    /// The stage whose entry this one consumes (reconstruct: detect's track), listed before it: this
+    /// stage's key is built on that stage's key, and it re-runs when that stage does. `None`: it reads
+    /// the video itself.
+    const READS: Option<StageName>;
+    /// The parts every unit's key of this video shares (the video file's identity, the models, the
+    /// settings).
+    fn video_parts(&self, cfg: &LoadedConfig, vp: &VideoPlan) -> KeyParts;
+    /// One unit's parts: `video`'s with the unit's own ([`Cached::OWN_PARTS`]: the unit, or `input`,
+    /// the unit's key of the stage it [`CachedStage::READS`]).
+    fn unit_parts(&self, video: &KeyParts, cfg: &LoadedConfig, unit: &TrackUnit, input: Option<&str>) -> KeyParts;
     /// Refuses an entry that loads and verifies but is not of this video as it is now, saying why
     /// (a track of another frame size). Every entry that verifies is accepted by default.
     fn check(&self, _entry: &Self::Entry, _cfg: &LoadedConfig, _vp: &VideoPlan, _key: &str) -> Result<(), String> {
@@ -159,10 +167,12 @@ pub trait CachedStage: Sync {
 /// A [`CachedStage`] with its entry type erased, so the executor's list holds them side by side.
 pub trait AnyCachedStage: Sync {
     fn name(&self) -> StageName;
+    /// [`CachedStage::READS`].
+    fn reads(&self) -> Option<StageName>;
     /// The key parts that are the unit's own (left out when units of one video are compared).
     fn own_parts(&self) -> &'static [&'static str];
-    fn video_parts(&self, cfg: &LoadedConfig, vp: &VideoPlan) -> std::io::Result<KeyParts>;
-    fn unit_parts(&self, video: &KeyParts, cfg: &LoadedConfig, unit: &TrackUnit, upstream: Option<&str>) -> KeyParts;
+    fn video_parts(&self, cfg: &LoadedConfig, vp: &VideoPlan) -> KeyParts;
+    fn unit_parts(&self, video: &KeyParts, cfg: &LoadedConfig, unit: &TrackUnit, input: Option<&str>) -> KeyParts;
     fn judge(&self, cx: &mut Judge<'_>) -> Verdict;
     fn input_reruns(&self) -> Why;
     fn redo(&self, items: usize, new: usize) -> Why;
@@ -172,14 +182,17 @@ impl<S: CachedStage> AnyCachedStage for S {
     fn name(&self) -> StageName {
         S::Entry::STAGE
     }
+    fn reads(&self) -> Option<StageName> {
+        S::READS
+    }
     fn own_parts(&self) -> &'static [&'static str] {
         S::Entry::OWN_PARTS
     }
-    fn video_parts(&self, cfg: &LoadedConfig, vp: &VideoPlan) -> std::io::Result<KeyParts> {
+    fn video_parts(&self, cfg: &LoadedConfig, vp: &VideoPlan) -> KeyParts {
         CachedStage::video_parts(self, cfg, vp)
     }
-    fn unit_parts(&self, video: &KeyParts, cfg: &LoadedConfig, unit: &TrackUnit, upstream: Option<&str>) -> KeyParts {
-        CachedStage::unit_parts(self, video, cfg, unit, upstream)
+    fn unit_parts(&self, video: &KeyParts, cfg: &LoadedConfig, unit: &TrackUnit, input: Option<&str>) -> KeyParts {
+        CachedStage::unit_parts(self, video, cfg, unit, input)
     }
     fn judge(&self, cx: &mut Judge<'_>) -> Verdict {
         CachedStage::judge(self, cx)
@@ -192,36 +205,33 @@ impl<S: CachedStage> AnyCachedStage for S {
     }
 }
 
-/// The units of a video with their keys, each stage's key built on the key of the stage before it.
-pub fn unit_keys(stages: &[&dyn AnyCachedStage], cfg: &LoadedConfig, vp: &VideoPlan) -> std::io::Result<Vec<UnitKeys>> {
+/// The units of a video with their keys, each stage's key built on the key of the stage it reads.
+pub fn unit_keys(stages: &[&dyn AnyCachedStage], cfg: &LoadedConfig, vp: &VideoPlan) -> Vec<UnitKeys> {
     keys_of(stages, cfg, vp, crate::plan::units::units(vp, &cfg.config.detect))
 }
 
-/// [`unit_keys`] for given units.
-pub fn keys_of(
-    stages: &[&dyn AnyCachedStage],
-    cfg: &LoadedConfig,
-    vp: &VideoPlan,
-    units: Vec<TrackUnit>,
-) -> std::io::Result<Vec<UnitKeys>> {
-    let video: Vec<KeyParts> = stages.iter().map(|s| s.video_parts(cfg, vp)).collect::<Result<_, _>>()?;
-    Ok(units
+/// Whether every stage of a list is listed after the stage it reads (what [`keys_of`] needs).
+pub fn in_reading_order(stages: &[&dyn AnyCachedStage]) -> bool {
+    stages.iter().enumerate().all(|(i, s)| s.reads().is_none_or(|r| stages[..i].iter().any(|e| e.name() == r)))
+}
+
+/// [`unit_keys`] for given units. Each stage is listed after the stage it reads ([`in_reading_order`]:
+/// the executor's one list is, and a unit test says so).
+pub fn keys_of(stages: &[&dyn AnyCachedStage], cfg: &LoadedConfig, vp: &VideoPlan, units: Vec<TrackUnit>) -> Vec<UnitKeys> {
+    debug_assert!(in_reading_order(stages), "a cached stage listed before the stage it reads");
+    let video: Vec<KeyParts> = stages.iter().map(|s| s.video_parts(cfg, vp)).collect();
+    units
         .into_iter()
         .map(|unit| {
-            let mut upstream: Option<String> = None;
-            let entries = stages
-                .iter()
-                .zip(&video)
-                .map(|(s, v)| {
-                    let parts = s.unit_parts(v, cfg, &unit, upstream.as_deref());
-                    let key = parts.key();
-                    upstream = Some(key.clone());
-                    UnitEntry { stage: s.name(), key, parts }
-                })
-                .collect();
+            let mut entries: Vec<UnitEntry> = Vec::with_capacity(stages.len());
+            for (s, v) in stages.iter().zip(&video) {
+                let input = s.reads().and_then(|r| entries.iter().find(|e| e.stage == r)).map(|e| e.key.as_str());
+                let parts = s.unit_parts(v, cfg, &unit, input);
+                entries.push(UnitEntry { stage: s.name(), key: parts.key(), parts });
+            }
             UnitKeys { unit, entries }
         })
-        .collect())
+        .collect()
 }
 
 /// What a stage's [`CachedStage::judge`] sees of one unit: the work directory, the video, the unit's
@@ -232,8 +242,9 @@ pub struct Judge<'a> {
     pub vp: &'a VideoPlan,
     pub unit: &'a UnitKeys,
     pub entry: &'a UnitEntry,
-    /// `--verify`: load every entry rather than trust its record.
-    pub verify: bool,
+    /// Load the entry (and [`Judge::keep`] it) rather than trust its record: the build, which uses
+    /// the entries, and `--verify`.
+    pub load: bool,
     loaded: &'a mut BTreeMap<StageName, Box<dyn Any>>,
 }
 
@@ -278,6 +289,61 @@ pub fn why_missing(index: &IndexEntry, stage: StageName, own: &[&str], parts: &K
     }
 }
 
+/// What the planner sees of a video: the work directory, the config, the video, and whether entries
+/// are loaded ([`Judge::load`]).
+pub struct Planner<'a> {
+    pub work: &'a WorkDir,
+    pub cfg: &'a LoadedConfig,
+    pub vp: &'a VideoPlan,
+    pub load: bool,
+}
+
+/// What a unit needs, as [`plan_unit`] found it: each stage's verdict (list order) and the entries it
+/// loaded.
+pub struct UnitPlan {
+    pub verdicts: Vec<(StageName, Verdict)>,
+    loaded: BTreeMap<StageName, Box<dyn Any>>,
+}
+
+impl UnitPlan {
+    /// The verdict on the unit's entry of `stage` (`None`: not a stage of the list).
+    pub fn verdict(&self, stage: StageName) -> Option<&Verdict> {
+        self.verdicts.iter().find(|(s, _)| *s == stage).map(|(_, v)| v)
+    }
+    /// The entry of `T`'s stage the planner loaded (a fresh one, or one that holds other items than
+    /// the unit needs), taken out.
+    pub fn take<T: Cached + 'static>(&mut self) -> Option<T> {
+        self.loaded.remove(&T::STAGE)?.downcast::<T>().ok().map(|b| *b)
+    }
+    /// The entries that are there but unusable, in words (the build reports them, and computes them again).
+    pub fn damaged(&self) -> Vec<String> {
+        self.verdicts.iter().filter_map(|(_, v)| if let Verdict::Damaged(why) = v { Some(why.clone()) } else { None }).collect()
+    }
+}
+
+/// The one planner: what each cached stage needs for one unit, which the build acts on and `status`
+/// explains. Stages are judged in list order; a stage whose [`CachedStage::READS`] stage is not fresh
+/// re-runs with it ([`Verdict::InputReruns`]; when loading, its entry is still loaded, for the build).
+pub fn plan_unit(stages: &[&dyn AnyCachedStage], p: &Planner<'_>, unit: &UnitKeys) -> UnitPlan {
+    let mut loaded = BTreeMap::new();
+    let mut verdicts: Vec<(StageName, Verdict)> = Vec::with_capacity(stages.len());
+    for (s, entry) in stages.iter().zip(&unit.entries) {
+        let input_reruns = s.reads().is_some_and(|r| verdicts.iter().any(|(n, v)| *n == r && *v != Verdict::Fresh));
+        let verdict = if input_reruns && !p.load {
+            Verdict::InputReruns
+        } else {
+            let v = s.judge(&mut Judge { work: p.work, cfg: p.cfg, vp: p.vp, unit, entry, load: p.load, loaded: &mut loaded });
+            if input_reruns {
+                Verdict::InputReruns
+            } else {
+                v
+            }
+        };
+        verdicts.push((s.name(), verdict));
+    }
+    UnitPlan { verdicts, loaded }
+}
+
 /// What [`judge_video`] judges a video's units with.
 pub struct JudgeVideo<'a> {
     pub work: &'a WorkDir,
@@ -286,9 +352,9 @@ pub struct JudgeVideo<'a> {
     pub verify: bool,
 }
 
-/// One video's reasons to re-run, per stage of `stages` (empty: fresh), every unit judged by each
-/// stage in order; `first` (what `--verify` found of the whole file) applies to every stage. `index`
-/// is the video's index entry ([`WorkDir::index`]).
+/// One video's reasons to re-run, per stage of `stages` (empty: fresh), from [`plan_unit`]'s verdicts
+/// on each unit; `first` (what `--verify` found of the whole file) applies to every stage. `index` is
+/// the video's index entry ([`WorkDir::index`]).
 pub fn judge_video(
     stages: &[&dyn AnyCachedStage],
     with: &JudgeVideo<'_>,
@@ -297,29 +363,22 @@ pub fn judge_video(
     units: &[UnitKeys],
     first: Option<Why>,
 ) -> Vec<(StageName, Vec<Why>)> {
-    let (work, cfg, verify) = (with.work, with.cfg, with.verify);
+    let planner = Planner { work: with.work, cfg: with.cfg, vp, load: with.verify };
     let mut whys: Vec<Vec<Why>> = stages.iter().map(|_| first.iter().cloned().collect()).collect();
     let mut redo = vec![(0, 0); stages.len()];
     for u in units {
-        let mut loaded = BTreeMap::new();
-        let mut input_reruns = false;
-        for (i, (s, entry)) in stages.iter().zip(&u.entries).enumerate() {
-            if input_reruns {
-                whys[i].push(s.input_reruns());
-                continue;
-            }
-            let verdict = s.judge(&mut Judge { work, cfg, vp, unit: u, entry, verify, loaded: &mut loaded });
-            match &verdict {
+        let plan = plan_unit(stages, &planner, u);
+        for (i, ((s, entry), (_, verdict))) in stages.iter().zip(&u.entries).zip(plan.verdicts).enumerate() {
+            match verdict {
                 Verdict::Fresh => {}
                 Verdict::Missing => whys[i].push(why_missing(index, s.name(), s.own_parts(), &entry.parts)),
-                Verdict::Damaged(why) => whys[i].push(Why::new(WhyCode::EntryDamaged, why.clone())),
+                Verdict::Damaged(why) => whys[i].push(Why::new(WhyCode::EntryDamaged, why)),
                 Verdict::Redo { items, new } => {
                     redo[i].0 += items;
                     redo[i].1 += new;
                 }
                 Verdict::InputReruns => whys[i].push(s.input_reruns()),
             }
-            input_reruns = verdict != Verdict::Fresh;
         }
     }
     stages
@@ -351,14 +410,15 @@ mod tests {
     struct Counting(&'static str);
     impl CachedStage for Counting {
         type Entry = Count;
-        fn video_parts(&self, _: &LoadedConfig, vp: &VideoPlan) -> std::io::Result<KeyParts> {
-            Ok(KeyParts::default().with(VIDEO_PART, vp.entry.uid.as_str()).with("model", self.0))
+        const READS: Option<StageName> = None;
+        fn video_parts(&self, _: &LoadedConfig, vp: &VideoPlan) -> KeyParts {
+            KeyParts::default().with(VIDEO_PART, vp.entry.uid.as_str()).with("model", self.0)
         }
         fn unit_parts(&self, video: &KeyParts, _: &LoadedConfig, unit: &TrackUnit, _: Option<&str>) -> KeyParts {
             video.clone().with(UNIT_PART, format!("block {}", unit.index))
         }
         fn judge(&self, cx: &mut Judge<'_>) -> Verdict {
-            match (cx.indexed::<Count>(), cx.verify) {
+            match (cx.indexed::<Count>(), cx.load) {
                 (Indexed::Present(_), false) => Verdict::Fresh,
                 (Indexed::Missing, _) => Verdict::Missing,
                 _ => match self.load(cx.work, &cx.entry.key, cx.cfg, cx.vp) {
@@ -393,6 +453,7 @@ mod tests {
         let vp = VideoPlan {
             entry: crate::inputs::VideoEntry { uid: "v1".into(), path: dir.path().join("v1.mp4"), fps: None, duration: None },
             info: crate::decode::VideoInfo { width: 64, height: 48, fps: 30.0, duration: 20.0, frames: None, codec: "h264".into() },
+            identity: "v1's identity".into(),
             clips: Vec::new(),
         };
         let work = WorkDir::open(&dir.path().join("work")).unwrap();
@@ -403,7 +464,7 @@ mod tests {
         };
         let codes = |w: &[Why]| w.iter().map(|w| w.code).collect::<Vec<_>>();
 
-        let built = keys_of(&stages, &cfg, &vp, vec![unit(0, 2), unit(1, 3)]).unwrap();
+        let built = keys_of(&stages, &cfg, &vp, vec![unit(0, 2), unit(1, 3)]);
         assert_eq!(judge(&built, false), (StageName::Detect, vec![Why::new(WhyCode::NeverRan, "never ran")]));
         for u in &built {
             let e = &u.entries[0];
@@ -413,21 +474,18 @@ mod tests {
         assert!(judge(&built, true).1.is_empty(), "loaded and checked: fresh");
 
         // A new block, a unit with new targets, a changed model: each said through the trait.
-        let grown = keys_of(&stages, &cfg, &vp, vec![unit(0, 4), unit(1, 3), unit(2, 1)]).unwrap();
+        let grown = keys_of(&stages, &cfg, &vp, vec![unit(0, 4), unit(1, 3), unit(2, 1)]);
         assert_eq!(codes(&judge(&grown, true).1), vec![WhyCode::NewBlock, WhyCode::NewRows]);
         assert_eq!(judge(&grown, true).1[1].text, "4 item(s) to compute again together (2 new)");
         let other = Counting("m2");
-        let changed = keys_of(&[&other], &cfg, &vp, vec![unit(0, 2)]).unwrap();
+        let changed = keys_of(&[&other], &cfg, &vp, vec![unit(0, 2)]);
         let with = JudgeVideo { work: &work, cfg: &cfg, verify: false };
         let why = judge_video(&[&other], &with, &vp, &work.index("v1"), &changed, None).remove(0).1;
         assert_eq!((why[0].code, why[0].parts.clone()), (WhyCode::Changed, vec!["model".to_owned()]));
 
         // gc's keep-set is the keys of the units the config has: block 1's entry goes, block 0's stays.
-        let keep: std::collections::BTreeSet<String> = keys_of(&stages, &cfg, &vp, vec![unit(0, 2)])
-            .unwrap()
-            .iter()
-            .flat_map(|u| u.keys().map(str::to_owned).collect::<Vec<_>>())
-            .collect();
+        let keep: std::collections::BTreeSet<String> =
+            keys_of(&stages, &cfg, &vp, vec![unit(0, 2)]).iter().flat_map(|u| u.keys().map(str::to_owned).collect::<Vec<_>>()).collect();
         assert_eq!(work.gc(&keep, true).unwrap().0, 1);
         assert_eq!(work.gc(&keep, false).unwrap().0, 1);
         assert_eq!(codes(&judge(&built, false).1), vec![WhyCode::EntryGone], "block 1 was stored, then removed");

@@ -41,15 +41,10 @@ pub fn fingerprint(cfg: &LoadedConfig, plan: &Plan, videos: &[usize], stages: &C
         for t in crate::plan::units::planned_times(vp) {
             h.update(t.to_bits().to_le_bytes());
         }
-        match unit_keys(&list, cfg, vp) {
-            Ok(units) => {
-                for key in units.iter().flat_map(|u| u.keys()) {
-                    h.update(key.as_bytes());
-                }
-            }
-            // One fixed word, never the error's text: another OS message on the write node (another
-            // errno wording, another path) must not make a shard stale.
-            Err(_) => h.update(b"unreadable"),
+        // A video that cannot be read is not in the plan (its verdict is the plan's, one for every
+        // command): no error text reaches the fingerprint.
+        for key in unit_keys(&list, cfg, vp).iter().flat_map(|u| u.keys()) {
+            h.update(key.as_bytes());
         }
         h.update(b"\n");
     }

@@ -264,7 +264,8 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
     };
     let mut stages = StageReport::default();
     // The plan probes its videos on the workers.
-    let (inp, plan) = workers.install(|| prepare::read_and_plan(cfg, &mut stages))?;
+    // Probes and identities remembered by the videos' stat data (recorded here, for status, gc and plan).
+    let (inp, plan) = workers.install(|| prepare::read_and_plan(cfg, &work.file_memo(false), &mut stages))?;
     let mut problems: Vec<Problem> = inp.problems.into_iter().chain(plan.problems.iter().cloned()).collect();
     let files = ModelFiles::load(&cfg.config.detect, |p| cfg.resolve(p))?;
     // `write` runs no model: it loads none (no detector, no HaMeR: a 2.7-GB export on the write node),
@@ -277,6 +278,13 @@ pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, Bu
         Run::Annotate { shard, of } => markers::shard_videos(plan.videos.len(), shard, of),
         _ => (0..plan.videos.len()).collect(),
     };
+    // The HaMeR export is read only when some hand must be made: up front when the records say so
+    // (a broken export refused before any work), else never (a rebuild whose hands are all cached).
+    if let Some(r) = rec.as_mut() {
+        if cached.hands_to_make(&work, cfg, &plan, &selected)? {
+            r.get()?;
+        }
+    }
     let shard_problems = match markers {
         Some((of, m)) => markers::verify(m, of, cfg, &plan, &cached)?,
         None => BTreeMap::new(),

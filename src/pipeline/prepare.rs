@@ -9,21 +9,23 @@ use crate::detect::ModelFiles;
 use crate::inputs::{self, ReadInputs};
 use crate::plan::{self, PlanInputs};
 use crate::report::StageReport;
+use crate::util::fileid::FileMemo;
 use std::collections::BTreeMap;
 
-/// The inputs and plan stages (no decoding), their counters filed in `stages`.
-pub fn read_and_plan(cfg: &LoadedConfig, stages: &mut StageReport) -> Result<(ReadInputs, plan::Plan), BuildError> {
+/// The inputs and plan stages (no decoding), their counters filed in `stages`; the videos' probes and
+/// identities come from `files` where it remembers them.
+pub fn read_and_plan(cfg: &LoadedConfig, files: &FileMemo, stages: &mut StageReport) -> Result<(ReadInputs, plan::Plan), BuildError> {
     let mut inp = once(inputs::InputsStage(cfg), (), stages)?;
     let none = inputs::rows::SortedRows::empty(&std::env::temp_dir()).map_err(|e| BuildError::Plan(e.into()))?;
     let captions = std::mem::replace(&mut inp.captions, none);
-    let input = PlanInputs { videos: &inp.videos, captions, intrinsics: &inp.intrinsics, test_list: inp.test_list.as_ref() };
+    let input = PlanInputs { videos: &inp.videos, captions, intrinsics: &inp.intrinsics, test_list: inp.test_list.as_ref(), files };
     let p = once(plan::PlanStage(&cfg.config.plan), input, stages)?;
     Ok((inp, p))
 }
 
 /// Reads the inputs and plans (no decoding).
-pub fn plan_build(cfg: &LoadedConfig) -> Result<(ReadInputs, plan::Plan), BuildError> {
-    read_and_plan(cfg, &mut StageReport::default())
+pub fn plan_build(cfg: &LoadedConfig, files: &FileMemo) -> Result<(ReadInputs, plan::Plan), BuildError> {
+    read_and_plan(cfg, files, &mut StageReport::default())
 }
 
 pub fn provenance(cfg: &LoadedConfig, models: &ModelFiles, stages: &super::CachedStages) -> Provenance {

@@ -149,8 +149,8 @@ pub fn status(cfg: &LoadedConfig, output: &Path) -> Result<StatusReport, BuildEr
 
 /// `status`, with every video's whole file hashed and compared with the build's record when `verify`.
 pub fn status_of(cfg: &LoadedConfig, output: &Path, verify: bool) -> Result<StatusReport, BuildError> {
-    let (_, plan) = plan_build(cfg)?;
     let work = WorkDir::open_readonly(&cfg.work_dir(output));
+    let (_, plan) = plan_build(cfg, &work.file_memo(verify))?;
     // Read only: status writes nothing; `--verify` hashes every model file again.
     let memo = crate::runtime::ModelMemo::open(&work.file(crate::runtime::MODEL_MEMO), verify);
     let stages = CachedStages::of_config(cfg, &memo)?;
@@ -160,10 +160,7 @@ pub fn status_of(cfg: &LoadedConfig, output: &Path, verify: bool) -> Result<Stat
     let before = crate::cache::cache_reads();
     for i in 0..plan.videos.len() {
         let vp = &plan.video(i)?;
-        let Ok(units) = unit_keys(&list, cfg, vp) else {
-            rep.unreadable.push(vp.entry.uid.clone());
-            continue;
-        };
+        let units = unit_keys(&list, cfg, vp);
         let index = work.index(&vp.entry.uid);
         let mut first = None;
         if verify {
@@ -198,20 +195,19 @@ pub fn status_of(cfg: &LoadedConfig, output: &Path, verify: bool) -> Result<Stat
 /// Every cache key the config's videos refer to (their units' track and reconstruct keys), computed
 /// from the inputs and the models; no entry is read. Also the videos whose keys cannot be made now
 /// (missing, or unreadable: the plan drops them, or their identity cannot be read).
-pub fn config_keys(cfg: &LoadedConfig, memo: &crate::runtime::ModelMemo) -> Result<(BTreeSet<String>, Vec<String>), BuildError> {
-    let (_, plan) = plan_build(cfg)?;
+pub fn config_keys(
+    cfg: &LoadedConfig,
+    files: &crate::util::fileid::FileMemo,
+    memo: &crate::runtime::ModelMemo,
+) -> Result<(BTreeSet<String>, Vec<String>), BuildError> {
+    let (_, plan) = plan_build(cfg, files)?;
     let stages = CachedStages::of_config(cfg, memo)?;
     let list = stages.list();
     let mut keys = BTreeSet::new();
-    let mut unreadable = plan.unreadable.clone();
     for i in 0..plan.videos.len() {
-        let vp = plan.video(i)?;
-        match unit_keys(&list, cfg, &vp) {
-            Ok(units) => keys.extend(units.iter().flat_map(|u| u.keys().map(str::to_owned))),
-            Err(_) => unreadable.push(vp.entry.uid.clone()),
-        }
+        keys.extend(unit_keys(&list, cfg, &plan.video(i)?).iter().flat_map(|u| u.keys().map(str::to_owned)));
     }
-    Ok((keys, unreadable))
+    Ok((keys, plan.unreadable))
 }
 
 /// What gc did (or, with `dry_run`, would do).
@@ -273,7 +269,8 @@ pub fn gc(cfg: &LoadedConfig, output: &Path, dry_run: bool, forget_unreadable: b
         return Ok(None);
     }
     let (mut keep, kept_for) = read.other_configs(&super::config_id(cfg));
-    let (mine, unreadable) = config_keys(cfg, &crate::runtime::ModelMemo::open(&read.file(crate::runtime::MODEL_MEMO), false))?;
+    let (mine, unreadable) =
+        config_keys(cfg, &read.file_memo(false), &crate::runtime::ModelMemo::open(&read.file(crate::runtime::MODEL_MEMO), false))?;
     keep.extend(mine);
     let mut rep = GcReport { kept_for, ..Default::default() };
     if !forget_unreadable {

@@ -3,7 +3,8 @@
 //! of equal segments of the window, a split by video (test list, else a stable hash of `video_id`),
 //! and the EgoVid K of the same video that overlaps the window most, else the nearest, else none.
 //!
-//! Contract: pure apart from probing each video's container for its frame rate and duration.
+//! Contract: pure apart from probing each video's container for its frame rate and duration and
+//! reading its identity, each remembered by the file's stat data ([`probe`]).
 //! Clips that cannot be annotated (unknown, missing or unreadable video, window past the video's end,
 //! duplicate uid) are dropped here with a [`Problem`] and a counted [`Reason`].
 //!
@@ -14,7 +15,7 @@
 //! Memory: one batch of videos' rows, the store's budget, and a few hundred bytes a video.
 
 use crate::config::PlanConfig;
-use crate::decode::{probe, VideoInfo};
+use crate::decode::VideoInfo;
 use crate::inputs::rows::SortedRows;
 use crate::inputs::{CaptionRow, EgoVidClip, Intrinsics, IntrinsicsIndex, Sentences, VideoEntry};
 use crate::report::{Problem, Reason, StageCounters};
@@ -23,6 +24,7 @@ use rayon::prelude::*;
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 
+pub mod probe;
 pub mod units;
 pub use units::TrackUnit;
 mod window;
@@ -126,6 +128,8 @@ impl ClipPlan {
 pub struct VideoPlan {
     pub entry: VideoEntry,
     pub info: VideoInfo,
+    /// The file's identity when it was probed ([`crate::util::fileid::video_identity`]).
+    pub identity: String,
     pub clips: Vec<ClipPlan>,
 }
 
@@ -140,6 +144,7 @@ const PROBE_BATCH: usize = 64;
 pub struct VideoHead {
     pub entry: VideoEntry,
     pub info: VideoInfo,
+    pub identity: String,
     /// Clips planned, and of them in each split (`Split::ALL` order).
     pub clips: usize,
     pub by_split: [usize; 2],
@@ -198,7 +203,7 @@ impl Plan {
         let h = &self.videos[i];
         let bytes = self.store.read(h.at.0, h.at.1)?;
         let clips: Vec<ClipPlan> = postcard::from_bytes(&bytes).map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, e))?;
-        Ok(VideoPlan { entry: h.entry.clone(), info: h.info.clone(), clips })
+        Ok(VideoPlan { entry: h.entry.clone(), info: h.info.clone(), identity: h.identity.clone(), clips })
     }
 
     /// Every video with its clips (a small plan's: benchmarks and tests; commands go one at a time).
@@ -214,7 +219,7 @@ impl Plan {
         for c in &v.clips {
             by_split[Split::ALL.iter().position(|s| *s == c.split).expect("a split of Split::ALL")] += 1;
         }
-        self.videos.push(VideoHead { entry: v.entry, info: v.info, clips: v.clips.len(), by_split, at });
+        self.videos.push(VideoHead { entry: v.entry, info: v.info, identity: v.identity, clips: v.clips.len(), by_split, at });
         Ok(())
     }
 
@@ -313,6 +318,8 @@ pub struct PlanInputs<'a> {
     pub captions: SortedRows,
     pub intrinsics: &'a IntrinsicsIndex,
     pub test_list: Option<&'a BTreeSet<String>>,
+    /// Videos' probes and identities remembered by their stat data ([`probe`]).
+    pub files: &'a crate::util::fileid::FileMemo,
 }
 
 impl Plan {
@@ -404,6 +411,7 @@ struct PlanRefs<'a> {
     videos: &'a BTreeMap<String, VideoEntry>,
     intrinsics: &'a IntrinsicsIndex,
     test_list: Option<&'a BTreeSet<String>>,
+    files: &'a crate::util::fileid::FileMemo,
 }
 
 /// Plans every clip, video by video in `video_id` order, a batch of videos at a time (probed side by
@@ -415,7 +423,7 @@ pub fn plan(cfg: &PlanConfig, inp: PlanInputs) -> Result<Plan, PlanError> {
 /// [`plan`], with the store's folder and memory budget given.
 pub fn plan_in(cfg: &PlanConfig, inp: PlanInputs, dir: std::path::PathBuf, memory: usize) -> Result<Plan, PlanError> {
     let mut out = Plan { store: crate::util::spool::Spool::new(dir, memory), ..Default::default() };
-    let refs = PlanRefs { videos: inp.videos, intrinsics: inp.intrinsics, test_list: inp.test_list };
+    let refs = PlanRefs { videos: inp.videos, intrinsics: inp.intrinsics, test_list: inp.test_list, files: inp.files };
     let mut rows = inp.captions;
     out.looked_for = LookedFor { caption_rows: rows.count, videos_listed: refs.videos.len(), ..Default::default() };
     let mut batch: Vec<(String, Vec<CaptionRow>)> = Vec::with_capacity(PROBE_BATCH);
@@ -437,8 +445,8 @@ pub fn plan_in(cfg: &PlanConfig, inp: PlanInputs, dir: std::path::PathBuf, memor
 
 /// A batch of videos: probed side by side (results in video order), then planned in order.
 fn plan_batch(cfg: &PlanConfig, refs: &PlanRefs, batch: Vec<(String, Vec<CaptionRow>)>, out: &mut Plan) -> Result<(), PlanError> {
-    let probed: Vec<Result<VideoInfo, crate::decode::DecodeError>> =
-        batch.par_iter().map(|(vid, _)| probe(&refs.videos[vid.as_str()].path)).collect();
+    let probed: Vec<Result<probe::Probed, probe::ProbeError>> =
+        batch.par_iter().map(|(vid, _)| probe::probed(&refs.videos[vid.as_str()].path, refs.files)).collect();
     for ((vid, rows), info) in batch.into_iter().zip(probed) {
         if let Some(v) = plan_video(cfg, refs, &vid, rows, info, out) {
             out.keep(v)?;
@@ -468,11 +476,11 @@ fn plan_video(
     refs: &PlanRefs,
     vid: &str,
     rows: Vec<CaptionRow>,
-    info: Result<VideoInfo, crate::decode::DecodeError>,
+    probed: Result<probe::Probed, probe::ProbeError>,
     out: &mut Plan,
 ) -> Option<VideoPlan> {
     let entry = refs.videos[vid].clone();
-    let info = match info {
+    let probe::Probed { info, identity } = match probed {
         Ok(i) => i,
         Err(e) => {
             let reason = if entry.path.exists() { Reason::UnreadableVideo } else { Reason::MissingVideo };
@@ -490,7 +498,7 @@ fn plan_video(
     let duration = entry.duration.map_or(info.duration, |d| d.min(info.duration));
     let clips = video_clips(cfg, refs, vid, rows, &info, fps, duration, out);
     out.counters.kept += clips.len() as u64;
-    (!clips.is_empty()).then_some(VideoPlan { entry, info, clips })
+    (!clips.is_empty()).then_some(VideoPlan { entry, info, identity, clips })
 }
 
 /// How many test-list ids match no listed video (with the first few), and whether the test split is empty.

@@ -11,7 +11,7 @@
 //! stored, in plan order). A unit's side of it while its frames are decoded is a [`ReconUnit`].
 
 use super::crop::{hamer_crop_with, CropKernel};
-use super::Reconstructor;
+use super::LazyReconstructor;
 use crate::cache::{CacheError, UnitEntry, WorkDir};
 use crate::decode::Frame;
 use crate::detect::Hand;
@@ -87,7 +87,7 @@ impl<'a> Batcher<'a> {
 
 /// Runs every batch received through the reconstructor, filing results by unit. After a model error
 /// the remaining batches are drained unrun (so no worker waits forever) and the error is returned.
-pub fn reconstruct_batches(rec: &mut Reconstructor, rx: Receiver<CropBatch>) -> Result<BTreeMap<usize, UnitRecon>, ModelError> {
+pub fn reconstruct_batches(rec: &mut LazyReconstructor, rx: Receiver<CropBatch>) -> Result<BTreeMap<usize, UnitRecon>, ModelError> {
     let mut out: BTreeMap<usize, UnitRecon> = BTreeMap::new();
     let mut failure = None;
     for batch in rx {
@@ -95,7 +95,8 @@ pub fn reconstruct_batches(rec: &mut Reconstructor, rx: Receiver<CropBatch>) -> 
             continue;
         }
         let jobs: Vec<(&[f32], bool)> = batch.items.iter().map(|c| (c.pixels.as_slice(), c.is_right)).collect();
-        match rec.run(&jobs) {
+        // The export is opened by the first batch that needs it.
+        match rec.get().and_then(|r| r.run(&jobs)) {
             Ok(results) => {
                 let unit = out.entry(batch.job).or_default();
                 for (c, r) in batch.items.iter().zip(results) {
@@ -114,7 +115,7 @@ pub fn reconstruct_batches(rec: &mut Reconstructor, rx: Receiver<CropBatch>) -> 
 /// The reconstruct stage's inference, on its own thread: a chunk's crop batches in, each unit's new
 /// reconstructions out (by job). Its seconds are the model's own time: between batches it waits on the
 /// workers that decode, and that wait is theirs.
-pub struct ReconstructInfer<'r>(pub &'r mut Reconstructor);
+pub struct ReconstructInfer<'r>(pub &'r mut LazyReconstructor);
 
 impl Stage for ReconstructInfer<'_> {
     const NAME: StageName = StageName::Reconstruct;
@@ -123,9 +124,9 @@ impl Stage for ReconstructInfer<'_> {
     type Output<'i> = BTreeMap<usize, UnitRecon>;
     type Error = ModelError;
     fn run<'i>(&mut self, rx: Receiver<CropBatch>, counters: &mut StageCounters) -> Result<Self::Output<'i>, ModelError> {
-        let before = self.0.infer_seconds;
+        let before = self.0.infer_seconds();
         let out = reconstruct_batches(self.0, rx);
-        counters.seconds += self.0.infer_seconds - before;
+        counters.seconds += self.0.infer_seconds() - before;
         out
     }
 }

@@ -95,27 +95,29 @@ pub fn targets_digest(unit: &TrackUnit) -> String {
 
 impl CachedStage for ReconCache {
     type Entry = UnitRecon;
+    /// A unit's hands are cropped from its track's picked frames.
+    const READS: Option<StageName> = Some(StageName::Detect);
 
-    fn video_parts(&self, _cfg: &LoadedConfig, _vp: &VideoPlan) -> std::io::Result<KeyParts> {
-        Ok(KeyParts::default()
+    fn video_parts(&self, _cfg: &LoadedConfig, _vp: &VideoPlan) -> KeyParts {
+        KeyParts::default()
             .with("format", CACHE_FORMAT.to_string())
             .with("hamer model", self.model_sha256.as_str())
             .with("mano model", self.mano_sha256.as_deref().unwrap_or("none"))
-            .with("crop", self.crop.version()))
+            .with("crop", self.crop.version())
     }
 
-    /// The unit's own part is its track's key (the stage before this one).
-    fn unit_parts(&self, video: &KeyParts, _cfg: &LoadedConfig, _unit: &TrackUnit, upstream: Option<&str>) -> KeyParts {
-        video.clone().with(TRACK_PART, upstream.unwrap_or_default())
+    /// The unit's own part is its track's key (the stage it reads).
+    fn unit_parts(&self, video: &KeyParts, _cfg: &LoadedConfig, _unit: &TrackUnit, input: Option<&str>) -> KeyParts {
+        video.clone().with(TRACK_PART, input.unwrap_or_default())
     }
 
     fn judge(&self, cx: &mut Judge<'_>) -> Verdict {
         // The record says which targets the entry's hands were made for: the same track and targets
         // need the same hands. Anything else (new targets, `--verify`, no record) is decided by loading.
         let loaded = match cx.indexed::<UnitRecon>() {
-            Indexed::Present(r) if !cx.verify && r.targets.as_deref() == Some(&*targets_digest(&cx.unit.unit)) => return Verdict::Fresh,
+            Indexed::Present(r) if !cx.load && r.targets.as_deref() == Some(&*targets_digest(&cx.unit.unit)) => return Verdict::Fresh,
             Indexed::Missing => return Verdict::Missing,
-            Indexed::Altered(why) => return Verdict::Damaged(why),
+            Indexed::Altered(why) if !cx.load => return Verdict::Damaged(why),
             _ => self.load(cx.work, &cx.entry.key, cx.cfg, cx.vp),
         };
         let have = match loaded {
@@ -124,7 +126,10 @@ impl CachedStage for ReconCache {
             Loaded::Missing => return Verdict::Missing,
         };
         let targets = cx.unit.unit.targets.clone();
-        match cx.input::<Track>().map(|t| plan_unit(t, &have, &targets)) {
+        let plan = cx.input::<Track>().map(|t| plan_unit(t, &have, &targets));
+        // Kept for the build, which serves the hands it holds (or, lacking some, makes them all again).
+        cx.keep(have);
+        match plan {
             None => Verdict::InputReruns,
             Some(ReconPlan::Fresh) => Verdict::Fresh,
             Some(ReconPlan::Redo { items, new }) => Verdict::Redo { items, new },

@@ -10,8 +10,10 @@
 pub mod batch;
 pub mod cached;
 pub mod crop;
+pub mod lazy;
 pub mod mano;
 pub use cached::ReconCache;
+pub use lazy::LazyReconstructor;
 
 use crate::config::ReconstructConfig;
 use crate::runtime::{check_contract, fixed_batch, output_f32, output_names, session_from_file, ModelError, TensorSpec};
@@ -116,10 +118,15 @@ impl Reconstructor {
         mano_model: Option<&Path>,
         memo: &crate::runtime::ModelMemo,
     ) -> Result<Self, ModelError> {
-        crate::util::failpoint::hit(crate::util::failpoint::Point::ModelLoad);
-        let name = model.display().to_string();
         // The graph and every external data file it names: new weights are a new model.
         let identity = crate::runtime::model_identity_with(model, memo)?;
+        Self::open(cfg, model, mano_model, identity)
+    }
+
+    /// Loads and checks the export whose identity (its [`crate::runtime::model_identity`]) is known.
+    pub fn open(cfg: &ReconstructConfig, model: &Path, mano_model: Option<&Path>, identity: String) -> Result<Self, ModelError> {
+        crate::util::failpoint::hit(crate::util::failpoint::Point::ModelLoad);
+        let name = model.display().to_string();
         let session = session_from_file(model, cfg.intra_threads(), cfg.execution_provider)?;
         let (ins, outs) = contract();
         check_contract(&name, &session, &ins, &outs)?;

@@ -6,34 +6,21 @@
 
 use super::Track;
 use crate::cache::stage::{Judge, Verdict, UNIT_PART, VIDEO_PART};
-use crate::cache::{video_identity, CachedStage, Indexed, KeyParts, Loaded, CACHE_FORMAT};
+use crate::cache::{CachedStage, Indexed, KeyParts, Loaded, CACHE_FORMAT};
 use crate::config::LoadedConfig;
 use crate::detect::ModelFiles;
 use crate::plan::{TrackUnit, VideoPlan};
+use crate::stage::StageName;
 
-/// The detect stage as the cache sees it: the detector's identity (its two models' sha256s), and each
-/// video file's identity as first read in this run. A run reads a video's identity once (its sampled
-/// ranges: 64 reads of 4 KiB, which on a network file system cost more than the rest of the key), so
-/// an annotate shard's marker fingerprint and `write`'s check of it use the identity the keys were
-/// made with; about 200 bytes a video.
+/// The detect stage as the cache sees it: the detector's identity (its two models' sha256s); each
+/// video file's identity is the plan's ([`VideoPlan::identity`], read once per file version).
 pub struct TrackCache {
     models: String,
-    identities: std::sync::Mutex<std::collections::HashMap<std::path::PathBuf, String>>,
 }
 
 impl TrackCache {
     pub fn new(files: &ModelFiles) -> Self {
-        Self { models: format!("{} {}", files.palm_sha256, files.landmark_sha256), identities: Default::default() }
-    }
-
-    /// The video's identity, read once per run.
-    fn identity(&self, path: &std::path::Path) -> std::io::Result<String> {
-        if let Some(id) = self.identities.lock().expect("identity memo lock").get(path) {
-            return Ok(id.clone());
-        }
-        let id = video_identity(path)?;
-        self.identities.lock().expect("identity memo lock").insert(path.to_path_buf(), id.clone());
-        Ok(id)
+        Self { models: format!("{} {}", files.palm_sha256, files.landmark_sha256) }
     }
 }
 
@@ -48,12 +35,14 @@ fn wrong_size(key: &str, have: (u32, u32), want: (u32, u32)) -> String {
 
 impl CachedStage for TrackCache {
     type Entry = Track;
+    /// A unit's track is made from the video's frames.
+    const READS: Option<StageName> = None;
 
-    fn video_parts(&self, cfg: &LoadedConfig, vp: &VideoPlan) -> std::io::Result<KeyParts> {
+    fn video_parts(&self, cfg: &LoadedConfig, vp: &VideoPlan) -> KeyParts {
         let d = &cfg.config.detect;
-        Ok(KeyParts::default()
+        KeyParts::default()
             .with("format", CACHE_FORMAT.to_string())
-            .with(VIDEO_PART, self.identity(&vp.entry.path)?)
+            .with(VIDEO_PART, vp.identity.as_str())
             .with("detector models", self.models.as_str())
             .with("tracker", crate::detect::TRACKER_VERSION)
             .with("annotation size", format!("short side {}", cfg.config.decode.short_side))
@@ -69,10 +58,10 @@ impl CachedStage for TrackCache {
                     d.palm_stride,
                     d.backtrack_seconds
                 ),
-            ))
+            )
     }
 
-    fn unit_parts(&self, video: &KeyParts, cfg: &LoadedConfig, unit: &TrackUnit, _upstream: Option<&str>) -> KeyParts {
+    fn unit_parts(&self, video: &KeyParts, cfg: &LoadedConfig, unit: &TrackUnit, _input: Option<&str>) -> KeyParts {
         video.clone().with(UNIT_PART, unit.identity(&cfg.config.detect))
     }
 
@@ -89,13 +78,13 @@ impl CachedStage for TrackCache {
     fn judge(&self, cx: &mut Judge<'_>) -> Verdict {
         let want = annotation_size(cx.cfg, cx.vp);
         match cx.indexed::<Track>() {
-            Indexed::Present(r) if !cx.verify => match r.frame {
+            Indexed::Present(r) if !cx.load => match r.frame {
                 Some(f) if f == want => return Verdict::Fresh,
                 Some(f) => return Verdict::Damaged(wrong_size(&cx.entry.key, f, want)),
                 None => {}
             },
             Indexed::Missing => return Verdict::Missing,
-            Indexed::Altered(why) if !cx.verify => return Verdict::Damaged(why),
+            Indexed::Altered(why) if !cx.load => return Verdict::Damaged(why),
             _ => {}
         }
         match self.load(cx.work, &cx.entry.key, cx.cfg, cx.vp) {

@@ -9,6 +9,7 @@ pub mod atomic;
 pub mod error;
 pub mod extsort;
 pub mod failpoint;
+pub mod fileid;
 pub mod fs;
 pub mod hash;
 pub mod ids;

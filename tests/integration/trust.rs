@@ -293,3 +293,63 @@ fn a_large_exports_identity_is_remembered_by_its_stat_data() {
     let s = f.status();
     assert!(s.has("reconstruct", "changed", "changed: hamer model"), "{s}");
 }
+
+/// Opens of the files watched while `run` runs (inotify's `IN_OPEN`, which an open for mmap raises too),
+/// and the bytes the command's process read in all (`rchar` of `/proc/<pid>/io` of a shell that ran it
+/// and reaped it: a reaped child's reads are added to its parent's).
+fn opens_while(files: &[&std::path::Path], args: &[&str]) -> (u64, u64, std::process::Output) {
+    use std::os::unix::ffi::OsStrExt;
+    let fd = unsafe { libc::inotify_init1(libc::IN_NONBLOCK) };
+    assert!(fd >= 0, "inotify_init1");
+    for f in files {
+        let c = std::ffi::CString::new(f.as_os_str().as_bytes()).unwrap();
+        assert!(unsafe { libc::inotify_add_watch(fd, c.as_ptr(), libc::IN_OPEN) } >= 0, "watch {}", f.display());
+    }
+    let script = "a=$(sed -n 's/^rchar: //p' /proc/$$/io); \"$0\" \"$@\"; s=$?; b=$(sed -n 's/^rchar: //p' /proc/$$/io); echo \"rchar $((b - a))\"; exit $s";
+    let o = std::process::Command::new("sh").args(["-c", script, env!("CARGO_BIN_EXE_egohafl")]).args(args).output().unwrap();
+    let mut opens = 0;
+    let mut buf = [0u8; 4096];
+    loop {
+        let n = unsafe { libc::read(fd, buf.as_mut_ptr().cast(), buf.len()) };
+        if n <= 0 {
+            break;
+        }
+        let mut at = 0;
+        while at < n as usize {
+            let ev = unsafe { std::ptr::read_unaligned(buf[at..].as_ptr().cast::<libc::inotify_event>()) };
+            opens += u64::from(ev.mask & libc::IN_OPEN != 0);
+            at += std::mem::size_of::<libc::inotify_event>() + ev.len as usize;
+        }
+    }
+    unsafe { libc::close(fd) };
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    let rchar = out.lines().rev().find_map(|l| l.strip_prefix("rchar ")).and_then(|n| n.trim().parse().ok()).expect("the shell's rchar");
+    (opens, rchar, o)
+}
+
+/// A cached `annotate` task (every hand in the cache: a re-run, or a shard a caption edit did not
+/// reach) never opens the HaMeR export, graph or data file, and reads a few MB in all beside a 512-MiB
+/// export; a task with hands to make opens it before any work.
+#[test]
+fn a_cached_annotate_task_never_opens_the_export() {
+    let f = Fixture::built("");
+    external_model(&f, 1.0);
+    let (graph, data) = (f.path("hamer.onnx"), f.path("hamer.onnx.data"));
+    std::fs::OpenOptions::new().write(true).open(&data).unwrap().set_len(512 << 20).unwrap();
+    let (cfg, out) = (f.config(), f.out());
+    let annotate = ["annotate", cfg.to_str().unwrap(), "--output", out.to_str().unwrap(), "--shard", "0", "--of", "1"];
+    // The new export: every hand to make, the export opened.
+    let (opens, _, o) = opens_while(&[&graph, &data], &annotate);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(opens >= 2, "the export's graph and data were opened: {opens}");
+    // Again: nothing to make, nothing of the export opened, a few MB read in all.
+    let (opens, rchar, o) = opens_while(&[&graph, &data], &annotate);
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(opens, 0, "a cached annotate opened the export: {}", text(&o));
+    assert!(rchar < 32 << 20, "a cached annotate read {rchar} bytes");
+    // `write` of that shard, and `status`, neither.
+    let (opens, _, o) = opens_while(&[&graph, &data], &["write", cfg.to_str().unwrap(), "--output", out.to_str().unwrap(), "--of", "1"]);
+    assert!(o.status.success() && opens == 0, "write opened the export {opens} times: {}", text(&o));
+    let (opens, _, o) = opens_while(&[&graph, &data], &["status", cfg.to_str().unwrap(), "--output", out.to_str().unwrap()]);
+    assert!(o.status.success() && opens == 0, "status opened the export {opens} times: {}", text(&o));
+}

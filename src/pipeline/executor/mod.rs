@@ -20,12 +20,11 @@ use crate::cache::stage::unit_keys;
 use crate::cache::{UnitKeys, WorkDir};
 use crate::config::LoadedConfig;
 use crate::detect::DetectorPool;
-use crate::inputs::InputError;
 use crate::place::{PlaceClip, PlaceStage, PlacedHands};
 use crate::plan::{Plan, VideoPlan};
 use crate::reconstruct::batch::{CropBatch, ReconstructInfer, ReconstructStore, UnitDone, UnitRecon};
 use crate::reconstruct::cached::targets_digest;
-use crate::reconstruct::Reconstructor;
+use crate::reconstruct::LazyReconstructor;
 use crate::report::{Problem, Reason, StageCounters, StageReport};
 use crate::stage::Cached;
 use crate::stage::StageName;
@@ -84,7 +83,7 @@ struct Stages<'a> {
 
 impl Annotate<'_> {
     /// Annotates the plan's videos `videos` (indices, in plan order), a chunk read from the plan at a time.
-    pub fn run(mut self, plan: &Plan, videos: &[usize], mut rec: Option<&mut Reconstructor>) -> Result<Annotated, BuildError> {
+    pub fn run(mut self, plan: &Plan, videos: &[usize], mut rec: Option<&mut LazyReconstructor>) -> Result<Annotated, BuildError> {
         let cfg = self.cfg;
         let mut st = Stages {
             detect: Tally::default(),
@@ -107,16 +106,8 @@ impl Annotate<'_> {
             let owned: Vec<VideoPlan> = indices.iter().map(|&i| plan.video(i)).collect::<Result<_, _>>()?;
             let chunk: &[&VideoPlan] = &owned.iter().collect::<Vec<_>>();
             self.failpoint(Point::Decode);
-            let keys: Vec<Result<Vec<UnitKeys>, InputError>> = chunk
-                .iter()
-                .map(|vp| unit_keys(&self.stages.list(), cfg, vp).map_err(|source| InputError::Io { path: vp.entry.path.clone(), source }))
-                .collect();
-            let jobs: Vec<(usize, &UnitKeys)> = keys
-                .iter()
-                .enumerate()
-                .filter_map(|(v, k)| k.as_ref().ok().map(|k| (v, k)))
-                .flat_map(|(v, ks)| ks.iter().map(move |k| (v, k)))
-                .collect();
+            let keys: Vec<Vec<UnitKeys>> = chunk.iter().map(|vp| unit_keys(&self.stages.list(), cfg, vp)).collect();
+            let jobs: Vec<(usize, &UnitKeys)> = keys.iter().enumerate().flat_map(|(v, ks)| ks.iter().map(move |k| (v, k))).collect();
             let (outcomes, mut fresh, infer) = self.run_units(chunk, &jobs, rec.as_deref_mut())?;
             drop(jobs);
             if let Some(infer) = infer {
@@ -124,11 +115,7 @@ impl Annotate<'_> {
             }
             let mut outcomes = outcomes.into_iter().enumerate();
             for (vp, k) in chunk.iter().zip(keys) {
-                let mine: Vec<(usize, Result<UnitOutcome, BuildError>)> = match &k {
-                    Ok(ks) => outcomes.by_ref().take(ks.len()).collect(),
-                    Err(_) => Vec::new(),
-                };
-                let k = k.map_err(|e| BuildError::Video { reason: Reason::UnreadableVideo, source: Box::new(e) });
+                let mine: Vec<(usize, Result<UnitOutcome, BuildError>)> = outcomes.by_ref().take(k.len()).collect();
                 self.finish_video(vp, k, mine, &mut fresh, &mut st, &mut out)?;
             }
         }
@@ -152,7 +139,7 @@ impl Annotate<'_> {
         &self,
         chunk: &[&VideoPlan],
         jobs: &[(usize, &UnitKeys)],
-        rec: Option<&mut Reconstructor>,
+        rec: Option<&mut LazyReconstructor>,
     ) -> Result<(Vec<Result<UnitOutcome, BuildError>>, BTreeMap<usize, UnitRecon>, Option<StageCounters>), BuildError> {
         let queue = self.cfg.config.reconstruct.queue_batches;
         let (tx, rx) = std::sync::mpsc::sync_channel::<CropBatch>(queue);
@@ -209,20 +196,14 @@ impl Annotate<'_> {
     fn finish_video(
         &mut self,
         vp: &VideoPlan,
-        keys: Result<Vec<UnitKeys>, BuildError>,
+        keys: Vec<UnitKeys>,
         units: Vec<(usize, Result<UnitOutcome, BuildError>)>,
         fresh: &mut BTreeMap<usize, UnitRecon>,
         st: &mut Stages,
         out: &mut Annotated,
     ) -> Result<(), BuildError> {
-        let keys = keys.and_then(|k| {
-            let mut done = Vec::new();
-            for (j, r) in units {
-                done.push((j, r?));
-            }
-            Ok((k, done))
-        });
-        let (keys, mut done) = match keys {
+        let done: Result<Vec<(usize, UnitOutcome)>, BuildError> = units.into_iter().map(|(j, r)| r.map(|u| (j, u))).collect();
+        let mut done = match done {
             Ok(v) => v,
             Err(BuildError::Video { reason, source }) => {
                 // The report is where the cause becomes text: failures.jsonl and the summary.

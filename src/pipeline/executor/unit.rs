@@ -1,6 +1,6 @@
-//! unit: one tracking unit's work in a build, on a worker thread: the executor loads the unit's cached
-//! entries (each through its stage's [`CachedStage::load`]), lets reconstruct say whether its entry
-//! lacks hands ([`ReconUnit::lacks`]), and drives the detect stage ([`DetectStage`]) with
+//! unit: one tracking unit's work in a build, on a worker thread: the one planner
+//! ([`crate::cache::stage::plan_unit`], what `status` explains) judges and loads the unit's cached
+//! entries, reconstruct says whether its entry lacks hands ([`ReconUnit::lacks`]), and the executor drives the detect stage ([`DetectStage`]) with
 //! reconstruct's crop cut as the pass's `on_pick` (crops are cut while the frame is decoded and sent
 //! to the reconstructor in batches, [`crate::reconstruct::batch`]). A unit's hands are reconstructed
 //! together, in frame order, or not at all: its reconstruct entry holds exactly the hands its picked
@@ -13,7 +13,8 @@
 use super::super::drive::Driven;
 use super::super::BuildError;
 use super::CachedStages;
-use crate::cache::{CachedStage, Loaded, UnitKeys, WorkDir};
+use crate::cache::stage::{plan_unit, Planner, Verdict};
+use crate::cache::{UnitKeys, WorkDir};
 use crate::config::LoadedConfig;
 use crate::decode::DecodeCounts;
 use crate::detect::DetectorPool;
@@ -52,18 +53,6 @@ pub struct UnitOutcome {
     pub detect: StageCounters,
 }
 
-/// The loaded value of a fresh entry; a corrupt entry is noted (to be reported) and treated as missing.
-pub fn fresh_or_note<T>(l: Loaded<T>, corrupt: &mut Vec<String>) -> Option<T> {
-    match l {
-        Loaded::Fresh(v) => Some(v),
-        Loaded::Missing => None,
-        Loaded::Corrupt(why) => {
-            corrupt.push(why);
-            None
-        }
-    }
-}
-
 impl From<TrackError> for BuildError {
     fn from(e: TrackError) -> Self {
         match e {
@@ -93,14 +82,12 @@ fn missing_from_cache(what: &[String]) -> BuildError {
 /// One unit on a worker thread (`job` numbers its crop batches): the detect stage driven for it, its
 /// counters handed back with the outcome (the executor merges them in unit order).
 pub fn run_job(ctx: &UnitCtx, job: usize, vp: &VideoPlan, k: &UnitKeys) -> Result<UnitOutcome, BuildError> {
-    let mut corrupt = Vec::new();
-    let entry = k.entry(Track::STAGE).expect("detect is the first cached stage");
-    let cached = fresh_or_note(ctx.stages.detect().load(ctx.work, &entry.key, ctx.cfg, vp), &mut corrupt);
-    let mut recon = ctx
-        .stages
-        .reconstruct()
-        .zip(k.entry(UnitRecon::STAGE))
-        .map(|(stage, e)| ReconUnit::new(fresh_or_note(stage.load(ctx.work, &e.key, ctx.cfg, vp), &mut corrupt), stage.crop));
+    let entry = k.entry(Track::STAGE).expect("detect is a cached stage");
+    // The one planner, loading every entry (the build uses them): what `status` explains.
+    let mut plan = plan_unit(&ctx.stages.list(), &Planner { work: ctx.work, cfg: ctx.cfg, vp, load: true }, k);
+    let corrupt = plan.damaged();
+    let cached = plan.take::<Track>().filter(|_| plan.verdict(Track::STAGE) == Some(&Verdict::Fresh));
+    let mut recon = ctx.stages.reconstruct().map(|stage| ReconUnit::new(plan.take::<UnitRecon>(), stage.crop));
     let replay = cached.as_ref().is_some_and(|t| recon.as_ref().is_some_and(|r| r.lacks(t, &k.unit.targets)));
     if ctx.cache_only && (cached.is_none() || replay || recon.as_ref().is_some_and(|r| !r.loaded())) {
         return Err(missing_from_cache(&corrupt));

@@ -455,7 +455,14 @@ fn print_tables(sizes: &[SizeReport]) {
     let head: Vec<String> = sizes.iter().map(|r| format!("{} clips: wall s / CPU s / peak MiB", r.clips)).collect();
     let ratios: Vec<String> =
         earlier.iter().map(|e| format!("peak RSS {} / {} | CPU per clip {} / {}", last.clips, e.clips, last.clips, e.clips)).collect();
-    println!("| command | {} | {} |", head.join(" | "), ratios.join(" | "));
+    // One size: no ratio columns (an empty cell would be a column the separator row lacks).
+    let row = |first: &str, cells: &[String], ratios: &[String]| {
+        let mut all = vec![first.to_owned()];
+        all.extend(cells.iter().cloned());
+        all.extend(ratios.iter().cloned());
+        format!("| {} |", all.join(" | "))
+    };
+    println!("{}", row("command", &head, &ratios));
     println!("|---|{}{}", "---|".repeat(sizes.len()), "---|---|".repeat(earlier.len()));
     // Commands by name, in the order the first size ran them (a size may have left one out).
     let run_of = |r: &'_ SizeReport, name: &str| r.runs.iter().find(|x| x.command == name).cloned();
@@ -474,7 +481,7 @@ fn print_tables(sizes: &[SizeReport]) {
                 _ => "- | -".into(),
             })
             .collect();
-        println!("| {name} | {} | {} |", cells.join(" | "), ratios.join(" | "));
+        println!("{}", row(&name, &cells, &ratios));
     }
 }
 

@@ -536,15 +536,6 @@ mod tests {
     use crate::inputs::EgoVidClip;
 
     #[test]
-    fn sixteen_centres_of_a_three_second_window() {
-        let t = frame_times(10.0, 3.0, 16);
-        assert_eq!(t.len(), 16);
-        assert!((t[0] - 10.09375).abs() < 1e-12);
-        assert!((t[15] - 12.90625).abs() < 1e-12);
-        assert!(t.windows(2).all(|w| (w[1] - w[0] - 0.1875).abs() < 1e-12));
-    }
-
-    #[test]
     fn split_is_stable_and_near_the_fraction() {
         let n = 20000;
         let test = (0..n).filter(|i| split_of(&format!("video-{i}"), None, 0.1) == Split::Test).count();

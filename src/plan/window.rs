@@ -39,4 +39,13 @@ mod tests {
         assert_eq!(we, 6.05);
         assert!((len - 3.05).abs() < 1e-12);
     }
+
+    #[test]
+    fn sixteen_centres_of_a_three_second_window() {
+        let t = frame_times(10.0, 3.0, 16);
+        assert_eq!(t.len(), 16);
+        assert!((t[0] - 10.09375).abs() < 1e-12);
+        assert!((t[15] - 12.90625).abs() < 1e-12);
+        assert!(t.windows(2).all(|w| (w[1] - w[0] - 0.1875).abs() < 1e-12));
+    }
 }

@@ -46,17 +46,22 @@ pub struct Batcher<'a> {
     buf: Vec<CropItem>,
     /// Crops sent so far.
     sent: u64,
+    /// Seconds spent cutting crops (reconstruct's work, on the decoding worker; the waits on a full
+    /// queue are not counted: that time is the model's, which the inference thread counts).
+    crop_seconds: f64,
 }
 
 impl<'a> Batcher<'a> {
     pub fn new(job: usize, size: usize, tx: &'a SyncSender<CropBatch>) -> Self {
-        Self { job, size: size.max(1), tx, buf: Vec::new(), sent: 0 }
+        Self { job, size: size.max(1), tx, buf: Vec::new(), sent: 0, crop_seconds: 0.0 }
     }
 
     /// Cuts the crop of every hand on a decoded frame (HaMeR's crop with `kernel`) and queues it.
     pub fn cut(&mut self, frame: &Frame, hands: &[Hand], kernel: CropKernel) {
         for (j, h) in hands.iter().enumerate() {
+            let t = std::time::Instant::now();
             let pixels = hamer_crop_with(&frame.image, h.box_center, h.box_size, h.is_right, kernel);
+            self.crop_seconds += t.elapsed().as_secs_f64();
             self.push(CropItem { frame_index: frame.index, hand: j, is_right: h.is_right, pixels });
         }
     }
@@ -78,10 +83,10 @@ impl<'a> Batcher<'a> {
         let _ = self.tx.send(CropBatch { job: self.job, items });
     }
 
-    /// Sends the last, short batch; returns the crops sent.
-    pub fn finish(mut self) -> u64 {
+    /// Sends the last, short batch; returns the crops sent and the seconds spent cutting them.
+    pub fn finish(mut self) -> (u64, f64) {
         self.flush();
-        self.sent
+        (self.sent, self.crop_seconds)
     }
 }
 
@@ -167,9 +172,9 @@ impl<'a> ReconUnit<'a> {
     /// The unit's frames have gone by: what it holds and what it sent (the needed hands not sent were
     /// served from the entry).
     pub fn finish(self, track: &Track, targets: &[f64]) -> UnitHands {
-        let crops_sent = self.batcher.map(Batcher::finish).unwrap_or(0);
+        let (crops_sent, crop_seconds) = self.batcher.map(Batcher::finish).unwrap_or_default();
         let needed = super::cached::needed_hands(track, targets).len() as u64;
-        UnitHands { hands: self.have, loaded: self.loaded, crops_sent, cached: needed.saturating_sub(crops_sent) }
+        UnitHands { hands: self.have, loaded: self.loaded, crops_sent, cached: needed.saturating_sub(crops_sent), crop_seconds }
     }
 }
 
@@ -183,6 +188,8 @@ pub struct UnitHands {
     /// Crops the unit sent to inference, and needed hands whose reconstruction was cached.
     pub crops_sent: u64,
     pub cached: u64,
+    /// Seconds its crops took to cut (on the decoding worker).
+    pub crop_seconds: f64,
 }
 
 /// One finished unit, as the reconstruct stage closes it.
@@ -199,7 +206,8 @@ pub struct UnitDone<'i> {
 
 /// The reconstruct stage's close of each unit, in plan order once a chunk's inference is done: a decoded
 /// unit's entry becomes exactly the hands just reconstructed (never a mix of two builds' batches), and
-/// an entry that changed or did not load is stored. Counts crops reconstructed and hands served from cache.
+/// an entry that changed or did not load is stored. Counts crops reconstructed and hands served from
+/// cache, and the seconds the unit's crops took to cut.
 pub struct ReconstructStore<'w>(pub &'w WorkDir);
 
 impl Stage for ReconstructStore<'_> {
@@ -222,6 +230,7 @@ impl Stage for ReconstructStore<'_> {
         }
         counters.kept += u.unit.crops_sent;
         counters.cached += u.unit.cached;
+        counters.seconds += u.unit.crop_seconds;
         Ok(())
     }
 }
@@ -246,7 +255,7 @@ mod tests {
         });
         // A queue of one: the worker waits on each further batch until this side takes one.
         let got: Vec<(usize, Vec<i64>)> = rx.iter().map(|b| (b.job, b.items.iter().map(|c| c.frame_index).collect())).collect();
-        assert_eq!(worker.join().unwrap(), 8);
+        assert_eq!(worker.join().unwrap().0, 8);
         assert_eq!(got, vec![(7, vec![0, 1, 2]), (7, vec![3, 4, 5]), (7, vec![6, 7])]);
     }
 }

@@ -37,14 +37,9 @@ pub struct ReconCache {
 }
 
 impl ReconCache {
-    /// The identity of a loaded reconstructor.
-    pub fn of(rec: &super::Reconstructor, crop: CropKernel) -> Self {
-        Self { model_sha256: rec.model_sha256.clone(), mano_sha256: rec.mano_sha256().map(str::to_owned), crop }
-    }
-
-    /// The identity in a config's hamer mode, read from the files without loading the model (`status`,
-    /// `gc`, `write`), each file's hash from `memo` where it is remembered; `None` in a mode that
-    /// reconstructs nothing.
+    /// The identity in a config's hamer mode, read from the files without loading the model (every
+    /// command: the export itself is loaded only when a hand must be made, [`super::LazyReconstructor`]),
+    /// each file's hash from `memo` where it is remembered; `None` in a mode that reconstructs nothing.
     pub fn of_config(cfg: &LoadedConfig, memo: &crate::runtime::ModelMemo) -> Result<Option<Self>, ModelError> {
         let r = &cfg.config.reconstruct;
         if r.effective_mode() != ReconstructMode::Hamer {

@@ -43,6 +43,8 @@ struct Pass<'u, 'h, 'c> {
     hold_frames: usize,
     failure: Option<ModelError>,
     detect_seconds: f64,
+    /// Seconds in `on_pick` (a later stage's work on the frame: reconstruct's crops), not decode's.
+    pick_seconds: f64,
     /// Frames tracked before the unit's kept range (its pre-roll).
     preroll_frames: u32,
     /// A frame at or after the unit's end was recorded: later frames are its post-roll.
@@ -65,8 +67,10 @@ impl Pass<'_, '_, '_> {
     fn release_oldest(&mut self) {
         let Some(mut h) = self.held.pop_front() else { return };
         if h.picked {
+            let t = Instant::now();
             let hands = Self::hands_of(&mut self.frames, &mut h.slot);
             (self.on_pick)(&h.frame, hands);
+            self.pick_seconds += t.elapsed().as_secs_f64();
         }
     }
 
@@ -178,7 +182,9 @@ impl Pass<'_, '_, '_> {
                     h.picked = true;
                     return;
                 }
+                let t = Instant::now();
                 (self.on_pick)(frame, &tf.hands);
+                self.pick_seconds += t.elapsed().as_secs_f64();
             }
         }
     }
@@ -219,6 +225,7 @@ pub fn run_unit(
         hold_frames,
         failure: None,
         detect_seconds: 0.0,
+        pick_seconds: 0.0,
         preroll_frames: 0,
         past_end: false,
         last_pick: None,
@@ -237,16 +244,17 @@ pub fn run_unit(
         return Err(e.into());
     }
     let (decoded_frames, corrupt_packets) = (dec.decoded_frames, dec.corrupt_packets);
+    // Decode's own seconds: the pass's, less the detector's and the picks' (a later stage's work).
+    let detect_seconds = pass.detect_seconds;
+    let decode_seconds = (t0.elapsed().as_secs_f64() - detect_seconds - pass.pick_seconds).max(0.0);
     let det = match pass.hands {
-        // A replay records nothing: its frames are the cached track's.
-        Hands::Replay(_) => return Ok(Track { width, height, fps, decoded_frames, corrupt_packets, ..Track::default() }),
+        // A replay records nothing: its frames are the cached track's; its figures are the pass's.
+        Hands::Replay(_) => return Ok(Track { width, height, fps, decoded_frames, corrupt_packets, decode_seconds, ..Track::default() }),
         Hands::Detect(det) => det,
     };
     let mut frames = pass.frames;
     frames.sort_by(|a, b| a.time.total_cmp(&b.time));
     let counts = det.counts.since(&before);
-    let detect_seconds = pass.detect_seconds;
-    let decode_seconds = (t0.elapsed().as_secs_f64() - detect_seconds).max(0.0);
     let preroll_frames = (unit.scope == TrackScope::Window && unit.start < unit.keep_from).then_some(pass.preroll_frames);
     Ok(Track { width, height, fps, frames, counts, decoded_frames, corrupt_packets, preroll_frames, decode_seconds, detect_seconds })
 }

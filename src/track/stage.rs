@@ -1,6 +1,7 @@
 //! stage: the detect stage of one tracking unit ([`DetectStage`]). Its track comes from the cache when
 //! the executor found the unit's entry fresh ([`super::TrackCache`]'s load), else from one pass of the
-//! tracker over the unit's frames (which decodes them, so decode's seconds are measured inside it),
+//! tracker over the unit's frames (which decodes them, so decode's seconds are measured inside it, less
+//! the detector's and the picks' hand-on),
 //! stored under the unit's key. A cached track is decoded again around its picked frames only when a
 //! later stage needs those frames (`replay`), running no detector. Either way each picked frame is
 //! handed to `on_pick` with its final hands as the pass releases it. Counts the unit as tracked (kept)
@@ -63,8 +64,10 @@ impl Stage for DetectStage<'_> {
         let counts = |t: &Track| Some(DecodeCounts { frames: t.decoded_frames, corrupt_packets: t.corrupt_packets });
         let path = &u.vp.entry.path;
         let out = match u.cached {
-            Some(track) if u.replay => {
+            Some(mut track) if u.replay => {
                 let replay = run_unit(path, u.unit, self.io, Hands::Replay(&track), u.on_pick, self.tick)?;
+                // This run's decoding of it is the replay's (a cached track carries no seconds).
+                track.decode_seconds = replay.decode_seconds;
                 Detected { track, tracked: false, decode: counts(&replay) }
             }
             Some(track) => Detected { track, tracked: false, decode: None },

@@ -175,3 +175,51 @@ fn gc_keeps_the_entries_of_videos_it_cannot_read_now() {
     assert!(t.contains("removed 2 cache entries"), "carphone's track and reconstruction: {t}");
     assert_eq!(entries(&f, "detect").len() + entries(&f, "reconstruct").len(), carphone - 2);
 }
+
+/// One video that cannot be read now (its file replaced by bytes that are not a video) is one verdict,
+/// `unreadable_video`, made once by the plan, everywhere: the build reports, counts and skips it and
+/// keeps its entries; `status` names it and judges nothing of it; `gc` keeps its entries; an annotate
+/// shard carries it as its problem into `write`, whose check of the shard's marker holds while the
+/// video stays unreadable. Back as it was, `write` sees the plan changed, and a rebuild runs no model.
+#[test]
+fn an_unreadable_video_is_one_verdict_everywhere() {
+    let f = Fixture::built("");
+    let all = entries(&f, "detect").len() + entries(&f, "reconstruct").len();
+    let (cfg, out) = (f.config().display().to_string(), f.out().display().to_string());
+    let run = |args: &[&str]| {
+        let mut a = vec![args[0], cfg.as_str(), "--output", out.as_str()];
+        a.extend(&args[1..]);
+        egohafl(&a)
+    };
+    let video = f.path("videos/carphone.mp4");
+    let (original, mtime) = (std::fs::read(&video).unwrap(), std::fs::metadata(&video).unwrap().modified().unwrap());
+    std::fs::write(&video, b"this is not a video any more").unwrap();
+    let unreadable = |t: &str| t.contains("unreadable_video") && t.contains("video carphone");
+
+    let t = f.build();
+    let failures = std::fs::read_to_string(f.out().join("failures.jsonl")).unwrap();
+    assert!(unreadable(&failures), "the build reports it: {failures}\n{t}");
+    assert_eq!(entries(&f, "detect").len() + entries(&f, "reconstruct").len(), all, "its entries are kept");
+    let o = run(&["status", "--json"]);
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_else(|_| panic!("{}", text(&o)));
+    assert_eq!(j["unreadable"], serde_json::json!(["carphone"]), "{j}");
+    assert!(j["videos"].as_array().unwrap().iter().all(|e| e["video"] != "carphone"), "not judged: {j}");
+    let t = text(&run(&["gc", "--dry-run"]));
+    assert!(t.contains("1 video not readable now (carphone)") && t.contains("would remove 0 cache entries"), "{t}");
+
+    let o = run(&["annotate", "--shard", "0", "--of", "1"]);
+    assert!(o.status.success() && unreadable(&text(&o)), "the shard's problem: {}", text(&o));
+    let o = run(&["write", "--of", "1"]);
+    assert!(o.status.success(), "the marker holds while the video stays unreadable: {}", text(&o));
+    let failures = std::fs::read_to_string(f.out().join("failures.jsonl")).unwrap();
+    assert!(unreadable(&failures), "write carries the shard's problem: {failures}");
+
+    // Back as it was (its bytes and mtime: a disk mounted again).
+    std::fs::write(&video, original).unwrap();
+    std::fs::File::options().write(true).open(&video).unwrap().set_modified(mtime).unwrap();
+    let o = run(&["write", "--of", "1"]);
+    assert!(!o.status.success() && text(&o).contains("were run for another plan"), "{}", text(&o));
+    f.build();
+    assert_eq!(f.counters("detect"), (0, crate::fixture::BLOCKS), "no detector ran");
+    assert_eq!(f.counters("reconstruct").0, 0, "no HaMeR ran");
+}

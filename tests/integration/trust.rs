@@ -246,6 +246,11 @@ fn the_crop_kernel_is_a_new_reconstruction_and_is_recorded() {
         (0, (16, 0)),
         "every hand cropped and reconstructed again, no detector"
     );
+    // The tracks were cached, so the frames were decoded again around the picks only (a replay): its
+    // seconds are decode's, and the crops' are reconstruct's; the detector ran for none.
+    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(f.out().join(".egohafl/last_build.json")).unwrap()).unwrap();
+    let seconds = |stage: &str| j[stage]["seconds"].as_f64().unwrap();
+    assert!(seconds("decode") > 0.0 && seconds("reconstruct") > 0.0 && seconds("detect") == 0.0, "{j}");
     let card = std::fs::read_to_string(f.out().join("README.md")).unwrap();
     assert!(card.contains("crop = \"opencv5\""), "the card's config names the kernel");
     f.assert_equals_clean_build();

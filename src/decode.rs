@@ -436,8 +436,10 @@ pub enum Event<'a> {
 
 /// Decodes `segments` in order and picks, for every target, the decoded frame nearest in time, if one
 /// lies within half a frame interval of it. Returns the ids of targets no frame could serve (the video
-/// ends early, has a hole, or starts without a keyframe): those get no pick.
-pub fn sample(dec: &mut Decoder, segments: &[Segment], visit: &mut dyn FnMut(Event)) -> Result<Vec<usize>, DecodeError> {
+/// ends early, has a hole, or starts without a keyframe): those get no pick. `visit` answering
+/// [`Flow::Stop`] to a frame ends its segment there once every target of it was seen (a tracker whose
+/// post-roll can no longer change what it recorded); its answer to other events is not read.
+pub fn sample(dec: &mut Decoder, segments: &[Segment], visit: &mut dyn FnMut(Event) -> Flow) -> Result<Vec<usize>, DecodeError> {
     let mut unresolved = Vec::new();
     let half_frame = 0.5 / dec.fps();
     // Half a frame, plus a millisecond for timestamps rounded to the stream's time base.
@@ -462,7 +464,7 @@ pub fn sample(dec: &mut Decoder, segments: &[Segment], visit: &mut dyn FnMut(Eve
             if frame.time < seg.start - half_frame * 2.0 {
                 return Flow::Continue; // before the segment (decoded from the keyframe after a seek)
             }
-            visit(Event::Frame(frame));
+            let enough = visit(Event::Frame(frame)) == Flow::Stop;
             // Targets at or before this frame are served by this frame or the previous one, whichever is
             // nearer, and only within half a frame: a target in a hole (or before the first decodable
             // frame) has no frame, never a distant one.
@@ -490,8 +492,10 @@ pub fn sample(dec: &mut Decoder, segments: &[Segment], visit: &mut dyn FnMut(Eve
                 visit(Event::Pick { frame, ids: &ids });
             }
             prev = Some(frame.clone());
-            // Through the segment's end (so what is decoded never depends on the targets inside it).
-            if (next >= seg.targets.len() && frame.time >= seg.end) || frame.time > last_target.max(seg.end) + half_frame * 2.0 {
+            // Through the segment's end (so what is decoded never depends on the targets inside it), or
+            // until the caller has seen enough, every target served.
+            if (next >= seg.targets.len() && (frame.time >= seg.end || enough)) || frame.time > last_target.max(seg.end) + half_frame * 2.0
+            {
                 Flow::Stop
             } else {
                 Flow::Continue

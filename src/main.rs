@@ -561,9 +561,12 @@ fn report(e: &anyhow::Error) -> String {
 }
 
 fn main() -> ExitCode {
-    // Before any thread starts: ONNX Runtime keeps a device id and an event store under
-    // `$HOME/.cache/Microsoft/` unless this is set (its telemetry switch alone does not stop that), and
-    // egohafl writes nothing outside its output and work directory.
+    // `egohafl status | head -1`: end quietly when the reader goes, never a panic (exit 101).
+    egohafl::util::pipe::end_quietly_when_stdout_closes();
+    egohafl::util::secrets::own_token_resolution(); // tokens read with a cap, by egohafl alone
+                                                    // Before any thread starts: ONNX Runtime keeps a device id and an event store under
+                                                    // `$HOME/.cache/Microsoft/` unless this is set (its telemetry switch alone does not stop that), and
+                                                    // egohafl writes nothing outside its output and work directory.
     if std::env::var_os("ORT_DISABLE_TELEMETRY").is_none() {
         std::env::set_var("ORT_DISABLE_TELEMETRY", "1");
     }

@@ -142,6 +142,7 @@ pub fn decode(cfg: &LoadedConfig, repeat: usize) -> Result<(), BenchError> {
                     if let crate::decode::Event::Frame(_) = ev {
                         n += 1;
                     }
+                    crate::decode::Flow::Continue
                 })?;
                 ours.push(t.elapsed().as_secs_f64());
                 frames = n;
@@ -494,7 +495,7 @@ pub fn scale(cfg: &LoadedConfig) -> Result<(), BenchError> {
     for vp in &videos {
         for seg in unit_segments(vp, &cfg.config.detect) {
             let mut dec = Decoder::open(&vp.entry.path, cfg.config.decode.short_side, cfg.config.decode.decoder_threads.max(1))?;
-            sample(&mut dec, &[seg], &mut |_| {})?;
+            sample(&mut dec, &[seg], &mut |_| crate::decode::Flow::Continue)?;
         }
     }
     let decode_alone = t.elapsed().as_secs_f64();

@@ -85,12 +85,48 @@ pub fn make_video(source: &Path, minutes: f64, dir: &Path) -> Result<PathBuf, Be
     } else {
         cmd.arg(make_video(source, 1.0, dir)?).args(["-t", &format!("{}", minutes * 60.0), "-c", "copy"]);
     }
-    let o = cmd.arg(&tmp).output().map_err(BenchError::FfmpegSpawn)?;
+    ffmpeg(cmd.arg(&tmp))?;
+    std::fs::rename(&tmp, &out)?;
+    Ok(out)
+}
+
+/// Makes (once) the late-hand input: the clip in a 2x2 grid whose two rows are both [clip | mirrored
+/// clip] (1280x720, libx264's defaults at CRF 20, so keyframes about 10 s apart), encoded once (19.7 s)
+/// and looped three times by concat stream copy (1 minute). The hand that comes to the mouth about 2.4 s
+/// into each loop is found by the palm detector only after the 5-s block ends and recovered by
+/// tracking back: a block keeps it only by tracking on past its end.
+pub fn make_late_hand_video(source: &Path, dir: &Path) -> Result<PathBuf, BenchError> {
+    std::fs::create_dir_all(dir)?;
+    let out = dir.join("late-hand-grid-1min.mp4");
+    if out.is_file() {
+        return Ok(out);
+    }
+    let (once, list, tmp) = (dir.join(".late-hand-once.mp4"), dir.join(".late-hand-list.txt"), dir.join(".late-hand.tmp.mp4"));
+    let grid = "[0:v]split=2[a][b];[b]hflip[m];[a][m]hstack,split=2[r1][r2];[r1][r2]vstack,format=yuv420p[v]";
+    ffmpeg(
+        Command::new("ffmpeg")
+            .args(["-v", "error", "-y", "-i"])
+            .arg(source)
+            .args(["-filter_complex", grid, "-map", "[v]", "-an"])
+            .args(["-c:v", "libx264", "-crf", "20"])
+            .arg(&once),
+    )?;
+    let name = once.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    std::fs::write(&list, format!("file '{name}'\n").repeat(3))?;
+    ffmpeg(
+        Command::new("ffmpeg").args(["-v", "error", "-y", "-f", "concat", "-safe", "0", "-i"]).arg(&list).args(["-c", "copy"]).arg(&tmp),
+    )?;
+    std::fs::rename(&tmp, &out)?;
+    let _ = (std::fs::remove_file(&once), std::fs::remove_file(&list));
+    Ok(out)
+}
+
+fn ffmpeg(cmd: &mut Command) -> Result<(), BenchError> {
+    let o = cmd.output().map_err(BenchError::FfmpegSpawn)?;
     if !o.status.success() {
         return Err(BenchError::Ffmpeg(String::from_utf8_lossy(&o.stderr).trim().to_owned()));
     }
-    std::fs::rename(&tmp, &out)?;
-    Ok(out)
+    Ok(())
 }
 
 /// Caption rows: dense (every 3 s) or sparse (one 3-s clip per 50 s, at offsets that do not follow

@@ -1,6 +1,6 @@
 //! `egohafl bench long --sweep`: the hands each tracking setting keeps against one pass through the
-//! whole video, at every offset. Each input (the two-handed video of `bench long`, and each video of
-//! the sample) gets a 3-s caption every [`SWEEP_STEP`] seconds, so a clip starts at every offset of the
+//! whole video, at every offset. Each input (the two-handed video of `bench long`, the late-hand grid
+//! of [`super::setting::make_late_hand_video`], and each video of the sample) gets a 3-s caption every [`SWEEP_STEP`] seconds, so a clip starts at every offset of the
 //! block grid; each setting tracks the video in this process (no reconstruction) and the hands on
 //! every planned frame are counted, overall and per `block_seconds` block, against the reference: the
 //! `video` scope as one unit (`video_block_seconds = 0`), what MediaPipe's video mode would track.
@@ -102,7 +102,8 @@ pub fn config_videos(cfg: &LoadedConfig) -> Result<Vec<PathBuf>, BenchError> {
 }
 
 pub fn sweep(o: &LongOptions, sample_videos: &[PathBuf]) -> Result<(), BenchError> {
-    let mut inputs = vec![super::setting::make_video(&o.source, o.minutes, &o.work.join(super::setting::INPUT_DIR))?];
+    let dir = o.work.join(super::setting::INPUT_DIR);
+    let mut inputs = vec![super::setting::make_video(&o.source, o.minutes, &dir)?, super::setting::make_late_hand_video(&o.source, &dir)?];
     inputs.extend(sample_videos.iter().cloned());
     let base = DetectConfig::default();
     println!(

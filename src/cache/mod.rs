@@ -481,7 +481,8 @@ impl WorkDir {
             if name.starts_with(mine) || !name.ends_with(".json") {
                 continue;
             }
-            let Some(v) = std::fs::read(e.path()).ok().and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok()) else { continue };
+            let read = crate::util::fs::read_bounded(&e.path(), crate::util::fs::RECORD_MAX).ok();
+            let Some(v) = read.and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok()) else { continue };
             keys.extend(v["keys"].as_array().into_iter().flatten().filter_map(|k| k.as_str().map(str::to_owned)));
             paths.extend(v["config"].as_str().map(str::to_owned));
         }

@@ -59,8 +59,6 @@ pub fn decode(anchors: &[[f64; 2]], raw: &[f32], logits: &[f32], threshold: f32,
     let n = anchors.len().min(logits.len()).min(raw.len() / 18);
     let s = PALM_INPUT as f64;
     let score = |i: usize| 1.0 / (1.0 + (-(logits[i].clamp(-100.0, 100.0))).exp());
-    let mut idx: Vec<usize> = (0..n).filter(|&i| score(i) >= threshold).collect();
-    idx.sort_by(|&a, &b| score(b).total_cmp(&score(a)).then(a.cmp(&b)));
     let boxes: Vec<[f64; 4]> = (0..n)
         .map(|i| {
             let r = &raw[i * 18..i * 18 + 4];
@@ -72,17 +70,27 @@ pub fn decode(anchors: &[[f64; 2]], raw: &[f32], logits: &[f32], threshold: f32,
     let kp = |i: usize, k: usize| -> [f64; 2] {
         [raw[i * 18 + 4 + 2 * k] as f64 / s + anchors[i][0], raw[i * 18 + 5 + 2 * k] as f64 / s + anchors[i][1]]
     };
-    // Weighted NMS: each group around the best remaining box is averaged by score.
+    // Only detections with a box of positive, finite size and finite keypoints take part: a degenerate
+    // box has no overlap with anything, itself included, and a NaN poisons every average it joins.
+    let sound = |i: usize| {
+        let b = &boxes[i];
+        b.iter().all(|v| v.is_finite()) && b[2] > b[0] && b[3] > b[1] && (0..7).all(|k| kp(i, k).iter().all(|v| v.is_finite()))
+    };
+    let mut idx: Vec<usize> = (0..n).filter(|&i| score(i) >= threshold && sound(i)).collect();
+    idx.sort_by(|&a, &b| score(b).total_cmp(&score(a)).then(a.cmp(&b)));
+    // Weighted NMS: each group around the best remaining box is averaged by score. The best box is in
+    // its own group, so every round removes at least one detection and the loop ends.
     let mut remaining = idx;
     let mut out = Vec::new();
     while let Some(&top) = remaining.first() {
-        let (group, rest): (Vec<usize>, Vec<usize>) = remaining.iter().partition(|&&k| iou(&boxes[top], &boxes[k]) > NMS_IOU);
+        let (group, rest): (Vec<usize>, Vec<usize>) = remaining.iter().partition(|&&k| k == top || iou(&boxes[top], &boxes[k]) > NMS_IOU);
         remaining = rest;
         let wsum: f64 = group.iter().map(|&k| score(k) as f64).sum();
         let mut b = [0.0; 4];
         let mut kps = [[0.0; 2]; 7];
         for &k in &group {
-            let w = score(k) as f64 / wsum;
+            // Scores under f32's range (a logit clamped at -100) all weigh the same.
+            let w = if wsum > 0.0 { score(k) as f64 / wsum } else { 1.0 / group.len() as f64 };
             for (j, v) in b.iter_mut().enumerate() {
                 *v += boxes[k][j] * w;
             }
@@ -164,5 +172,34 @@ mod tests {
         assert!(r.rot.abs() < 1e-12);
         assert!((r.size - 52.0).abs() < 1e-9);
         assert!((r.yc - 40.0).abs() < 1e-9, "shifted up by half the box: {}", r.yc);
+    }
+
+    /// Any raw output (degenerate, NaN and infinite boxes and keypoints among them) at any threshold in
+    /// range, 0.0 included, decodes in at most one round per detection, to finite palms.
+    #[test]
+    fn nms_ends_for_any_boxes_and_any_threshold() {
+        let anchors = anchors();
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (x >> 33) as f32 / (1u64 << 31) as f32
+        };
+        for round in 0..10 {
+            let special = [0.0, -0.0, -5.0, f32::NAN, f32::INFINITY, f32::NEG_INFINITY];
+            let raw: Vec<f32> = (0..anchors.len() * 18)
+                .map(|i| match (next() * 10.0) as u32 {
+                    0 => special[(i + round) % special.len()],
+                    1 => 0.0,
+                    _ => (next() - 0.5) * 400.0,
+                })
+                .collect();
+            let logits: Vec<f32> = (0..anchors.len()).map(|_| (next() - 0.5) * 400.0).collect();
+            for threshold in [0.0, 1e-9, 0.25, 0.5, 0.999, 1.0] {
+                let palms = decode(&anchors, &raw, &logits, threshold, [0.0; 4]);
+                assert!(palms.len() <= anchors.len());
+                assert!(palms.iter().all(|p| p.bbox.iter().chain(p.keypoints.iter().flatten()).all(|v| v.is_finite())));
+                assert!(palms.iter().all(|p| p.score >= threshold));
+            }
+        }
     }
 }

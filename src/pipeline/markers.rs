@@ -57,7 +57,7 @@ fn read_markers(work: &WorkDir) -> Vec<AnnotateMarker> {
         .into_iter()
         .flatten()
         .flatten()
-        .filter_map(|e| std::fs::read(e.path()).ok())
+        .filter_map(|e| crate::util::fs::read_bounded(&e.path(), crate::util::fs::RECORD_MAX).ok())
         .filter_map(|b| serde_json::from_slice(&b).ok())
         .collect();
     v.sort_by_key(|m| (m.of, m.shard));

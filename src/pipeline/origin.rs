@@ -55,7 +55,10 @@ impl BuiltFrom {
     /// The record in a dataset folder's marker, if it holds one (a marker of an egohafl before the
     /// record holds a line of text: no record).
     pub fn read(output: &Path) -> Option<Self> {
-        serde_json::from_slice(&std::fs::read(output.join(crate::dataset::DATASET_MARKER)).ok()?).ok()
+        serde_json::from_slice(
+            &crate::util::fs::read_bounded(&output.join(crate::dataset::DATASET_MARKER), crate::util::fs::RECORD_MAX).ok()?,
+        )
+        .ok()
     }
 
     pub fn to_bytes(&self) -> Vec<u8> {

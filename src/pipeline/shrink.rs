@@ -16,7 +16,7 @@ const FILE: &str = "clips.json";
 const NAMED: usize = 10;
 
 pub fn load(work: &WorkDir) -> Option<ClipCounts> {
-    serde_json::from_slice(&std::fs::read(work.file(FILE)).ok()?).ok()
+    serde_json::from_slice(&crate::util::fs::read_bounded(&work.file(FILE), crate::util::fs::RECORD_MAX).ok()?).ok()
 }
 
 pub fn store(work: &WorkDir, c: &ClipCounts) -> std::io::Result<()> {

@@ -186,7 +186,8 @@ fn prepare_folder(w: &WriteStage) -> Result<PathBuf, WriteError> {
     std::fs::create_dir_all(w.out_dir).map_err(io(w.out_dir))?;
     let marker = w.out_dir.join(DATASET_MARKER);
     let record = w.built_from.to_bytes();
-    if std::fs::read(&marker).ok().as_deref() != Some(&record[..]) {
+    // Read with a cap: a marker larger than its record can be is not it, and is written anew.
+    if crate::util::fs::read_bounded(&marker, record.len() as u64).ok().as_deref() != Some(&record[..]) {
         crate::util::atomic::write_file(&marker, &record).map_err(io(&marker))?;
     }
     crate::util::atomic::remove_abandoned_temps(w.out_dir, &["README.md", "failures.jsonl", "sources.json"]).map_err(io(w.out_dir))?;
@@ -260,7 +261,8 @@ fn one_shard(
     let content_key = content_key(&c.settings_key, split, offsets).map_err(io(&c.w.work.file(crate::cache::SPILL_DIR)))?;
     let record_path: PathBuf = w.work.file(&format!("{}/{name}.json", crate::cache::SHARDS_DIR));
     let target = c.data_dir.join(name);
-    let previous: Option<ShardRecord> = std::fs::read(&record_path).ok().and_then(|b| serde_json::from_slice(&b).ok());
+    let previous: Option<ShardRecord> =
+        crate::util::fs::read_bounded(&record_path, crate::util::fs::RECORD_MAX).ok().and_then(|b| serde_json::from_slice(&b).ok());
     // "Unchanged" means the same rows and settings, and the file on disk is the one written (its
     // content hash, not just its size: a shard altered in place is rewritten).
     let same = previous.as_ref().is_some_and(|p| {

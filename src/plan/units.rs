@@ -24,7 +24,8 @@ pub struct TrackUnit {
     /// Recorded through the first frame at or after this (`f64::INFINITY`: the video's end).
     pub end: f64,
     /// Tracked this long past `end` (seconds) without recording: hands acquired there are tracked
-    /// back onto the unit's last frames, as one pass through the whole video would (a `video` block).
+    /// back onto the unit's last frames, as one pass through the whole video would (`video` and `window`
+    /// blocks; the pass stops it once it can no longer change the unit's frames).
     pub postroll: f64,
     /// The planned timestamps picked from this unit, sorted.
     pub targets: Vec<f64>,
@@ -51,7 +52,7 @@ impl TrackUnit {
                 self.index, d.video_block_seconds, d.preroll_seconds, self.postroll
             ),
             TrackScope::Window | TrackScope::Auto => {
-                format!("block {} of {} s, pre-roll {} s", self.index, d.block_seconds, d.preroll_seconds)
+                format!("block {} of {} s, pre-roll {} s, post-roll {} s", self.index, d.block_seconds, d.preroll_seconds, self.postroll)
             }
             TrackScope::Clip | TrackScope::Sampled => {
                 let bytes: Vec<u8> = self.targets.iter().flat_map(|t| t.to_bits().to_le_bytes()).collect();
@@ -169,7 +170,9 @@ pub fn video_units(times: &[f64], duration: f64, d: &DetectConfig) -> Vec<TrackU
 }
 
 /// The `window` scope's units for sorted planned times: the fixed blocks holding one, each starting its
-/// pre-roll before the block.
+/// pre-roll before the block and tracked `backtrack_seconds` past it, unrecorded (a hand first found
+/// there is tracked back onto the block's last frames, as tracking through would; the pass stops that
+/// post-roll as soon as it can no longer change the block's frames).
 pub fn window_units(times: &[f64], d: &DetectConfig) -> Vec<TrackUnit> {
     let mut out: Vec<TrackUnit> = Vec::new();
     for &t in times {
@@ -184,7 +187,7 @@ pub fn window_units(times: &[f64], d: &DetectConfig) -> Vec<TrackUnit> {
                     start,
                     keep_from: from,
                     end: from + d.block_seconds,
-                    postroll: 0.0,
+                    postroll: d.backtrack_seconds,
                     targets: vec![t],
                     scope: TrackScope::Window,
                 });
@@ -204,6 +207,9 @@ mod tests {
         let u = window_units(&[1.0, 9.9, 10.0, 35.0], &d);
         let got: Vec<(u32, f64, f64, f64, usize)> = u.iter().map(|u| (u.index, u.start, u.keep_from, u.end, u.targets.len())).collect();
         assert_eq!(got, vec![(0, 0.0, 0.0, 10.0, 2), (1, 7.0, 10.0, 20.0, 1), (3, 27.0, 30.0, 40.0, 1)]);
+        // Each tracked on past its end, as far as a hand found there could be tracked back.
+        assert!(u.iter().all(|u| u.postroll == d.backtrack_seconds && u.segment().end == u.end + d.backtrack_seconds));
+        assert_eq!(u[1].identity(&d), format!("block 1 of 10 s, pre-roll 3 s, post-roll {} s", d.backtrack_seconds));
         // Another set of rows in the same blocks gives the same units, so the same tracks.
         let v = window_units(&[2.0, 12.0, 31.0], &d);
         assert_eq!(u.iter().map(|u| u.identity(&d)).collect::<Vec<_>>(), v.iter().map(|u| u.identity(&d)).collect::<Vec<_>>());

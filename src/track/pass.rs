@@ -4,7 +4,7 @@
 
 use super::{pick_in, Track, TrackError, TrackFrame, TrackUnit};
 use crate::config::TrackScope;
-use crate::decode::{sample, Decoder, Event, Frame, Segment};
+use crate::decode::{sample, Decoder, Event, Flow, Frame, Segment};
 use crate::detect::{next_roi, same_hand, DetectCounts, Hand, HandDetector, Tracker};
 use crate::runtime::ModelError;
 use std::collections::VecDeque;
@@ -148,9 +148,16 @@ impl Pass<'_, '_, '_> {
         }
     }
 
-    fn visit(&mut self, ev: Event) {
+    /// Whether the post-roll can no longer change what the unit recorded: past the unit's end, no
+    /// recorded frame is held any more (each aged out of the backtracking reach, or was released by a
+    /// frame holding `max_hands` hands, past which nothing is tracked back), so decoding stops there.
+    fn post_roll_done(&self) -> bool {
+        self.past_end && self.unit.postroll > 0.0 && !self.held.iter().any(|h| matches!(h.slot, Slot::Kept(_)))
+    }
+
+    fn visit(&mut self, ev: Event) -> Flow {
         if self.failure.is_some() {
-            return;
+            return Flow::Stop;
         }
         let sampled = self.unit.scope == TrackScope::Sampled;
         match ev {
@@ -158,11 +165,16 @@ impl Pass<'_, '_, '_> {
                 self.release_all();
                 self.tracker.reset()
             }
-            Event::Frame(f) if !sampled => self.detect(f),
+            Event::Frame(f) if !sampled => {
+                self.detect(f);
+                if self.post_roll_done() {
+                    return Flow::Stop;
+                }
+            }
             Event::Frame(_) => {}
             Event::Pick { frame, ids } => {
                 if self.last_pick == Some(frame.index) {
-                    return;
+                    return Flow::Continue;
                 }
                 self.last_pick = Some(frame.index);
                 if sampled {
@@ -175,18 +187,19 @@ impl Pass<'_, '_, '_> {
                 // Only a frame the track's own rule picks (the same frame, decided the same way).
                 let Some(tf) = ids.iter().filter_map(|&i| pick_in(source, self.fps, self.unit.targets[i])).find(|f| f.index == frame.index)
                 else {
-                    return;
+                    return Flow::Continue;
                 };
                 // A held frame may still gain hands: it is handed on when it leaves the hold.
                 if let Some(h) = self.held.iter_mut().find(|h| h.frame.index == frame.index) {
                     h.picked = true;
-                    return;
+                    return Flow::Continue;
                 }
                 let t = Instant::now();
                 (self.on_pick)(frame, &tf.hands);
                 self.pick_seconds += t.elapsed().as_secs_f64();
             }
         }
+        Flow::Continue
     }
 }
 

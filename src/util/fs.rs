@@ -1,18 +1,32 @@
 //! fs: reading the small files egohafl keeps beside its outputs (markers, records, `sources.json`)
-//! with a bound: a file that is not a regular file, or is larger than its kind can be, is refused
+//! and the tokens it is given, with a bound: a file that is not a regular file, or is larger than its kind can be, is refused
 //! before it is read, so a damaged or hostile folder cannot make a reader allocate without limit.
 
 use std::io::Read;
 use std::path::Path;
 
+/// The largest record of egohafl's own that is read (the dataset's marker, annotate markers, shard
+/// records, `clips.json`, a config's keys, an export's video records): far above what a release makes
+/// (a few MB at 10,000 videos), so only a damaged or hostile file meets it, and no reader allocates
+/// more.
+pub const RECORD_MAX: u64 = 256 << 20;
+
+/// The file at `path` opened for reading if it is a regular file (`InvalidData` if not). Opened without
+/// blocking, so a FIFO in its place is refused rather than waited on for a writer.
+pub fn open_regular(path: &Path) -> std::io::Result<std::fs::File> {
+    use std::os::unix::fs::OpenOptionsExt;
+    let f = std::fs::OpenOptions::new().read(true).custom_flags(libc::O_NONBLOCK).open(path)?;
+    if !f.metadata()?.is_file() {
+        return Err(std::io::Error::new(std::io::ErrorKind::InvalidData, "not a regular file"));
+    }
+    Ok(f)
+}
+
 /// The bytes of the regular file at `path`, refused (`InvalidData`) when it is not a regular file or
 /// holds more than `max` bytes.
 pub fn read_bounded(path: &Path, max: u64) -> std::io::Result<Vec<u8>> {
-    let f = std::fs::File::open(path)?;
+    let f = open_regular(path)?;
     let meta = f.metadata()?;
-    if !meta.is_file() {
-        return Err(std::io::Error::new(std::io::ErrorKind::InvalidData, "not a regular file"));
-    }
     if meta.len() > max {
         return Err(std::io::Error::new(
             std::io::ErrorKind::InvalidData,
@@ -38,5 +52,11 @@ mod tests {
         assert_eq!(super::read_bounded(&p, 5).unwrap(), b"12345");
         assert!(super::read_bounded(&p, 4).is_err());
         assert!(super::read_bounded(dir.path(), 1 << 20).is_err());
+        // A FIFO is refused at once (never waited on for a writer), as is a character device.
+        let fifo = dir.path().join("fifo");
+        let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+        assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+        assert_eq!(super::read_bounded(&fifo, 1 << 20).unwrap_err().kind(), std::io::ErrorKind::InvalidData);
+        assert!(super::read_bounded(std::path::Path::new("/dev/zero"), 1 << 20).is_err());
     }
 }

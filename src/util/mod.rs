@@ -1,7 +1,7 @@
 //! Utilities the stages share, owning no stage of their own: whole-or-nothing file writes
 //! ([`atomic`]), an external sort of byte records ([`extsort`]), Python pickles for SFHand's exports ([`pickle`]), MediaPipe's and OpenCV's image warps
 //! ([`image_ops`]), the fault tests' stopping points ([`failpoint`]) and what an id read from data may be
-//! and the path it may name ([`ids`]),
+//! and the path it may name ([`ids`]), a closed stdout ending the process quietly ([`pipe`]),
 //! the one redaction layer for secrets ([`secrets`]), the folders a command may not write ([`places`]) and bounded
 //! reads of small files ([`fs`]).
 
@@ -15,6 +15,7 @@ pub mod hash;
 pub mod ids;
 pub mod image_ops;
 pub mod pickle;
+pub mod pipe;
 pub mod places;
 pub mod secrets;
 pub mod spool;

@@ -4,12 +4,17 @@
 //! It masks the values [`register`]ed (the Hub token, from wherever it was read: `HF_TOKEN`,
 //! `HF_TOKEN_PATH`, `$HF_HOME/token`), any `Authorization:` header value, any `Bearer <credential>`,
 //! and anything shaped like a Hugging Face token (`hf_` and 8 or more letters or digits), so a token in
-//! a form nobody registered still does not print when a proxy echoes the request.
+//! a form nobody registered still does not print when a proxy echoes the request. A registered value is
+//! masked percent-encoded too (as a redirect's `Location` carries it), and so are a URL's user
+//! information (`http://alice:pw@host` prints as `http://***@host`) and the values of its `token`,
+//! `access_token`, `password` and `key` query parameters.
 
 use std::sync::{Mutex, OnceLock};
 
 /// What a masked value is replaced by.
 pub const MASK: &str = "***";
+/// The largest token file read (`HF_TOKEN_PATH`, `$HF_HOME/token`).
+pub const TOKEN_FILE_MAX: u64 = 64 << 10;
 
 fn registry() -> &'static Mutex<Vec<String>> {
     static R: OnceLock<Mutex<Vec<String>>> = OnceLock::new();
@@ -31,20 +36,58 @@ pub fn register(secret: &str) {
     }
 }
 
-/// The Hub token from each standard place (`HF_TOKEN`, the file `HF_TOKEN_PATH` names,
-/// `$HF_HOME/token`), registered; returns whether any was found. Values are never returned.
+/// The token from each standard place, in hf-hub's order (`HF_TOKEN`, the file `HF_TOKEN_PATH` names,
+/// `$HF_HOME/token`), trimmed; a file is read only if it is a regular file of at most
+/// [`TOKEN_FILE_MAX`] bytes (a FIFO or `/dev/zero` is not read).
+fn token_candidates(hf_home: &std::path::Path) -> impl Iterator<Item = String> {
+    let small = |p: &std::path::Path| crate::util::fs::read_bounded(p, TOKEN_FILE_MAX).ok().and_then(|b| String::from_utf8(b).ok());
+    [
+        std::env::var("HF_TOKEN").ok(),
+        std::env::var_os("HF_TOKEN_PATH").and_then(|p| small(std::path::Path::new(&p))),
+        small(&hf_home.join("token")),
+    ]
+    .into_iter()
+    .flatten()
+    .map(|t| t.trim().to_owned())
+    .filter(|t| !t.is_empty())
+}
+
+/// The Hub token from each standard place, registered; returns whether any was found. Values are
+/// never returned.
 pub fn register_hub_tokens(hf_home: &std::path::Path) -> bool {
     let mut found = false;
-    let mut take = |v: Option<String>| {
-        if let Some(v) = v.filter(|v| !v.trim().is_empty()) {
-            register(&v);
-            found = true;
-        }
-    };
-    take(std::env::var("HF_TOKEN").ok());
-    take(std::env::var("HF_TOKEN_PATH").ok().and_then(|p| std::fs::read_to_string(p).ok()));
-    take(std::fs::read_to_string(hf_home.join("token")).ok());
+    for t in token_candidates(hf_home) {
+        register(&t);
+        found = true;
+    }
     found
+}
+
+/// hf-hub's switch for its own token resolution.
+const IMPLICIT_TOKEN_SWITCH: &str = "HF_HUB_DISABLE_IMPLICIT_TOKEN";
+static IMPLICIT_TOKEN_DISABLED: OnceLock<bool> = OnceLock::new();
+
+/// Makes egohafl the one reader of the token files: notes whether the user turned implicit tokens off
+/// (`HF_HUB_DISABLE_IMPLICIT_TOKEN`), then turns hf-hub's own resolution off (it reads `HF_TOKEN_PATH`
+/// and `$HF_HOME/token` whole, whatever they are: `/dev/zero` until memory runs out, a FIFO forever).
+/// egohafl reads them with a cap ([`hub_token`]) and hands the token to the client. Call first in
+/// `main`, before any thread starts.
+pub fn own_token_resolution() {
+    let off = std::env::var_os(IMPLICIT_TOKEN_SWITCH).is_some_and(|v| !v.is_empty());
+    let _ = IMPLICIT_TOKEN_DISABLED.set(off);
+    std::env::set_var(IMPLICIT_TOKEN_SWITCH, "1");
+}
+
+/// The Hub token, in hf-hub's order (`HF_TOKEN`, the file `HF_TOKEN_PATH` names, `$HF_HOME/token`),
+/// each file read only if it is a regular file of at most [`TOKEN_FILE_MAX`] bytes; registered with
+/// the redaction layer. `None` where the user turned implicit tokens off.
+pub fn hub_token(hf_home: &std::path::Path) -> Option<String> {
+    if IMPLICIT_TOKEN_DISABLED.get().copied().unwrap_or(false) {
+        return None;
+    }
+    let token = token_candidates(hf_home).next()?;
+    register(&token);
+    Some(token)
 }
 
 /// Where a credential after `Authorization:` or `Bearer` ends: at a quote, a comma, a closing bracket,
@@ -118,12 +161,72 @@ fn mask_hf_shaped(message: &str) -> String {
     out
 }
 
+/// `s` percent-encoded as a URL component (every byte but the unreserved ones), upper- and lower-case hex.
+fn percent_encoded(s: &str) -> [String; 2] {
+    let enc = |upper: bool| {
+        s.bytes()
+            .map(|b| match b {
+                b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'-' | b'.' | b'_' | b'~' => (b as char).to_string(),
+                _ if upper => format!("%{b:02X}"),
+                _ => format!("%{b:02x}"),
+            })
+            .collect::<String>()
+    };
+    [enc(true), enc(false)]
+}
+
+/// A URL's user information (`scheme://user:password@host`) masked: `scheme://***@host`.
+fn mask_userinfo(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text;
+    while let Some(i) = rest.find("://") {
+        out.push_str(&rest[..i + 3]);
+        let tail = &rest[i + 3..];
+        let authority =
+            tail.find(|c: char| matches!(c, '/' | '?' | '#' | '"' | '\'' | '<' | '>') || c.is_whitespace()).unwrap_or(tail.len());
+        match tail[..authority].rfind('@') {
+            Some(at) => {
+                out.push_str(MASK);
+                out.push_str(&tail[at..authority]);
+            }
+            None => out.push_str(&tail[..authority]),
+        }
+        rest = &tail[authority..];
+    }
+    out.push_str(rest);
+    out
+}
+
+/// The values of credential-named query parameters masked (`?token=...`, `&access_token=...`).
+fn mask_query_credentials(text: &str) -> String {
+    let mut out = text.to_owned();
+    for name in ["token=", "access_token=", "password=", "key="] {
+        let mut next = String::with_capacity(out.len());
+        let mut rest = out.as_str();
+        while let Some(i) = rest.find(name) {
+            let at_param = i > 0 && matches!(rest.as_bytes()[i - 1], b'?' | b'&' | b';');
+            next.push_str(&rest[..i + name.len()]);
+            let tail = &rest[i + name.len()..];
+            let n = tail.find(|c: char| matches!(c, '&' | '#' | '"' | '\'' | ';') || c.is_whitespace()).unwrap_or(tail.len());
+            next.push_str(if at_param && n > 0 { MASK } else { &tail[..n] });
+            rest = &tail[n..];
+        }
+        next.push_str(rest);
+        out = next;
+    }
+    out
+}
+
 /// The message with every secret masked.
 pub fn redact(message: &str) -> String {
     let mut out = message.to_owned();
     for s in registry().lock().unwrap_or_else(|p| p.into_inner()).iter() {
         out = out.replace(s.as_str(), MASK);
+        for e in percent_encoded(s) {
+            out = out.replace(e.as_str(), MASK);
+        }
     }
+    let out = mask_query_credentials(&mask_userinfo(&out));
     let out = mask_after(&out, "authorization", true);
     let out = mask_after(&out, "bearer", false);
     mask_hf_shaped(&out)
@@ -147,5 +250,18 @@ mod tests {
         assert_eq!(redact("authorization failed; a bearer of news"), "authorization failed; a bearer of news");
         register("");
         assert_eq!(redact("a b"), "a b");
+    }
+
+    #[test]
+    fn credentials_in_urls_are_masked_in_every_form() {
+        register("probe/url+secret=42");
+        assert_eq!(redact("redirected to https://hub/x?t=probe%2Furl%2Bsecret%3D42"), "redirected to https://hub/x?t=***");
+        assert_eq!(redact("at http://hub/probe%2furl%2bsecret%3d42/"), "at http://hub/***/");
+        assert_eq!(redact("cannot reach http://alice:pw@127.0.0.1:9/api (refused)"), "cannot reach http://***@127.0.0.1:9/api (refused)");
+        assert_eq!(redact("\"https://bob@hub.example\""), "\"https://***@hub.example\"");
+        assert_eq!(redact("GET https://hub/api?token=abc&x=1#f"), "GET https://hub/api?token=***&x=1#f");
+        assert_eq!(redact("https://hub/a?access_token=abc"), "https://hub/a?access_token=***");
+        assert_eq!(redact("no @ here: https://hub/a/b and mail a@b.c"), "no @ here: https://hub/a/b and mail a@b.c");
+        assert_eq!(redact("my token= is a word"), "my token= is a word");
     }
 }

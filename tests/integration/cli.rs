@@ -173,3 +173,25 @@ fn every_help_argument_has_a_description() {
     }
     assert!(bare.is_empty(), "arguments without a description:\n{}", bare.join("\n"));
 }
+
+/// Every command that prints, its stdout a pipe whose reader has gone (`egohafl status --all | head -1`
+/// once `head` is done): the command ends quietly (SIGPIPE, as any Unix filter), never a panic (101).
+#[test]
+fn a_closed_stdout_ends_a_command_quietly() {
+    use std::os::unix::io::FromRawFd;
+    use std::os::unix::process::ExitStatusExt;
+    let f = crate::fixture::Fixture::built("");
+    let (cfg, out) = (f.config().display().to_string(), f.out().display().to_string());
+    let commands: [&[&str]; 5] =
+        [&["--help"], &["status", &cfg, "--output", &out, "--all"], &["ls", &out], &["plan", &cfg], &["compare", &out, &out]];
+    for args in commands {
+        let mut fds = [0; 2];
+        assert_eq!(unsafe { libc::pipe(fds.as_mut_ptr()) }, 0);
+        unsafe { libc::close(fds[0]) };
+        let closed = unsafe { std::process::Stdio::from_raw_fd(fds[1]) };
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_egohafl")).args(args).stdout(closed).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.code() != Some(101) && !err.contains("panicked"), "{args:?}: {:?} {err}", o.status);
+        assert!(o.status.signal() == Some(libc::SIGPIPE) || o.status.success(), "{args:?}: {:?} {err}", o.status);
+    }
+}

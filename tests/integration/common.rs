@@ -66,6 +66,18 @@ pub fn pexels_12s() -> PathBuf {
     derived("WolfgangLanger_Pexels.mp4", "12s", &["-c", "copy", "-t", "12.012"])
 }
 
+/// The late-hand grid (`bench long --sweep`'s input, its first 8 s): the Pexels clip in a 2x2 grid whose
+/// rows are both [clip | mirrored clip], 1280x720, libx264's defaults at CRF 20. The hand that comes to
+/// the mouth about 2.4 s in is found by the palm detector only after 5 s, and tracked back. Made once.
+pub fn late_hand_grid() -> PathBuf {
+    let grid = "[0:v]split=2[a][b];[b]hflip[m];[a][m]hstack,split=2[r1][r2];[r1][r2]vstack,format=yuv420p[v]";
+    derived(
+        "WolfgangLanger_Pexels.mp4",
+        "grid8s",
+        &["-t", "8", "-filter_complex", grid, "-map", "[v]", "-an", "-c:v", "libx264", "-crf", "20"],
+    )
+}
+
 /// A hand-free sample video (carphone, bikes) at 10 fps: the palm detector runs on every frame of a
 /// video without hands (carphone at its 30 fps is about a third of a fixture build's CPU), and a 3-s
 /// clip's 16 frames are still 16 distinct frames (0.1875 s apart, frames 0.1 s apart). Same size, same

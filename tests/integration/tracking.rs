@@ -12,22 +12,18 @@ use egohafl::track::{run_unit, Hands, Track, TrackUnit};
 const END: f64 = 5.0;
 
 fn track(d: &DetectConfig, targets: Vec<f64>) -> (Track, Vec<(i64, usize)>) {
+    let unit = TrackUnit { index: 0, start: 0.0, keep_from: 0.0, end: END, postroll: 0.0, targets, scope: TrackScope::Video };
+    track_unit(&video("WolfgangLanger_Pexels.mp4"), d, &unit)
+}
+
+fn track_unit(path: &std::path::Path, d: &DetectConfig, unit: &TrackUnit) -> (Track, Vec<(i64, usize)>) {
     if std::env::var_os("ORT_DYLIB_PATH").is_none() {
         std::env::set_var("ORT_DYLIB_PATH", root().join(".cache/onnxruntime/libonnxruntime.so.1.31.1"));
     }
     let models = ModelFiles::load(d, |p| p.to_path_buf()).unwrap();
     let mut det = HandDetector::new(&models, d).unwrap();
-    let unit = TrackUnit { index: 0, start: 0.0, keep_from: 0.0, end: END, postroll: 0.0, targets, scope: TrackScope::Video };
     let mut picks = Vec::new();
-    let t = run_unit(
-        &video("WolfgangLanger_Pexels.mp4"),
-        &unit,
-        (540, 1),
-        Hands::Detect(&mut det),
-        &mut |f, h| picks.push((f.index, h.len())),
-        &|| {},
-    )
-    .unwrap();
+    let t = run_unit(path, unit, (540, 1), Hands::Detect(&mut det), &mut |f, h| picks.push((f.index, h.len())), &|| {}).unwrap();
     (t, picks)
 }
 
@@ -62,6 +58,29 @@ fn a_hand_found_late_is_tracked_back_and_picks_see_its_final_hands() {
         reference.counts.palm_runs
     );
     assert_eq!(picks, vec![(57, 0), (58, 1), (59, 1), (60, 1), (61, 1), (100, 1)], "each pick once, in order, with its final hands");
+}
+
+/// A hand the palm detector first finds just after a `window` block's end (the late-hand grid: the hand
+/// at the mouth from about 2.4 s, found after 5 s) is tracked back onto the block's frames by the
+/// block's post-roll, so the block keeps every hand one unit through the video gives its frames; the
+/// same block without its post-roll loses them.
+#[test]
+fn a_hand_found_just_after_a_block_is_kept_by_the_block() {
+    let grid = crate::common::late_hand_grid();
+    let d = DetectConfig { scope: TrackScope::Window, ..Default::default() };
+    let times: Vec<f64> = (0..40).map(|k| 0.125 * k as f64).collect();
+    let block = egohafl::plan::units::window_units(&times, &d).remove(0);
+    assert_eq!((block.keep_from, block.end, block.postroll), (0.0, 5.0, d.backtrack_seconds));
+    let through = TrackUnit { end: 8.0, postroll: 0.0, scope: TrackScope::Video, ..block.clone() };
+    let hands = |t: &Track| times.iter().map(|&x| t.pick(x).map_or(0, |f| f.hands.len())).collect::<Vec<_>>();
+    let (reference, _) = track_unit(&grid, &d, &through);
+    let (kept, picks) = track_unit(&grid, &d, &block);
+    let (cut, _) = track_unit(&grid, &d, &TrackUnit { postroll: 0.0, ..block.clone() });
+    let total = |v: &[usize]| v.iter().sum::<usize>();
+    assert!(total(&hands(&cut)) < total(&hands(&reference)), "the input has a hand found only after the block: {:?}", hands(&cut));
+    assert_eq!(hands(&kept), hands(&reference), "the block keeps what tracking through gives its frames");
+    assert!(kept.counts.backtracked > 0, "found by tracking back");
+    assert_eq!(picks.iter().map(|p| p.1).sum::<usize>(), total(&hands(&reference)), "the picks saw the final hands");
 }
 
 /// An MPEG-TS (no keyframe index: a seek lands on a frame that is no keyframe, and nothing decodes

@@ -1,7 +1,9 @@
 //! Untrusted data stays in its folder (issue 28): ids that would be paths are bad rows where they enter
 //! (manifest, captions, clip lists) and are refused where they are used (an edited shard, an edited
 //! record of an export's videos); outputs never land on the inputs, the root or the home folder; a
-//! build writes nothing under `$HOME`. The token's redaction is `publish::no_token_prints_wherever_it_came_from`.
+//! build writes nothing under `$HOME`; small files (a marker, a token file, a shard) are opened only if
+//! they are regular files and read with a cap (issue 40). The token's redaction is
+//! `publish::no_token_prints_wherever_it_came_from`.
 
 use crate::common::{egohafl, python, text};
 use crate::fixture::Fixture;
@@ -275,4 +277,79 @@ fn a_video_identical_to_another_keeps_its_identity_for_export() {
     let o = egohafl(&["export", ds.to_str().unwrap(), out.to_str().unwrap(), "--mano", mano.to_str().unwrap(), "--videos"]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(out.join("v1/videos_224p/twin.mp4").is_file());
+}
+
+/// Runs `egohafl args` with `env`, killed after 60 s; gives its status (`None`: it had to be killed),
+/// its peak RSS in MiB (the child's rusage) and its output.
+fn bounded_run(args: &[&str], env: &[(&str, &str)]) -> (Option<i32>, f64, String) {
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_egohafl"));
+    c.args(args).stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped());
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    let mut child = c.spawn().unwrap();
+    let pid = child.id() as libc::pid_t;
+    let (mut out, mut err) = (child.stdout.take().unwrap(), child.stderr.take().unwrap());
+    let readers = std::thread::spawn(move || {
+        use std::io::Read;
+        let (mut a, mut b) = (String::new(), String::new());
+        let _ = out.read_to_string(&mut a);
+        let _ = err.read_to_string(&mut b);
+        a + &b
+    });
+    let t0 = std::time::Instant::now();
+    let (mut status, mut ru) = (0, unsafe { std::mem::zeroed::<libc::rusage>() });
+    loop {
+        let r = unsafe { libc::wait4(pid, &mut status, libc::WNOHANG, &mut ru) };
+        if r == pid {
+            break;
+        }
+        if t0.elapsed().as_secs() > 60 {
+            unsafe { libc::kill(pid, libc::SIGKILL) };
+            unsafe { libc::wait4(pid, &mut status, 0, &mut ru) };
+            return (None, ru.ru_maxrss as f64 / 1024.0, readers.join().unwrap());
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let code = libc::WIFEXITED(status).then(|| libc::WEXITSTATUS(status));
+    (code, ru.ru_maxrss as f64 / 1024.0, readers.join().unwrap())
+}
+
+/// Small files egohafl reads are opened only if they are regular files and read with a cap: a 3-GiB
+/// (sparse) dataset marker, a token path that is `/dev/zero` or a FIFO, and a FIFO in place of a shard
+/// neither fill memory nor hang a command; each ends within a minute under 512 MiB.
+#[test]
+fn hostile_small_files_are_refused_not_read() {
+    let f = Fixture::built("");
+    let out = f.out();
+    let marker = out.join(".egohafl-dataset");
+    let keep = std::fs::read(&marker).unwrap();
+    std::fs::OpenOptions::new().write(true).open(&marker).unwrap().set_len(3 << 30).unwrap();
+    let (code, rss, t) = bounded_run(&["build", f.config().to_str().unwrap(), "--output", out.to_str().unwrap(), "--quiet"], &[]);
+    assert!(code.is_some() && rss < 512.0, "a 3-GiB marker: {code:?}, {rss:.0} MiB\n{t}");
+    std::fs::write(&marker, keep).unwrap();
+
+    let fifo = f.path("token-fifo");
+    let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+    let hf_home = f.path("hf-home");
+    std::fs::create_dir_all(&hf_home).unwrap();
+    for token in ["/dev/zero", fifo.to_str().unwrap()] {
+        let env = [("HF_TOKEN_PATH", token), ("HF_HOME", hf_home.to_str().unwrap())];
+        let (code, rss, t) = bounded_run(&["upload", out.to_str().unwrap(), "me/data", "--endpoint", "http://127.0.0.1:9"], &env);
+        assert!(code.is_some_and(|c| c != 0) && rss < 512.0, "HF_TOKEN_PATH={token}: {code:?}, {rss:.0} MiB\n{t}");
+    }
+
+    let shard = std::fs::read_dir(out.join("data"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|x| x == "parquet"))
+        .unwrap();
+    std::fs::remove_file(&shard).unwrap();
+    let c = std::ffi::CString::new(shard.to_str().unwrap()).unwrap();
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+    let (code, _, t) = bounded_run(&["ls", out.to_str().unwrap()], &[]);
+    let name = shard.file_name().unwrap().to_string_lossy().into_owned();
+    assert!(code.is_some_and(|c| c != 0) && t.contains(&name) && t.contains("not a regular file"), "a FIFO shard: {code:?}\n{t}");
 }

@@ -49,7 +49,7 @@ fn read_shard(path: &Path, sink: &mut dyn FnMut(ReadClip)) -> Result<(), ReadErr
     let bad = |m: String| ReadError::Invalid { path: path.to_path_buf(), message: m };
     let parquet = |source| ReadError::Parquet { path: path.to_path_buf(), source };
     let split = split_of(path);
-    let f = std::fs::File::open(path).map_err(|source| ReadError::Io { path: path.to_path_buf(), source })?;
+    let f = crate::util::fs::open_regular(path).map_err(|source| ReadError::Io { path: path.to_path_buf(), source })?;
     let builder = ParquetRecordBatchReaderBuilder::try_new(f).map_err(parquet)?;
     // Only shards with egohafl's schema are read (the column accesses below rely on it).
     crate::dataset::schema::check_schema(builder.schema()).map_err(bad)?;
@@ -135,7 +135,7 @@ fn for_each_value(
     use parquet::arrow::ProjectionMask;
     for path in shard_paths(dir)? {
         let parquet = |source| ReadError::Parquet { path: path.clone(), source };
-        let f = std::fs::File::open(&path).map_err(|source| ReadError::Io { path: path.clone(), source })?;
+        let f = crate::util::fs::open_regular(&path).map_err(|source| ReadError::Io { path: path.clone(), source })?;
         let b = ParquetRecordBatchReaderBuilder::try_new(f).map_err(parquet)?;
         crate::dataset::schema::check_schema(b.schema()).map_err(|m| ReadError::Invalid { path: path.clone(), message: m })?;
         let mask = ProjectionMask::columns(b.parquet_schema(), [column]);
@@ -231,7 +231,7 @@ fn find_in_shard(path: &Path, uid: &str) -> Result<Option<ReadClip>, ReadError> 
     let parquet = |source| ReadError::Parquet { path: path.to_path_buf(), source };
     let io = |source| ReadError::Io { path: path.to_path_buf(), source };
     let arrow_err = |source| ReadError::Arrow { path: path.to_path_buf(), source };
-    let file = std::fs::File::open(path).map_err(io)?;
+    let file = crate::util::fs::open_regular(path).map_err(io)?;
     let options = ArrowReaderOptions::new().with_page_index_policy(PageIndexPolicy::Optional);
     let meta = ArrowReaderMetadata::load(&file, options).map_err(parquet)?;
     crate::dataset::schema::check_schema(meta.schema()).map_err(|m| ReadError::Invalid { path: path.to_path_buf(), message: m })?;

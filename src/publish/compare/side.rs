@@ -129,7 +129,7 @@ fn side_kind(path: &Path) -> Result<(Kind, Vec<(String, PathBuf)>), CompareError
 
 /// Whether a Parquet file has egohafl's schema (its footer only is read).
 fn is_dataset_shard(f: &Path) -> bool {
-    let Ok(file) = std::fs::File::open(f) else { return false };
+    let Ok(file) = crate::util::fs::open_regular(f) else { return false };
     parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
         .is_ok_and(|b| crate::dataset::schema::check_schema(b.schema()).is_ok())
 }

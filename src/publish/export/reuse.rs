@@ -32,7 +32,8 @@ pub type Records = BTreeMap<String, VideoRecord>;
 /// An earlier export's record (empty when there is none, or it does not read).
 /// Ids that are not plain names (an edited record) are left out: their files are never touched.
 pub fn load(videos_dir: &Path) -> Records {
-    let mut r: Records = std::fs::read(videos_dir.join(RECORD)).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_default();
+    let read = crate::util::fs::read_bounded(&videos_dir.join(RECORD), crate::util::fs::RECORD_MAX).ok();
+    let mut r: Records = read.and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_default();
     r.retain(|v, _| crate::util::ids::check("video_id", v).is_ok());
     r
 }

@@ -122,7 +122,7 @@ pub fn dataset_files(dir: &Path) -> Result<Vec<LocalFile>, PublishError> {
 /// blob header, then one pass that feeds both hashes.
 fn hashes(path: &Path) -> std::io::Result<(u64, String, String)> {
     use std::io::Read;
-    let mut f = std::fs::File::open(path)?;
+    let mut f = crate::util::fs::open_regular(path)?;
     let size = f.metadata()?.len();
     let mut g = sha1::Sha1::new();
     sha1::Digest::update(&mut g, format!("blob {size}\0").as_bytes());
@@ -273,6 +273,10 @@ fn repo_parts(repo: &str) -> Option<(&str, &str)> {
 /// A client for `endpoint` (default: `HF_ENDPOINT`, else the public Hub), with the one retry layer.
 fn client(endpoint: Option<&String>) -> Result<HFClient, PublishError> {
     let mut b = HFClient::builder().retry_max_attempts(HUB_RETRIES).retry_base_delay(HUB_RETRY_BASE_DELAY);
+    // The token as egohafl read it (bounded; hf-hub's own reading is off: `own_token_resolution`).
+    if let Some(t) = crate::util::secrets::hub_token(&hf_hub::hf_home()) {
+        b = b.token(t);
+    }
     if let Some(e) = endpoint {
         b = b.endpoint(e.clone());
     }

@@ -56,7 +56,7 @@ pub fn footer_rows(tail: &[u8], size: u64) -> Result<Tail, String> {
 
 /// The rows of one of our shards, from its footer.
 fn local_rows(path: &Path) -> Result<u64, String> {
-    let f = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let f = crate::util::fs::open_regular(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let meta =
         parquet::file::metadata::ParquetMetaDataReader::new().parse_and_finish(&f).map_err(|e| format!("{}: {e}", path.display()))?;
     Ok(meta.file_metadata().num_rows().max(0) as u64)

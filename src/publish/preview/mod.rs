@@ -332,6 +332,7 @@ pub fn contact_sheet(view: &ClipView, video: &Path) -> Result<RgbImage, PreviewE
                 images[i] = Some(frame.image.as_ref().clone());
             }
         }
+        crate::decode::Flow::Continue
     })?;
     let (w, h) = dec.out_size();
     let th = ((TILE_WIDTH as f64) * h as f64 / w as f64).round() as u32;

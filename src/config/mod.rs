@@ -184,10 +184,14 @@ impl ReconstructConfig {
     /// frames, so the workers spend most of the build waiting on the bounded crop queue: the cores they
     /// leave idle are the reconstructor's (its pool sleeps rather than spins when idle). Outputs do not depend on it (ONNX Runtime's CPU
     /// kernels split work over outputs, not over reductions; measured byte-identical, docs/PERFORMANCE.md).
+    /// ONNX Runtime's intra-op threads: `threads`, or the machine's cores for 0, never more than the
+    /// cores (more only contend for them, and a pool of 1,024 under an address-space limit, as SGE's
+    /// `h_vmem` sets, left ONNX Runtime waiting forever for threads it could not start).
     pub fn intra_threads(&self) -> usize {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         match self.threads {
-            0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
-            n => n,
+            0 => cores,
+            n => n.min(cores),
         }
     }
 

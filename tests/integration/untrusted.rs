@@ -283,10 +283,16 @@ fn a_video_identical_to_another_keeps_its_identity_for_export() {
 /// its peak RSS in MiB (the child's rusage) and its output.
 fn bounded_run(args: &[&str], env: &[(&str, &str)]) -> (Option<i32>, f64, String) {
     let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_egohafl"));
-    c.args(args).stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped());
+    c.args(args);
     for (k, v) in env {
         c.env(k, v);
     }
+    bounded(c)
+}
+
+/// [`bounded_run`] of any command.
+fn bounded(mut c: std::process::Command) -> (Option<i32>, f64, String) {
+    c.stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped());
     let mut child = c.spawn().unwrap();
     let pid = child.id() as libc::pid_t;
     let (mut out, mut err) = (child.stdout.take().unwrap(), child.stderr.take().unwrap());
@@ -352,4 +358,20 @@ fn hostile_small_files_are_refused_not_read() {
     let (code, _, t) = bounded_run(&["ls", out.to_str().unwrap()], &[]);
     let name = shard.file_name().unwrap().to_string_lossy().into_owned();
     assert!(code.is_some_and(|c| c != 0) && t.contains(&name) && t.contains("not a regular file"), "a FIFO shard: {code:?}\n{t}");
+}
+
+/// `[reconstruct] threads = 1024` (in range) under an address-space limit (`ulimit -v`, as SGE's
+/// `h_vmem` sets): ONNX Runtime's pool is capped at the machine's cores, so the build finishes instead
+/// of waiting forever for threads that cannot start.
+#[test]
+fn a_thread_count_past_the_cores_finishes_under_an_address_space_limit() {
+    let f = Fixture::new("");
+    let cfg = std::fs::read_to_string(f.config()).unwrap().replace("model = \"hamer.onnx\"\n", "model = \"hamer.onnx\"\nthreads = 1024\n");
+    f.write("build.toml", &cfg);
+    let mut c = std::process::Command::new("bash");
+    let script = "ulimit -v 6000000; exec \"$0\" build \"$1\" --output \"$2\" --quiet --threads 2";
+    c.args(["-c", script, env!("CARGO_BIN_EXE_egohafl"), f.config().to_str().unwrap(), f.out().to_str().unwrap()]);
+    let (code, _, t) = bounded(c);
+    assert_eq!(code, Some(0), "{t}");
+    assert!(f.counters("reconstruct").0 > 0, "HaMeR ran");
 }

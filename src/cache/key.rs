@@ -1,6 +1,7 @@
-//! key: what a cache key is made of ([`KeyParts`], by name, so a changed key can say what changed)
-//! and a video file's identity ([`video_identity`]: its size, modification time and sampled ranges),
-//! the part every key of a video starts from.
+//! key: what a cache key is made of ([`KeyParts`], by name, so a changed key can say what changed).
+//! A video file's identity (its size, modification time and sampled ranges), the part every key of a
+//! video starts from, is [`crate::util::fileid`]'s ([`video_identity`], re-exported here), read once
+//! per file version by the plan.
 
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};

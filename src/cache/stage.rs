@@ -113,10 +113,6 @@ impl UnitKeys {
     pub fn keys(&self) -> impl Iterator<Item = &str> {
         self.entries.iter().map(|e| e.key.as_str())
     }
-    /// The video file's identity its keys were made with.
-    pub fn video_identity(&self) -> Option<&String> {
-        self.entries.iter().find_map(|e| e.parts.0.get(VIDEO_PART))
-    }
 }
 
 /// A stage whose results the work directory caches, one [`CachedStage::Entry`] per tracking unit.

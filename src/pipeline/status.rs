@@ -131,9 +131,9 @@ impl StatusReport {
 
 /// Why a video's cached results are of another file, when `verify` and its whole file's sha256 is not the
 /// one recorded when it was tracked under the same identity (size, mtime and sampled ranges).
-fn content_changed(index: &IndexEntry, vp: &crate::plan::VideoPlan, identity: Option<&String>) -> Option<Why> {
+fn content_changed(index: &IndexEntry, vp: &crate::plan::VideoPlan) -> Option<Why> {
     let rec = index.content.as_ref()?;
-    if Some(&rec.identity) != identity {
+    if rec.identity != vp.identity {
         return None; // a changed identity already changes the keys
     }
     match crate::util::hash::file_sha256(&vp.entry.path) {
@@ -164,7 +164,7 @@ pub fn status_of(cfg: &LoadedConfig, output: &Path, verify: bool) -> Result<Stat
         let index = work.index(&vp.entry.uid);
         let mut first = None;
         if verify {
-            match content_changed(&index, vp, units.first().and_then(|u| u.video_identity())) {
+            match content_changed(&index, vp) {
                 Some(why) => {
                     first = Some(why);
                     rep.changed.push(vp.entry.uid.clone());

@@ -351,12 +351,9 @@ fn write_sources(out_dir: &Path, work: &WorkDir, videos: &[VideoHead], root: Opt
             let index = work.index(&v.entry.uid);
             // A video whose tracks all came from entries stored for another id (an identical file
             // under two ids: the keys hold the content's identity, not the id) has no index entry of
-            // its own: its identity is the one its keys were made with in this run, read again now.
-            let identity = index
-                .stages
-                .values()
-                .find_map(|k| k.0.get(crate::cache::stage::VIDEO_PART).cloned())
-                .or_else(|| crate::cache::video_identity(&v.entry.path).ok());
+            // its own: its identity is the one its keys were made with in this run, the plan's.
+            let identity =
+                index.stages.values().find_map(|k| k.0.get(crate::cache::stage::VIDEO_PART).cloned()).or_else(|| Some(v.identity.clone()));
             // The whole-file hash taken when it was tracked, if it is of that same content.
             let sha256 =
                 index.content.filter(|c| identity.as_deref().is_some_and(|i| crate::cache::same_content(&c.identity, i))).map(|c| c.sha256);

@@ -217,7 +217,7 @@ impl Annotate<'_> {
         };
         self.close_units(vp, &keys, &mut done, fresh, st, out)?;
         if done.iter().any(|(_, u)| u.tracked) {
-            self.note_content(vp, &keys)?;
+            self.note_content(vp)?;
         }
         let units: Vec<(&TrackUnit, &UnitOutcome)> = keys.iter().zip(&done).map(|(k, (_, u))| (&k.unit, u)).collect();
         let Ok(Some(g)) = st.join.run(VideoDone::Units { vp, units: &units }) else { return Ok(()) };
@@ -257,10 +257,11 @@ impl Annotate<'_> {
 
     /// Records the whole file's sha256 of a video just tracked, for `--verify` (one sequential read,
     /// small beside decoding it).
-    fn note_content(&self, vp: &VideoPlan, keys: &[UnitKeys]) -> Result<(), BuildError> {
-        let Some(identity) = keys.first().and_then(|k| k.video_identity()) else { return Ok(()) };
+    fn note_content(&self, vp: &VideoPlan) -> Result<(), BuildError> {
+        // The identity its keys were made with: the plan's.
+        let identity = vp.identity.clone();
         match crate::util::hash::file_sha256(&vp.entry.path) {
-            Ok(sha256) => Ok(self.work.note_content(&vp.entry.uid, crate::cache::ContentRecord { identity: identity.clone(), sha256 })?),
+            Ok(sha256) => Ok(self.work.note_content(&vp.entry.uid, crate::cache::ContentRecord { identity, sha256 })?),
             // Unreadable now: nothing recorded, and `--verify` says so.
             Err(_) => Ok(()),
         }

@@ -41,5 +41,8 @@ pub mod publish;
 
 pub mod util;
 
+// What the process sets before any thread starts (`main` calls it first).
+pub mod startup;
+
 /// The code version recorded in every output's provenance.
 pub const CODE_VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -189,6 +189,9 @@ enum Cmd {
         /// since the last upload, say), or one that replaces Hub shards whose rows cannot be read.
         #[arg(long)]
         allow_shrink: bool,
+        /// Seconds a Hub response may go without a byte before the request fails (and is retried).
+        #[arg(long, default_value_t = 60)]
+        timeout: u64,
     },
     /// Export a built dataset to another layout (`sfhand`: the CSVs + LMDB SFHand's loader reads).
     Export {
@@ -341,9 +344,19 @@ fn run() -> Result<ExitCode> {
             print_status(&config, output, (all, verify, json), hub.as_ref())?
         }
         Cmd::Gc { config, output, dry_run, forget_unreadable } => gc(&config, output, dry_run, forget_unreadable)?,
-        Cmd::Upload { dataset, repo, revision, private, endpoint, allow_empty, allow_shrink } => {
+        Cmd::Upload { dataset, repo, revision, private, endpoint, allow_empty, allow_shrink, timeout } => {
             let endpoint = endpoint.or_else(|| std::env::var("HF_ENDPOINT").ok());
-            upload(egohafl::publish::hub::UploadOptions { dataset, repo, revision, private, endpoint, allow_empty, allow_shrink })?
+            let read_timeout = std::time::Duration::from_secs(timeout.max(1));
+            upload(egohafl::publish::hub::UploadOptions {
+                dataset,
+                repo,
+                revision,
+                private,
+                endpoint,
+                allow_empty,
+                allow_shrink,
+                read_timeout,
+            })?
         }
         Cmd::Export { format: ExportFormat::Sfhand, dataset, out, mano, force, videos, verify, drop_videos } => {
             let progress = std::io::stderr().is_terminal();
@@ -561,20 +574,7 @@ fn report(e: &anyhow::Error) -> String {
 }
 
 fn main() -> ExitCode {
-    // `egohafl status | head -1`: end quietly when the reader goes, never a panic (exit 101).
-    egohafl::util::pipe::end_quietly_when_stdout_closes();
-    egohafl::util::secrets::own_token_resolution(); // tokens read with a cap, by egohafl alone
-                                                    // Before any thread starts: ONNX Runtime keeps a device id and an event store under
-                                                    // `$HOME/.cache/Microsoft/` unless this is set (its telemetry switch alone does not stop that), and
-                                                    // egohafl writes nothing outside its output and work directory.
-    if std::env::var_os("ORT_DISABLE_TELEMETRY").is_none() {
-        std::env::set_var("ORT_DISABLE_TELEMETRY", "1");
-    }
-    // An upload's memory bounded by its largest shard, not by how many there are (see the constant).
-    use egohafl::publish::hub::{XET_FILE_INGESTION, XET_FILE_INGESTION_ENV};
-    if std::env::var_os(XET_FILE_INGESTION_ENV).is_none() {
-        std::env::set_var(XET_FILE_INGESTION_ENV, XET_FILE_INGESTION);
-    }
+    egohafl::startup::prepare_process();
     match run() {
         Ok(code) => code,
         Err(e) => {

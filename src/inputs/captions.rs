@@ -260,6 +260,11 @@ fn parse_row<'a>(rec: &'a [String], c: &Columns) -> Result<Parsed<'a>, String> {
 
 /// A caption cell: plain text, or a Python list literal of strings, read as `ast.literal_eval` reads it.
 pub fn parse_text(raw: &str) -> Result<Vec<String>, String> {
+    // A caption's text as written (quotes, escapes) is refused well before parsing when it cannot
+    // hold a caption within the caps.
+    if raw.len() > 4 * TEXT_MAX {
+        return Err(format!("caption text is {} bytes; a caption is at most {TEXT_MAX} (egohafl's cap, docs/format.md)", raw.len()));
+    }
     let t = raw.trim();
     let sentences = if t.starts_with('[') && t.ends_with(']') {
         parse_str_list(t).map_err(|m| format!("text looks like a Python list but ast.literal_eval would refuse it: {m}"))?
@@ -270,7 +275,25 @@ pub fn parse_text(raw: &str) -> Result<Vec<String>, String> {
     if sentences.is_empty() {
         return Err("empty caption text".into());
     }
+    within_text_caps(&sentences)?;
     Ok(sentences)
+}
+
+/// Bytes of a caption (its sentences joined with spaces): EgoHOD's are a few hundred.
+pub const TEXT_MAX: usize = 16 << 10;
+/// Sentences a caption may hold.
+pub const SENTENCES_MAX: usize = 256;
+
+/// Whether a caption's sentences are within [`SENTENCES_MAX`] and, joined, [`TEXT_MAX`].
+pub fn within_text_caps<S: AsRef<str>>(sentences: &[S]) -> Result<(), String> {
+    if sentences.len() > SENTENCES_MAX {
+        return Err(format!("the caption holds {} sentences; at most {SENTENCES_MAX} (egohafl's cap, docs/format.md)", sentences.len()));
+    }
+    let joined = sentences.iter().map(|s| s.as_ref().len()).sum::<usize>() + sentences.len().saturating_sub(1);
+    if joined > TEXT_MAX {
+        return Err(format!("the caption is {joined} bytes; at most {TEXT_MAX} (egohafl's cap, docs/format.md)"));
+    }
+    Ok(())
 }
 
 #[cfg(test)]

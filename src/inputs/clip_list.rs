@@ -110,7 +110,10 @@ fn row(v: ListValues, test: bool, at: At) -> Result<CaptionRow, String> {
         Some((ws, we)) => return Err(format!("window {ws:?}..{we:?} does not run forwards within 0..{MAX_SECONDS} s")),
     };
     let sentences = match v.sentences {
-        Some(list) if !list.is_empty() && list.iter().all(|s| !s.trim().is_empty()) => list,
+        Some(list) if !list.is_empty() && list.iter().all(|s| !s.trim().is_empty()) => {
+            super::captions::within_text_caps(&list)?;
+            list
+        }
         Some(_) => return Err("`sentences` is empty or holds an empty sentence".into()),
         None => parse_text(v.caption)?,
     };
@@ -223,7 +226,8 @@ fn read_parquet_file(
     use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
     use parquet::arrow::ProjectionMask;
     let invalid = |message: String| InputError::Invalid { path: path.to_path_buf(), message };
-    let file = std::fs::File::open(path).map_err(|source| InputError::Io { path: path.to_path_buf(), source })?;
+    let file = crate::util::fs::open_regular(path).map_err(|source| InputError::Io { path: path.to_path_buf(), source })?;
+    crate::util::pqguard::footer_within_cap(&file).map_err(invalid)?;
     let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(|source| InputError::Parquet {
         path: path.to_path_buf(),
         what: "is not a readable Parquet file",
@@ -239,8 +243,16 @@ fn read_parquet_file(
             LIST_COLUMNS.join(", ")
         )));
     }
+    // The columns read are held to per-row caps from the footer, before a page is decoded.
+    let read_root = |d: &parquet::schema::types::ColumnDescriptor| present.contains(&d.path().parts()[0].as_str());
+    crate::util::pqguard::check(builder.metadata(), &|d| read_root(d).then(|| list_leaf_cap(d))).map_err(|e| {
+        invalid(format!(
+            "{e}: past a clip list's caps (docs/format.md: a caption of at most {} bytes), so the file is not read",
+            super::captions::TEXT_MAX
+        ))
+    })?;
     let mask = ProjectionMask::columns(builder.parquet_schema(), present.iter().copied());
-    let reader = builder.with_projection(mask).build().map_err(|source| InputError::Parquet {
+    let reader = builder.with_projection(mask).with_batch_size(BATCH_ROWS).build().map_err(|source| InputError::Parquet {
         path: path.to_path_buf(),
         what: "cannot be read",
         source,
@@ -261,6 +273,21 @@ fn read_parquet_file(
         at += batch.num_rows();
     }
     Ok(())
+}
+
+/// Rows of a Parquet list decoded at a time.
+const BATCH_ROWS: usize = 1024;
+
+/// The cap a row of a list's read leaf: text of at most a caption's cap (ids, captions, labels), a
+/// caption's sentences, one number.
+fn list_leaf_cap(d: &parquet::schema::types::ColumnDescriptor) -> crate::util::pqguard::LeafCap {
+    use crate::util::pqguard::LeafCap;
+    let text = super::captions::TEXT_MAX as u64;
+    match (d.path().parts()[0].as_str(), d.physical_type()) {
+        ("sentences", _) => LeafCap::text(super::captions::SENTENCES_MAX as u64, text),
+        (_, parquet::basic::Type::BYTE_ARRAY | parquet::basic::Type::FIXED_LEN_BYTE_ARRAY) => LeafCap::text(1, 4 * text),
+        _ => LeafCap::fixed(1),
+    }
 }
 
 /// One record batch of a Parquet list, its columns typed (text as strings, numbers as float64).
@@ -400,5 +427,36 @@ mod tests {
         let p = dir.path().join("l.csv");
         std::fs::write(&p, "video_id,start_second,end_second,caption\nv,0,3,x\n").unwrap();
         assert!(read_clip_list(&p, false).unwrap_err().to_string().contains("`uid`"));
+    }
+
+    /// A caption past the cap: a row problem in a CSV list; in a Parquet list of one row, refused
+    /// from the footer before the column is decoded.
+    #[test]
+    fn a_caption_past_the_cap_is_refused() {
+        use arrow::array::{ArrayRef, Float64Array, StringArray};
+        let dir = tempfile::tempdir().unwrap();
+        let big = "w".repeat(super::super::captions::TEXT_MAX + 1);
+        let p = dir.path().join("EgoHaFL_train.csv");
+        std::fs::write(&p, format!("uid,video_id,start_second,end_second,caption\na,v,0,3,ok\nb,v,3,6,{big}\n")).unwrap();
+        let (rows, probs) = read_clip_list(&p, false).unwrap();
+        assert_eq!((rows.len(), probs.len()), (1, 1));
+        assert!(probs[0].message.contains("at most 16384"), "{}", probs[0].message);
+        let col = |v: Vec<&str>| Arc::new(StringArray::from(v)) as ArrayRef;
+        let num = |v: f64| Arc::new(Float64Array::from(vec![v])) as ArrayRef;
+        let huge = "w".repeat(8 << 20);
+        let batch = arrow::array::RecordBatch::try_from_iter([
+            ("uid", col(vec!["a"])),
+            ("video_id", col(vec!["v"])),
+            ("start_second", num(0.0)),
+            ("end_second", num(3.0)),
+            ("caption", col(vec![huge.as_str()])),
+        ])
+        .unwrap();
+        let q = dir.path().join("list.parquet");
+        let mut w = parquet::arrow::ArrowWriter::try_new(std::fs::File::create(&q).unwrap(), batch.schema(), None).unwrap();
+        w.write(&batch).unwrap();
+        w.close().unwrap();
+        let e = read_clip_list(&q, false).unwrap_err().to_string();
+        assert!(e.contains("row group 0 (row 0): column `caption`") && e.contains("bytes uncompressed"), "{e}");
     }
 }

@@ -33,7 +33,12 @@ pub enum OriginError {
         "{output} holds a dataset built from {recorded}, not from {config}: give this config its own `[output] dir` (or pass --output), or pass --force to rebuild that folder from this config"
     )]
     OtherConfig { output: PathBuf, recorded: PathBuf, config: PathBuf },
+    #[error("cannot read the dataset marker {path} (egohafl's is a few hundred bytes of JSON): move it away, or pass --force to rebuild that folder from this config")]
+    Marker { path: PathBuf, source: std::io::Error },
 }
+
+/// The most a dataset marker may hold (egohafl's are a few hundred bytes).
+pub const MARKER_MAX: u64 = 1 << 20;
 
 impl BuiltFrom {
     pub fn of(cfg: &LoadedConfig, output: &Path) -> Self {
@@ -55,10 +60,18 @@ impl BuiltFrom {
     /// The record in a dataset folder's marker, if it holds one (a marker of an egohafl before the
     /// record holds a line of text: no record).
     pub fn read(output: &Path) -> Option<Self> {
-        serde_json::from_slice(
-            &crate::util::fs::read_bounded(&output.join(crate::dataset::DATASET_MARKER), crate::util::fs::RECORD_MAX).ok()?,
-        )
-        .ok()
+        Self::read_checked(output).ok().flatten()
+    }
+
+    /// [`BuiltFrom::read`], telling a marker that is there but cannot be read (too large, not a
+    /// regular file) from one without a record.
+    pub fn read_checked(output: &Path) -> Result<Option<Self>, OriginError> {
+        let path = output.join(crate::dataset::DATASET_MARKER);
+        match crate::util::fs::read_bounded(&path, MARKER_MAX) {
+            Ok(b) => Ok(serde_json::from_slice(&b).ok()),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(source) => Err(OriginError::Marker { path, source }),
+        }
     }
 
     pub fn to_bytes(&self) -> Vec<u8> {
@@ -71,7 +84,11 @@ impl BuiltFrom {
 /// Refuses a config file other than the one the output was last written from, unless `force`.
 pub fn check(cfg: &LoadedConfig, output: &Path, force: bool) -> Result<(), OriginError> {
     let now = BuiltFrom::of(cfg, output);
-    match BuiltFrom::read(output) {
+    let was = match BuiltFrom::read_checked(output) {
+        Err(_) if force => None,
+        r => r?,
+    };
+    match was {
         Some(was) if !was.same_config(&now) && !force => {
             Err(OriginError::OtherConfig { output: output.to_path_buf(), recorded: was.config, config: now.config })
         }

@@ -3,7 +3,7 @@
 //! ([`image_ops`]), the fault tests' stopping points ([`failpoint`]) and what an id read from data may be
 //! and the path it may name ([`ids`]), a closed stdout ending the process quietly ([`pipe`]),
 //! the one redaction layer for secrets ([`secrets`]), the folders a command may not write ([`places`]) and bounded
-//! reads of small files ([`fs`]).
+//! reads of small files ([`fs`]), and Parquet footers held to per-row caps before a page is read ([`pqguard`]).
 
 pub mod atomic;
 pub mod error;
@@ -17,5 +17,6 @@ pub mod image_ops;
 pub mod pickle;
 pub mod pipe;
 pub mod places;
+pub mod pqguard;
 pub mod secrets;
 pub mod spool;

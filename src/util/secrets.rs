@@ -52,6 +52,17 @@ fn token_candidates(hf_home: &std::path::Path) -> impl Iterator<Item = String> {
     .filter(|t| !t.is_empty())
 }
 
+/// The first token file (`HF_TOKEN_PATH`'s, `$HF_HOME/token`) that is there but is not read, and why:
+/// not a regular file, past [`TOKEN_FILE_MAX`], not UTF-8 (what a "no token" message names).
+pub fn refused_token_file(hf_home: &std::path::Path) -> Option<(std::path::PathBuf, String)> {
+    let files = [std::env::var_os("HF_TOKEN_PATH").map(std::path::PathBuf::from), Some(hf_home.join("token"))];
+    files.into_iter().flatten().find_map(|p| match crate::util::fs::read_bounded(&p, TOKEN_FILE_MAX) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+        Err(e) => Some((p, e.to_string())),
+        Ok(b) => String::from_utf8(b).is_err().then(|| (p, "it is not UTF-8 text".to_owned())),
+    })
+}
+
 /// The Hub token from each standard place, registered; returns whether any was found. Values are
 /// never returned.
 pub fn register_hub_tokens(hf_home: &std::path::Path) -> bool {

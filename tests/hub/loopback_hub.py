@@ -12,7 +12,12 @@ In `basic` mode bytes are not held and `resolve` answers 404.
 Faults for the tests: while STORE/fail-ROUTE exists (ROUTE = tree or paths-info), that route answers
 500 with a body that echoes the request's Authorization header, as a careless proxy might; while
 STORE/garble-resolve exists, `resolve` serves every file's bytes reversed (a Hub file whose rows cannot
-be read).
+be read). The faults of a hostile Hub, each while its file STORE/NAME exists: `tree-pages` (the tree
+listing answers one entry a page, each page's `Link: rel="next"` naming the next, as the real Hub pages),
+`tree-next` (every tree page's `next` is the file's text, a URL, or the page itself when it says
+`self`), `stall` (the route the file names, `tree` or `paths-info`, waits 100 s before it answers; with
+`-body` appended it sends its headers and 10 bytes of a longer body, then waits), `resolve-redirect`
+(`resolve` answers 302 to the file's text, a base URL, followed by the request's path: another host).
 Env: PORT (default 18080), MODE = xet | basic | regular, LOG (request log), STORE (bodies and tree.json),
 SLOW_XORB (seconds to wait before answering each xorb upload, so a test can kill a client mid-upload).
 Binds 127.0.0.1 only.
@@ -36,6 +41,12 @@ LOG = open(os.environ.get("LOG", os.path.join(STORE, "requests.log")), "a")
 TREE_PATH = os.path.join(STORE, "tree.json")
 LOCK = threading.Lock()
 TREE = json.load(open(TREE_PATH)) if os.path.exists(TREE_PATH) else {"repos": {}, "commits": []}
+
+
+def fault(name):
+    """The text of the fault file STORE/name, or None while it does not exist."""
+    p = os.path.join(STORE, name)
+    return open(p).read().strip() if os.path.exists(p) else None
 
 
 def save():
@@ -222,6 +233,17 @@ class H(BaseHTTPRequestHandler):
                 TREE["repos"][repo] = {"type": req.get("type", "dataset"), "private": bool(req.get("private")), "revs": {"main": {}}}
                 save()
             return self._send(200, {"url": f"http://127.0.0.1:{PORT}/datasets/{repo}", "name": repo})
+        stall = fault("stall")
+        if stall and f"/{stall.removesuffix('-body')}/" in p:
+            if stall.endswith("-body"):
+                self.send_response(200)
+                self.send_header("Content-Type", "application/json")
+                self.send_header("Content-Length", "1000")
+                self.end_headers()
+                self.wfile.write(b"[         ")
+                self.wfile.flush()
+            time.sleep(100)
+            return
         for route in ("tree", "paths-info"):
             if f"/{route}/" in p and os.path.exists(os.path.join(STORE, f"fail-{route}")):
                 return self._send(500, {"error": f"internal error; request had {self.headers.get('Authorization')}"})
@@ -238,7 +260,17 @@ class H(BaseHTTPRequestHandler):
             prefix = (m.group(5) or "").strip("/")
             fs = self.files(m.group(2), m.group(3))
             out = [entry(q, f) for q, f in sorted(fs.items()) if not prefix or q.startswith(prefix + "/")]
-            return self._send(200, out)
+            link = {}
+            if fault("tree-pages") is not None:
+                q = urllib.parse.parse_qs(self.path.partition("?")[2])
+                at = int(q.get("cursor", ["0"])[0])
+                if at + 1 < len(out):
+                    link = {"Link": f'<{p}?recursive=true&cursor={at + 1}>; rel="next"'}
+                out = out[at : at + 1]
+            nxt = fault("tree-next")
+            if nxt is not None:
+                link = {"Link": f'<{self.path if nxt == "self" else nxt}>; rel="next"'}
+            return self._send(200, out, extra=link)
         m = re.match(r"^/api/(models|datasets|spaces)/([^/]+/[^/]+)(/revision/([^/]+))?$", p)
         if m and method == "GET":
             if m.group(2) not in TREE["repos"]:
@@ -248,6 +280,9 @@ class H(BaseHTTPRequestHandler):
             return self._send(200, {"id": m.group(2), "sha": sha, "private": TREE["repos"][m.group(2)].get("private", False), "siblings": [{"rfilename": q} for q in sorted(fs)]})
         m = re.match(r"^/(datasets/|spaces/)?([^/]+/[^/]+)/resolve/([^/]+)/(.+)$", p)
         if m and method in ("GET", "HEAD"):
+            away = fault("resolve-redirect")
+            if away and not away.endswith(f":{PORT}"):
+                return self._send(302, b"", extra={"Location": away + self.path})
             fs = self.files(m.group(2), urllib.parse.unquote(m.group(3)))
             return self.resolve(fs.get(urllib.parse.unquote(m.group(4))), method, self.commit_of(fs))
         m = re.match(r"^/api/(models|datasets|spaces)/([^/]+/[^/]+)/preupload/([^/]+)$", p)

@@ -13,6 +13,7 @@ mod export;
 mod faults;
 mod findings;
 mod fixture;
+mod hostile_hub;
 mod incremental;
 mod nothing_lost;
 mod own_files;

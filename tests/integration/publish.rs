@@ -14,19 +14,28 @@ pub(crate) struct Hub {
     child: Child,
     port: u16,
     pub(crate) store: PathBuf,
+    log: PathBuf,
     _dir: tempfile::TempDir,
 }
 
 impl Hub {
     pub(crate) fn start(mode: &str, slow_xorb: &str) -> Hub {
         let dir = tempfile::tempdir().unwrap();
-        let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
         let store = dir.path().join("store");
+        Hub::start_in(mode, slow_xorb, dir, store.clone(), store.join("requests.log"))
+    }
+
+    /// A stand-in on `store` (which may be another's, or seeded with `tree.json` and `blobs/`), its
+    /// requests logged to `log`.
+    pub(crate) fn start_in(mode: &str, slow_xorb: &str, dir: tempfile::TempDir, store: PathBuf, log: PathBuf) -> Hub {
+        let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+        std::fs::create_dir_all(&store).unwrap();
         let child = Command::new(crate::common::python3())
             .arg(root().join("tests/hub/loopback_hub.py"))
             .env("PORT", port.to_string())
             .env("MODE", mode)
             .env("STORE", &store)
+            .env("LOG", &log)
             .env("SLOW_XORB", slow_xorb)
             .stdout(Stdio::null())
             .stderr(Stdio::null())
@@ -37,7 +46,7 @@ impl Hub {
             assert!(t.elapsed() < Duration::from_secs(20), "loopback hub did not start");
             std::thread::sleep(Duration::from_millis(50));
         }
-        Hub { child, port, store, _dir: dir }
+        Hub { child, port, store, log, _dir: dir }
     }
 
     pub(crate) fn endpoint(&self) -> String {
@@ -49,8 +58,8 @@ impl Hub {
             .unwrap()
     }
 
-    fn log(&self) -> String {
-        std::fs::read_to_string(self.store.join("requests.log")).unwrap_or_default()
+    pub(crate) fn log(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
     }
 }
 

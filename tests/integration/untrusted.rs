@@ -293,6 +293,13 @@ fn bounded_run(args: &[&str], env: &[(&str, &str)]) -> (Option<i32>, f64, String
 /// [`bounded_run`] of any command.
 fn bounded(mut c: std::process::Command) -> (Option<i32>, f64, String) {
     c.stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped());
+    // A hook before exec makes the standard library fork rather than vfork: the child's ru_maxrss then
+    // starts from this process's current RSS, not from its high-water mark (vfork's child execs from
+    // this process's own memory map and keeps its peak).
+    unsafe {
+        use std::os::unix::process::CommandExt;
+        c.pre_exec(|| Ok(()));
+    }
     let mut child = c.spawn().unwrap();
     let pid = child.id() as libc::pid_t;
     let (mut out, mut err) = (child.stdout.take().unwrap(), child.stderr.take().unwrap());
@@ -332,7 +339,8 @@ fn hostile_small_files_are_refused_not_read() {
     let keep = std::fs::read(&marker).unwrap();
     std::fs::OpenOptions::new().write(true).open(&marker).unwrap().set_len(3 << 30).unwrap();
     let (code, rss, t) = bounded_run(&["build", f.config().to_str().unwrap(), "--output", out.to_str().unwrap(), "--quiet"], &[]);
-    assert!(code.is_some() && rss < 512.0, "a 3-GiB marker: {code:?}, {rss:.0} MiB\n{t}");
+    assert!(code.is_some_and(|c| c != 0 && c != 101) && rss < 512.0, "a 3-GiB marker: {code:?}, {rss:.0} MiB\n{t}");
+    assert!(t.contains("cannot read the dataset marker") && t.contains(".egohafl-dataset"), "the marker named\n{t}");
     std::fs::write(&marker, keep).unwrap();
 
     let fifo = f.path("token-fifo");
@@ -342,8 +350,9 @@ fn hostile_small_files_are_refused_not_read() {
     std::fs::create_dir_all(&hf_home).unwrap();
     for token in ["/dev/zero", fifo.to_str().unwrap()] {
         let env = [("HF_TOKEN_PATH", token), ("HF_HOME", hf_home.to_str().unwrap())];
-        let (code, rss, t) = bounded_run(&["upload", out.to_str().unwrap(), "me/data", "--endpoint", "http://127.0.0.1:9"], &env);
-        assert!(code.is_some_and(|c| c != 0) && rss < 512.0, "HF_TOKEN_PATH={token}: {code:?}, {rss:.0} MiB\n{t}");
+        let (code, rss, t) = bounded_run(&["upload", out.to_str().unwrap(), "--repo", "me/data", "--endpoint", "http://127.0.0.1:9"], &env);
+        assert!(code.is_some_and(|c| c != 0 && c != 101) && rss < 512.0, "HF_TOKEN_PATH={token}: {code:?}, {rss:.0} MiB\n{t}");
+        assert!(t.contains(token), "HF_TOKEN_PATH={token}: the file named\n{t}");
     }
 
     let shard = std::fs::read_dir(out.join("data"))
@@ -374,4 +383,66 @@ fn a_thread_count_past_the_cores_finishes_under_an_address_space_limit() {
     let (code, _, t) = bounded(c);
     assert_eq!(code, Some(0), "{t}");
     assert!(f.counters("reconstruct").0 > 0, "HaMeR ran");
+}
+
+/// A received shard whose one row lies about its size (the three: 4,000,000 frames in a 22-KB
+/// shard, 1,000,000 hands on one frame, a 256-MiB caption) is refused from its footer by every reader
+/// (`ls`, `compare`, `preview`, `export`, `upload`'s check), naming the shard, the row and the field,
+/// within 512 MiB and a minute.
+#[test]
+fn parquet_bombs_are_refused_by_every_reader_in_bounded_memory() {
+    use egohafl::dataset::shard::{write_shard, writer_properties};
+    let f = Fixture::built("");
+    let out = f.out();
+    let row = crate::common::read_rows(&out).into_iter().find(|r| r.frames.iter().any(|fr| !fr.hands.is_empty())).unwrap();
+    let uid = row.uid.clone();
+    let hand = row.frames.iter().flat_map(|fr| fr.hands.iter()).next().unwrap().clone();
+    // Each bomb is made, written and dropped before the commands run: a child's peak RSS (wait4's
+    // ru_maxrss) counts what this process held when it spawned the child.
+    let make = |name: &str| -> egohafl::dataset::ClipRow {
+        let mut r = row.clone();
+        match name {
+            "frames" => r.frames = vec![egohafl::dataset::schema::FrameRow { hands: Vec::new(), ..r.frames[0].clone() }; 4_000_000],
+            "hands" => {
+                r.frames.truncate(1);
+                r.frames[0].hands = vec![hand.clone(); 1_000_000];
+            }
+            _ => r.caption = "x".repeat(256 << 20),
+        }
+        r
+    };
+    let data = out.join("data");
+    let props = writer_properties(&Default::default()).unwrap();
+    let export = f.path("export");
+    let bombs = [
+        ("frames", "annotation.list.item.frame_index"),
+        ("hands", "annotation.list.item.hands.list.item.is_right"),
+        ("caption", "column `caption`"),
+    ];
+    for (name, field) in bombs {
+        for s in std::fs::read_dir(&data).unwrap().flatten() {
+            std::fs::remove_file(s.path()).unwrap();
+        }
+        let shard = "train-00000-of-00001.parquet";
+        write_shard(&data, shard, &[make(name)], &props).unwrap();
+        unsafe { libc::malloc_trim(0) };
+        let size = std::fs::metadata(data.join(shard)).unwrap().len();
+        let o = out.to_str().unwrap();
+        let runs: [(&str, Vec<&str>); 5] = [
+            ("ls", vec!["ls", o]),
+            ("compare", vec!["compare", o, o]),
+            ("preview", vec!["preview", o, &uid, "-o", "/dev/null"]),
+            ("export", vec!["export", o, export.to_str().unwrap()]),
+            ("upload", vec!["upload", o, "--repo", "me/data", "--endpoint", "http://127.0.0.1:9"]),
+        ];
+        for (cmd, args) in runs {
+            let (code, rss, t) = bounded_run(&args, &[("HF_TOKEN", "hf_bombtoken0123456789")]);
+            assert!(code.is_some_and(|c| c != 0 && c != 101), "{name} bomb ({size} bytes), {cmd}: {code:?}\n{t}");
+            assert!(rss < 512.0, "{name} bomb, {cmd}: {rss:.0} MiB peak\n{t}");
+            assert!(
+                t.contains(shard) && t.contains("row 0") && t.contains(field),
+                "{name} bomb, {cmd}: the shard, row and field named\n{t}"
+            );
+        }
+    }
 }

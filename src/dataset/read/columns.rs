@@ -229,6 +229,8 @@ impl Columns {
         if sentences.null_count() > 0 {
             return Err("`sentences` holds a null".into());
         }
+        let texts: Vec<&str> = sentences.as_string::<i32>().iter().map(Option::unwrap_or_default).collect();
+        super::caps::check_text(self.caption.value(i), &texts, self.intrinsics_source.value(i))?;
         let k = match self.k.iter().filter(|a| a.is_valid(i)).count() {
             0 => None,
             4 => Some(self.k.each_ref().map(|a| a.value(i))),
@@ -249,7 +251,7 @@ impl Columns {
             clip_start: t[2],
             clip_end: t[3],
             caption: self.caption.value(i).to_owned(),
-            sentences: sentences.as_string::<i32>().iter().map(|s| s.unwrap_or_default().to_owned()).collect(),
+            sentences: texts.iter().map(|s| (*s).to_owned()).collect(),
             k,
             vid_w: self.size[0].value(i),
             vid_h: self.size[1].value(i),

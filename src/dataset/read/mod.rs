@@ -35,6 +35,7 @@ pub struct ReadClip {
     pub row: ClipRow,
 }
 
+pub mod caps;
 mod columns;
 use columns::Columns;
 
@@ -44,26 +45,50 @@ fn split_of(path: &Path) -> String {
     name.split('-').next().unwrap_or("train").to_owned()
 }
 
-/// Reads one shard, handing each clip to `sink` as it is read.
-fn read_shard(path: &Path, sink: &mut dyn FnMut(ReadClip)) -> Result<(), ReadError> {
-    let bad = |m: String| ReadError::Invalid { path: path.to_path_buf(), message: m };
+/// A shard's footer, its schema and its caps checked (see [`caps`]); the file to read its pages from.
+/// The footer is read only when it declares at most [`crate::util::pqguard::FOOTER_MAX`] bytes, and the
+/// page index (which `find_clip` uses) only when its declared ranges are as small.
+fn open_shard(path: &Path, page_index: bool) -> Result<(std::fs::File, parquet::arrow::arrow_reader::ArrowReaderMetadata), ReadError> {
+    use parquet::arrow::arrow_reader::{ArrowReaderMetadata, ArrowReaderOptions};
+    use parquet::file::metadata::PageIndexPolicy;
+    let io = |source| ReadError::Io { path: path.to_path_buf(), source };
+    let invalid = |message| ReadError::Invalid { path: path.to_path_buf(), message };
     let parquet = |source| ReadError::Parquet { path: path.to_path_buf(), source };
-    let split = split_of(path);
-    let f = crate::util::fs::open_regular(path).map_err(|source| ReadError::Io { path: path.to_path_buf(), source })?;
-    let builder = ParquetRecordBatchReaderBuilder::try_new(f).map_err(parquet)?;
+    let f = crate::util::fs::open_regular(path).map_err(io)?;
+    crate::util::pqguard::footer_within_cap(&f).map_err(invalid)?;
+    let skip = ArrowReaderOptions::new().with_page_index_policy(PageIndexPolicy::Skip);
+    let mut meta = ArrowReaderMetadata::load(&f, skip).map_err(parquet)?;
     // Only shards with egohafl's schema are read (the column accesses below rely on it).
-    crate::dataset::schema::check_schema(builder.schema()).map_err(bad)?;
-    let mut row = 0;
-    for batch in builder.build().map_err(parquet)? {
-        let b = batch.map_err(|source| ReadError::Arrow { path: path.to_path_buf(), source })?;
+    crate::dataset::schema::check_schema(meta.schema()).map_err(invalid)?;
+    crate::util::pqguard::check(meta.metadata(), &caps::leaf_cap).map_err(|e| {
+        invalid(format!(
+            "{e}: a row past egohafl's caps (docs/format.md), so the shard is not read; was it edited? build it again or get it again"
+        ))
+    })?;
+    if page_index && crate::util::pqguard::page_index_bytes(meta.metadata()) <= crate::util::pqguard::FOOTER_MAX {
+        let options = ArrowReaderOptions::new().with_page_index_policy(PageIndexPolicy::Optional);
+        meta = ArrowReaderMetadata::load(&f, options).map_err(parquet)?;
+    }
+    Ok((f, meta))
+}
+
+/// Reads one shard, handing each clip to `sink` as it is read (memory: one batch, see [`caps`]).
+fn read_shard(path: &Path, rules: &mut caps::Rules, sink: &mut dyn FnMut(ReadClip)) -> Result<(), ReadError> {
+    let bad = |m: String| ReadError::Invalid { path: path.to_path_buf(), message: m };
+    let split = split_of(path);
+    let (f, meta) = open_shard(path, false)?;
+    let mut reader = caps::Guarded::open(path, &f, &meta, None, None)?;
+    loop {
+        let row = reader.row;
+        let Some(batch) = reader.next_batch(rules) else { break };
+        let b = batch?;
         let cols = Columns::new(&b, path)?;
         for i in 0..b.num_rows() {
             let clip = cols.row(i).map_err(|m| {
                 let uid = cols.uid.is_valid(i).then(|| format!(" (uid `{}`)", cols.uid.value(i))).unwrap_or_default();
-                bad(format!("row {row}{uid}: {m}; this row breaks egohafl's schema (was the shard edited?): build it again"))
+                bad(format!("row {}{uid}: {m}; this row breaks egohafl's schema (was the shard edited?): build it again", row + i))
             })?;
             sink(ReadClip { split: split.clone(), row: clip });
-            row += 1;
         }
     }
     Ok(())
@@ -99,9 +124,10 @@ pub fn read_dataset(dir: &Path) -> Result<Vec<ReadClip>, ReadError> {
 /// Hands every clip of a dataset folder to `sink` as it is read, in shard-name order; memory: one
 /// batch. The sink's error stops the read.
 pub fn for_each_clip<E: From<ReadError>>(dir: &Path, sink: &mut dyn FnMut(ReadClip) -> Result<(), E>) -> Result<(), E> {
+    let mut rules = caps::Rules::default();
     for path in shard_paths(dir)? {
         let mut failed = None;
-        read_shard(&path, &mut |c| {
+        read_shard(&path, &mut rules, &mut |c| {
             if failed.is_none() {
                 failed = sink(c).err();
             }
@@ -121,7 +147,7 @@ pub fn shards(dir: &Path) -> Result<Vec<(String, PathBuf)>, ReadError> {
 
 /// Reads one shard of a dataset, a clip at a time (see [`for_each_clip`]).
 pub fn for_each_in_shard(path: &Path, sink: &mut dyn FnMut(ReadClip)) -> Result<(), ReadError> {
-    read_shard(path, sink)
+    read_shard(path, &mut caps::Rules::default(), sink)
 }
 
 /// Every value of one string column of a dataset, shard by shard, with its shard and row there
@@ -135,9 +161,8 @@ fn for_each_value(
     use parquet::arrow::ProjectionMask;
     for path in shard_paths(dir)? {
         let parquet = |source| ReadError::Parquet { path: path.clone(), source };
-        let f = crate::util::fs::open_regular(&path).map_err(|source| ReadError::Io { path: path.clone(), source })?;
-        let b = ParquetRecordBatchReaderBuilder::try_new(f).map_err(parquet)?;
-        crate::dataset::schema::check_schema(b.schema()).map_err(|m| ReadError::Invalid { path: path.clone(), message: m })?;
+        let (f, meta) = open_shard(&path, false)?;
+        let b = ParquetRecordBatchReaderBuilder::new_with_metadata(f, meta).with_batch_size(1024);
         let mask = ProjectionMask::columns(b.parquet_schema(), [column]);
         let mut first = 0usize;
         for batch in b.with_projection(mask).build().map_err(parquet)? {
@@ -225,29 +250,25 @@ fn may_hold(rg: &parquet::file::metadata::RowGroupMetaData, col: usize, uid: &[u
 
 fn find_in_shard(path: &Path, uid: &str) -> Result<Option<ReadClip>, ReadError> {
     use arrow::array::AsArray;
-    use parquet::arrow::arrow_reader::{ArrowReaderMetadata, ArrowReaderOptions, RowSelection, RowSelector};
+    use parquet::arrow::arrow_reader::{RowSelection, RowSelector};
     use parquet::arrow::ProjectionMask;
-    use parquet::file::metadata::PageIndexPolicy;
     let parquet = |source| ReadError::Parquet { path: path.to_path_buf(), source };
     let io = |source| ReadError::Io { path: path.to_path_buf(), source };
     let arrow_err = |source| ReadError::Arrow { path: path.to_path_buf(), source };
-    let file = crate::util::fs::open_regular(path).map_err(io)?;
-    let options = ArrowReaderOptions::new().with_page_index_policy(PageIndexPolicy::Optional);
-    let meta = ArrowReaderMetadata::load(&file, options).map_err(parquet)?;
-    crate::dataset::schema::check_schema(meta.schema()).map_err(|m| ReadError::Invalid { path: path.to_path_buf(), message: m })?;
+    let (file, meta) = open_shard(path, true)?;
     let pq = meta.metadata().file_metadata().schema_descr_ptr();
     let Some(col) = pq.columns().iter().position(|c| c.path().string() == "uid") else { return Ok(None) };
-    let reader = |rg: usize| -> Result<_, ReadError> {
-        let f = file.try_clone().map_err(io)?;
-        Ok(ParquetRecordBatchReaderBuilder::new_with_metadata(f, meta.clone()).with_row_groups(vec![rg]))
-    };
     for rg in 0..meta.metadata().num_row_groups() {
         if !may_hold(meta.metadata().row_group(rg), col, uid.as_bytes()) {
             continue;
         }
         let mut at = None;
         let mut seen = 0usize;
-        for b in reader(rg)?.with_projection(ProjectionMask::leaves(&pq, [col])).build().map_err(parquet)? {
+        let uids = ParquetRecordBatchReaderBuilder::new_with_metadata(file.try_clone().map_err(io)?, meta.clone())
+            .with_row_groups(vec![rg])
+            .with_projection(ProjectionMask::leaves(&pq, [col]))
+            .with_batch_size(1024);
+        for b in uids.build().map_err(parquet)? {
             let b = b.map_err(arrow_err)?;
             let uids = b.column(0).as_string::<i32>();
             if let Some(i) = (0..uids.len()).find(|&i| uids.is_null(i)) {
@@ -267,8 +288,9 @@ fn find_in_shard(path: &Path, uid: &str) -> Result<Option<ReadClip>, ReadError> 
         }
         let Some(i) = at else { continue };
         let selection = RowSelection::from(vec![RowSelector::skip(i), RowSelector::select(1)]);
-        for b in reader(rg)?.with_row_selection(selection).build().map_err(parquet)? {
-            let b = b.map_err(arrow_err)?;
+        let mut one = caps::Guarded::open(path, &file, &meta, Some(vec![rg]), Some(selection))?;
+        if let Some(b) = one.next_batch(&mut caps::Guarded::rules_of_shard(path, &file, &meta)?) {
+            let b = b?;
             let cols = Columns::new(&b, path)?;
             let row = cols.row(0).map_err(|m| ReadError::Invalid {
                 path: path.to_path_buf(),
@@ -284,8 +306,9 @@ fn find_in_shard(path: &Path, uid: &str) -> Result<Option<ReadClip>, ReadError> 
 /// it sends anything. Returns the rows read, by split.
 pub fn check_dataset(dir: &Path) -> Result<std::collections::BTreeMap<String, u64>, ReadError> {
     let mut rows = std::collections::BTreeMap::new();
+    let mut rules = caps::Rules::default();
     for path in shard_paths(dir)? {
-        read_shard(&path, &mut |c| *rows.entry(c.split).or_insert(0) += 1)?;
+        read_shard(&path, &mut rules, &mut |c| *rows.entry(c.split).or_insert(0) += 1)?;
     }
     Ok(rows)
 }
@@ -383,6 +406,37 @@ mod tests {
     fn with_values(l: &ListArray, values: StructArray) -> ArrayRef {
         let (field, offsets, _, nulls) = l.clone().into_parts();
         std::sync::Arc::new(ListArray::new(field, offsets, std::sync::Arc::new(values), nulls))
+    }
+
+    /// Rows past a cap that the footer lets through (the row group's other rows leave room): each
+    /// refused as its batch is counted or decoded, naming the row, its uid and the field.
+    #[test]
+    fn a_row_past_a_cap_is_refused_by_row_and_field() {
+        use crate::dataset::read::caps::{HANDS_PER_FRAME_MAX, TEXT_MAX};
+        let case = |name: &str, edit: &dyn Fn(&mut ClipRow)| -> String {
+            let dir = scratch(name);
+            let mut rows: Vec<ClipRow> = (0..40).map(|i| sample_row(&format!("u{i:02}"), 1)).collect();
+            edit(&mut rows[37]);
+            write(&dir, &rows);
+            let e = read_dataset(&dir).unwrap_err().to_string();
+            assert!(find_clip(&dir, "u37").is_err(), "{name}: find_clip reads the row through the same caps");
+            std::fs::remove_dir_all(&dir).unwrap();
+            e
+        };
+        let e = case("frames", &|r| r.frames.push(r.frames[0].clone()));
+        assert!(e.contains("row 37 (uid `u37`): `annotation` holds 17 frames where the dataset's clips hold 16"), "{e}");
+        let e = case("hands", &|r| r.frames[5].hands = vec![r.frames[5].hands[0].clone(); HANDS_PER_FRAME_MAX + 1]);
+        assert!(e.contains("row 37 (uid `u37`): frame 5 of `annotation` holds 17 hands; a frame holds at most 16"), "{e}");
+        let e = case("caption", &|r| r.caption = "x".repeat(TEXT_MAX + 1));
+        assert!(e.contains("row 37 (uid `u37`): `caption` is 16385 bytes; at most 16384"), "{e}");
+        let e = case("sentences", &|r| r.sentences = vec!["y".into(); 300]);
+        assert!(e.contains("row 37 (uid `u37`): `sentences`: the caption holds 300 sentences; at most 256"), "{e}");
+        // Within the caps, the same rows read.
+        let dir = scratch("caps-ok");
+        let rows: Vec<ClipRow> = (0..40).map(|i| sample_row(&format!("u{i:02}"), HANDS_PER_FRAME_MAX)).collect();
+        write(&dir, &rows);
+        assert_eq!(read_dataset(&dir).unwrap().len(), 40);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

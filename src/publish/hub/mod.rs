@@ -9,6 +9,7 @@
 //! The token comes from `HF_TOKEN`, `HF_TOKEN_PATH` or `$HF_HOME/token` (the standard places); it is
 //! handed to the client and never printed, logged or written anywhere by egohafl.
 
+pub mod http;
 pub mod shrink;
 
 use hf_hub::repository::{CommitOperation, RepoTreeEntry, RepoTypeDataset};
@@ -34,6 +35,8 @@ pub enum PublishError {
     RowsUnknown { repo: String, why: String },
     #[error("no Hugging Face token: set HF_TOKEN, or log in so that $HF_HOME/token exists")]
     NoToken,
+    #[error("no Hugging Face token: the token file {path} is not read ({why}); a token file is a regular file of at most 64 KiB: fix it, or set HF_TOKEN")]
+    TokenFile { path: PathBuf, why: String },
     #[error("the Hub ({endpoint}) refused or failed: {message}")]
     Hub { endpoint: String, message: String },
 }
@@ -51,6 +54,8 @@ pub struct UploadOptions {
     /// Publish a dataset with fewer rows in a split than the Hub's shards hold (or replace shards whose
     /// rows cannot be read).
     pub allow_shrink: bool,
+    /// How long a Hub response may go without a byte (default [`http::READ_TIMEOUT`]).
+    pub read_timeout: std::time::Duration,
 }
 
 /// One file to publish.
@@ -174,16 +179,6 @@ pub const XET_FILE_INGESTION_ENV: &str = "HF_XET_DATA_MAX_CONCURRENT_FILE_INGEST
 pub const HUB_RETRIES: usize = 5;
 pub const HUB_RETRY_BASE_DELAY: std::time::Duration = std::time::Duration::from_millis(100);
 
-/// Whether the Hub said "not found", read from the error's kind and HTTP status, never its text.
-fn is_not_found(e: &hf_hub::HFError) -> bool {
-    use hf_hub::HFError as E;
-    match e {
-        E::RepoNotFound { .. } | E::RevisionNotFound { .. } | E::EntryNotFound { .. } => true,
-        E::Http { context } => context.status.as_u16() == 404,
-        _ => false,
-    }
-}
-
 /// A message with every secret masked ([`crate::util::secrets::redact`]: the registered tokens, any
 /// `Authorization:` value or `Bearer` credential, anything shaped like a Hub token).
 pub fn redact(message: &str) -> String {
@@ -191,12 +186,12 @@ pub fn redact(message: &str) -> String {
 }
 
 /// A listing the commit depends on failed (after `hf-hub`'s retries): the upload stops, naming it.
-fn listing_failed(what: &str, endpoint: &str, e: hf_hub::HFError) -> PublishError {
+fn listing_failed(what: &str, endpoint: &str, e: &(dyn std::error::Error + 'static)) -> PublishError {
     PublishError::Hub {
         endpoint: endpoint.to_owned(),
         message: format!(
             "could not {what}, so nothing was committed (a transient error is retried {HUB_RETRIES} times): {}",
-            redact(&e.to_string())
+            redact(&crate::util::error::chain(e))
         ),
     }
 }
@@ -207,10 +202,11 @@ fn listing_failed(what: &str, endpoint: &str, e: hf_hub::HFError) -> PublishErro
 /// the new ones (tree), doubling rows on the Hub.
 async fn plan_commit(
     repo: &hf_hub::repository::HFRepository<RepoTypeDataset>,
+    hub: &http::Hub<'_>,
     files: &[LocalFile],
     revision: Option<&String>,
-    endpoint: &str,
 ) -> Result<(Vec<CommitOperation>, UploadReport, Vec<RepoTreeEntry>), PublishError> {
+    let endpoint = hub.endpoint;
     let wanted: Vec<String> = files.iter().map(|f| f.path_in_repo.clone()).collect();
     let existing = repo
         .get_paths_info()
@@ -218,7 +214,7 @@ async fn plan_commit(
         .maybe_revision(revision.cloned())
         .send()
         .await
-        .map_err(|e| listing_failed("ask the Hub which files it has (paths-info)", endpoint, e))?;
+        .map_err(|e| listing_failed("ask the Hub which files it has (paths-info)", endpoint, &e))?;
     let mut report = UploadReport::default();
     let mut ops = Vec::new();
     for f in files {
@@ -230,18 +226,12 @@ async fn plan_commit(
             report.uploaded.push(f.path_in_repo.clone());
         }
     }
-    let listed = {
-        use futures_util::StreamExt;
-        match repo.list_tree().maybe_revision(revision.cloned()).path_in_repo("data".to_owned()).recursive(true).send() {
-            Ok(stream) => stream.collect::<Vec<Result<RepoTreeEntry, hf_hub::HFError>>>().await.into_iter().collect::<Result<Vec<_>, _>>(),
-            Err(e) => Err(e),
-        }
-    };
-    let remote = match listed {
+    let repo_id = format!("{}/{}", repo.owner(), repo.name());
+    let remote = match hub.list_tree(&repo_id, revision.map_or("main", String::as_str), "data").await {
         Ok(v) => v,
         // A repo (or revision) with no data/ folder yet has nothing stale.
-        Err(e) if is_not_found(&e) => Vec::new(),
-        Err(e) => return Err(listing_failed("list the repo's data/ folder", endpoint, e)),
+        Err(e) if e.is_not_found() => Vec::new(),
+        Err(e) => return Err(listing_failed("list the repo's data/ folder", endpoint, &e)),
     };
     for e in &remote {
         if let RepoTreeEntry::File { path, .. } = e {
@@ -270,17 +260,33 @@ fn repo_parts(repo: &str) -> Option<(&str, &str)> {
     repo.split_once('/').filter(|(o, n)| part(o) && part(n))
 }
 
-/// A client for `endpoint` (default: `HF_ENDPOINT`, else the public Hub), with the one retry layer.
-fn client(endpoint: Option<&String>) -> Result<HFClient, PublishError> {
-    let mut b = HFClient::builder().retry_max_attempts(HUB_RETRIES).retry_base_delay(HUB_RETRY_BASE_DELAY);
-    // The token as egohafl read it (bounded; hf-hub's own reading is off: `own_token_resolution`).
-    if let Some(t) = crate::util::secrets::hub_token(&hf_hub::hf_home()) {
-        b = b.token(t);
+/// A client for `endpoint` (default: `HF_ENDPOINT`, else the public Hub), with the one retry layer and
+/// egohafl's HTTP client ([`http::client`]: timeouts, redirects); the token egohafl read, if any.
+struct Clients {
+    hf: HFClient,
+    http: reqwest::Client,
+    token: Option<String>,
+}
+
+impl Clients {
+    fn new(endpoint: Option<&String>, read_timeout: std::time::Duration) -> Result<Clients, PublishError> {
+        let failed = |message: String| PublishError::Hub { endpoint: endpoint.cloned().unwrap_or_default(), message: redact(&message) };
+        let http = http::client(read_timeout).map_err(failed)?;
+        let mut b = HFClient::builder().retry_max_attempts(HUB_RETRIES).retry_base_delay(HUB_RETRY_BASE_DELAY).client(http.clone());
+        // The token as egohafl read it (bounded; hf-hub's own reading is off: `own_token_resolution`).
+        let token = crate::util::secrets::hub_token(&hf_hub::hf_home());
+        if let Some(t) = &token {
+            b = b.token(t.clone());
+        }
+        if let Some(e) = endpoint {
+            b = b.endpoint(e.clone());
+        }
+        Ok(Clients { hf: b.build().map_err(|e| failed(e.to_string()))?, http, token })
     }
-    if let Some(e) = endpoint {
-        b = b.endpoint(e.clone());
+
+    fn hub(&self) -> http::Hub<'_> {
+        http::Hub { http: &self.http, endpoint: self.hf.endpoint(), token: self.token.as_deref() }
     }
-    b.build().map_err(|e| PublishError::Hub { endpoint: endpoint.cloned().unwrap_or_default(), message: redact(&e.to_string()) })
 }
 
 fn runtime() -> Result<tokio::runtime::Runtime, PublishError> {
@@ -298,15 +304,16 @@ pub fn behind(dataset: &Path, repo: &str, revision: Option<&String>, endpoint: O
     let files = dataset_files(dataset)?;
     // Registers any token with the redaction layer; a public repo needs none.
     let _ = token_available();
-    let client = client(endpoint)?;
+    let clients = Clients::new(endpoint, http::READ_TIMEOUT)?;
+    let client = &clients.hf;
     let endpoint = client.endpoint().to_owned();
     runtime()?.block_on(async {
         let repo = client.dataset(owner, name);
-        let exists = repo.exists().send().await.map_err(|e| listing_failed("ask the Hub whether the repo exists", &endpoint, e))?;
+        let exists = repo.exists().send().await.map_err(|e| listing_failed("ask the Hub whether the repo exists", &endpoint, &e))?;
         if !exists {
             return Ok(UploadReport { uploaded: files.iter().map(|f| f.path_in_repo.clone()).collect(), ..Default::default() });
         }
-        Ok(plan_commit(&repo, &files, revision, &endpoint).await?.1)
+        Ok(plan_commit(&repo, &clients.hub(), &files, revision).await?.1)
     })
 }
 
@@ -319,9 +326,13 @@ pub fn upload(opts: &UploadOptions) -> Result<UploadReport, PublishError> {
         return Err(PublishError::Empty { path: opts.dataset.clone() });
     }
     if !token_available() {
-        return Err(PublishError::NoToken);
+        return Err(match crate::util::secrets::refused_token_file(&hf_hub::hf_home()) {
+            Some((path, why)) => PublishError::TokenFile { path, why },
+            None => PublishError::NoToken,
+        });
     }
-    let client = client(opts.endpoint.as_ref())?;
+    let clients = Clients::new(opts.endpoint.as_ref(), opts.read_timeout)?;
+    let client = &clients.hf;
     let endpoint = client.endpoint().to_owned();
     let hub = |e: hf_hub::HFError| PublishError::Hub { endpoint: endpoint.clone(), message: redact(&e.to_string()) };
     runtime()?.block_on(async {
@@ -335,9 +346,10 @@ pub fn upload(opts: &UploadOptions) -> Result<UploadReport, PublishError> {
             .await
             .map_err(hub)?;
         let repo = client.dataset(owner, name);
-        let (ops, report, remote) = plan_commit(&repo, &files, opts.revision.as_ref(), &endpoint).await?;
+        let (ops, report, remote) = plan_commit(&repo, &clients.hub(), &files, opts.revision.as_ref()).await?;
         if !opts.allow_shrink {
-            match shrink::check(&repo, opts.revision.as_ref(), &remote, &files, &rows).await {
+            let at = shrink::At { hub: clients.hub(), repo: &opts.repo, revision: opts.revision.as_deref().unwrap_or("main") };
+            match shrink::check(&at, &remote, &files, &rows).await {
                 Some(shrink::Held::Fewer(why)) => return Err(PublishError::Shrink { repo: opts.repo.clone(), why }),
                 Some(shrink::Held::Unknown(why)) => return Err(PublishError::RowsUnknown { repo: opts.repo.clone(), why }),
                 None => {}

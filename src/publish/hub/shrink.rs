@@ -10,7 +10,7 @@
 //! shrink: the upload is refused, naming it, unless `--allow-shrink`.
 
 use super::{same, LocalFile};
-use hf_hub::repository::{HFRepository, RepoTreeEntry, RepoTypeDataset};
+use hf_hub::repository::RepoTreeEntry;
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -45,34 +45,46 @@ pub fn footer_rows(tail: &[u8], size: u64) -> Result<Tail, String> {
     if len + 8 > size {
         return Err(format!("its footer claims {len} bytes of a {size}-byte file"));
     }
+    crate::util::pqguard::footer_len_within_cap(len, size)?;
     if (len + 8) as usize > tail.len() {
         return Ok(Tail::Needs(len + 8));
     }
     let start = tail.len() - 8 - len as usize;
     let meta = parquet::file::metadata::ParquetMetaDataReader::decode_metadata(&tail[start..tail.len() - 8])
         .map_err(|e| format!("its footer does not decode: {e}"))?;
-    u64::try_from(meta.file_metadata().num_rows()).map(Tail::Rows).map_err(|_| "its footer declares a negative row count".into())
+    declared_rows(&meta).map(Tail::Rows)
+}
+
+/// The rows a footer declares, held to its row groups' rows (a footer declaring 0 rows over row groups
+/// holding 7 is no count).
+fn declared_rows(meta: &parquet::file::metadata::ParquetMetaData) -> Result<u64, String> {
+    let declared = meta.file_metadata().num_rows();
+    let groups: i64 = meta.row_groups().iter().map(|g| g.num_rows()).sum();
+    if declared != groups || declared < 0 {
+        return Err(format!("its footer declares {declared} rows where its row groups hold {groups}"));
+    }
+    Ok(declared as u64)
 }
 
 /// The rows of one of our shards, from its footer.
 fn local_rows(path: &Path) -> Result<u64, String> {
     let f = crate::util::fs::open_regular(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    crate::util::pqguard::footer_within_cap(&f).map_err(|e| format!("{}: {e}", path.display()))?;
     let meta =
         parquet::file::metadata::ParquetMetaDataReader::new().parse_and_finish(&f).map_err(|e| format!("{}: {e}", path.display()))?;
-    Ok(meta.file_metadata().num_rows().max(0) as u64)
+    declared_rows(&meta).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// Where the Hub's shards are read: the requests' client, the repo and its revision.
+pub struct At<'a> {
+    pub hub: super::http::Hub<'a>,
+    pub repo: &'a str,
+    pub revision: &'a str,
 }
 
 /// The rows of a Hub shard of `size` bytes, read from its footer by one or two ranged downloads.
-async fn remote_rows(repo: &HFRepository<RepoTypeDataset>, revision: Option<&String>, path: &str, size: u64) -> Result<u64, String> {
-    let fetch = |n: u64| async move {
-        repo.download_file_to_bytes()
-            .filename(path.to_owned())
-            .maybe_revision(revision.cloned())
-            .range(size.saturating_sub(n)..size)
-            .send()
-            .await
-            .map_err(|e| super::redact(&e.to_string()))
-    };
+async fn remote_rows(at: &At<'_>, path: &str, size: u64) -> Result<u64, String> {
+    let fetch = |n: u64| async move { at.hub.tail(at.repo, at.revision, path, size, n).await.map_err(|e| super::redact(&e.to_string())) };
     if size == 0 {
         return Err("it is empty".into());
     }
@@ -98,13 +110,7 @@ pub enum Held {
 
 /// Why this upload leaves a split with fewer rows than the Hub's `data/` holds, if it does, or cannot
 /// tell: `remote` is the Hub's listing of `data/`, `rows` this dataset's rows per split.
-pub async fn check(
-    repo: &HFRepository<RepoTypeDataset>,
-    revision: Option<&String>,
-    remote: &[RepoTreeEntry],
-    files: &[LocalFile],
-    rows: &BTreeMap<String, u64>,
-) -> Option<Held> {
+pub async fn check(at: &At<'_>, remote: &[RepoTreeEntry], files: &[LocalFile], rows: &BTreeMap<String, u64>) -> Option<Held> {
     let mut hub: BTreeMap<String, u64> = BTreeMap::new();
     for e in remote {
         let RepoTreeEntry::File { path, size, .. } = e else { continue };
@@ -113,7 +119,7 @@ pub async fn check(
         }
         let n = match files.iter().find(|f| f.path_in_repo.ends_with(".parquet") && same(e, f)) {
             Some(f) => local_rows(&f.local),
-            None => remote_rows(repo, revision, path, *size).await,
+            None => remote_rows(at, path, *size).await,
         };
         match n {
             Ok(n) => *hub.entry(split_of(path).to_owned()).or_default() += n,

@@ -180,7 +180,7 @@ def main():
     emit("inf-clip_start", r2, "a time of the clip")
     r2 = copy.deepcopy(rows)
     r2[0]["annotation"] = []
-    emit("no-frames", r2, None)
+    emit("no-frames", r2, "`annotation` holds no frames")
     r2 = copy.deepcopy(rows)
     for fr in r2[0]["annotation"]:
         fr["hands"] = []
@@ -188,8 +188,11 @@ def main():
     emit("no-hands", r2, None)
     r2 = copy.deepcopy(rows)
     r2[0]["uid"] = r2[0]["uid"] + "\u2028\u00e9"
-    r2[0]["caption"] = "\u0000\u202e" * 5000
+    r2[0]["caption"] = "\u0000\u202e" * 1000
     emit("odd-text", r2, None)
+    r2 = copy.deepcopy(rows)
+    r2[0]["caption"] = "\u0000\u202e" * 5000
+    emit("long-caption", r2, "`caption` is 20000 bytes; at most 16384")
     r2 = copy.deepcopy(rows)
     r2[0]["uid"] = r2[0]["uid"] + "\u0001"
     emit("control-uid", r2, "a control character", uid_now=r2[0]["uid"])
@@ -199,8 +202,8 @@ def main():
     emit("no-rows", [], None)
     with open(shard, "rb") as f:
         data = f.read()
-    emit("truncated", None, "Parquet error", raw=data[: len(data) // 2])
-    emit("not-parquet", None, "Parquet error", raw=b"PAR1" + b"\x00" * 64)
+    emit("truncated", None, "not Parquet", raw=data[: len(data) // 2])
+    emit("not-parquet", None, "not Parquet", raw=b"PAR1" + b"\x00" * 64)
     for v in variants:
         print(json.dumps(v))
 

@@ -20,7 +20,10 @@
 //!
 //! `index/` remembers, per video, the parts of the last key stored, so `egohafl status` can say *why*
 //! something would re-run. A lock file (an OS advisory lock, released by the kernel when the process
-//! dies) keeps two builds off one work directory.
+//! dies) keeps two builds off one work directory. Every writer (a build, a write, an annotate task)
+//! also holds `locks/tasks` shared; `gc` holds it alone ([`WorkDir::open_alone`]), so it never removes
+//! an entry a running task is writing (whose keys are in no record yet): it is refused, naming the
+//! running tasks, and an annotate task that starts while `gc` runs waits for it.
 
 use crate::stage::{Cached, StageName};
 use serde::{Deserialize, Serialize};
@@ -43,7 +46,12 @@ pub enum CacheError {
     Locked { path: PathBuf, pid: String },
     #[error("work directory {path}")]
     Io { path: PathBuf, source: std::io::Error },
+    #[error("{tasks} running on the work directory {path}: their new entries are in no record yet, so gc could remove them; run gc once they have ended")]
+    TasksRunning { path: PathBuf, tasks: String },
 }
+
+/// The lock every writer of a work directory holds shared and `gc` alone.
+const TASKS_LOCK: &str = "tasks";
 
 pub use crate::util::hash::file_sha256;
 
@@ -241,6 +249,8 @@ pub struct WorkDir {
     root: PathBuf,
     /// Held for the life of a writing `WorkDir`; `None` for a read-only one.
     _lock: Option<File>,
+    /// `locks/tasks`, shared (any writer) or alone (`gc`).
+    _tasks: Option<File>,
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> CacheError + '_ {
@@ -280,13 +290,73 @@ impl WorkDir {
         f.set_len(0).map_err(io(&lock_path))?;
         let _ = write!(f, "{}", std::process::id());
         let _ = f.flush();
-        Ok(Self { root: root.to_path_buf(), _lock: Some(f) })
+        // Shared with every other writer; waits while a gc holds it alone (gc is short).
+        let tasks = Self::tasks_file(root)?;
+        tasks.lock_shared().map_err(io(&root.join(LOCKS_DIR).join(TASKS_LOCK)))?;
+        Ok(Self { root: root.to_path_buf(), _lock: Some(f), _tasks: Some(tasks) })
+    }
+
+    fn tasks_file(root: &Path) -> Result<File, CacheError> {
+        let p = root.join(LOCKS_DIR).join(TASKS_LOCK);
+        std::fs::OpenOptions::new().create(true).truncate(false).read(true).write(true).open(&p).map_err(io(&p))
+    }
+
+    /// Opens for `gc`: the build's lock, and `locks/tasks` alone, so no task writes while gc removes.
+    /// Refused while an annotate task runs, naming it (its pid).
+    pub fn open_alone(root: &Path) -> Result<Self, CacheError> {
+        let mut w = Self::open_with_lock_only(root)?;
+        let tasks = Self::tasks_file(root)?;
+        match tasks.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                return Err(CacheError::TasksRunning { path: root.to_path_buf(), tasks: w.running_tasks() })
+            }
+            Err(std::fs::TryLockError::Error(e)) => return Err(io(&root.join(LOCKS_DIR).join(TASKS_LOCK))(e)),
+        }
+        w._tasks = Some(tasks);
+        Ok(w)
+    }
+
+    /// The build's lock alone (for [`WorkDir::open_alone`]).
+    fn open_with_lock_only(root: &Path) -> Result<Self, CacheError> {
+        let mut w = Self::open(root)?;
+        w._tasks = None;
+        Ok(w)
+    }
+
+    /// The annotate tasks whose lock is held, as a message names them ("annotate task 0 of 2 (pid 7)").
+    fn running_tasks(&self) -> String {
+        let dir = self.root.join(LOCKS_DIR);
+        let mut names: Vec<String> = std::fs::read_dir(&dir)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .filter_map(|e| {
+                let name = e.file_name().to_string_lossy().into_owned();
+                let (shard, of) = name.strip_prefix("annotate-")?.split_once("-of-")?;
+                let mut f = std::fs::OpenOptions::new().read(true).write(true).open(e.path()).ok()?;
+                match f.try_lock() {
+                    Err(std::fs::TryLockError::WouldBlock) => {
+                        let mut pid = String::new();
+                        let _ = f.read_to_string(&mut pid);
+                        Some(format!("annotate task {shard} of {of} (pid {})", pid.trim()))
+                    }
+                    _ => None,
+                }
+            })
+            .collect();
+        names.sort();
+        match names.len() {
+            0 => "a task is".to_owned(),
+            1 => format!("{} is", names[0]),
+            _ => format!("{} are", names.join(", ")),
+        }
     }
 
     /// Opens without the lock and without creating or writing anything, to read (`egohafl status` while
     /// a build runs, or on a read-only output). A folder that does not exist reads as an empty cache.
     pub fn open_readonly(root: &Path) -> Self {
-        Self { root: root.to_path_buf(), _lock: None }
+        Self { root: root.to_path_buf(), _lock: None, _tasks: None }
     }
 
     /// Whether a build ever used this work directory.
@@ -448,8 +518,16 @@ impl WorkDir {
             for e in std::fs::read_dir(&dir).map_err(io(&dir))?.flatten() {
                 let name = e.file_name().to_string_lossy().into_owned();
                 let key = name.split('.').next().unwrap_or_default();
-                let temp = name.starts_with('.') && name.contains(".tmp-");
-                let key = if temp { "" } else { key };
+                // A temporary file of a process that is gone (a live one's is being written).
+                let temp = name.starts_with('.')
+                    && name
+                        .rfind(".tmp-")
+                        .and_then(|at| crate::util::atomic::left_by(&name[at..], ".tmp-"))
+                        .is_some_and(crate::util::atomic::process_gone);
+                let key = if temp || name.starts_with('.') { "" } else { key };
+                if name.starts_with('.') && !temp {
+                    continue;
+                }
                 if temp || !keep.contains(key) {
                     bytes += e.metadata().map(|m| m.len()).unwrap_or(0);
                     if !dry_run {
@@ -489,6 +567,28 @@ impl WorkDir {
         paths.sort();
         paths.dedup();
         (keys, paths)
+    }
+
+    /// Removes every temporary file a killed process left anywhere in the work directory (its root's
+    /// records, `shards/`, `index/`, `spill/`, `configs/`, `annotate/`, `files/*`, each stage's cache):
+    /// every file egohafl writes there is written under one temporary scheme (`.NAME.tmp-PID.N`,
+    /// [`crate::util::atomic::temp_path`]), and only those of processes that are gone are removed.
+    /// Returns how many.
+    pub fn remove_abandoned_temps(&self) -> Result<usize, CacheError> {
+        let mut dirs = vec![self.root.clone()];
+        for d in [SHARDS_DIR, INDEX_DIR, SPILL_DIR, MARKERS_DIR, "configs"] {
+            dirs.push(self.root.join(d));
+        }
+        for stage in StageName::CACHED {
+            dirs.push(self.root.join(CACHE_DIR).join(stage.as_str()));
+        }
+        let files = self.root.join(FILES_DIR);
+        dirs.extend(std::fs::read_dir(&files).into_iter().flatten().flatten().map(|e| e.path()).filter(|p| p.is_dir()));
+        let mut n = 0;
+        for d in dirs {
+            n += crate::util::atomic::remove_abandoned_temps_in(&d).map_err(io(&d))?;
+        }
+        Ok(n)
     }
 
     /// A sidecar file of the work directory (shard keys, the last build's counters).

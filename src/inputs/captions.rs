@@ -185,20 +185,31 @@ pub fn for_each_caption(path: &Path, sink: &mut dyn FnMut(CaptionRow)) -> Result
                 (record.line, parse_row(&record.fields, &cols))
             }
         };
+        // A uid made from the row (no `uid` column) is held to the id rule where it is made: a long
+        // video id would otherwise build uids every reader refuses.
+        let result = result.and_then(|p| {
+            let uid: Box<str> = match p.uid {
+                Some(u) => u.into(),
+                None => {
+                    let start = if int_starts {
+                        let raw = p.start_raw.trim_start_matches('+');
+                        raw.parse::<i64>().map(|v| v.to_string()).unwrap_or_else(|_| p.start_raw.to_owned())
+                    } else {
+                        float_repr(p.start)
+                    };
+                    let uid = format!("{}_{start}", p.video_id);
+                    crate::util::ids::check("uid", &uid).map_err(|e| {
+                        format!(
+                            "the uid made from video_id and start_second ({e}); give the file a `uid` column, or the video a shorter id"
+                        )
+                    })?;
+                    uid.into()
+                }
+            };
+            Ok((p, uid))
+        });
         match result {
-            Ok(p) => {
-                let uid: Box<str> = match p.uid {
-                    Some(u) => u.into(),
-                    None => {
-                        let start = if int_starts {
-                            let raw = p.start_raw.trim_start_matches('+');
-                            raw.parse::<i64>().map(|v| v.to_string()).unwrap_or_else(|_| p.start_raw.to_owned())
-                        } else {
-                            float_repr(p.start)
-                        };
-                        format!("{}_{start}", p.video_id).into()
-                    }
-                };
+            Ok((p, uid)) => {
                 sink(CaptionRow {
                     uid,
                     video_id: videos.get(p.video_id),
@@ -329,6 +340,24 @@ mod tests {
         let subjects: Vec<_> = probs.iter().map(|p| p.subject.as_str()).collect();
         assert_eq!(subjects, vec!["captions.csv:3", "captions.csv:5"]);
         assert!(probs[0].message.contains("abc"));
+    }
+
+    /// Without a `uid` column a 199-byte video id makes a 201-byte uid: the row is a bad row, named.
+    #[test]
+    fn a_derived_uid_is_held_to_the_id_rule() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("c.csv");
+        let long = "v".repeat(199);
+        std::fs::write(&p, format!("video_id,start_second,end_second,text\nv1,0,3,t\n{long},3,6,t\n")).unwrap();
+        let (rows, problems) = read_captions(&p).unwrap();
+        assert_eq!(rows.len(), 1);
+        assert_eq!(problems.len(), 1);
+        assert_eq!(problems[0].subject, "c.csv:3");
+        assert!(
+            problems[0].message.contains("the uid made from video_id and start_second") && problems[0].message.contains("201 bytes"),
+            "{}",
+            problems[0].message
+        );
     }
 
     #[test]

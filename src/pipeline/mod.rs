@@ -419,8 +419,14 @@ fn finish(
 fn record_run(work: &WorkDir, outcome: &BuildOutcome) -> Result<(), BuildError> {
     let run = serde_json::json!({ "wall_seconds": outcome.seconds, "peak_rss_kib": peak_rss_kib(), "counts": outcome.counts, "detector": outcome.detect, "decoder": outcome.decoder });
     let p = work.file("last_run.json");
-    crate::util::atomic::write_file(&p, &serde_json::to_vec_pretty(&run).expect("json"))
-        .map_err(|source| WriteError::Io { path: p, source })?;
+    let written = (|| {
+        use std::io::Write;
+        let mut f = crate::util::atomic::AtomicFile::create(&p)?;
+        f.write_all(&serde_json::to_vec_pretty(&run).expect("json"))?;
+        crate::util::failpoint::hit(Point::LastRun);
+        f.commit()
+    })();
+    written.map_err(|source| WriteError::Io { path: p, source })?;
     let p = work.file("last_build.json");
     crate::util::atomic::write_file(&p, &serde_json::to_vec_pretty(&outcome.stages).expect("counters serialise"))
         .map_err(|source| WriteError::Io { path: p, source })?;

@@ -293,7 +293,12 @@ pub fn gc(cfg: &LoadedConfig, output: &Path, dry_run: bool, forget_unreadable: b
     if dry_run || removed == 0 {
         return Ok(Some(GcReport { removed, bytes, ..rep }));
     }
-    let (removed, bytes) = WorkDir::open(&cfg.work_dir(output))?.gc(&keep, false)?;
+    // No task writes while gc holds the work directory alone; one that finished since the keys above
+    // were read has noted its keys by now.
+    let work = WorkDir::open_alone(&cfg.work_dir(output))?;
+    keep.extend(work.other_configs(&super::config_id(cfg)).0);
+    let (removed, bytes) = work.gc(&keep, false)?;
+    work.remove_abandoned_temps()?;
     Ok(Some(GcReport { removed, bytes, ..rep }))
 }
 

@@ -190,16 +190,13 @@ fn prepare_folder(w: &WriteStage) -> Result<PathBuf, WriteError> {
     if crate::util::fs::read_bounded(&marker, record.len() as u64).ok().as_deref() != Some(&record[..]) {
         crate::util::atomic::write_file(&marker, &record).map_err(io(&marker))?;
     }
-    crate::util::atomic::remove_abandoned_temps(w.out_dir, &["README.md", "failures.jsonl", "sources.json"]).map_err(io(w.out_dir))?;
-    for d in [crate::cache::SHARDS_DIR, crate::cache::INDEX_DIR] {
-        let dir = w.work.file(d);
-        crate::util::atomic::remove_abandoned_temps_in(&dir).map_err(io(&dir))?;
-    }
-    // Temporaries of killed builds in the cache (a write holds the work directory's lock).
-    for stage in crate::stage::StageName::CACHED {
-        let dir = w.work.file(&format!("{}/{}", crate::cache::CACHE_DIR, stage.as_str()));
-        crate::util::atomic::remove_abandoned_temps_in(&dir).map_err(io(&dir))?;
-    }
+    let own = ["README.md", "failures.jsonl", "sources.json", DATASET_MARKER];
+    crate::util::atomic::remove_abandoned_temps(w.out_dir, &own).map_err(io(w.out_dir))?;
+    // Temporaries of killed builds anywhere in the work directory (a write holds its lock).
+    w.work.remove_abandoned_temps().map_err(|e| match e {
+        crate::cache::CacheError::Io { path, source } => WriteError::Io { path, source },
+        other => WriteError::Io { path: w.work.file(""), source: std::io::Error::other(other.to_string()) },
+    })?;
     Ok(w.out_dir.join("README.md"))
 }
 

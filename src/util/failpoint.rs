@@ -21,6 +21,8 @@ pub enum Point {
     ExportSwap,
     /// A model (the hand detector's, HaMeR) is about to be loaded: `write` must never get here.
     ModelLoad,
+    /// `last_run.json` is written under its temporary name and about to be renamed into place.
+    LastRun,
 }
 
 impl Point {
@@ -33,6 +35,7 @@ impl Point {
             Point::Rename => "rename",
             Point::ExportSwap => "export-swap",
             Point::ModelLoad => "model-load",
+            Point::LastRun => "last-run",
         }
     }
 }

@@ -47,6 +47,9 @@ pub fn footer_within_cap(f: &std::fs::File) -> Result<(), String> {
     if size < 12 || f.read_exact_at(&mut tail, size - 8).is_err() {
         return Err(format!("it is {size} bytes: too short for a Parquet file (a partial download?)"));
     }
+    if &tail[4..] != b"PAR1" {
+        return Err("it does not end as a Parquet file does (`PAR1`): a truncated file, or not Parquet".into());
+    }
     let declared = u64::from(u32::from_le_bytes([tail[0], tail[1], tail[2], tail[3]]));
     footer_len_within_cap(declared, size)
 }

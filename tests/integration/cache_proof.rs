@@ -223,3 +223,42 @@ fn an_unreadable_video_is_one_verdict_everywhere() {
     assert_eq!(f.counters("detect"), (0, crate::fixture::BLOCKS), "no detector ran");
     assert_eq!(f.counters("reconstruct").0, 0, "no HaMeR ran");
 }
+
+/// `gc` with one config while an annotate task of another runs on the same work directory: gc is
+/// refused while the task runs (its new entries are in no record yet), naming it, and never removes
+/// what the task wrote; the task's `write` then finds every result.
+#[test]
+fn gc_never_removes_what_a_running_annotate_task_writes() {
+    let f = Fixture::built("");
+    let base = std::fs::read_to_string(f.config()).unwrap();
+    f.write("other.toml", &base.replace("[detect]\n", "[detect]\nmin_presence = 0.6\n"));
+    let (other, out) = (f.path("other.toml"), f.out());
+    let mut task = std::process::Command::new(env!("CARGO_BIN_EXE_egohafl"))
+        .args(["annotate", other.to_str().unwrap(), "--output", out.to_str().unwrap(), "--shard", "0", "--of", "1"])
+        .args(["--force", "--threads", "1"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let (mut refused, mut ran) = (0, 0);
+    loop {
+        let running = task.try_wait().unwrap().is_none();
+        let o = egohafl(&["gc", f.config().to_str().unwrap(), "--output", out.to_str().unwrap()]);
+        let t = text(&o);
+        if o.status.success() {
+            ran += 1;
+        } else {
+            assert!(t.contains("annotate task 0 of 1 (pid") && t.contains("run gc once they have ended"), "{t}");
+            refused += 1;
+        }
+        if !running {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    }
+    let status = task.wait().unwrap();
+    assert!(status.success(), "the annotate task");
+    assert!(refused > 0 && ran > 0, "gc ran {ran} times, was refused {refused} times: the loop did not overlap the task");
+    let o = egohafl(&["write", other.to_str().unwrap(), "--output", out.to_str().unwrap(), "--force"]);
+    assert!(o.status.success(), "the task's results are all there: {}", text(&o));
+}

@@ -199,3 +199,34 @@ fn status_and_the_build_agree_on_a_lost_track() {
     assert_eq!(f.counters("reconstruct"), (16, 0), "the hands are reconstructed with the track, as status said");
     f.assert_equals_clean_build();
 }
+
+/// A build killed while it writes `last_run.json` leaves its temporary file; the next build removes
+/// it, as it removes every temporary of a process that is gone anywhere in the work directory and
+/// the output (the marker's included). A live process's temporary is never touched.
+#[test]
+fn a_kill_in_last_runs_write_leaves_nothing_the_next_build_keeps() {
+    let f = Fixture::built("");
+    let work = f.out().join(".egohafl");
+    let o = f.build_into(&f.out(), &[("EGOHAFL_FAILPOINT", "last-run:abort")]);
+    assert!(!o.status.success(), "the failpoint aborts: {}", text(&o));
+    let temps = |dir: &std::path::Path| -> Vec<String> {
+        std::fs::read_dir(dir)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n.contains(".tmp-"))
+            .collect()
+    };
+    let left = temps(&work);
+    assert!(left.iter().any(|n| n.starts_with(".last_run.json.tmp-")), "the kill left its temporary: {left:?}");
+    // Others of gone processes, beside a live one's (this test's own pid).
+    let gone =
+        [f.out().join("..egohafl-dataset.tmp-999999.0"), work.join(".clips.json.tmp-999999.3"), work.join("configs/.x.json.tmp-999999.0")];
+    let live = work.join(format!(".last_build.json.tmp-{}.0", std::process::id()));
+    for p in gone.iter().chain([&live]) {
+        std::fs::write(p, "half").unwrap();
+    }
+    f.build();
+    assert!(temps(&work) == [live.file_name().unwrap().to_string_lossy().into_owned()], "left: {:?}", temps(&work));
+    assert!(gone.iter().all(|p| !p.exists()), "every abandoned temporary is removed");
+}

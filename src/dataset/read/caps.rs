@@ -180,6 +180,9 @@ fn check_counts(b: &RecordBatch, first: usize, rules: &mut Rules) -> Result<(), 
         if n > FRAMES_MAX {
             return Err(format!("{}: `annotation` holds {n} frames; a clip holds at most {FRAMES_MAX} (egohafl's cap, docs/format.md): the shard is not egohafl's as written, build it again or get it again", named()));
         }
+        if ann.is_valid(i) && n == 0 {
+            return Err(format!("{}: `annotation` holds no frames; a clip holds its dataset's frames_per_clip (at least 1): the shard is not egohafl's as written, build it again or get it again", named()));
+        }
         if ann.is_valid(i) {
             match rules.frames {
                 None => rules.frames = Some(n),

@@ -202,7 +202,7 @@ enum Cmd {
         dataset: PathBuf,
         /// The export folder (replaced whole when it holds an earlier export).
         out: PathBuf,
-        /// MANO `.npz` (docs/models.md): adds `vertices (N,778,3)` to every frame with MANO parameters.
+        /// MANO `.npz` (docs/models.md), required by `--format sfhand`: adds `vertices (N,778,3)` to every frame with MANO parameters.
         #[arg(long)]
         mano: Option<PathBuf>,
         /// Replace OUT even if it is not an earlier egohafl export.
@@ -527,6 +527,7 @@ fn print_status(
 fn list(dataset: &std::path::Path, video: Option<&str>, json: bool) -> Result<()> {
     use egohafl::publish::list::{list, ListError, HEADER};
     use std::io::Write;
+    egohafl::dataset::read::shards(dataset)?; // a folder that is no dataset: refused before the header
     let mut out = std::io::BufWriter::new(std::io::stdout().lock());
     if !json {
         writeln!(out, "{HEADER}")?;

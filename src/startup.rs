@@ -7,6 +7,9 @@
 pub fn prepare_process() {
     // `egohafl status | head -1`: end quietly when the reader goes, never a panic (exit 101).
     crate::util::pipe::end_quietly_when_stdout_closes();
+    // Ctrl-C: a line saying what to do, and the shell's status for it (130).
+    let handler = on_interrupt as extern "C" fn(libc::c_int);
+    unsafe { libc::signal(libc::SIGINT, handler as libc::sighandler_t) };
     // Tokens read with a cap, by egohafl alone.
     crate::util::secrets::own_token_resolution();
     // ONNX Runtime keeps a device id and an event store under `$HOME/.cache/Microsoft/` unless this is
@@ -19,5 +22,19 @@ pub fn prepare_process() {
     use crate::publish::hub::{XET_FILE_INGESTION, XET_FILE_INGESTION_ENV};
     if std::env::var_os(XET_FILE_INGESTION_ENV).is_none() {
         std::env::set_var(XET_FILE_INGESTION_ENV, XET_FILE_INGESTION);
+    }
+}
+
+/// The status a command interrupted by Ctrl-C (SIGINT) exits with, as a shell reports it.
+pub const EXIT_INTERRUPTED: i32 = 130;
+
+/// SIGINT: says so and ends at once (only async-signal-safe calls). Everything egohafl writes is
+/// written under a temporary name and renamed, so nothing half-written is left in place; the next run
+/// removes the temporaries and resumes from the cache.
+extern "C" fn on_interrupt(_: libc::c_int) {
+    const MSG: &[u8] = b"\ninterrupted: run the same command to resume (what was done is kept)\n";
+    unsafe {
+        libc::write(2, MSG.as_ptr().cast(), MSG.len());
+        libc::_exit(EXIT_INTERRUPTED);
     }
 }

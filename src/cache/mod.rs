@@ -569,6 +569,28 @@ impl WorkDir {
         (keys, paths)
     }
 
+    /// Removes a work directory that holds nothing but a fresh one's skeleton (folders, lock files no
+    /// live process holds, the probe and model memos, which are cheap to make again); returns whether
+    /// it did. Anything else in it (an entry, a record, another task's held lock) keeps it whole.
+    pub fn remove_if_skeleton(root: &Path) -> bool {
+        fn only_skeleton(dir: &Path, rel: &Path) -> bool {
+            let Ok(rd) = std::fs::read_dir(dir) else { return false };
+            rd.flatten().all(|e| {
+                let (path, rel) = (e.path(), rel.join(e.file_name()));
+                match e.file_type() {
+                    Ok(t) if t.is_dir() => only_skeleton(&path, &rel),
+                    Ok(t) if t.is_file() => {
+                        let lock = rel == Path::new("lock") || rel.starts_with(LOCKS_DIR);
+                        let memo = rel.starts_with(FILES_DIR) || rel == Path::new(crate::runtime::MODEL_MEMO);
+                        memo || (lock && File::open(&path).is_ok_and(|f| f.try_lock().is_ok()))
+                    }
+                    _ => false,
+                }
+            })
+        }
+        only_skeleton(root, Path::new("")) && std::fs::remove_dir_all(root).is_ok()
+    }
+
     /// Removes every temporary file a killed process left anywhere in the work directory (its root's
     /// records, `shards/`, `index/`, `spill/`, `configs/`, `annotate/`, `files/*`, each stage's cache):
     /// every file egohafl writes there is written under one temporary scheme (`.NAME.tmp-PID.N`,

@@ -247,6 +247,19 @@ fn open_work(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<WorkDir, BuildEr
 }
 
 pub fn build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, BuildError> {
+    let root = cfg.work_dir(&opts.output);
+    let (out_was, root_was) = (opts.output.exists(), root.exists());
+    let r = run_build(cfg, opts);
+    // A build that could not start (no captions, no model, no ONNX Runtime) leaves no work directory
+    // (and no output folder) where there was none: only what it made itself, and only while that holds
+    // nothing but its skeleton (locks, empty folders, remembered probes).
+    if r.is_err() && !root_was && WorkDir::remove_if_skeleton(&root) && !out_was {
+        let _ = std::fs::remove_dir(&opts.output);
+    }
+    r
+}
+
+fn run_build(cfg: &LoadedConfig, opts: &BuildOptions) -> Result<BuildOutcome, BuildError> {
     let t0 = Instant::now();
     let workers = thread_pool(opts.threads)?;
     check_places(cfg, &opts.output)?;

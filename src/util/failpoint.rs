@@ -21,6 +21,8 @@ pub enum Point {
     ExportSwap,
     /// A model (the hand detector's, HaMeR) is about to be loaded: `write` must never get here.
     ModelLoad,
+    /// A video's tracks are stored and its whole-file sha256 is about to be recorded.
+    Content,
     /// `last_run.json` is written under its temporary name and about to be renamed into place.
     LastRun,
 }
@@ -36,6 +38,7 @@ impl Point {
             Point::ExportSwap => "export-swap",
             Point::ModelLoad => "model-load",
             Point::LastRun => "last-run",
+            Point::Content => "content",
         }
     }
 }

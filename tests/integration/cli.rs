@@ -174,6 +174,29 @@ fn every_help_argument_has_a_description() {
     assert!(bare.is_empty(), "arguments without a description:\n{}", bare.join("\n"));
 }
 
+/// Ctrl-C during a build: exit 130 and a line saying how to resume; the next build resumes to a clean
+/// build's bytes.
+#[test]
+fn ctrl_c_says_how_to_resume_and_exits_130() {
+    let f = crate::fixture::Fixture::new("");
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_egohafl"));
+    c.args(["build", f.config().to_str().unwrap(), "--output", f.out().to_str().unwrap(), "--quiet", "--threads", "1"]);
+    let child = c.stderr(std::process::Stdio::piped()).stdout(std::process::Stdio::null()).spawn().unwrap();
+    // Once the build is under way (its work directory made).
+    let t = std::time::Instant::now();
+    while !f.out().join(".egohafl/lock").exists() && t.elapsed().as_secs() < 30 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) };
+    let o = child.wait_with_output().unwrap();
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(130), "{t}");
+    assert!(t.contains("interrupted: run the same command to resume"), "{t}");
+    f.build();
+    f.assert_equals_clean_build();
+}
+
 /// Every command that prints, its stdout a pipe whose reader has gone (`egohafl status --all | head -1`
 /// once `head` is done): the command ends quietly (SIGPIPE, as any Unix filter), never a panic (101).
 #[test]
@@ -194,4 +217,12 @@ fn a_closed_stdout_ends_a_command_quietly() {
         assert!(o.status.code() != Some(101) && !err.contains("panicked"), "{args:?}: {:?} {err}", o.status);
         assert!(o.status.signal() == Some(libc::SIGPIPE) || o.status.success(), "{args:?}: {:?} {err}", o.status);
     }
+}
+
+/// `ls` of a folder that is not there says so, and prints no header first.
+#[test]
+fn ls_of_nowhere_says_it_does_not_exist_and_prints_nothing() {
+    let o = egohafl(&["ls", "/nonexistent/egohafl-dataset"]);
+    assert!(!o.status.success() && text(&o).contains("/nonexistent/egohafl-dataset does not exist"), "{}", text(&o));
+    assert!(o.stdout.is_empty(), "no header before the error: {:?}", String::from_utf8_lossy(&o.stdout));
 }

@@ -189,6 +189,32 @@ fn sigkill_during_inference_resumes_to_the_same_bytes() {
     sigkill_then_resume("inference");
 }
 
+/// A SIGKILL after a video's tracks are stored and before its whole-file sha256 is recorded: the
+/// resumed build records it (it is missing for that content), so `sources.json` is a clean build's,
+/// `status --verify` finds every record, and a damaged index is mended the same way.
+#[test]
+fn sigkill_between_a_track_and_its_whole_file_hash_resumes_to_the_same_bytes() {
+    let f = Fixture::new("");
+    let (child, _marker) = start_paused(&f, "content");
+    kill(child);
+    f.build();
+    f.assert_equals_clean_build();
+    let hashed = |f: &Fixture| -> usize {
+        let s: serde_json::Value = serde_json::from_slice(&std::fs::read(f.out().join("sources.json")).unwrap()).unwrap();
+        s.as_object().unwrap().values().filter(|v| v["sha256"].as_str().is_some_and(|h| h.len() == 64)).count()
+    };
+    let videos = hashed(&f);
+    assert!(videos >= 2, "every video's whole-file sha256 in sources.json: {videos}");
+    let o = crate::common::egohafl(&["status", f.config().to_str().unwrap(), "--output", f.out().to_str().unwrap(), "--verify"]);
+    assert!(text(&o).contains("0 without a whole-file record"), "{}", text(&o));
+    // The index damaged (every record gone): the next build records each hash again.
+    for e in std::fs::read_dir(f.out().join(".egohafl/index")).unwrap().flatten() {
+        std::fs::write(e.path(), "{").unwrap();
+    }
+    f.build();
+    assert_eq!(hashed(&f), videos, "a damaged index is mended");
+}
+
 #[test]
 fn sigkill_during_the_shard_rename_resumes_to_the_same_bytes() {
     // Kill while rewriting over an existing dataset: the old shards stay whole.

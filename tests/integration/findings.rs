@@ -230,3 +230,25 @@ fn a_kill_in_last_runs_write_leaves_nothing_the_next_build_keeps() {
     assert!(temps(&work) == [live.file_name().unwrap().to_string_lossy().into_owned()], "left: {:?}", temps(&work));
     assert!(gone.iter().all(|p| !p.exists()), "every abandoned temporary is removed");
 }
+
+/// A build that cannot start (its captions file missing, its model missing) creates no output folder
+/// and no work directory where there was none; one that holds a cache keeps it.
+#[test]
+fn a_build_that_cannot_start_leaves_no_folder_behind() {
+    let f = Fixture::new("");
+    let cfg = std::fs::read_to_string(f.config()).unwrap();
+    for (what, broken) in
+        [("captions", cfg.replace("captions.csv", "no-such-captions.csv")), ("model", cfg.replace("hamer.onnx", "no-such.onnx"))]
+    {
+        f.write("broken.toml", &broken);
+        let out = f.path(&format!("never-{what}"));
+        let o = egohafl(&["build", f.path("broken.toml").to_str().unwrap(), "--output", out.to_str().unwrap(), "--quiet"]);
+        assert!(!o.status.success(), "{what}: {}", text(&o));
+        assert!(!out.exists(), "{what}: the refused build left {}", out.display());
+    }
+    // An output with a cache: a failed start keeps everything.
+    f.build();
+    let o = egohafl(&["build", f.path("broken.toml").to_str().unwrap(), "--output", f.out().to_str().unwrap(), "--quiet", "--force"]);
+    assert!(!o.status.success());
+    assert!(f.out().join(".egohafl/cache").is_dir() && f.out().join("README.md").is_file());
+}

@@ -17,6 +17,8 @@ use std::path::{Path, PathBuf};
 pub enum ReadError {
     #[error("{path} is not a dataset folder: it has no `data/` folder of Parquet shards; give the folder `egohafl build` wrote (the one holding README.md and data/)")]
     NotADataset { path: PathBuf },
+    #[error("{path} does not exist: give the dataset folder `egohafl build` wrote (the one holding README.md and data/)")]
+    Missing { path: PathBuf },
     #[error("cannot read dataset shard {path}")]
     Io { path: PathBuf, source: std::io::Error },
     #[error("cannot read dataset shard {path}")]
@@ -97,6 +99,9 @@ fn read_shard(path: &Path, rules: &mut caps::Rules, sink: &mut dyn FnMut(ReadCli
 /// The shards of a dataset folder (`data/*.parquet`, hidden temporaries aside), in name order.
 fn shard_paths(dir: &Path) -> Result<Vec<PathBuf>, ReadError> {
     let data = dir.join("data");
+    if !dir.exists() {
+        return Err(ReadError::Missing { path: dir.to_path_buf() });
+    }
     if !data.is_dir() {
         return Err(ReadError::NotADataset { path: dir.to_path_buf() });
     }

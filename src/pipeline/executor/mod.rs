@@ -216,7 +216,11 @@ impl Annotate<'_> {
             Err(e) => return Err(e),
         };
         self.close_units(vp, &keys, &mut done, fresh, st, out)?;
-        if done.iter().any(|(_, u)| u.tracked) {
+        // The whole-file sha256 belongs with the tracks: taken when a unit was tracked, and taken again
+        // by any later run that finds it missing (a kill between the two, a damaged index).
+        let recorded = || self.work.index(&vp.entry.uid).content.is_some_and(|c| crate::cache::same_content(&c.identity, &vp.identity));
+        if done.iter().any(|(_, u)| u.tracked) || !recorded() {
+            self.failpoint(Point::Content);
             self.note_content(vp)?;
         }
         let units: Vec<(&TrackUnit, &UnitOutcome)> = keys.iter().zip(&done).map(|(k, (_, u))| (&k.unit, u)).collect();

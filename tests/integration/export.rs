@@ -66,3 +66,54 @@ fn exports_sfhand_cannot_read_are_refused_with_what_to_add() {
     assert!(!o.status.success() && t.contains("--mano"), "{t}");
     assert!(!out.exists(), "nothing written");
 }
+
+/// Rebuilds alternating two configs (the pexels K at 770 px and at 600 px) during 25 exports: every
+/// export is one build's rows (its lists' pexels K all one of the two) or is refused, naming the
+/// change; none mixes shards of two builds.
+#[test]
+fn an_export_during_rebuilds_is_one_builds_rows_or_refused() {
+    use crate::fixture::{Fixture, INTRINSICS};
+    let f = Fixture::built("");
+    f.write("k2.csv", &INTRINSICS.replace("770,770", "600,600"));
+    let base = std::fs::read_to_string(f.config()).unwrap();
+    f.write("other.toml", &base.replace("k.csv", "k2.csv"));
+    let (out, mano) = (f.out(), crate::common::mano_npz());
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let rebuilds = {
+        let (stop, out) = (stop.clone(), out.clone());
+        let configs = [f.path("other.toml"), f.config()];
+        std::thread::spawn(move || {
+            let mut n = 0;
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                let c = &configs[n % 2];
+                let o = egohafl(&["build", c.to_str().unwrap(), "--output", out.to_str().unwrap(), "--quiet", "--force", "--threads", "1"]);
+                assert!(o.status.success(), "{}", text(&o));
+                n += 1;
+            }
+            n
+        })
+    };
+    let (mut whole, mut refused, mut seen) = (0, 0, std::collections::BTreeSet::new());
+    for i in 0..25 {
+        let dest = f.path(&format!("export-{i}"));
+        let o = egohafl(&["export", out.to_str().unwrap(), dest.to_str().unwrap(), "--mano", mano.to_str().unwrap()]);
+        let t = text(&o);
+        if !o.status.success() {
+            assert!(t.contains("changed while it was read") || t.contains("has no card"), "export {i}: {t}");
+            refused += 1;
+            continue;
+        }
+        let mut ks = std::collections::BTreeSet::new();
+        for split in ["train", "test"] {
+            let csv = std::fs::read_to_string(dest.join(format!("EgoHaFL_{split}.csv"))).unwrap();
+            ks.extend(csv.lines().skip(1).filter(|l| l.contains(",pexels,")).map(|l| l.split(',').rev().nth(5).unwrap().to_owned()));
+        }
+        assert!(ks.len() <= 1, "export {i} mixes two builds: pexels fx {ks:?}");
+        seen.extend(ks);
+        whole += 1;
+    }
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let builds = rebuilds.join().unwrap();
+    assert!(builds >= 2 && whole > 0, "{builds} rebuilds, {whole} exports whole, {refused} refused");
+    eprintln!("{builds} rebuilds, {whole} exports whole ({seen:?}), {refused} refused");
+}

@@ -539,6 +539,8 @@ fn keep_videos(o: &ExportOptions, tmp: &Path, vids: &BTreeSet<String>, report: &
 pub fn export_sfhand(o: &ExportOptions) -> Result<ExportReport, ExportError> {
     let (dataset, out) = (o.dataset.as_path(), o.out.as_path());
     let Some(mano_path) = o.mano.as_deref() else { return Err(why_not_without_mano(dataset)) };
+    // One build's rows: the card and shards now, checked again before the export is swapped in.
+    let snapshot = crate::dataset::read::snapshot::Snapshot::take(dataset)?;
     let vids = crate::dataset::read::video_ids(dataset)?;
     let srcs = if o.videos { sources(dataset, &vids)? } else { Vec::new() };
     let mano = Mano::load(mano_path)?;
@@ -561,6 +563,7 @@ pub fn export_sfhand(o: &ExportOptions) -> Result<ExportReport, ExportError> {
         let marker = tmp.join(EXPORT_MARKER);
         crate::util::atomic::write_file(&marker, b"written by egohafl export; a later export may replace this folder\n")
             .map_err(|e| werr(&marker, e))?;
+        snapshot.still_holds()?;
         swap_into_place(&tmp, out)?;
         Ok(report)
     })();

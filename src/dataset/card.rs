@@ -331,7 +331,9 @@ below. One row per clip; the columns are described below and in egohafl's `docs/
     y.push_str("\n## Provenance\n\n");
     let _ = writeln!(y, "- egohafl {}\n- hand detector: {} (track scope `{}`)", p.code_version, p.detector, p.track_scope);
     for (name, sha) in &p.models {
-        let _ = writeln!(y, "- `{name}` sha256 `{sha}`");
+        // HaMeR's id covers its graph and every external data file it names: not one file's sha256.
+        let what = if name.starts_with("hamer: ") { "id (sha256 over the graph and its external data files)" } else { "sha256" };
+        let _ = writeln!(y, "- `{name}` {what} `{sha}`");
     }
     let _ = writeln!(
         y,

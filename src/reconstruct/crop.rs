@@ -14,8 +14,9 @@
 //! the inverse map narrowed to float32, a row term `y m1 + m2` in float32, source coordinates
 //! `fma(m0, x, row)`, the fractions as weights, two horizontal float32 `fma` lerps and a vertical one,
 //! rounded half to even: OpenCV's own kernel bit for bit (with `cv2.ipp.setUseIPP(False)`; the PyPI
-//! wheel's default IPP path differs from it by 1 gray level on about 1 value in 4,000). Its float path
-//! (blurred frames) is unchanged.
+//! wheel's default IPP path differs from it by 1 gray level on 32 of the test's 1,376,256 values, about
+//! 1 in 43,000, a rate that varies with the frames: docs/models.md). Its float path (blurred frames) is
+//! unchanged.
 
 use crate::util::image_ops::{bilinear_weights as weights, cv_round, INTER_BITS, INTER_TAB_SIZE, REMAP_COEF_BITS};
 use image::RgbImage;

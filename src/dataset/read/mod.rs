@@ -17,9 +17,13 @@ use std::path::{Path, PathBuf};
 pub enum ReadError {
     #[error("{path} is not a dataset folder: it has no `data/` folder of Parquet shards; give the folder `egohafl build` wrote (the one holding README.md and data/)")]
     NotADataset { path: PathBuf },
-    #[error("{path} has no card (README.md): a build is writing it, or one was killed; read it once the build has ended (or run it again)")]
+    #[error(
+        "{path} has no card (README.md): a build is writing it, or one was killed; read it once the build has ended (or run it again)"
+    )]
     Incomplete { path: PathBuf },
-    #[error("{path} changed while it was read (a build wrote it meanwhile): nothing was kept; run the command again once the build has ended")]
+    #[error(
+        "{path} changed while it was read (a build wrote it meanwhile): nothing was kept; run the command again once the build has ended"
+    )]
     Changed { path: PathBuf },
     #[error("{path} does not exist: give the dataset folder `egohafl build` wrote (the one holding README.md and data/)")]
     Missing { path: PathBuf },

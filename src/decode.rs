@@ -210,6 +210,13 @@ pub struct Decoder {
     skip_before: f64,
     /// After a seek, before its first frame: `(target, how far before it the seek went)`.
     landing: Option<(f64, f64)>,
+    /// A packet the demuxer marked corrupt (an MPEG-TS continuity error, a cut) was met: frames are not
+    /// handed out until the next key frame, since those decoded meanwhile lack their references (FFmpeg
+    /// conceals them: they are not the video's frames).
+    damaged: bool,
+    /// Frames decoded but not handed out as the video's: concealed (FFmpeg's corrupt flag or decode
+    /// errors) or decoded after a corrupt packet before the next key frame.
+    pub concealed_frames: u64,
 }
 
 /// How far before its target a seek may go looking for the keyframe the target needs (see
@@ -260,6 +267,8 @@ impl Decoder {
             decoded_frames: 0,
             skip_before: f64::NEG_INFINITY,
             landing: None,
+            damaged: false,
+            concealed_frames: 0,
         })
     }
 
@@ -298,6 +307,7 @@ impl Decoder {
             self.ictx.seek(ts, ..ts).map_err(|source| DecodeError::Read { path: self.path.clone(), at: time, source })?;
         }
         self.decoder.flush();
+        self.damaged = false;
         self.position = f64::NEG_INFINITY;
         self.landing = Some((time, back));
         Ok(())
@@ -315,6 +325,11 @@ impl Decoder {
                 Ok(()) => {
                     if packet.stream() != self.stream {
                         continue;
+                    }
+                    if packet.is_corrupt() {
+                        // Counted as skipped: the frames it and its dependants make are not handed out.
+                        self.corrupt_packets += 1;
+                        self.damaged = true;
                     }
                     match self.decoder.send_packet(&packet) {
                         Ok(()) => {}
@@ -359,6 +374,14 @@ impl Decoder {
                     }
                     if time < self.skip_before {
                         self.position = time;
+                        continue;
+                    }
+                    if self.damaged && raw.is_key() && !raw.is_corrupt() && !raw.has_decode_errors() {
+                        self.damaged = false;
+                    }
+                    if self.damaged || raw.is_corrupt() || raw.has_decode_errors() {
+                        // Concealed, not the video's frame: a planned frame here is a hole (frames_missing).
+                        self.concealed_frames += 1;
                         continue;
                     }
                     let frame = Frame { index: (time * self.fps).round() as i64, time, image: std::sync::Arc::new(self.to_rgb(raw)?) };

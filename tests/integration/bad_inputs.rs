@@ -133,3 +133,36 @@ fn nothing_usable_exits_non_zero() {
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     assert!(text(&o).contains("no clip could be annotated"));
 }
+
+/// An MPEG-TS with 300 packets cut out of a GOP: the frames FFmpeg decodes after the cut without their
+/// references (concealed) are not handed out as the video's; every frame handed out is the intact
+/// stream's at the same index, the cut is counted as corrupt packets, and frames are missing (a hole)
+/// until the next key frame.
+#[test]
+fn frames_decoded_without_their_references_after_a_ts_cut_are_not_annotated() {
+    use egohafl::decode::{Decoder, Flow};
+    let dir = tempfile::tempdir().unwrap();
+    let ts = dir.path().join("intact.ts");
+    crate::common::ffmpeg(&["-i", crate::common::pexels_12s().to_str().unwrap(), "-c", "copy", "-f", "mpegts", ts.to_str().unwrap()]);
+    let bytes = std::fs::read(&ts).unwrap();
+    let at = (bytes.len() / 188 / 3) * 188;
+    let cut_ts = dir.path().join("cut.ts");
+    std::fs::write(&cut_ts, [&bytes[..at], &bytes[at + 300 * 188..]].concat()).unwrap();
+    let frames = |p: &std::path::Path| {
+        let mut d = Decoder::open(p, 256, 1).unwrap();
+        let mut out = std::collections::BTreeMap::new();
+        d.run(&mut |f| {
+            out.insert(f.index, f.image.as_raw().clone());
+            Flow::Continue
+        })
+        .unwrap();
+        (out, d.corrupt_packets, d.concealed_frames)
+    };
+    let (intact, corrupt, concealed) = frames(&ts);
+    assert_eq!((corrupt, concealed), (0, 0), "the intact stream");
+    let (cut, corrupt, concealed) = frames(&cut_ts);
+    assert!(corrupt > 0 && concealed > 0, "the cut is seen: {corrupt} corrupt packets, {concealed} concealed frames");
+    let differing: Vec<i64> = cut.iter().filter(|(i, img)| intact.get(i) != Some(img)).map(|(i, _)| *i).collect();
+    assert!(differing.is_empty(), "frames handed out that are not the video's: {differing:?}");
+    assert!(cut.len() + 10 < intact.len(), "a hole where the cut was: {} of {} frames", cut.len(), intact.len());
+}

@@ -186,3 +186,34 @@ fn a_hub_footer_that_lies_is_no_row_count() {
         assert!(!hub.log().contains("/commit/"), "{name}: nothing committed: {}", hub.log());
     }
 }
+
+/// Credentials in URLs never print: a password in the endpoint, a token (percent-encoded) in the
+/// address a redirect sends the footer read to, each in a failing upload's message.
+#[test]
+fn credentials_in_urls_never_print() {
+    let f = Fixture::built("");
+    let hub = Hub::start("xet", "0");
+    let home = tempfile::tempdir().unwrap();
+    let (code, t, _) = upload(&hub, &f, "lab/creds", home.path());
+    assert_eq!(code, Some(0), "{t}");
+    // The Hub's files "moved" to an address that holds the token, percent-encoded, and refuses.
+    let encoded = TOKEN.replace('_', "%5F");
+    std::fs::write(hub.store.join("resolve-redirect"), format!("http://127.0.0.1:9/x?token={encoded}&sig={encoded}")).unwrap();
+    change_a_shard(&f, 1);
+    let (code, t, _) = upload(&hub, &f, "lab/creds", home.path());
+    assert_eq!(code, Some(1), "{t}");
+    assert!(t.contains("the Hub's rows are unknown") && t.contains("Connection refused"), "{t}");
+    assert!(!t.contains(TOKEN) && !t.contains(&encoded), "{t}");
+    // A password in the endpoint, on a failing listing.
+    std::fs::remove_file(hub.store.join("resolve-redirect")).unwrap();
+    std::fs::write(hub.store.join("fail-tree"), "").unwrap();
+    let c = upload_cmd(&hub, &f.out(), "lab/creds", home.path());
+    let with_password = hub.endpoint().replace("http://", "http://alice:s3cretpw@");
+    let args: Vec<String> = c.get_args().map(|a| a.to_string_lossy().replace(&hub.endpoint(), &with_password)).collect();
+    let mut c2 = std::process::Command::new(c.get_program());
+    c2.args(&args).envs(c.get_envs().filter_map(|(k, v)| v.map(|v| (k.to_owned(), v.to_owned()))));
+    let o = c2.output().unwrap();
+    let t = text(&o);
+    assert!(!o.status.success(), "{t}");
+    assert!(!t.contains("s3cretpw") && !t.contains(TOKEN), "{t}");
+}

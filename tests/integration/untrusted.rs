@@ -438,6 +438,7 @@ fn parquet_bombs_are_refused_by_every_reader_in_bounded_memory() {
         for (cmd, args) in runs {
             let (code, rss, t) = bounded_run(&args, &[("HF_TOKEN", "hf_bombtoken0123456789")]);
             assert!(code.is_some_and(|c| c != 0 && c != 101), "{name} bomb ({size} bytes), {cmd}: {code:?}\n{t}");
+            eprintln!("{name} bomb ({size} bytes), {cmd}: exit {code:?}, {rss:.0} MiB peak");
             assert!(rss < 512.0, "{name} bomb, {cmd}: {rss:.0} MiB peak\n{t}");
             assert!(
                 t.contains(shard) && t.contains("row 0") && t.contains(field),

@@ -321,6 +321,10 @@ fn videos_exported_at_30_fps_give_sfhand_the_labelled_frames() {
     // The source itself, read the same way, is far off: the bug --videos fixes.
     let j = read_from(&d.join("videos"));
     assert!(j["frames"]["max_gap_to_asked_s"].as_f64().unwrap() > 1.0, "{j}");
+    // Exported again without --videos: the 30-fps copies are kept, so no video is read at the wrong
+    // rate and no "not 30 fps" warning is given about them.
+    let t = export(&out, false);
+    assert!(t.contains("kept 1 video(s)") && !t.contains("not 30 fps"), "{t}");
 }
 
 /// A video with clips in both released lists is refused, naming it (its clips would be in both splits);

@@ -508,18 +508,20 @@ fn write_videos(o: &ExportOptions, tmp: &Path, srcs: &[reuse::SourceVideo], repo
 }
 
 /// Without `--videos`: the replaced export's videos kept (said), or dropped when asked (said too).
-fn keep_videos(o: &ExportOptions, tmp: &Path, vids: &BTreeSet<String>, report: &mut ExportReport) -> Result<(), ExportError> {
+/// Keeps the earlier export's 30-fps copies of the dataset's videos (unless `--drop-videos`); returns
+/// the ids kept.
+fn keep_videos(o: &ExportOptions, tmp: &Path, vids: &BTreeSet<String>, report: &mut ExportReport) -> Result<BTreeSet<String>, ExportError> {
     let earlier = o.out.join(videos::VIDEOS_DIR);
     if !o.out.join(EXPORT_MARKER).is_file() || !earlier.is_dir() {
-        return Ok(());
+        return Ok(BTreeSet::new());
     }
     let had = reuse::load(&earlier).len();
     if had == 0 {
-        return Ok(());
+        return Ok(BTreeSet::new());
     }
     if o.drop_videos {
         report.warnings.push(format!("--drop-videos: the {had} video(s) of the export replaced are not in the new one"));
-        return Ok(());
+        return Ok(BTreeSet::new());
     }
     let dir = tmp.join(videos::VIDEOS_DIR);
     let (kept, gone) = reuse::keep_earlier(&earlier, &dir, vids).map_err(|e| werr(&dir, e))?;
@@ -533,7 +535,7 @@ fn keep_videos(o: &ExportOptions, tmp: &Path, vids: &BTreeSet<String>, report: &
         kept.len(),
         videos::VIDEOS_DIR
     ));
-    Ok(())
+    Ok(kept.into_keys().collect())
 }
 
 pub fn export_sfhand(o: &ExportOptions) -> Result<ExportReport, ExportError> {
@@ -556,8 +558,13 @@ pub fn export_sfhand(o: &ExportOptions) -> Result<ExportReport, ExportError> {
         match o.videos {
             true => write_videos(o, &tmp, &srcs, &mut report)?,
             false => {
-                report.warnings = fps_warnings(dataset, &vids);
-                keep_videos(o, &tmp, &vids, &mut report)?;
+                // Only the videos SFHand would read from their sources: those with a kept 30-fps copy
+                // are read from it.
+                let kept = keep_videos(o, &tmp, &vids, &mut report)?;
+                let from_sources: BTreeSet<String> = vids.difference(&kept).cloned().collect();
+                let mut warnings = fps_warnings(dataset, &from_sources);
+                warnings.append(&mut report.warnings);
+                report.warnings = warnings;
             }
         }
         let marker = tmp.join(EXPORT_MARKER);

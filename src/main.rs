@@ -245,7 +245,7 @@ fn print_summary(o: &BuildOutcome) {
     for (name, s) in o.stages.iter() {
         println!("  {:<11} {:>8} {:>8} {:>8} {:>9.2}", name, s.kept, s.cached, s.dropped_total(), s.seconds);
     }
-    println!("  (a stage's seconds are summed over the threads it ran on; `total` below is wall time)");
+    println!("  (a stage's seconds are summed over the threads it ran on; `total` below is wall time; place's `dropped` are hands whose 3D was rejected, kept with their 2D)");
     let c = &o.counts;
     let per_split: Vec<String> = c.clips.iter().map(|(s, n)| format!("{s} {n}")).collect();
     println!("  clips: {} ({})", o.rows(), per_split.join(", "));

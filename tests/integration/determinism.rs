@@ -23,6 +23,8 @@ fn one_and_two_threads_give_identical_shards() {
     assert_eq!(decoder(two), (frames, corrupt, tracked), "1 and 2 threads decode the same frames");
     assert!(frames >= tracked && tracked > 0 && corrupt == 0, "decoded {frames}, tracked {tracked}, corrupt {corrupt}");
     assert!(summary.contains(&format!("decoder: {frames} frames decoded, 0 corrupt packets skipped")), "{summary}");
+    // The stage table says what place's `dropped` are: hands kept with their 2D, not removed.
+    assert!(summary.contains("place's `dropped` are hands whose 3D was rejected, kept with their 2D"), "{summary}");
     let (a, b) = (shard_files(two), shard_files(&one));
     assert_eq!(a.len(), b.len());
     assert!(!a.is_empty());

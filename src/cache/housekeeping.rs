@@ -3,7 +3,9 @@
 //! killed processes left ([`WorkDir::remove_abandoned_temps`]) and of a work directory a build that
 //! could not start made ([`WorkDir::remove_if_skeleton`]).
 
-use super::{io, CacheError, WorkDir, CACHE_DIR, FILES_DIR, INDEX_DIR, LOCKS_DIR, MARKERS_DIR, SHARDS_DIR, SPILL_DIR, TASKS_LOCK};
+use super::{
+    io, CacheError, WorkDir, BUILD_LOCK, CACHE_DIR, FILES_DIR, INDEX_DIR, LOCKS_DIR, MARKERS_DIR, SHARDS_DIR, SPILL_DIR, TASKS_LOCK,
+};
 use crate::stage::StageName;
 use std::fs::File;
 use std::io::Read;
@@ -13,7 +15,7 @@ impl WorkDir {
     /// Opens for `gc`: the build's lock, and `locks/tasks` alone, so no task writes while gc removes.
     /// Refused while an annotate task runs, naming it (its pid).
     pub fn open_alone(root: &Path) -> Result<Self, CacheError> {
-        let mut w = Self::open_with_lock_only(root)?;
+        let mut w = Self::locked(root, BUILD_LOCK)?;
         let tasks = Self::tasks_file(root)?;
         match tasks.try_lock() {
             Ok(()) => {}
@@ -23,13 +25,6 @@ impl WorkDir {
             Err(std::fs::TryLockError::Error(e)) => return Err(io(&root.join(LOCKS_DIR).join(TASKS_LOCK))(e)),
         }
         w._tasks = Some(tasks);
-        Ok(w)
-    }
-
-    /// The build's lock alone (for [`WorkDir::open_alone`]).
-    fn open_with_lock_only(root: &Path) -> Result<Self, CacheError> {
-        let mut w = Self::open(root)?;
-        w._tasks = None;
         Ok(w)
     }
 
@@ -73,7 +68,7 @@ impl WorkDir {
                 match e.file_type() {
                     Ok(t) if t.is_dir() => only_skeleton(&path, &rel),
                     Ok(t) if t.is_file() => {
-                        let lock = rel == Path::new("lock") || rel.starts_with(LOCKS_DIR);
+                        let lock = rel == Path::new(BUILD_LOCK) || rel.starts_with(LOCKS_DIR);
                         let memo = rel.starts_with(FILES_DIR) || rel == Path::new(crate::runtime::MODEL_MEMO);
                         memo || (lock && File::open(&path).is_ok_and(|f| f.try_lock().is_ok()))
                     }

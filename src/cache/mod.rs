@@ -50,6 +50,8 @@ pub enum CacheError {
     TasksRunning { path: PathBuf, tasks: String },
 }
 
+/// The lock a build or write holds (an annotate task holds its own, under `locks/`).
+const BUILD_LOCK: &str = "lock";
 /// The lock every writer of a work directory holds shared and `gc` alone.
 const TASKS_LOCK: &str = "tasks";
 
@@ -261,12 +263,22 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> CacheError + '_ {
 impl WorkDir {
     /// Opens (creating) `root` and takes its lock, or says who holds it.
     pub fn open(root: &Path) -> Result<Self, CacheError> {
-        Self::open_with_lock(root, "lock")
+        Self::open_with_lock(root, BUILD_LOCK)
     }
 
     /// Opens with a named lock: annotate shards of one work directory each take their own
     /// (`locks/annotate-I-of-N`), so they run side by side; a build or write takes `lock`.
     pub fn open_with_lock(root: &Path, lock_name: &str) -> Result<Self, CacheError> {
+        let mut w = Self::locked(root, lock_name)?;
+        // Shared with every other writer; waits while a gc holds it alone (gc is short).
+        let tasks = Self::tasks_file(root)?;
+        tasks.lock_shared().map_err(io(&root.join(LOCKS_DIR).join(TASKS_LOCK)))?;
+        w._tasks = Some(tasks);
+        Ok(w)
+    }
+
+    /// The work directory's folders made and the lock `lock_name` taken (`locks/tasks` not yet held).
+    fn locked(root: &Path, lock_name: &str) -> Result<Self, CacheError> {
         let stages = StageName::CACHED.map(|s| Path::new(CACHE_DIR).join(s.as_str()));
         for p in stages.iter().map(PathBuf::as_path).chain([INDEX_DIR, SHARDS_DIR, LOCKS_DIR, MARKERS_DIR].map(Path::new)) {
             let p = root.join(p);
@@ -291,10 +303,7 @@ impl WorkDir {
         f.set_len(0).map_err(io(&lock_path))?;
         let _ = write!(f, "{}", std::process::id());
         let _ = f.flush();
-        // Shared with every other writer; waits while a gc holds it alone (gc is short).
-        let tasks = Self::tasks_file(root)?;
-        tasks.lock_shared().map_err(io(&root.join(LOCKS_DIR).join(TASKS_LOCK)))?;
-        Ok(Self { root: root.to_path_buf(), _lock: Some(f), _tasks: Some(tasks) })
+        Ok(Self { root: root.to_path_buf(), _lock: Some(f), _tasks: None })
     }
 
     fn tasks_file(root: &Path) -> Result<File, CacheError> {
@@ -467,16 +476,14 @@ impl WorkDir {
             for e in std::fs::read_dir(&dir).map_err(io(&dir))?.flatten() {
                 let name = e.file_name().to_string_lossy().into_owned();
                 let key = name.split('.').next().unwrap_or_default();
-                // A temporary file of a process that is gone (a live one's is being written).
-                let temp = name.starts_with('.')
-                    && name
-                        .rfind(".tmp-")
-                        .and_then(|at| crate::util::atomic::left_by(&name[at..], ".tmp-"))
-                        .is_some_and(crate::util::atomic::process_gone);
-                let key = if temp || name.starts_with('.') { "" } else { key };
-                if name.starts_with('.') && !temp {
-                    continue;
-                }
+                // A temporary file of a process that is gone (a live one's is being written: skipped).
+                let temp = match crate::util::atomic::temp_owner(&name) {
+                    Some(pid) if crate::util::atomic::is_abandoned(pid) => true,
+                    Some(_) => continue,
+                    // Another hidden file is not an entry: left alone.
+                    None if name.starts_with('.') => continue,
+                    None => false,
+                };
                 if temp || !keep.contains(key) {
                     bytes += e.metadata().map(|m| m.len()).unwrap_or(0);
                     if !dry_run {

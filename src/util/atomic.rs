@@ -102,10 +102,18 @@ pub fn remove_abandoned_temps(dir: &Path, names: &[&str]) -> io::Result<usize> {
 /// Removes every abandoned temporary file (`.NAME.tmp-PID[.N]` of a process that is gone) in a folder
 /// of egohafl's own (the work directory's `shards/`, `index/`): there, any name is one egohafl wrote.
 pub fn remove_abandoned_temps_in(dir: &Path) -> io::Result<usize> {
-    remove_abandoned(dir, |file| {
-        let at = file.rfind(".tmp-").filter(|_| file.starts_with('.'))?;
-        left_by(&file[at..], ".tmp-")
-    })
+    remove_abandoned(dir, temp_owner)
+}
+
+/// The pid whose temporary file ([`temp_path`]: `.NAME.tmp-PID[.N]`) a name is, whatever `NAME`.
+pub fn temp_owner(file: &str) -> Option<u32> {
+    let at = file.rfind(".tmp-").filter(|_| file.starts_with('.'))?;
+    left_by(&file[at..], ".tmp-")
+}
+
+/// Whether a name is the temporary file of another process that is gone (abandoned: safe to remove).
+pub fn is_abandoned(pid: u32) -> bool {
+    pid != std::process::id() && process_gone(pid)
 }
 
 /// Removes the files of `dir` whose name `left` reads as a temporary of a process that is gone.
@@ -114,7 +122,7 @@ fn remove_abandoned(dir: &Path, left: impl Fn(&str) -> Option<u32>) -> io::Resul
     let Ok(rd) = fs::read_dir(dir) else { return Ok(0) };
     for e in rd.flatten() {
         let file = e.file_name().to_string_lossy().into_owned();
-        if left(&file).is_some_and(|pid| pid != std::process::id() && process_gone(pid)) {
+        if left(&file).is_some_and(is_abandoned) {
             fs::remove_file(e.path())?;
             n += 1;
         }

@@ -41,22 +41,22 @@ pub fn register(secret: &str) {
 /// [`TOKEN_FILE_MAX`] bytes (a FIFO or `/dev/zero` is not read).
 fn token_candidates(hf_home: &std::path::Path) -> impl Iterator<Item = String> {
     let small = |p: &std::path::Path| crate::util::fs::read_bounded(p, TOKEN_FILE_MAX).ok().and_then(|b| String::from_utf8(b).ok());
-    [
-        std::env::var("HF_TOKEN").ok(),
-        std::env::var_os("HF_TOKEN_PATH").and_then(|p| small(std::path::Path::new(&p))),
-        small(&hf_home.join("token")),
-    ]
-    .into_iter()
-    .flatten()
-    .map(|t| t.trim().to_owned())
-    .filter(|t| !t.is_empty())
+    std::iter::once(std::env::var("HF_TOKEN").ok())
+        .chain(token_files(hf_home).map(move |p| small(&p)))
+        .flatten()
+        .map(|t| t.trim().to_owned())
+        .filter(|t| !t.is_empty())
+}
+
+/// The token files, in hf-hub's order: the one `HF_TOKEN_PATH` names, then `$HF_HOME/token`.
+fn token_files(hf_home: &std::path::Path) -> impl Iterator<Item = std::path::PathBuf> {
+    [std::env::var_os("HF_TOKEN_PATH").map(std::path::PathBuf::from), Some(hf_home.join("token"))].into_iter().flatten()
 }
 
 /// The first token file (`HF_TOKEN_PATH`'s, `$HF_HOME/token`) that is there but is not read, and why:
 /// not a regular file, past [`TOKEN_FILE_MAX`], not UTF-8 (what a "no token" message names).
 pub fn refused_token_file(hf_home: &std::path::Path) -> Option<(std::path::PathBuf, String)> {
-    let files = [std::env::var_os("HF_TOKEN_PATH").map(std::path::PathBuf::from), Some(hf_home.join("token"))];
-    files.into_iter().flatten().find_map(|p| match crate::util::fs::read_bounded(&p, TOKEN_FILE_MAX) {
+    token_files(hf_home).find_map(|p| match crate::util::fs::read_bounded(&p, TOKEN_FILE_MAX) {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
         Err(e) => Some((p, e.to_string())),
         Ok(b) => String::from_utf8(b).is_err().then(|| (p, "it is not UTF-8 text".to_owned())),

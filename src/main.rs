@@ -233,14 +233,12 @@ enum ExportFormat {
     Sfhand,
 }
 
-/// `1 clip`, `2 clips`.
-
 fn default_threads() -> usize {
     std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
 }
 
 fn print_summary(o: &BuildOutcome) {
-    println!("egohafl build: {}", o.output.display());
+    println!("egohafl build: {}", egohafl::util::fs::shown(&o.output).display());
     println!("  {:<11} {:>8} {:>8} {:>8} {:>9}", "stage", "kept", "cached", "dropped", "seconds");
     for (name, s) in o.stages.iter() {
         println!("  {:<11} {:>8} {:>8} {:>8} {:>9.2}", name, s.kept, s.cached, s.dropped_total(), s.seconds);

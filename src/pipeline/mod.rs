@@ -38,6 +38,7 @@ use crate::plan::Plan;
 use crate::report::{Problem, Reason, StageReport};
 use crate::runtime::ModelError;
 use crate::util::failpoint::Point;
+use crate::util::progress::Bar;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -156,34 +157,19 @@ impl BuildOutcome {
 
 /// A bar that moves with every decoded frame, with rate and ETA: its length is the frames the selected
 /// videos' tracking units span (estimated from their durations and frame rates).
-fn frames_progress(
-    cfg: &LoadedConfig,
-    plan: &Plan,
-    videos: &[usize],
-    enabled: bool,
-    what: &str,
-) -> Result<indicatif::ProgressBar, BuildError> {
+fn frames_progress(cfg: &LoadedConfig, plan: &Plan, videos: &[usize], enabled: bool, what: &str) -> Result<Bar, BuildError> {
     if !enabled {
-        return Ok(indicatif::ProgressBar::hidden());
+        return Ok(Bar::hidden());
     }
-    let mut frames = 0.0;
+    let mut frames = 0;
     for &i in videos {
         let vp = plan.video(i)?;
-        let duration = vp.info.duration.max(0.0);
-        // Each unit decodes its span, its post-roll and the first frame past them (an estimate: the
-        // bar's length grows if the frames decoded pass it).
-        let units = crate::track::units(&vp, &cfg.config.detect);
-        let spans: f64 = units.iter().map(|u| (u.end + u.postroll).min(duration) - u.start.min(duration)).sum();
-        frames += spans.max(0.0) * vp.info.fps + units.len() as f64;
+        // Each unit settles its own estimate when it ends (see `util::progress`).
+        frames +=
+            crate::track::units(&vp, &cfg.config.detect).iter().map(|u| u.frames_estimate(vp.info.duration, vp.info.fps)).sum::<u64>();
     }
-    let pb = indicatif::ProgressBar::with_draw_target(Some(frames as u64), indicatif::ProgressDrawTarget::stderr());
-    pb.set_style(
-        indicatif::ProgressStyle::with_template("{prefix:>9} [{bar:30}] {human_pos}/{human_len} frames {per_sec} ETA {eta} ({elapsed})")
-            .expect("static template")
-            .progress_chars("=> "),
-    );
-    pb.set_prefix(what.to_owned());
-    Ok(pb)
+    let template = "{prefix:>9} [{bar:30}] {human_pos}/{human_len} frames {per_sec} ETA {eta} ({elapsed})";
+    Ok(Bar::frames(true, frames, template, what.to_owned()))
 }
 
 /// This process's peak resident set size (Linux `VmHWM`), in KiB; 0 where unknown.
@@ -380,7 +366,10 @@ fn finish(
     let empty = rows.is_empty();
     let Some(rows) = rows.finish()?.filter(|_| !empty) else {
         // Nothing usable (every video missing, say an unmounted disk): the previous output stays whole.
-        warnings.push(format!("no clip could be annotated: nothing was written, {} is left as it was", opts.output.display()));
+        warnings.push(format!(
+            "no clip could be annotated: nothing was written, {} is left as it was",
+            crate::util::fs::shown(&opts.output).display()
+        ));
         return Ok(BuildOutcome { decoder, ..unwritten(opts, counts, problems, stages, f.pool.counts(), f.t0, warnings) });
     };
     let prov = provenance(cfg, f.files, f.stages);

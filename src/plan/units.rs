@@ -33,6 +33,14 @@ pub struct TrackUnit {
 }
 
 impl TrackUnit {
+    /// The frames decoding the unit is expected to take (its span, its post-roll and the first frame
+    /// past them), for the progress bar: an estimate, settled when the unit ends.
+    pub fn frames_estimate(&self, duration: f64, fps: f64) -> u64 {
+        let duration = duration.max(0.0);
+        let span = ((self.end + self.postroll).min(duration) - self.start.min(duration)).max(0.0);
+        (span * fps).max(0.0) as u64 + 1
+    }
+
     /// The decode segment of the unit: its span, its targets numbered in order.
     pub fn segment(&self) -> Segment {
         Segment {

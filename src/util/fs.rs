@@ -1,6 +1,7 @@
 //! fs: reading the small files egohafl keeps beside its outputs (markers, records, `sources.json`)
 //! and the tokens it is given, with a bound: a file that is not a regular file, or is larger than its kind can be, is refused
-//! before it is read, so a damaged or hostile folder cannot make a reader allocate without limit.
+//! before it is read, so a damaged or hostile folder cannot make a reader allocate without limit;
+//! and paths as messages show them ([`shown`]).
 
 use std::io::Read;
 use std::path::Path;
@@ -42,8 +43,56 @@ pub fn read_bounded(path: &Path, max: u64) -> std::io::Result<Vec<u8>> {
     Ok(out)
 }
 
+/// `path` as a message shows it: `..` and `.` resolved through the folders that exist (so a symlinked
+/// folder's `..` is its target's parent, not the link's), the part that does not exist yet appended,
+/// and relative to the current folder when under it (`out/sample`, not `manifests/../out/sample`).
+/// Display only: commands use the path they were given.
+pub fn shown(path: &Path) -> std::path::PathBuf {
+    let mut existing = path;
+    let mut rest = Vec::new();
+    let real = loop {
+        match existing.canonicalize() {
+            Ok(r) => break Some(r),
+            Err(_) => match (existing.parent(), existing.file_name()) {
+                (Some(parent), Some(name)) => {
+                    rest.push(name.to_owned());
+                    existing = if parent.as_os_str().is_empty() { Path::new(".") } else { parent };
+                }
+                _ => break None,
+            },
+        }
+    };
+    let Some(mut real) = real else { return path.to_path_buf() };
+    real.extend(rest.iter().rev());
+    match std::env::current_dir()
+        .ok()
+        .and_then(|d| d.canonicalize().ok())
+        .and_then(|cwd| real.strip_prefix(cwd).ok().map(Path::to_path_buf))
+    {
+        Some(rel) if rel.as_os_str().is_empty() => ".".into(),
+        Some(rel) => rel,
+        None => real,
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_path_is_shown_resolved_through_what_exists() {
+        let dir = tempfile::tempdir().unwrap();
+        let root = dir.path().canonicalize().unwrap();
+        std::fs::create_dir_all(root.join("manifests")).unwrap();
+        std::fs::create_dir_all(root.join("deep/inner")).unwrap();
+        std::os::unix::fs::symlink(root.join("deep/inner"), root.join("link")).unwrap();
+        // `..` of an existing folder, then a part that does not exist yet.
+        assert_eq!(super::shown(&root.join("manifests/../out/sample")), root.join("out/sample"));
+        // Through a symlink, `..` is the target's parent (a lexical tidy would say `root/x`).
+        assert_eq!(super::shown(&root.join("link/../x")), root.join("deep/x"));
+        assert_eq!(super::shown(&root.join("manifests/./")), root.join("manifests"));
+        // Nothing of it exists (a relative path from a folder that is gone): shown as given.
+        assert_eq!(super::shown(std::path::Path::new("")), std::path::PathBuf::from(""));
+    }
+
     #[test]
     fn bounded_reads_refuse_large_files_and_folders() {
         let dir = tempfile::tempdir().unwrap();

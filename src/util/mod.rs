@@ -3,7 +3,8 @@
 //! ([`image_ops`]), the fault tests' stopping points ([`failpoint`]) and what an id read from data may be
 //! and the path it may name ([`ids`]), a closed stdout ending the process quietly ([`pipe`]),
 //! the one redaction layer for secrets ([`secrets`]), the folders a command may not write ([`places`]) and bounded
-//! reads of small files ([`fs`]), and Parquet footers held to per-row caps before a page is read ([`pqguard`]).
+//! reads of small files ([`fs`]), Parquet footers held to per-row caps before a page is read ([`pqguard`]), and progress bars whose
+//! pieces settle their estimates ([`progress`]).
 
 pub mod atomic;
 pub mod error;
@@ -18,5 +19,6 @@ pub mod pickle;
 pub mod pipe;
 pub mod places;
 pub mod pqguard;
+pub mod progress;
 pub mod secrets;
 pub mod spool;

@@ -46,7 +46,7 @@ pub struct Annotate<'a> {
     pub cache_only: bool,
     /// Whether the placed rows are kept for a write (an annotate shard only counts them).
     pub keep_rows: bool,
-    pub progress: &'a indicatif::ProgressBar,
+    pub progress: &'a crate::util::progress::Bar,
     /// The fault tests' failpoint spec ([`crate::util::failpoint`]).
     pub failpoint: Option<&'a str>,
     /// Problems recorded by annotate shards, by subject (used by `write` for their videos).
@@ -143,14 +143,6 @@ impl Annotate<'_> {
     ) -> Result<(Vec<Result<UnitOutcome, BuildError>>, BTreeMap<usize, UnitRecon>, Option<StageCounters>), BuildError> {
         let queue = self.cfg.config.reconstruct.queue_batches;
         let (tx, rx) = std::sync::mpsc::sync_channel::<CropBatch>(queue);
-        let progress = self.progress;
-        let tick = move || {
-            progress.inc(1);
-            // Never past its end (842/841): the length is an estimate made before decoding.
-            if progress.length().is_some_and(|l| progress.position() > l) {
-                progress.set_length(progress.position());
-            }
-        };
         std::thread::scope(|s| {
             let has_rec = rec.is_some();
             let handle = rec.map(|r| {
@@ -169,7 +161,7 @@ impl Annotate<'_> {
                     stages: self.stages,
                     cache_only: self.cache_only,
                     crops: has_rec.then_some(&tx),
-                    tick: &tick,
+                    progress: self.progress,
                 };
                 self.workers.install(|| jobs.par_iter().enumerate().map(|(j, (v, k))| run_job(&ctx, j, chunk[*v], k)).collect())
             };

@@ -35,7 +35,8 @@ pub struct UnitCtx<'a> {
     pub cache_only: bool,
     /// The reconstructor's queue (HaMeR mode).
     pub crops: Option<&'a SyncSender<CropBatch>>,
-    pub tick: &'a (dyn Fn() + Sync),
+    /// The frames bar: each unit is a piece of it, settled when the unit ends.
+    pub progress: &'a crate::util::progress::Bar,
 }
 
 /// A unit's results and where they came from.
@@ -82,6 +83,8 @@ fn missing_from_cache(what: &[String]) -> BuildError {
 /// One unit on a worker thread (`job` numbers its crop batches): the detect stage driven for it, its
 /// counters handed back with the outcome (the executor merges them in unit order).
 pub fn run_job(ctx: &UnitCtx, job: usize, vp: &VideoPlan, k: &UnitKeys) -> Result<UnitOutcome, BuildError> {
+    // The unit's share of the bar, settled however the unit ends.
+    let piece = ctx.progress.piece(k.unit.frames_estimate(vp.info.duration, vp.info.fps));
     let entry = k.entry(Track::STAGE).expect("detect is a cached stage");
     // The one planner, loading every entry (the build uses them): what `status` explains.
     let mut plan = plan_unit(&ctx.stages.list(), &Planner { work: ctx.work, cfg: ctx.cfg, vp, load: true }, k);
@@ -96,7 +99,8 @@ pub fn run_job(ctx: &UnitCtx, job: usize, vp: &VideoPlan, k: &UnitKeys) -> Resul
         r.send_to(Batcher::new(job, ctx.cfg.config.reconstruct.batch_size, tx));
     }
     let d = &ctx.cfg.config.decode;
-    let mut detect = Driven::new(DetectStage { work: ctx.work, pool: ctx.pool, io: (d.short_side, d.decoder_threads), tick: ctx.tick });
+    let tick = || piece.tick();
+    let mut detect = Driven::new(DetectStage { work: ctx.work, pool: ctx.pool, io: (d.short_side, d.decoder_threads), tick: &tick });
     let mut on_pick = |frame: &crate::decode::Frame, hands: &[crate::detect::Hand]| {
         if let Some(r) = recon.as_mut() {
             r.cut(frame, hands);

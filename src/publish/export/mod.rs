@@ -37,8 +37,9 @@ use crate::dataset::schema::{ClipRow, HandRow};
 use crate::reconstruct::mano::Mano;
 use crate::reconstruct::mirror_rotation;
 use crate::util::pickle::{dumps, Py};
+use crate::util::progress::Bar;
 use rayon::prelude::*;
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -455,22 +456,22 @@ fn write_clips(dataset: &Path, tmp: &Path, mano: &Mano) -> Result<ExportReport, 
     Ok(w.report)
 }
 
-/// A bar over the frames of the videos to encode (hidden off a terminal).
-fn video_progress(plan: &reuse::VideoPlan, enabled: bool) -> indicatif::ProgressBar {
-    let todo: Vec<&PathBuf> = plan.videos.iter().filter(|v| v.3 == reuse::Source::Encode).map(|v| &v.1).collect();
-    if !enabled || todo.is_empty() {
-        return indicatif::ProgressBar::hidden();
+/// A bar over the frames of the videos to encode (hidden off a terminal), and each one's estimate:
+/// its duration at 30 fps, settled when its encoding ends (see `util::progress`).
+fn video_progress(plan: &reuse::VideoPlan, enabled: bool) -> (Bar, BTreeMap<PathBuf, u64>) {
+    let mut estimates = BTreeMap::new();
+    if enabled {
+        for v in plan.videos.iter().filter(|v| v.3 == reuse::Source::Encode) {
+            let frames = crate::decode::probe(&v.1).map_or(0.0, |i| i.duration.max(0.0) * videos::SFHAND_FPS as f64);
+            estimates.insert(v.1.clone(), frames as u64);
+        }
     }
-    let frames: f64 =
-        todo.iter().filter_map(|p| crate::decode::probe(p).ok()).map(|i| i.duration.max(0.0) * videos::SFHAND_FPS as f64).sum();
-    let pb = indicatif::ProgressBar::with_draw_target(Some(frames as u64), indicatif::ProgressDrawTarget::stderr());
-    pb.set_style(
-        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {human_pos}/{human_len} frames {per_sec} ETA {eta} ({elapsed}) {msg}")
-            .expect("static template")
-            .progress_chars("=> "),
-    );
-    pb.set_prefix(format!("videos ({} to encode)", todo.len()));
-    pb
+    if estimates.is_empty() {
+        return (Bar::hidden(), estimates);
+    }
+    let template = "{prefix} [{bar:30}] {human_pos}/{human_len} frames {per_sec} ETA {eta} ({elapsed}) {msg}";
+    let bar = Bar::frames(true, estimates.values().sum(), template, format!("videos ({} to encode)", estimates.len()));
+    (bar, estimates)
 }
 
 /// `--videos`: each video's file in `tmp/v1/videos_224p/`, encoded or linked as [`reuse::plan`] says,
@@ -481,8 +482,7 @@ fn write_videos(o: &ExportOptions, tmp: &Path, srcs: &[reuse::SourceVideo], repo
     let earlier = o.out.join(videos::VIDEOS_DIR);
     let earlier = (o.out.join(EXPORT_MARKER).is_file() && earlier.is_dir()).then_some(earlier);
     let plan = reuse::plan(srcs, earlier.as_deref(), o.verify).map_err(|(video, source)| ExportError::Video { video, source })?;
-    let pb = video_progress(&plan, o.progress);
-    let tick = || pb.inc(1);
+    let (pb, estimates) = video_progress(&plan, o.progress);
     let mut records = reuse::Records::new();
     let todo = plan.videos.iter().filter(|v| v.3 == reuse::Source::Encode).count();
     for (v, src, identity, how) in &plan.videos {
@@ -496,7 +496,8 @@ fn write_videos(o: &ExportOptions, tmp: &Path, srcs: &[reuse::SourceVideo], repo
             reuse::Source::Encode => {
                 report.videos_encoded += 1;
                 pb.set_message(format!("{}/{todo} {v}", report.videos_encoded));
-                videos::export_video(src, &dest, &tick).map_err(|source| ExportError::Video { video: v.clone(), source })?;
+                let piece = pb.piece(estimates.get(src).copied().unwrap_or(0));
+                videos::export_video(src, &dest, &|| piece.tick()).map_err(|source| ExportError::Video { video: v.clone(), source })?;
                 std::fs::metadata(&dest).map_err(|e| werr(&dest, e))?.len()
             }
         };

@@ -221,6 +221,8 @@ enum Cmd {
         #[arg(long, conflicts_with = "videos")]
         drop_videos: bool,
     },
+    /// A dataset's quality as a page (index.html, summary.json): counts, distributions, jitter, worst videos.
+    Report(egohafl::publish::report::cli::ReportArgs),
     /// Benchmarks (numbers for docs/PERFORMANCE.md).
     Bench {
         #[command(subcommand)]
@@ -234,7 +236,7 @@ enum ExportFormat {
 }
 
 fn default_threads() -> usize {
-    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+    std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
 fn print_summary(o: &BuildOutcome) {
@@ -272,17 +274,14 @@ fn print_summary(o: &BuildOutcome) {
             c.hands_placed, e.median_px, e.p90_px, e.mean_px
         );
     }
-    if !c.hands_rejected.is_empty() {
-        let d: Vec<String> = c.hands_rejected.iter().map(|(r, n)| format!("{r} {n}")).collect();
-        println!("  hands kept with their 3D rejected (2D kept): {}", d.join(", "));
-    }
-    if !c.hands_dropped.is_empty() {
-        let d: Vec<String> = c.hands_dropped.iter().map(|(r, n)| format!("{r} {n}")).collect();
-        println!("  hands removed: {}", d.join(", "));
-    }
-    if !c.dropped.is_empty() {
-        let d: Vec<String> = c.dropped.iter().map(|(r, n)| format!("{r} {n}")).collect();
-        println!("  dropped clips by reason: {}", d.join(", "));
+    for (what, m) in [
+        ("hands kept with their 3D rejected (2D kept)", &c.hands_rejected),
+        ("hands removed", &c.hands_dropped),
+        ("dropped clips by reason", &c.dropped),
+    ] {
+        if !m.is_empty() {
+            println!("  {what}: {}", m.iter().map(|(r, n)| format!("{r} {n}")).collect::<Vec<_>>().join(", "));
+        }
     }
     if !o.problems.is_empty() {
         match o.rows() {
@@ -366,6 +365,7 @@ fn run() -> Result<ExitCode> {
             println!("wrote {}", output.display());
         }
         Cmd::Ls { dataset, video, json } => list(&dataset, video.as_deref(), json)?,
+        Cmd::Report(args) => egohafl::publish::report::cli::run(args)?,
         Cmd::Bench { what } => egohafl::bench::cli::run(what)?,
     }
     Ok(ExitCode::SUCCESS)

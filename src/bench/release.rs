@@ -13,9 +13,9 @@
 //!
 //! Each command runs as a child process (`wait4`: its own peak RSS and CPU) in the order a lab runs
 //! them: `build`, `status`, `gc --dry-run`, `annotate --shard 0 --of 1` and `write` (of every shard: the
-//! dataset's `data/` is removed first), `preview`, `export` without and with `--videos` (twice: the
+//! dataset's `data/` is removed first), `preview`, `report`, `export` without and with `--videos` (twice: the
 //! second encodes nothing), `compare A A` and `compare A B` (B built from the same captions with every
-//! 13th video left out and every 10th caption changed), `upload` to the loopback Hub (twice: the second
+//! 13th video left out and every 10th caption changed) and `report --against B`, `upload` to the loopback Hub (twice: the second
 //! sends nothing) and `plan`. With the Hub, the re-annotation loop ([`edits`]) follows the uploads: one caption edited,
 //! one video's clips removed, one new video's clips added, each rebuilt from the cache and uploaded, with
 //! the shards each rebuild wrote and the files each upload sent (only the shards holding those clips,
@@ -299,6 +299,7 @@ fn one_size(o: &ReleaseOptions, video: &Path, clips: usize) -> Result<SizeReport
     let uid = format!("{}_{:?}", ids[n_videos / 2], clip_start(per / 2, per));
     r.run("preview", &["preview", &out, &uid, "-o", &dir.join("clip.png").display().to_string()], &[], &[0])?;
     let skip = |c: &str| o.skip.iter().any(|x| x == c);
+    r.run("report", &["report", &out, "-o", &dir.join("report").display().to_string()], &[], &[0])?;
     if !skip("export") {
         exports(o, &dir, &out, &mut r, &mut rep)?;
     }
@@ -311,6 +312,7 @@ fn one_size(o: &ReleaseOptions, video: &Path, clips: usize) -> Result<SizeReport
         let bout = dir.join("b").display().to_string();
         must("build B", &s(&["build", &bcfg, "-o", &bout, "--threads", &th, "--quiet"]), &[], &logs, &[0])?;
         r.run("compare A B", &["compare", &out, &bout], &[], &[3])?;
+        r.run("report --against B", &["report", &out, "-o", &dir.join("report-b").display().to_string(), "--against", &bout], &[], &[0])?;
         std::fs::remove_dir_all(&bout)?;
     }
     if let (Some((python, script)), false) = (&o.hub, skip("upload")) {

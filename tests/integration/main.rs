@@ -21,6 +21,7 @@ mod probes;
 mod publish;
 mod readers;
 mod reconstruct;
+mod report;
 mod releases;
 mod republish;
 mod slurm;

@@ -170,6 +170,42 @@ pub fn compare_dirs(a: &Path, b: &Path, listed: usize) -> Result<Comparison, Com
     merge(sa, sb, listed).map_err(|source| CompareError::Sort { dir: tmp.clone(), source })
 }
 
+/// What [`for_each_pair`] hands each uid to: its copies on each side, and whether they differ.
+pub type PairSink<'a> = dyn FnMut(&[ReadClip], &[ReadClip], bool) -> std::io::Result<()> + 'a;
+
+/// Both sides merged by uid, for `report --against`: each uid's copies on either side (empty where a
+/// side lacks it), and whether the first copies differ as `compare` judges them (every field; a clip
+/// list's window, caption and K). Gives whether hands were compared (both sides datasets).
+pub fn for_each_pair(a: &Path, b: &Path, on: &mut PairSink) -> Result<bool, CompareError> {
+    let tmp = std::env::temp_dir();
+    let sort_err = |source| CompareError::Sort { dir: tmp.clone(), source };
+    let (mut sa, mut sb) = (read_side(a, &tmp)?, read_side(b, &tmp)?);
+    let times = Times::of(sa.kind, sb.kind);
+    let (mut ga, mut gb) = (next_group(&mut sa).map_err(sort_err)?, next_group(&mut sb).map_err(sort_err)?);
+    loop {
+        let order = match (&ga, &gb) {
+            (None, None) => break,
+            (Some(_), None) => std::cmp::Ordering::Less,
+            (None, Some(_)) => std::cmp::Ordering::Greater,
+            (Some((ka, _)), Some((kb, _))) => ka.cmp(kb),
+        };
+        let ca =
+            if order != std::cmp::Ordering::Greater { std::mem::replace(&mut ga, next_group(&mut sa).map_err(sort_err)?) } else { None };
+        let cb = if order != std::cmp::Ordering::Less { std::mem::replace(&mut gb, next_group(&mut sb).map_err(sort_err)?) } else { None };
+        let (ca, cb) = (ca.map(|g| g.1).unwrap_or_default(), cb.map(|g| g.1).unwrap_or_default());
+        let differ = match (ca.first(), cb.first()) {
+            (Some(x), Some(y)) => {
+                let mut scratch = Comparison { listed: 0, ..Default::default() };
+                compare_clip(x, y, times, &mut scratch);
+                !scratch.identical()
+            }
+            _ => false,
+        };
+        on(&ca, &cb, differ).map_err(sort_err)?;
+    }
+    Ok(sa.kind == Kind::Dataset && sb.kind == Kind::Dataset)
+}
+
 /// Merges two uid-sorted sides.
 fn merge(mut a: Side, mut b: Side, listed: usize) -> std::io::Result<Comparison> {
     let times = Times::of(a.kind, b.kind);

@@ -96,14 +96,21 @@ impl UploadReport {
     }
 }
 
-/// The files of a dataset folder that are published: the card and every shard (not the work
-/// directory, `failures.jsonl` or `sources.json`, which hold local paths).
+/// The files of a dataset folder that are published: the card, the report's figure while the card shows
+/// it (`report --card`), and every shard (not the work directory, `failures.jsonl`, `sources.json` or a
+/// report's page, which hold local paths).
 pub fn dataset_files(dir: &Path) -> Result<Vec<LocalFile>, PublishError> {
     let card = dir.join("README.md");
     if !card.is_file() {
         return Err(PublishError::Incomplete { path: dir.to_path_buf() });
     }
+    let shows = crate::util::fs::read_bounded(&card, crate::util::fs::RECORD_MAX)
+        .is_ok_and(|b| crate::publish::report::card::card_shows_figure(&String::from_utf8_lossy(&b)));
     let mut paths = vec![("README.md".to_owned(), card)];
+    let figure = dir.join(crate::publish::report::card::CARD_FIGURE);
+    if shows && figure.is_file() {
+        paths.push((crate::publish::report::card::CARD_FIGURE.to_owned(), figure));
+    }
     let data = dir.join("data");
     let rd = std::fs::read_dir(&data).map_err(|source| PublishError::Io { path: data.clone(), source })?;
     let mut shards: Vec<(String, PathBuf)> = rd

@@ -11,7 +11,7 @@
 //! `--video`).
 
 mod plot;
-mod text;
+pub(crate) mod text;
 
 use crate::decode::{sample, Decoder, Event, Segment};
 use crate::util::image_ops::{draw_line, draw_rect, fill_square};

@@ -44,7 +44,7 @@ pub struct Tally {
 
 impl Tally {
     pub fn new(tmp: &Path) -> io::Result<Tally> {
-        Ok(Tally { c: Changes::default(), sort: Sorter::new(tmp, 16 << 20)? })
+        Ok(Tally { c: Changes::default(), sort: Sorter::new(tmp, 4 << 20)? })
     }
 
     /// One uid: its first copy in the dataset (`a`) and in the other side (`b`).

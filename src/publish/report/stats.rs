@@ -33,7 +33,7 @@ pub const OUTLIER_MIN_HANDS: u64 = 5;
 /// Videos named per table (worst videos, outliers).
 pub const NAMED: usize = 10;
 /// Bytes of per-clip records the sort by video holds in memory.
-const SORT_BUDGET: usize = 64 << 20;
+const SORT_BUDGET: usize = 8 << 20;
 
 /// A split's counts.
 #[derive(Debug, Default, Clone, PartialEq, serde::Serialize)]

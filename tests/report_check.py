@@ -4,12 +4,14 @@ shards with pyarrow and NumPy, as a lab's notebook would.
 Usage: python3 tests/report_check.py DATASET DOM.html [OTHER]
 DOM.html is the page as a browser holds it (`chromium --headless --dump-dom`). Every element with a
 `data-stat` is read (its exact `data-value`); each statistic below is computed independently and must be
-there: counts exactly, every other number to 1e-6 relative. With OTHER, its side (`against.`) too.
+there: counts exactly, every other number to 1e-6 relative; and every figure's bin counts in
+summary.json (beside the page) equal NumPy's of the same values. With OTHER, its side (`against.`) too.
 Prints a JSON line {"checked": N, "figures": [...]} and exits 1 on the first mismatch.
 """
 import glob
 import json
 import math
+import os
 import sys
 from html.parser import HTMLParser
 
@@ -160,6 +162,21 @@ def main():
             expect("box_depth.hands", len(z), True)
             if z:
                 expect("box_depth.median_size_m", float(np.median(z)), False)
+    # The figures' bins (summary.json beside the page): each value in bin floor((x - lo) / width).
+    summary = json.load(open(os.path.join(os.path.dirname(os.path.abspath(dom_path)), "summary.json")))
+    for prefix, path, sides in [("", dataset, summary)] + ([("against.", other, summary)] if other else []):
+        _, d = side(path)
+        for name, values in d.items():
+            dist = sides["distributions"][name]
+            b = dist["other"]["bins"] if prefix else dist["bins"]
+            x = np.asarray(values, dtype=np.float64)
+            i = np.floor((x - b["lo"]) / b["width"])
+            n = len(b["counts"])
+            want = [int((i == k).sum()) for k in range(n)] + [int((i < 0).sum()), int((i >= n).sum())]
+            got = b["counts"] + [b["below"], b["above"]]
+            if want != got:
+                sys.exit(f"{prefix}{name} bins: summary {got}, numpy {want}")
+            checked += 1
     print(json.dumps({"checked": checked, "figures": dom.figures}))
 
 

@@ -91,6 +91,45 @@ fn the_page_in_a_browser_holds_what_numpy_computes_and_every_figure_draws() {
     }
 }
 
+#[test]
+fn previews_of_the_worst_clips_are_embedded_pngs_of_those_clips() {
+    let s = sample();
+    let dir = tempfile::tempdir().unwrap();
+    let summary = report(&s.out, dir.path(), &["--previews", "2"]);
+    let html = std::fs::read_to_string(dir.path().join("index.html")).unwrap();
+    let worst: Vec<String> = ["rejection_rate", "reprojection_error_px", "jitter_box_px", "jitter_camera_mm"]
+        .iter()
+        .flat_map(|m| summary["worst"][m].as_array().cloned().unwrap_or_default())
+        .map(|r| r["worst_clip"].as_str().unwrap().to_owned())
+        .fold(Vec::new(), |mut v, u| {
+            if !v.contains(&u) {
+                v.push(u);
+            }
+            v
+        });
+    assert!(worst.len() >= 2, "{summary}");
+    for uid in &worst[..2] {
+        let at = html.find(&format!("data-preview=\"{uid}\"")).unwrap_or_else(|| panic!("no preview of {uid}"));
+        let b64 = html[at..].split("base64,").nth(1).unwrap().split('"').next().unwrap();
+        let file = dir.path().join("p.png");
+        std::fs::write(&file, from_base64(b64)).unwrap();
+        // The preview PNG says which clip it shows (its `egohafl:clip` text chunk).
+        assert_eq!(crate::cli::png_text(&file)["uid"], uid.as_str());
+    }
+    assert_eq!(html.matches("data-preview=").count(), 2);
+}
+
+fn from_base64(t: &str) -> Vec<u8> {
+    let val = |c: u8| b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/".iter().position(|&x| x == c).unwrap() as u32;
+    let mut out = Vec::new();
+    for q in t.as_bytes().chunks(4) {
+        let digits: Vec<u32> = q.iter().filter(|&&c| c != b'=').map(|&c| val(c)).collect();
+        let n = digits.iter().enumerate().fold(0u32, |n, (i, d)| n | d << (18 - 6 * i));
+        out.extend(n.to_be_bytes()[1..digits.len()].iter());
+    }
+    out
+}
+
 fn hand(is_right: bool, center: [f32; 2], size: f32, cam: Option<[f32; 3]>, err: f32, rejection: Option<Rejection>) -> HandRow {
     HandRow {
         is_right,

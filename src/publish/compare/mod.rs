@@ -178,21 +178,10 @@ pub type PairSink<'a> = dyn FnMut(&[ReadClip], &[ReadClip], bool) -> std::io::Re
 /// list's window, caption and K). Gives whether hands were compared (both sides datasets).
 pub fn for_each_pair(a: &Path, b: &Path, on: &mut PairSink) -> Result<bool, CompareError> {
     let tmp = std::env::temp_dir();
-    let sort_err = |source| CompareError::Sort { dir: tmp.clone(), source };
     let (mut sa, mut sb) = (read_side(a, &tmp)?, read_side(b, &tmp)?);
     let times = Times::of(sa.kind, sb.kind);
-    let (mut ga, mut gb) = (next_group(&mut sa).map_err(sort_err)?, next_group(&mut sb).map_err(sort_err)?);
-    loop {
-        let order = match (&ga, &gb) {
-            (None, None) => break,
-            (Some(_), None) => std::cmp::Ordering::Less,
-            (None, Some(_)) => std::cmp::Ordering::Greater,
-            (Some((ka, _)), Some((kb, _))) => ka.cmp(kb),
-        };
-        let ca =
-            if order != std::cmp::Ordering::Greater { std::mem::replace(&mut ga, next_group(&mut sa).map_err(sort_err)?) } else { None };
-        let cb = if order != std::cmp::Ordering::Less { std::mem::replace(&mut gb, next_group(&mut sb).map_err(sort_err)?) } else { None };
-        let (ca, cb) = (ca.map(|g| g.1).unwrap_or_default(), cb.map(|g| g.1).unwrap_or_default());
+    uid_pairs(&mut sa, &mut sb, &mut |ca, cb| {
+        let (ca, cb) = (ca.unwrap_or_default(), cb.unwrap_or_default());
         let differ = match (ca.first(), cb.first()) {
             (Some(x), Some(y)) => {
                 let mut scratch = Comparison { listed: 0, ..Default::default() };
@@ -201,9 +190,32 @@ pub fn for_each_pair(a: &Path, b: &Path, on: &mut PairSink) -> Result<bool, Comp
             }
             _ => false,
         };
-        on(&ca, &cb, differ).map_err(sort_err)?;
-    }
+        on(&ca, &cb, differ)
+    })
+    .map_err(|source| CompareError::Sort { dir: tmp.clone(), source })?;
     Ok(sa.kind == Kind::Dataset && sb.kind == Kind::Dataset)
+}
+
+/// Walks two uid-sorted sides together, handing each uid's group on either side (`None` where a side
+/// lacks it) to `f`, in uid order.
+#[allow(clippy::type_complexity)]
+fn uid_pairs(
+    a: &mut Side,
+    b: &mut Side,
+    f: &mut dyn FnMut(Option<Vec<ReadClip>>, Option<Vec<ReadClip>>) -> std::io::Result<()>,
+) -> std::io::Result<()> {
+    let (mut ga, mut gb) = (next_group(a)?, next_group(b)?);
+    loop {
+        let order = match (&ga, &gb) {
+            (None, None) => return Ok(()),
+            (Some(_), None) => std::cmp::Ordering::Less,
+            (None, Some(_)) => std::cmp::Ordering::Greater,
+            (Some((ka, _)), Some((kb, _))) => ka.cmp(kb),
+        };
+        let ca = if order != std::cmp::Ordering::Greater { std::mem::replace(&mut ga, next_group(a)?) } else { None };
+        let cb = if order != std::cmp::Ordering::Less { std::mem::replace(&mut gb, next_group(b)?) } else { None };
+        f(ca.map(|g| g.1), cb.map(|g| g.1))?;
+    }
 }
 
 /// Merges two uid-sorted sides.
@@ -220,19 +232,7 @@ fn merge(mut a: Side, mut b: Side, listed: usize) -> std::io::Result<Comparison>
         listed,
         ..Default::default()
     };
-    let (mut ga, mut gb) = (next_group(&mut a)?, next_group(&mut b)?);
-    loop {
-        let order = match (&ga, &gb) {
-            (None, None) => break,
-            (Some(_), None) => std::cmp::Ordering::Less,
-            (None, Some(_)) => std::cmp::Ordering::Greater,
-            (Some((ka, _)), Some((kb, _))) => ka.cmp(kb),
-        };
-        let take_a = order != std::cmp::Ordering::Greater;
-        let take_b = order != std::cmp::Ordering::Less;
-        let ca = if take_a { std::mem::replace(&mut ga, next_group(&mut a)?) } else { None };
-        let cb = if take_b { std::mem::replace(&mut gb, next_group(&mut b)?) } else { None };
-        let (ca, cb) = (ca.map(|g| g.1), cb.map(|g| g.1));
+    uid_pairs(&mut a, &mut b, &mut |ca, cb| {
         let uid = ca.as_ref().or(cb.as_ref()).map(|g| g[0].row.uid.clone()).unwrap_or_default();
         for _ in 1..ca.as_ref().map_or(1, Vec::len) {
             note(&mut r.duplicates_a, &mut r.duplicates_a_uids, &uid, listed);
@@ -246,7 +246,8 @@ fn merge(mut a: Side, mut b: Side, listed: usize) -> std::io::Result<Comparison>
             (None, Some(_)) => note(&mut r.only_b, &mut r.only_b_uids, &uid, listed),
             (None, None) => unreachable!("a group was taken"),
         }
-    }
+        Ok(())
+    })?;
     Ok(r)
 }
 

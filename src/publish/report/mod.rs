@@ -95,13 +95,13 @@ pub fn report(o: &ReportOptions) -> Result<ReportOutcome, ReportError> {
     let mut main = Gather::new(&tmp).map_err(temp)?;
     let mut against = None;
     match &o.against {
-        None => crate::dataset::read::for_each_clip::<ReportError>(&o.dataset, &mut |c: ReadClip| main.add(&c, &tmp).map_err(temp))?,
+        None => crate::dataset::read::for_each_clip::<ReportError>(&o.dataset, &mut |c: ReadClip| main.add(&c).map_err(temp))?,
         Some(other) => {
             let mut og = Gather::new(&tmp).map_err(temp)?;
             let mut ch = changes::Tally::new(&tmp).map_err(temp)?;
             let hands = crate::publish::compare::for_each_pair(&o.dataset, other, &mut |a, b, differ| {
-                a.iter().try_for_each(|c| main.add(c, &tmp))?;
-                b.iter().try_for_each(|c| og.add(c, &tmp))?;
+                a.iter().try_for_each(|c| main.add(c))?;
+                b.iter().try_for_each(|c| og.add(c))?;
                 ch.add(a.first(), b.first(), differ)
             })?;
             against = Some((other.clone(), hands, og, ch));

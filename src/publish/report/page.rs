@@ -129,16 +129,9 @@ fn video_table(s: &mut String, rows: &[VideoRow], measure: &str, dataset: &Path)
         s,
         "<table data-table=\"worst.{measure}\"><tr><th class=t>video</th><th>clips</th><th>hands</th><th>{measure}</th><th class=t>worst clip</th><th>its value</th><th class=t>preview</th></tr>"
     );
-    let value = |r: &VideoRow| match measure {
-        "rejection_rate" => r.rejection_rate,
-        "reprojection_error_px" => r.reprojection_error_px,
-        "jitter_box_px" => r.jitter_box_px,
-        "jitter_camera_mm" => r.jitter_camera_mm,
-        _ => r.size_ratio,
-    };
     for (i, r) in rows.iter().enumerate() {
         let _ = write!(s, "<tr><td class=t>{}</td><td>{}</td><td>{}</td>", esc(&r.video), r.clips, r.hands);
-        s.push_str(&cell(&format!("worst.{measure}.{i}"), value(r)));
+        s.push_str(&cell(&format!("worst.{measure}.{i}"), r.measure(measure)));
         let _ = write!(
             s,
             "<td class=t>{}</td><td>{}</td><td class=t><code>{}</code></td></tr>",
@@ -191,21 +184,8 @@ pub fn previews(dataset: &Path, summary: &Summary, n: usize, warnings: &mut Vec<
     out
 }
 
-/// The whole page.
-pub fn render(summary: &Summary, dataset: &Path, previews: &[(String, String)]) -> String {
-    let side = &summary.side;
-    let other_name = summary.against.as_ref().map_or("", |a| a.other.as_str());
-    let names = (summary.dataset.as_str(), other_name);
-    let mut s = String::new();
-    let title = match &summary.against {
-        Some(a) => format!("egohafl report: {} against {}", summary.dataset, a.other),
-        None => format!("egohafl report: {}", summary.dataset),
-    };
-    let _ = write!(
-        s,
-        "<!DOCTYPE html><html lang=en><head><meta charset=utf-8><title>{t}</title><style>{STYLE}</style></head><body><h1>{t}</h1>",
-        t = esc(&title)
-    );
+/// The line of headline numbers under the title.
+fn headline(s: &mut String, side: &SideSummary) {
     let t = &side.total;
     let med = |n: &str| side.distributions.get(n).map_or(f64::NAN, |d| d.median);
     let _ = write!(
@@ -224,12 +204,10 @@ pub fn render(summary: &Summary, dataset: &Path, previews: &[(String, String)]) 
         shown(med("jitter_box_px")),
         shown(med("jitter_camera_mm"))
     );
-    s.push_str("<h2 id=counts>Counts</h2>");
-    counts_table(&mut s, side, "");
-    if let Some(a) = &summary.against {
-        let _ = write!(s, "<p>{}:</p>", esc(&a.other));
-        counts_table(&mut s, &a.side, "against.");
-    }
+}
+
+/// Every distribution's figure and table (depth once in all and once per split).
+fn distributions(s: &mut String, side: &SideSummary, names: (&str, &str)) {
     s.push_str("<h2 id=distributions>Distributions</h2><div class=grid>");
     let mut figures: Vec<(String, String)> = Vec::new();
     for (n, _, t) in DISTRIBUTIONS {
@@ -242,28 +220,92 @@ pub fn render(summary: &Summary, dataset: &Path, previews: &[(String, String)]) 
         let Some(d) = side.distributions.get(name) else { continue };
         let _ = write!(s, "<figure data-name=\"{}\">", esc(name));
         s.push_str(&histogram(name, title, title, d, names));
-        dist_table(&mut s, name, d, names);
+        dist_table(s, name, d, names);
         s.push_str("</figure>");
     }
-    s.push_str("</div><h2 id=box-depth>Box size against depth</h2>");
-    match &side.box_depth {
-        Some(bd) => {
-            s.push_str("<div class=grid><figure data-name=\"box_vs_depth\">");
-            s.push_str(&heatmap(bd));
-            s.push_str("<table>");
-            for (k, v) in [("hands", bd.hands as f64), ("median_size_m", bd.median_size_m), ("outlier_videos", bd.outlier_videos as f64)] {
-                let _ = write!(s, "<tr><th class=t>{k}</th>{}</tr>", cell(&format!("box_depth.{k}"), v));
-            }
-            s.push_str("</table></figure></div>");
-            let _ = write!(
-                s,
-                "<p>Outlying videos: implied hand size (box_size z / fx, geometric mean) more than {}x from the median, or less than 1/{}.</p>",
-                bd.outlier_ratio, bd.outlier_ratio
-            );
-            video_table(&mut s, &bd.outliers, "size_ratio", dataset);
-        }
-        None => s.push_str("<p>No hand has 3D and a K: nothing to check.</p>"),
+    s.push_str("</div>");
+}
+
+/// The box-versus-depth heatmap, its numbers and the outlying videos.
+fn box_depth(s: &mut String, side: &SideSummary, dataset: &Path) {
+    s.push_str("<h2 id=box-depth>Box size against depth</h2>");
+    let Some(bd) = &side.box_depth else {
+        s.push_str("<p>No hand has 3D and a K: nothing to check.</p>");
+        return;
+    };
+    s.push_str("<div class=grid><figure data-name=\"box_vs_depth\">");
+    s.push_str(&heatmap(bd));
+    s.push_str("<table>");
+    for (k, v) in [("hands", bd.hands as f64), ("median_size_m", bd.median_size_m), ("outlier_videos", bd.outlier_videos as f64)] {
+        let _ = write!(s, "<tr><th class=t>{k}</th>{}</tr>", cell(&format!("box_depth.{k}"), v));
     }
+    s.push_str("</table></figure></div>");
+    let _ = write!(
+        s,
+        "<p>Outlying videos: implied hand size (box_size z / fx, geometric mean) more than {}x from the median, or less than 1/{}.</p>",
+        bd.outlier_ratio, bd.outlier_ratio
+    );
+    video_table(s, &bd.outliers, "size_ratio", dataset);
+}
+
+/// `--against`: the counts of added, removed and changed clips, their first uids, the videos.
+fn changes(s: &mut String, a: &super::Against) {
+    let c = &a.changes;
+    let _ = write!(s, "<h2 id=changes>Against {}</h2><table>", esc(&a.other));
+    for (k, v) in [
+        ("added", c.added),
+        ("removed", c.removed),
+        ("changed", c.changed),
+        ("unchanged", c.unchanged),
+        ("videos_changed", c.videos_changed),
+    ] {
+        let _ = write!(s, "<tr><th class=t>{k}</th>{}</tr>", cell(&format!("changes.{k}"), v as f64));
+    }
+    s.push_str("</table>");
+    if !a.hands_compared {
+        s.push_str("<p>The other side is a clip list: clips were compared by window, caption and K, not by hands.</p>");
+    }
+    for (k, uids) in [("added", &c.added_uids), ("removed", &c.removed_uids), ("changed", &c.changed_uids)] {
+        let list: Vec<String> = uids.iter().map(|u| format!("<code>{}</code>", esc(u))).collect();
+        let _ = write!(s, "<p data-list=\"changes.{k}_uids\">{k}: {}</p>", list.join(" "));
+    }
+    s.push_str("<table data-table=\"changes.videos\"><tr><th class=t>video</th><th>added</th><th>removed</th><th>changed</th><th class=t>clips</th></tr>");
+    for v in &c.videos {
+        let uids: Vec<String> = v.uids.iter().map(|u| esc(u)).collect();
+        let _ = write!(
+            s,
+            "<tr><td class=t>{}</td><td>{}</td><td>{}</td><td>{}</td><td class=t>{}</td></tr>",
+            esc(&v.video),
+            v.added,
+            v.removed,
+            v.changed,
+            uids.join(" ")
+        );
+    }
+    s.push_str("</table>");
+}
+
+/// The whole page.
+pub fn render(summary: &Summary, dataset: &Path, previews: &[(String, String)]) -> String {
+    let side = &summary.side;
+    let names = (summary.dataset.as_str(), summary.against.as_ref().map_or("", |a| a.other.as_str()));
+    let title = match &summary.against {
+        Some(a) => format!("egohafl report: {} against {}", summary.dataset, a.other),
+        None => format!("egohafl report: {}", summary.dataset),
+    };
+    let mut s = format!(
+        "<!DOCTYPE html><html lang=en><head><meta charset=utf-8><title>{t}</title><style>{STYLE}</style></head><body><h1>{t}</h1>",
+        t = esc(&title)
+    );
+    headline(&mut s, side);
+    s.push_str("<h2 id=counts>Counts</h2>");
+    counts_table(&mut s, side, "");
+    if let Some(a) = &summary.against {
+        let _ = write!(s, "<p>{}:</p>", esc(&a.other));
+        counts_table(&mut s, &a.side, "against.");
+    }
+    distributions(&mut s, side, names);
+    box_depth(&mut s, side, dataset);
     s.push_str("<h2 id=worst>Worst videos</h2>");
     for m in WORST {
         let _ = write!(s, "<h3>by {m}</h3>");
@@ -273,39 +315,7 @@ pub fn render(summary: &Summary, dataset: &Path, previews: &[(String, String)]) 
         let _ = write!(s, "<figure data-preview=\"{u}\"><img class=preview alt=\"{u}\" src=\"data:image/png;base64,{png}\"><figcaption>{u}</figcaption></figure>", u = esc(uid));
     }
     if let Some(a) = &summary.against {
-        let c = &a.changes;
-        let _ = write!(s, "<h2 id=changes>Against {}</h2><table>", esc(&a.other));
-        for (k, v) in [
-            ("added", c.added),
-            ("removed", c.removed),
-            ("changed", c.changed),
-            ("unchanged", c.unchanged),
-            ("videos_changed", c.videos_changed),
-        ] {
-            let _ = write!(s, "<tr><th class=t>{k}</th>{}</tr>", cell(&format!("changes.{k}"), v as f64));
-        }
-        s.push_str("</table>");
-        if !a.hands_compared {
-            s.push_str("<p>The other side is a clip list: clips were compared by window, caption and K, not by hands.</p>");
-        }
-        for (k, uids) in [("added", &c.added_uids), ("removed", &c.removed_uids), ("changed", &c.changed_uids)] {
-            let list: Vec<String> = uids.iter().map(|u| format!("<code>{}</code>", esc(u))).collect();
-            let _ = write!(s, "<p data-list=\"changes.{k}_uids\">{k}: {}</p>", list.join(" "));
-        }
-        s.push_str("<table data-table=\"changes.videos\"><tr><th class=t>video</th><th>added</th><th>removed</th><th>changed</th><th class=t>clips</th></tr>");
-        for v in &c.videos {
-            let uids: Vec<String> = v.uids.iter().map(|u| esc(u)).collect();
-            let _ = write!(
-                s,
-                "<tr><td class=t>{}</td><td>{}</td><td>{}</td><td>{}</td><td class=t>{}</td></tr>",
-                esc(&v.video),
-                v.added,
-                v.removed,
-                v.changed,
-                uids.join(" ")
-            );
-        }
-        s.push_str("</table>");
+        changes(&mut s, a);
     }
     s.push_str("<p style=\"color:#777;font-size:12px\">Made by egohafl report; every number is in summary.json beside this page. docs/operations.md says how to read each figure.</p></body></html>\n");
     s

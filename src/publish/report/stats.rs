@@ -133,6 +133,8 @@ pub const WORST: [&str; 4] = ["rejection_rate", "reprojection_error_px", "jitter
 pub struct Gather {
     g: Gathered,
     videos: Sorter,
+    /// Where the value files go.
+    tmp: std::path::PathBuf,
 }
 
 /// One series' high-pass residuals over runs of consecutive present frames: per run, the run's
@@ -187,11 +189,13 @@ impl Gather {
                 videos: 0,
             },
             videos: Sorter::new(tmp, SORT_BUDGET)?,
+            tmp: tmp.to_path_buf(),
         })
     }
 
     /// Counts one clip.
-    pub fn add(&mut self, c: &ReadClip, tmp: &Path) -> io::Result<()> {
+    pub fn add(&mut self, c: &ReadClip) -> io::Result<()> {
+        let tmp = &self.tmp;
         let g = &mut self.g;
         let row = &c.row;
         let counts = g.counts.entry(c.split.clone()).or_default();
@@ -273,11 +277,9 @@ impl Gather {
 
     /// Merges the per-clip records a video at a time; gives every number of this side.
     pub fn finish(self) -> io::Result<Gathered> {
-        let Gather { mut g, videos } = self;
+        let Gather { mut g, videos, .. } = self;
         g.median_size_m = g.implied_size.quantiles(0, &[0.5])?[0];
         let mut sorted = videos.finish()?;
-        let mut worst: BTreeMap<&'static str, Vec<VideoRow>> = BTreeMap::new();
-        let mut outliers: Vec<VideoRow> = Vec::new();
         while let Some(first) = sorted.next().transpose()? {
             let decode = |v: &[u8]| postcard::from_bytes::<ClipAgg>(v).map_err(io::Error::other);
             let mut clips = vec![decode(&first.1)?];
@@ -285,7 +287,6 @@ impl Gather {
                 let (_, v) = sorted.next().transpose()?.expect("peeked");
                 clips.push(decode(&v)?);
             }
-            let video = String::from_utf8_lossy(&first.0).into_owned();
             g.videos += 1;
             let mut splits: Vec<&str> = clips.iter().map(|c| c.split.as_str()).collect();
             splits.sort_unstable();
@@ -294,21 +295,17 @@ impl Gather {
                 g.counts.entry(s.to_owned()).or_default().videos += 1;
             }
             g.clips_per_video.push([clips.len() as f64])?;
-            let sum = |f: &dyn Fn(&ClipAgg) -> (f64, u64)| clips.iter().map(f).fold((0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
-            let rms = |(sq, n): (f64, u64)| if n == 0 { f64::NAN } else { (sq / n as f64).sqrt() };
-            let mean = |(s, n): (f64, u64)| if n == 0 { f64::NAN } else { s / n as f64 };
-            let (hands, rejected) = (clips.iter().map(|c| c.hands).sum::<u64>(), clips.iter().map(|c| c.rejected).sum::<u64>());
-            let log_size = sum(&|c| c.log_size);
-            let implied = mean(log_size).exp();
+            let total = clips.iter().fold(ClipAgg::default(), |t, c| t.plus(c));
+            let implied = mean(total.log_size).exp();
             let base = VideoRow {
-                video,
+                video: String::from_utf8_lossy(&first.0).into_owned(),
                 clips: clips.len() as u64,
-                hands,
-                rejected,
-                rejection_rate: if hands == 0 { 0.0 } else { rejected as f64 / hands as f64 },
-                reprojection_error_px: mean(sum(&|c| (c.reproj_sum, c.reproj_n))),
-                jitter_box_px: rms(sum(&|c| c.jitter_box)),
-                jitter_camera_mm: rms(sum(&|c| c.jitter_cam)),
+                hands: total.hands,
+                rejected: total.rejected,
+                rejection_rate: total.measure("rejection_rate"),
+                reprojection_error_px: total.measure("reprojection_error_px"),
+                jitter_box_px: total.measure("jitter_box_px"),
+                jitter_camera_mm: total.measure("jitter_camera_mm"),
                 implied_size_m: implied,
                 size_ratio: implied / g.median_size_m,
                 worst_clip: String::new(),
@@ -317,47 +314,81 @@ impl Gather {
             g.video_jitter_box.push([base.jitter_box_px])?;
             g.video_jitter_camera.push([base.jitter_camera_mm])?;
             for measure in WORST {
-                let of = |c: &ClipAgg| -> f64 {
-                    match measure {
-                        "rejection_rate" if c.hands > 0 => c.rejected as f64 / c.hands as f64,
-                        "reprojection_error_px" => mean((c.reproj_sum, c.reproj_n)),
-                        "jitter_box_px" => rms(c.jitter_box),
-                        "jitter_camera_mm" => rms(c.jitter_cam),
-                        _ => f64::NAN,
-                    }
-                };
-                let value = match measure {
-                    "rejection_rate" => base.rejection_rate,
-                    "reprojection_error_px" => base.reprojection_error_px,
-                    "jitter_box_px" => base.jitter_box_px,
-                    _ => base.jitter_camera_mm,
-                };
-                if !(value.is_finite() && value > 0.0) {
-                    continue;
-                }
                 // Its worst clip: the highest value, the smallest uid among equals.
-                let w = clips
-                    .iter()
-                    .filter(|c| of(c).is_finite())
-                    .max_by(|a, b| of(a).total_cmp(&of(b)).then_with(|| b.uid.cmp(&a.uid)))
-                    .map(|c| (c.uid.clone(), of(c)));
-                let Some((uid, v)) = w else { continue };
-                let row = VideoRow { worst_clip: uid, worst_value: v, ..base.clone() };
-                keep_top(worst.entry(measure).or_default(), row, |r| match measure {
-                    "rejection_rate" => r.rejection_rate,
-                    "reprojection_error_px" => r.reprojection_error_px,
-                    "jitter_box_px" => r.jitter_box_px,
-                    _ => r.jitter_camera_mm,
-                });
+                let of = |c: &ClipAgg| c.measure(measure);
+                let worst_clip =
+                    clips.iter().filter(|c| of(c).is_finite()).max_by(|a, b| of(a).total_cmp(&of(b)).then_with(|| b.uid.cmp(&a.uid)));
+                match worst_clip {
+                    Some(c) if base.measure(measure) > 0.0 => {
+                        let row = VideoRow { worst_clip: c.uid.clone(), worst_value: of(c), ..base.clone() };
+                        keep_top(g.worst.entry(measure).or_default(), row, |r| r.measure(measure));
+                    }
+                    _ => {}
+                }
             }
-            if log_size.1 >= OUTLIER_MIN_HANDS && (base.size_ratio > OUTLIER_RATIO || base.size_ratio < 1.0 / OUTLIER_RATIO) {
+            if total.log_size.1 >= OUTLIER_MIN_HANDS && (base.size_ratio > OUTLIER_RATIO || base.size_ratio < 1.0 / OUTLIER_RATIO) {
                 g.outlier_videos += 1;
-                keep_top(&mut outliers, base, |r| r.size_ratio.ln().abs());
+                keep_top(&mut g.outliers, base, |r| r.size_ratio.ln().abs());
             }
         }
-        g.worst = worst;
-        g.outliers = outliers;
         Ok(g)
+    }
+}
+
+fn mean((s, n): (f64, u64)) -> f64 {
+    if n == 0 {
+        f64::NAN
+    } else {
+        s / n as f64
+    }
+}
+
+fn rms((sq, n): (f64, u64)) -> f64 {
+    mean((sq, n)).sqrt()
+}
+
+fn add((a, n): (f64, u64), (b, m): (f64, u64)) -> (f64, u64) {
+    (a + b, n + m)
+}
+
+impl ClipAgg {
+    /// This record and `o` together (a video's records summed).
+    fn plus(self, o: &ClipAgg) -> ClipAgg {
+        ClipAgg {
+            split: self.split,
+            uid: self.uid,
+            hands: self.hands + o.hands,
+            rejected: self.rejected + o.rejected,
+            reproj_sum: self.reproj_sum + o.reproj_sum,
+            reproj_n: self.reproj_n + o.reproj_n,
+            jitter_box: add(self.jitter_box, o.jitter_box),
+            jitter_cam: add(self.jitter_cam, o.jitter_cam),
+            log_size: add(self.log_size, o.log_size),
+        }
+    }
+
+    /// One of [`WORST`]'s measures of these clips (NaN where they have no such value).
+    fn measure(&self, m: &str) -> f64 {
+        match m {
+            "rejection_rate" if self.hands > 0 => self.rejected as f64 / self.hands as f64,
+            "rejection_rate" => 0.0,
+            "reprojection_error_px" => mean((self.reproj_sum, self.reproj_n)),
+            "jitter_box_px" => rms(self.jitter_box),
+            _ => rms(self.jitter_cam),
+        }
+    }
+}
+
+impl VideoRow {
+    /// One of [`WORST`]'s measures (any other name: the box-versus-depth ratio).
+    pub fn measure(&self, m: &str) -> f64 {
+        match m {
+            "rejection_rate" => self.rejection_rate,
+            "reprojection_error_px" => self.reprojection_error_px,
+            "jitter_box_px" => self.jitter_box_px,
+            "jitter_camera_mm" => self.jitter_camera_mm,
+            _ => self.size_ratio,
+        }
     }
 }
 

@@ -298,6 +298,25 @@ fn against_a_build_with_a_moved_caption_row_names_that_clip_and_overlays_what_mo
     assert!(got.contains("\"checked\""), "{got}");
     let html = std::fs::read_to_string(rep.join("index.html")).unwrap();
     assert!(html.contains("data-stat=\"changes.changed\" data-value=\"1\"") && html.contains("stroke=\"#e07b00\""), "overlay drawn");
+    // Against the release's Parquet of the same build (its columns: the annotated window as float32
+    // times, the caption as one string): the same clips, none changed (a two-sentence caption is the
+    // same text), and the page says hands were not compared.
+    let hub = dir.path().join("hub");
+    crate::streaming::copy_with(
+        &b,
+        &hub,
+        "    f32 = lambda c: pc.cast(t[c], pa.float32())\n    t = pa.table({'uid': t['uid'], 'video_id': t['video_id'], 'start_second': f32('clip_start'), 'end_second': f32('clip_end'), 'caption': t['caption'], 'fx': t['fx'], 'fy': t['fy'], 'cx': t['cx'], 'cy': t['cy'], 'vid_w': t['vid_w'], 'vid_h': t['vid_h']})",
+    );
+    let s = report(&b, &dir.path().join("rep-hub"), &["--against", hub.to_str().unwrap()]);
+    let c = &s["against"]["changes"];
+    assert_eq!(
+        (c["changed"].as_u64(), c["added"].as_u64(), c["removed"].as_u64(), c["unchanged"].as_u64()),
+        (Some(0), Some(0), Some(0), Some(10)),
+        "{c}"
+    );
+    assert_eq!((&s["against"]["hands_compared"], &s["against"]["total"]["clips"]), (&serde_json::json!(false), &serde_json::json!(10)));
+    let html = std::fs::read_to_string(dir.path().join("rep-hub/index.html")).unwrap();
+    assert!(html.contains("The other side is a clip list"));
 }
 
 #[test]

@@ -71,7 +71,7 @@ fn a_second_export_encodes_no_video_a_changed_source_is_encoded_again_and_none_i
 }
 
 /// A copy of a dataset's shards as pyarrow writes them: `how` edits the table `t` first.
-fn copy_with(ds: &Path, to: &Path, how: &str) {
+pub(crate) fn copy_with(ds: &Path, to: &Path, how: &str) {
     std::fs::create_dir_all(to.join("data")).unwrap();
     python(&[
         "-c",

@@ -292,7 +292,11 @@ fn clip_fields_differing(a: &ReadClip, b: &ReadClip, times: Times) -> Vec<&'stat
         a.split == b.split,
         a.row.video_id == b.row.video_id,
         times.same(&a.row, &b.row),
-        a.row.sentences == b.row.sentences,
+        // A clip list holds one caption string (the sentences joined): its caption is compared as text.
+        match times {
+            Times::All => a.row.sentences == b.row.sentences,
+            Times::Window => a.row.caption == b.row.caption,
+        },
         k(&a.row) == k(&b.row),
         (a.row.vid_w, a.row.vid_h) == (b.row.vid_w, b.row.vid_h),
     ];

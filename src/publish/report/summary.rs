@@ -86,8 +86,15 @@ fn bins_for(min: f64, p99: f64, max: f64, integer: bool) -> Bins {
         let n = ((max.max(0.0) as usize) + 1).min(INT_BINS);
         return Bins::empty(-0.5, 1.0, n, true);
     }
-    let lo = if min >= 0.0 { 0.0 } else { -nice_ceil(-min) };
-    let top = if p99 > lo { p99 } else { max.max(lo + 1e-9) };
+    // No values (NaN), or all at the bottom: one unit from 0 (or the minimum).
+    let lo = if min < 0.0 { -nice_ceil(-min) } else { 0.0 };
+    let top = if p99 > lo {
+        p99
+    } else if max > lo {
+        max
+    } else {
+        lo + 1.0
+    };
     let width = nice_ceil((top - lo) / BINS as f64);
     let n = (((top - lo) / width).ceil() as usize).clamp(1, BINS + 1);
     Bins::empty(lo, width, n, false)
@@ -264,6 +271,13 @@ mod tests {
         assert_eq!(d.median, 49.95);
         assert!((d.rms - (v_sq(1000) / 1000.0).sqrt()).abs() < 1e-9);
         assert_eq!(nice_ceil(0.37), 0.5);
+        // No values, or all zero: bins of a unit from 0, not of a nanometre.
+        let none = dist(&mut Values::<1>::new(dir.path()), false, None).unwrap();
+        assert_eq!((none.count, none.bins.lo, none.bins.hi()), (0, 0.0, 1.0));
+        let mut zeros = Values::<1>::new(dir.path());
+        zeros.push([0.0]).unwrap();
+        let z = dist(&mut zeros, false, None).unwrap();
+        assert_eq!((z.bins.lo, z.bins.counts[0], z.bins.hi()), (0.0, 1, 1.0));
         assert_eq!(nice_ceil(3.0), 5.0);
     }
 

@@ -137,6 +137,16 @@ impl Merged {
     pub fn peek_key(&self) -> Option<&[u8]> {
         self.heap.peek().map(|Reverse((k, _, _))| k.as_slice())
     }
+
+    /// The next key and every value pushed with it, in push order (`None` at the end).
+    pub fn next_group(&mut self) -> io::Result<Option<(Vec<u8>, Vec<Vec<u8>>)>> {
+        let Some((key, first)) = self.next().transpose()? else { return Ok(None) };
+        let mut values = vec![first];
+        while self.peek_key() == Some(key.as_slice()) {
+            values.push(self.next().transpose()?.expect("peeked").1);
+        }
+        Ok(Some((key, values)))
+    }
 }
 
 impl Iterator for Merged {
@@ -171,6 +181,16 @@ mod tests {
         let got: Vec<Record> = merged.map(Result::unwrap).collect();
         want.sort_by(|a, b| a.0.cmp(&b.0)); // stable: the reference
         assert_eq!(got, want);
+        // The same records a key at a time.
+        let mut s = Sorter::new(dir.path(), 3 * 70).unwrap();
+        want.iter().for_each(|(k, v)| s.push(k.clone(), v.clone()).unwrap());
+        let mut merged = s.finish().unwrap();
+        let mut regrouped = Vec::new();
+        while let Some((k, vs)) = merged.next_group().unwrap() {
+            assert!(regrouped.last().is_none_or(|(last, _): &Record| *last < k), "one group a key");
+            regrouped.extend(vs.into_iter().map(|v| (k.clone(), v)));
+        }
+        assert_eq!(regrouped, want);
     }
 
     #[test]

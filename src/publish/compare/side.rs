@@ -163,12 +163,7 @@ fn listed_row(r: &crate::inputs::CaptionRow) -> ClipRow {
 
 /// The next uid's clips of a side (more than one: a duplicated uid).
 pub(super) fn next_group(side: &mut Side) -> std::io::Result<Option<(Vec<u8>, Vec<ReadClip>)>> {
-    let Some(first) = side.sorted.next().transpose()? else { return Ok(None) };
-    let decode = |v: &[u8]| postcard::from_bytes::<ReadClip>(v).map_err(std::io::Error::other);
-    let mut group = vec![decode(&first.1)?];
-    while side.sorted.peek_key() == Some(first.0.as_slice()) {
-        let (_, v) = side.sorted.next().transpose()?.expect("peeked");
-        group.push(decode(&v)?);
-    }
-    Ok(Some((first.0, group)))
+    let Some((key, values)) = side.sorted.next_group()? else { return Ok(None) };
+    let group = values.iter().map(|v| postcard::from_bytes::<ReadClip>(v).map_err(std::io::Error::other)).collect::<Result<_, _>>()?;
+    Ok(Some((key, group)))
 }

@@ -77,9 +77,9 @@ impl Tally {
         let Tally { mut c, sort } = self;
         let mut merged = sort.finish()?;
         let mut videos: Vec<VideoChanges> = Vec::new();
-        while let Some((video, first)) = merged.next().transpose()? {
+        while let Some((video, values)) = merged.next_group()? {
             let mut v = VideoChanges { video: String::from_utf8_lossy(&video).into_owned(), ..Default::default() };
-            let mut note = |value: &[u8]| {
+            for value in &values {
                 match value.first() {
                     Some(b'a') => v.added += 1,
                     Some(b'r') => v.removed += 1,
@@ -88,11 +88,6 @@ impl Tally {
                 if v.uids.len() < 5 {
                     v.uids.push(String::from_utf8_lossy(&value[1..]).into_owned());
                 }
-            };
-            note(&first);
-            while merged.peek_key() == Some(video.as_slice()) {
-                let (_, value) = merged.next().transpose()?.expect("peeked");
-                note(&value);
             }
             c.videos_changed += 1;
             videos.push(v);

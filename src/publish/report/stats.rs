@@ -280,13 +280,8 @@ impl Gather {
         let Gather { mut g, videos, .. } = self;
         g.median_size_m = g.implied_size.quantiles(0, &[0.5])?[0];
         let mut sorted = videos.finish()?;
-        while let Some(first) = sorted.next().transpose()? {
-            let decode = |v: &[u8]| postcard::from_bytes::<ClipAgg>(v).map_err(io::Error::other);
-            let mut clips = vec![decode(&first.1)?];
-            while sorted.peek_key() == Some(first.0.as_slice()) {
-                let (_, v) = sorted.next().transpose()?.expect("peeked");
-                clips.push(decode(&v)?);
-            }
+        while let Some((video, values)) = sorted.next_group()? {
+            let clips: Vec<ClipAgg> = values.iter().map(|v| postcard::from_bytes(v).map_err(io::Error::other)).collect::<Result<_, _>>()?;
             g.videos += 1;
             let mut splits: Vec<&str> = clips.iter().map(|c| c.split.as_str()).collect();
             splits.sort_unstable();
@@ -298,7 +293,7 @@ impl Gather {
             let total = clips.iter().fold(ClipAgg::default(), |t, c| t.plus(c));
             let implied = mean(total.log_size).exp();
             let base = VideoRow {
-                video: String::from_utf8_lossy(&first.0).into_owned(),
+                video: String::from_utf8_lossy(&video).into_owned(),
                 clips: clips.len() as u64,
                 hands: total.hands,
                 rejected: total.rejected,

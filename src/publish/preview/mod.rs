@@ -10,7 +10,7 @@
 //! wants the numbers. Reads the row from the dataset's shards, the video path from `sources.json` (or
 //! `--video`).
 
-mod plot;
+pub(crate) mod plot;
 pub(crate) mod text;
 
 use crate::decode::{sample, Decoder, Event, Segment};

@@ -33,13 +33,21 @@ pub fn tracks(view: &ClipView) -> Vec<Track> {
         .collect()
 }
 
+/// The smallest round number (1, 2 or 5 times a power of ten) at or above `x`, as the nearest float
+/// to the decimal (0.1, not 0.099999994); 1 for a number that is not finite and positive. The preview's
+/// ticks and the report's ticks and bin widths.
+pub(crate) fn round_up(x: f64) -> f64 {
+    if !(x.is_finite() && x > 0.0) {
+        return 1.0;
+    }
+    let e = x.log10().floor() as i32;
+    let step = |m: f64| if e < 0 { m / 10f64.powi(-e) } else { m * 10f64.powi(e) };
+    [1.0, 2.0, 5.0, 10.0].into_iter().map(step).find(|s| *s >= x * (1.0 - 1e-9)).unwrap_or(step(10.0))
+}
+
 /// A tick step of 1, 2 or 5 times a power of ten giving about `n` ticks over `span`.
 fn tick_step(span: f32, n: f32) -> f32 {
-    let raw = (span as f64 / n as f64).max(1e-6);
-    let e = raw.log10().floor() as i32;
-    // m x 10^e as the nearest float to the decimal (0.1, not 0.099999994).
-    let step = |m: f64| if e < 0 { m / 10f64.powi(-e) } else { m * 10f64.powi(e) };
-    [1.0, 2.0, 5.0, 10.0].into_iter().map(step).find(|s| *s >= raw * (1.0 - 1e-9)).unwrap_or(step(10.0)) as f32
+    round_up((span as f64 / n as f64).max(1e-6)) as f32
 }
 
 /// The most ticks an axis gets (a damaged row's values cannot make the loop run long).
@@ -52,8 +60,9 @@ fn ticks(lo: f32, hi: f32, step: f32) -> impl Iterator<Item = f32> {
     (0..n.min(MAX_TICKS)).map(move |i| first + i as f32 * step)
 }
 
-fn decimals(step: f32) -> usize {
-    (-(step as f64).log10().floor() + 1e-9).max(0.0) as usize
+/// The decimals a tick label of a `step` grid needs.
+pub(crate) fn decimals(step: f64) -> usize {
+    (-step.log10().floor() + 1e-9).max(0.0) as usize
 }
 
 pub struct View<'a> {
@@ -97,7 +106,7 @@ pub fn draw_view(panel: &mut RgbImage, top: u32, height: u32, tracks: &[Track], 
     let to_px = |t: &[f32; 3]| (x0 + (t[ha] - hlo) * s, if v.up { y1 - (t[va] - vlo) * s } else { y0 + (t[va] - vlo) * s });
     // Ticks, labelled in metres.
     let step = tick_step((hhi - hlo).max(vhi - vlo), 4.0);
-    let d = decimals(step);
+    let d = decimals(step as f64);
     for t in ticks(hlo, hhi, step) {
         let x = x0 + (t - hlo) * s;
         draw_line(panel, (x, y1), (x, y1 + 4.0), AXIS, 0);
@@ -171,6 +180,9 @@ mod tests {
         assert_eq!(tick_step(0.37, 4.0), 0.1);
         assert_eq!(tick_step(1.0, 4.0), 0.5);
         assert_eq!(tick_step(0.079, 4.0), 0.02);
+        assert_eq!(round_up(0.37), 0.5);
+        assert_eq!(round_up(3.0), 5.0);
+        assert_eq!(round_up(f64::NAN), 1.0);
         assert_eq!(decimals(0.02), 2);
         assert_eq!(decimals(0.5), 1);
     }

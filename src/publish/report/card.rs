@@ -40,7 +40,7 @@ fn panel(img: &mut RgbImage, d: &Dist, title: &str, (x, y, w, h): (i64, i64, i64
         let (bx0, bx1) = (x + i as i64 * w / n + 1, x + (i as i64 + 1) * w / n - 1);
         fill(img, bx0, bottom - bh, bx1.max(bx0 + 1), bottom, Rgb([47, 109, 181]));
     }
-    let lo = format!("{}", super::summary::nice_ceil(d.bins.lo.abs()).min(d.bins.lo.abs()));
+    let lo = format!("{}", d.bins.lo.abs());
     text::draw(img, &lo, x as f32, (bottom + 4) as f32, 12.0, Rgb([60, 60, 60]));
     let hi = format!("{:.3}", d.bins.hi());
     let hw = text::width(&hi, 12.0);

@@ -5,6 +5,7 @@
 
 use super::stats::{Counts, Gathered, VideoRow};
 use super::values::Values;
+use crate::publish::preview::plot::round_up;
 use std::collections::BTreeMap;
 use std::io;
 
@@ -52,16 +53,6 @@ impl Bins {
     }
 }
 
-/// The smallest "round" number (1, 2 or 5 times a power of ten) at or above `x` (> 0).
-pub fn nice_ceil(x: f64) -> f64 {
-    if !(x.is_finite() && x > 0.0) {
-        return 1.0;
-    }
-    let e = x.log10().floor();
-    let p = 10f64.powf(e);
-    [1.0, 2.0, 5.0, 10.0].into_iter().map(|m| m * p).find(|s| *s >= x * (1.0 - 1e-12)).unwrap_or(10.0 * p)
-}
-
 /// One distribution.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Dist {
@@ -87,7 +78,7 @@ fn bins_for(min: f64, p99: f64, max: f64, integer: bool) -> Bins {
         return Bins::empty(-0.5, 1.0, n, true);
     }
     // No values (NaN), or all at the bottom: one unit from 0 (or the minimum).
-    let lo = if min < 0.0 { -nice_ceil(-min) } else { 0.0 };
+    let lo = if min < 0.0 { -round_up(-min) } else { 0.0 };
     let top = if p99 > lo {
         p99
     } else if max > lo {
@@ -95,7 +86,7 @@ fn bins_for(min: f64, p99: f64, max: f64, integer: bool) -> Bins {
     } else {
         lo + 1.0
     };
-    let width = nice_ceil((top - lo) / BINS as f64);
+    let width = round_up((top - lo) / BINS as f64);
     let n = (((top - lo) / width).ceil() as usize).clamp(1, BINS + 1);
     Bins::empty(lo, width, n, false)
 }
@@ -147,7 +138,7 @@ fn box_depth(g: &mut Gathered) -> io::Result<BoxDepth> {
     let (nx, ny) = HEAT;
     let hx = g.box_depth.quantiles(0, &[0.99])?[0];
     let hy = g.box_depth.quantiles(1, &[0.99])?[0];
-    let (x_width, y_width) = (nice_ceil(hx / nx as f64), nice_ceil(hy / ny as f64));
+    let (x_width, y_width) = (round_up(hx / nx as f64), round_up(hy / ny as f64));
     let mut counts = vec![vec![0u64; nx]; ny];
     g.box_depth.for_each(&mut |[x, y]| {
         let (i, j) = ((x / x_width).floor(), (y / y_width).floor());
@@ -270,7 +261,6 @@ mod tests {
         assert!(d.bins.hi() >= 98.9 && d.bins.above <= 11, "{:?}", d.bins);
         assert_eq!(d.median, 49.95);
         assert!((d.rms - (v_sq(1000) / 1000.0).sqrt()).abs() < 1e-9);
-        assert_eq!(nice_ceil(0.37), 0.5);
         // No values, or all zero: bins of a unit from 0, not of a nanometre.
         let none = dist(&mut Values::<1>::new(dir.path()), false, None).unwrap();
         assert_eq!((none.count, none.bins.lo, none.bins.hi()), (0, 0.0, 1.0));
@@ -278,7 +268,6 @@ mod tests {
         zeros.push([0.0]).unwrap();
         let z = dist(&mut zeros, false, None).unwrap();
         assert_eq!((z.bins.lo, z.bins.counts[0], z.bins.hi()), (0.0, 1, 1.0));
-        assert_eq!(nice_ceil(3.0), 5.0);
     }
 
     fn v_sq(n: usize) -> f64 {

@@ -3,6 +3,7 @@
 //! overlay), the other side of `--against` as an outline. Pure: numbers in, text out.
 
 use super::summary::{BoxDepth, Dist, HEAT};
+use crate::publish::preview::plot::{decimals, round_up};
 use std::fmt::Write;
 
 pub const W: f64 = 560.0;
@@ -18,12 +19,11 @@ pub fn esc(s: &str) -> String {
 }
 
 fn round_step(span: f64, n: f64) -> f64 {
-    super::summary::nice_ceil((span / n).max(1e-12))
+    round_up((span / n).max(1e-12))
 }
 
 fn label(v: f64, step: f64) -> String {
-    let decimals = (-(step.log10().floor())).max(0.0) as usize;
-    format!("{:.decimals$}", v + 0.0)
+    format!("{:.*}", decimals(step), v + 0.0)
 }
 
 struct Frame {

@@ -40,11 +40,15 @@ fn panel(img: &mut RgbImage, d: &Dist, title: &str, (x, y, w, h): (i64, i64, i64
         let (bx0, bx1) = (x + i as i64 * w / n + 1, x + (i as i64 + 1) * w / n - 1);
         fill(img, bx0, bottom - bh, bx1.max(bx0 + 1), bottom, Rgb([47, 109, 181]));
     }
-    let lo = format!("{}", d.bins.lo.abs());
+    // The axis's ends: its edges, or for whole numbers the first and last value.
+    let half = if d.bins.integer { d.bins.width / 2.0 } else { 0.0 };
+    let label = |v: f64| {
+        let t = format!("{:.3}", v + 0.0);
+        t.trim_end_matches('0').trim_end_matches('.').to_owned()
+    };
+    let (lo, hi) = (label(d.bins.lo + half), label(d.bins.hi() - half));
     text::draw(img, &lo, x as f32, (bottom + 4) as f32, 12.0, Rgb([60, 60, 60]));
-    let hi = format!("{:.3}", d.bins.hi());
-    let hw = text::width(&hi, 12.0);
-    text::draw(img, hi.trim_end_matches('0').trim_end_matches('.'), (x + w) as f32 - hw, (bottom + 4) as f32, 12.0, Rgb([60, 60, 60]));
+    text::draw(img, &hi, (x + w) as f32 - text::width(&hi, 12.0), (bottom + 4) as f32, 12.0, Rgb([60, 60, 60]));
     let med = format!("median {:.3}", d.median);
     let mw = text::width(&med, 13.0);
     text::draw(img, &med, (x + w) as f32 - mw, (y + 2) as f32, 13.0, Rgb([224, 123, 0]));

@@ -109,12 +109,12 @@ pub fn report(o: &ReportOptions) -> Result<ReportOutcome, ReportError> {
     }
     snap.still_holds()?;
     let mut gm = main.finish().map_err(temp)?;
-    let mut side = summary::summarise(&mut gm, None, &tmp).map_err(temp)?;
+    let mut side = summary::summarise(&mut gm, None).map_err(temp)?;
     let against = match against {
         None => None,
         Some((other, hands_compared, og, ch)) => {
             let mut g = og.finish().map_err(temp)?;
-            let other_side = summary::summarise(&mut g, Some(&side), &tmp).map_err(temp)?;
+            let other_side = summary::summarise(&mut g, Some(&side)).map_err(temp)?;
             summary::overlay(&mut side, &other_side);
             Some(Against { other: name_of(&other), hands_compared, side: other_side, changes: ch.finish().map_err(temp)? })
         }

@@ -102,9 +102,11 @@ pub struct VideoRow {
 /// The distributions' values of one side.
 pub struct Gathered {
     pub counts: BTreeMap<String, Counts>,
-    /// Annotated frames by their number of hands (index: hands).
-    pub hands_per_frame: Vec<u64>,
+    /// Each annotated frame's number of hands.
+    pub hands_per_frame: Values<1>,
+    /// Depths per split, and of every split.
     pub depth: BTreeMap<String, Values<1>>,
+    pub depth_all: Values<1>,
     pub box_size: Values<1>,
     pub reprojection: Values<1>,
     pub caption_words: Values<1>,
@@ -170,8 +172,9 @@ impl Gather {
         Ok(Gather {
             g: Gathered {
                 counts: BTreeMap::new(),
-                hands_per_frame: Vec::new(),
+                hands_per_frame: v1(),
                 depth: BTreeMap::new(),
+                depth_all: v1(),
                 box_size: v1(),
                 reprojection: v1(),
                 caption_words: v1(),
@@ -207,10 +210,7 @@ impl Gather {
         for f in &row.frames {
             counts.frames += 1;
             let n = f.hands.len();
-            if g.hands_per_frame.len() <= n {
-                g.hands_per_frame.resize(n + 1, 0);
-            }
-            g.hands_per_frame[n] += 1;
+            g.hands_per_frame.push([n as f64])?;
             counts.frames_with_hands += u64::from(n > 0);
             for h in &f.hands {
                 counts.hands += 1;
@@ -229,6 +229,7 @@ impl Gather {
                 counts.hands_3d += 1;
                 let z = t[2] as f64;
                 depth.push([z])?;
+                g.depth_all.push([z])?;
                 if let Some(e) = h.reprojection_error {
                     g.reprojection.push([e as f64])?;
                     agg.reproj_sum += e as f64;
@@ -253,12 +254,12 @@ impl Gather {
                     _ => None,
                 }
             }
+            let followed: Vec<Option<&crate::dataset::schema::HandRow>> = row.frames.iter().map(|f| one(f, right)).collect();
             let boxes: Vec<Option<[f64; 2]>> =
-                row.frames.iter().map(|f| one(f, right).map(|h| [h.box_center[0] as f64, h.box_center[1] as f64])).collect();
-            let cams: Vec<Option<[f64; 3]>> = row
-                .frames
+                followed.iter().map(|h| h.map(|h| [h.box_center[0] as f64, h.box_center[1] as f64])).collect();
+            let cams: Vec<Option<[f64; 3]>> = followed
                 .iter()
-                .map(|f| one(f, right).and_then(|h| h.camera_t).map(|t| [t[0] as f64 * 1e3, t[1] as f64 * 1e3, t[2] as f64 * 1e3]))
+                .map(|h| h.and_then(|h| h.camera_t).map(|t| [t[0] as f64 * 1e3, t[1] as f64 * 1e3, t[2] as f64 * 1e3]))
                 .collect();
             for (sq, n) in residuals(&boxes) {
                 g.jitter_box.push([(sq / n as f64).sqrt()])?;

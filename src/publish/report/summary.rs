@@ -94,17 +94,17 @@ fn bins_for(min: f64, p99: f64, max: f64, integer: bool) -> Bins {
 /// A distribution of `v`'s values: its numbers, and its histogram in `bins` (or its own).
 pub fn dist(v: &mut Values<1>, integer: bool, bins: Option<&Bins>) -> io::Result<Dist> {
     let q = v.quantiles(0, &[0.0, 0.05, 0.5, 0.95, 0.99, 1.0])?;
-    let (mut sum, mut sq) = (0.0, 0.0);
-    v.for_each(&mut |[x]| {
-        sum += x;
-        sq += x * x;
-    })?;
     let n = v.len();
     let mut b = match bins {
         Some(b) => Bins { counts: vec![0; b.counts.len()], below: 0, above: 0, ..b.clone() },
         None => bins_for(q[0], q[4], q[5], integer),
     };
-    v.for_each(&mut |[x]| b.add(x))?;
+    let (mut sum, mut sq) = (0.0, 0.0);
+    v.for_each(&mut |[x]| {
+        sum += x;
+        sq += x * x;
+        b.add(x);
+    })?;
     let per = |s: f64| if n == 0 { f64::NAN } else { s / n as f64 };
     Ok(Dist {
         count: n,
@@ -187,32 +187,14 @@ pub const DISTRIBUTIONS: [(&str, bool, &str); 11] = [
 ];
 
 /// A side's numbers; with `like`, its histograms in `like`'s bins (for an overlay).
-pub fn summarise(g: &mut Gathered, like: Option<&SideSummary>, tmp: &std::path::Path) -> io::Result<SideSummary> {
+pub fn summarise(g: &mut Gathered, like: Option<&SideSummary>) -> io::Result<SideSummary> {
     let mut d = BTreeMap::new();
     let bins_of = |name: &str| like.and_then(|l| l.distributions.get(name)).map(|x| x.bins.clone());
-    let mut hpf = Values::<1>::new(tmp);
-    for (n, c) in g.hands_per_frame.iter().enumerate() {
-        for _ in 0..*c {
-            hpf.push([n as f64])?;
-        }
-    }
-    let mut all_depth = Values::<1>::new(tmp);
-    for v in g.depth.values_mut() {
-        let mut failed = None;
-        v.for_each(&mut |x| {
-            if let Err(e) = all_depth.push(x) {
-                failed.get_or_insert(e);
-            }
-        })?;
-        if let Some(e) = failed {
-            return Err(e);
-        }
-    }
     for (name, integer, _) in DISTRIBUTIONS {
         let b = bins_of(name);
         let v = match name {
-            "hands_per_frame" => &mut hpf,
-            "depth_m" => &mut all_depth,
+            "hands_per_frame" => &mut g.hands_per_frame,
+            "depth_m" => &mut g.depth_all,
             "box_size_px" => &mut g.box_size,
             "reprojection_error_px" => &mut g.reprojection,
             "clips_per_video" => &mut g.clips_per_video,

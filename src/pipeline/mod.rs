@@ -169,7 +169,7 @@ fn frames_progress(cfg: &LoadedConfig, plan: &Plan, videos: &[usize], enabled: b
             crate::track::units(&vp, &cfg.config.detect).iter().map(|u| u.frames_estimate(vp.info.duration, vp.info.fps)).sum::<u64>();
     }
     let template = "{prefix:>9} [{bar:30}] {human_pos}/{human_len} frames {per_sec} ETA {eta} ({elapsed})";
-    Ok(Bar::frames(true, frames, template, what.to_owned()))
+    Ok(Bar::frames(frames, template, what.to_owned()))
 }
 
 /// This process's peak resident set size (Linux `VmHWM`), in KiB; 0 where unknown.

@@ -8,17 +8,14 @@
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::sync::atomic::{AtomicU64, Ordering};
 
-/// A bar of frames on stderr (hidden when disabled; indicatif hides it off a terminal).
+/// A bar of frames on stderr (indicatif hides it off a terminal), or [`Bar::hidden`].
 pub struct Bar {
     pb: ProgressBar,
 }
 
 impl Bar {
-    /// A bar of `total` estimated frames, drawn as `template` (indicatif's template language).
-    pub fn frames(enabled: bool, total: u64, template: &str, prefix: String) -> Self {
-        if !enabled {
-            return Self::hidden();
-        }
+    /// A bar of `total` estimated frames on stderr, drawn as `template` (indicatif's template language).
+    pub fn frames(total: u64, template: &str, prefix: String) -> Self {
         let pb = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr());
         pb.set_style(ProgressStyle::with_template(template).expect("a static template").progress_chars("=> "));
         pb.set_prefix(prefix);

@@ -470,7 +470,7 @@ fn video_progress(plan: &reuse::VideoPlan, enabled: bool) -> (Bar, BTreeMap<Path
         return (Bar::hidden(), estimates);
     }
     let template = "{prefix} [{bar:30}] {human_pos}/{human_len} frames {per_sec} ETA {eta} ({elapsed}) {msg}";
-    let bar = Bar::frames(true, estimates.values().sum(), template, format!("videos ({} to encode)", estimates.len()));
+    let bar = Bar::frames(estimates.values().sum(), template, format!("videos ({} to encode)", estimates.len()));
     (bar, estimates)
 }
 
